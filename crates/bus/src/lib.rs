@@ -1,0 +1,1 @@
+//! zenoh session wiring shared by every fluidswarm binary

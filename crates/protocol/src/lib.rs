@@ -1,0 +1,1 @@
+//! Typed messages and key expressions of the fluidswarm bus

@@ -1,0 +1,1 @@
+//! The simulated world: terrain, bodies, sensing, radio and statistics

@@ -1,0 +1,1 @@
+//! swarm-launch: start, watch and record whole swarms

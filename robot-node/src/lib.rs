@@ -1,0 +1,1 @@
+//! robot-node: one robot's process running the Fluid Dynamics Layer

@@ -1,0 +1,1 @@
+//! world-sim: the environment, radio medium and clock of a fluidswarm run
