@@ -1,1 +1,39 @@
-//! Typed messages and key expressions of the fluidswarm bus
+//! # fluidswarm-protocol — the frame layer of the fluidswarm bus
+//!
+//! Every robot is its own `robot-node` process and talks to `world-sim` (its body, the
+//! environment and the radio) and to the CCL only over zenoh. This crate is what those
+//! processes agree on, and nothing else: key expressions ([`Keys`]), typed messages
+//! ([`Hello`], [`SensorFrame`], [`RobotOutput`], [`ParamSet`], [`RunEnd`],
+//! [`MetricsSample`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
+//! is given. It is pure: no zenoh, no I/O, no clock — so it can be tested byte by byte.
+//!
+//! The messages carry the Fluid Dynamics Layer's own types ([`fluidswarm_fdl::Neighbor`],
+//! [`fluidswarm_fdl::ObstaclePoint`], [`fluidswarm_fdl::FlowVars`],
+//! [`fluidswarm_fdl::FluidParams`], [`fluidswarm_fdl::Guidance`]): what a robot senses and
+//! hears each tick is exactly the input of one pass of the thesis's Listing 1, and what it
+//! broadcasts is exactly what its neighbours need one tick later (ρ_j, p_j, ε_j, T_j, v_j,
+//! m_j, μ_j, h_j; Ch. 4.3.1 c).
+//!
+//! docs/protocol.md lists each key expression with its publisher, subscribers, rate and
+//! zenoh QoS.
+
+mod codec;
+mod guidance_wire;
+mod keys;
+mod messages;
+mod metrics;
+
+pub use codec::{
+    decode, encode, DecodeError, Message, MAX_IDS_PER_OVERRIDE, MAX_MESSAGE_BYTES, MAX_NEIGHBORS,
+    MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
+};
+pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
+pub use messages::{Broadcast, Hello, ParamSet, RobotOutput, RobotOverride, RunEnd, SensorFrame};
+pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
+
+/// Version of the wire format; the first field of every control-path message.
+///
+/// A receiver rejects any other version ([`DecodeError::Version`]) instead of guessing at
+/// a layout it does not know: postcard is not self-describing, so a field added by a newer
+/// sender would silently shift every field after it.
+pub const PROTOCOL_VERSION: u16 = 1;

@@ -1,0 +1,201 @@
+//! Key expressions: every topic of one run lives under `fluidswarm/<run>/`, so several
+//! runs can share one zenoh network without hearing each other.
+
+use thiserror::Error;
+
+/// Longest run name accepted by [`Keys::new`].
+pub const MAX_RUN_NAME_LEN: usize = 64;
+
+/// Root of every key expression.
+const ROOT: &str = "fluidswarm";
+
+/// A run name that cannot be put into a key expression.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum KeyError {
+    /// The run name is empty.
+    #[error("run name must not be empty")]
+    Empty,
+    /// The run name is longer than [`MAX_RUN_NAME_LEN`].
+    #[error("run name is {len} characters long, at most {MAX_RUN_NAME_LEN} allowed")]
+    TooLong { len: usize },
+    /// The run name holds a character outside `[A-Za-z0-9_-]` (zenoh gives `*`, `$`, `/`,
+    /// `?`, `#` meaning, so they could widen a subscription to other runs).
+    #[error("run name holds {ch:?}; only A-Z, a-z, 0-9, '_' and '-' are allowed")]
+    BadChar { ch: char },
+}
+
+/// The key expressions of one run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    run: String,
+    prefix: String,
+}
+
+impl Keys {
+    /// Keys of the run `run` (1–64 characters of `[A-Za-z0-9_-]`).
+    pub fn new(run: &str) -> Result<Keys, KeyError> {
+        if run.is_empty() {
+            return Err(KeyError::Empty);
+        }
+        let len = run.chars().count();
+        if len > MAX_RUN_NAME_LEN {
+            return Err(KeyError::TooLong { len });
+        }
+        if let Some(ch) = run
+            .chars()
+            .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))
+        {
+            return Err(KeyError::BadChar { ch });
+        }
+        Ok(Keys {
+            run: run.to_owned(),
+            prefix: format!("{ROOT}/{run}"),
+        })
+    }
+
+    /// The run name.
+    pub fn run(&self) -> &str {
+        &self.run
+    }
+
+    /// `fluidswarm/<run>`, the prefix of every key of this run.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    fn robot(&self, id: u32, leaf: &str) -> String {
+        format!("{}/robot/{id}/{leaf}", self.prefix)
+    }
+
+    /// `…/robot/<id>/alive`: the liveliness token a robot-node holds while it runs.
+    pub fn robot_alive(&self, id: u32) -> String {
+        self.robot(id, "alive")
+    }
+
+    /// `…/robot/<id>/hello`: robot-node → world-sim, [`crate::Hello`].
+    pub fn robot_hello(&self, id: u32) -> String {
+        self.robot(id, "hello")
+    }
+
+    /// `…/robot/<id>/frame`: world-sim → robot-node, [`crate::SensorFrame`].
+    pub fn robot_frame(&self, id: u32) -> String {
+        self.robot(id, "frame")
+    }
+
+    /// `…/robot/<id>/out`: robot-node → world-sim, [`crate::RobotOutput`].
+    pub fn robot_out(&self, id: u32) -> String {
+        self.robot(id, "out")
+    }
+
+    /// `…/robot/*/alive`: every robot's liveliness token (membership).
+    pub fn all_alive(&self) -> String {
+        format!("{}/robot/*/alive", self.prefix)
+    }
+
+    /// `…/robot/*/hello`: every robot's hello.
+    pub fn all_hello(&self) -> String {
+        format!("{}/robot/*/hello", self.prefix)
+    }
+
+    /// `…/robot/*/out`: every robot's output.
+    pub fn all_out(&self) -> String {
+        format!("{}/robot/*/out", self.prefix)
+    }
+
+    /// `…/ccl/params`: the CCL's [`crate::ParamSet`] (publication and queryable).
+    pub fn ccl_params(&self) -> String {
+        format!("{}/ccl/params", self.prefix)
+    }
+
+    /// `…/world/end`: world-sim → everyone, [`crate::RunEnd`].
+    pub fn world_end(&self) -> String {
+        format!("{}/world/end", self.prefix)
+    }
+
+    /// `…/world/state`: world-sim's snapshot of the bodies for viewers (JSON).
+    pub fn world_state(&self) -> String {
+        format!("{}/world/state", self.prefix)
+    }
+
+    /// `…/telemetry/metrics`: world-sim → outside tools, [`crate::MetricsSample`] as JSON.
+    pub fn telemetry_metrics(&self) -> String {
+        format!("{}/telemetry/metrics", self.prefix)
+    }
+
+    /// The robot id in a key `fluidswarm/<run>/robot/<id>/<leaf…>` of *this* run; `None`
+    /// for a key of another run, another topic, or an id that is not a plain decimal u32.
+    pub fn robot_id(&self, key: &str) -> Option<u32> {
+        let rest = key.strip_prefix(self.prefix.as_str())?;
+        let rest = rest.strip_prefix("/robot/")?;
+        let (id, leaf) = rest.split_once('/')?;
+        if leaf.is_empty() || id.is_empty() || id.len() > 10 {
+            return None;
+        }
+        // u32::from_str would take "+7"; a key is only ours if we could have written it.
+        if !id.bytes().all(|b| b.is_ascii_digit()) || (id.len() > 1 && id.starts_with('0')) {
+            return None;
+        }
+        id.parse().ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_are_built_under_the_run() {
+        let k = Keys::new("run_1-a").expect("valid");
+        assert_eq!(k.robot_alive(7), "fluidswarm/run_1-a/robot/7/alive");
+        assert_eq!(k.robot_hello(7), "fluidswarm/run_1-a/robot/7/hello");
+        assert_eq!(k.robot_frame(7), "fluidswarm/run_1-a/robot/7/frame");
+        assert_eq!(k.robot_out(7), "fluidswarm/run_1-a/robot/7/out");
+        assert_eq!(k.all_alive(), "fluidswarm/run_1-a/robot/*/alive");
+        assert_eq!(k.all_hello(), "fluidswarm/run_1-a/robot/*/hello");
+        assert_eq!(k.all_out(), "fluidswarm/run_1-a/robot/*/out");
+        assert_eq!(k.ccl_params(), "fluidswarm/run_1-a/ccl/params");
+        assert_eq!(k.world_end(), "fluidswarm/run_1-a/world/end");
+        assert_eq!(k.world_state(), "fluidswarm/run_1-a/world/state");
+        assert_eq!(
+            k.telemetry_metrics(),
+            "fluidswarm/run_1-a/telemetry/metrics"
+        );
+    }
+
+    #[test]
+    fn bad_run_names_are_refused() {
+        assert_eq!(Keys::new(""), Err(KeyError::Empty));
+        assert_eq!(
+            Keys::new(&"a".repeat(65)),
+            Err(KeyError::TooLong { len: 65 })
+        );
+        assert!(Keys::new(&"a".repeat(64)).is_ok());
+        for bad in ["a/b", "a*", "**", "a b", "ä", "a$b", "a?b", "a#b"] {
+            assert!(
+                matches!(Keys::new(bad), Err(KeyError::BadChar { .. })),
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
+    fn robot_id_parses_own_keys_only() {
+        let k = Keys::new("r").expect("valid");
+        for id in [0, 1, 42, u32::MAX] {
+            assert_eq!(k.robot_id(&k.robot_out(id)), Some(id));
+            assert_eq!(k.robot_id(&k.robot_alive(id)), Some(id));
+        }
+        let other = Keys::new("r2").expect("valid");
+        assert_eq!(k.robot_id(&other.robot_out(3)), None, "another run");
+        assert_eq!(k.robot_id("fluidswarm/r/robot/abc/out"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/robot/+3/out"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/robot/03/out"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/robot/4294967296/out"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/robot/*/out"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/robot/3"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/robot/3/"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/robot//out"), None);
+        assert_eq!(k.robot_id("fluidswarm/r/ccl/params"), None);
+        assert_eq!(k.robot_id(""), None);
+    }
+}
