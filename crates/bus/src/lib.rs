@@ -1,1 +1,549 @@
-//! zenoh session wiring shared by every fluidswarm binary
+//! zenoh session wiring shared by every fluidswarm binary.
+//!
+//! Thin on purpose: the same bus flags on every binary ([`BusArgs`]), a session opened
+//! for the process's [`Role`] ([`open_session`]), a rate-limited log of rejected
+//! messages ([`RejectLog`]), a shutdown signal any task can await ([`Shutdown`]) and
+//! logging setup ([`init_tracing`]). No domain logic lives here.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context};
+use tokio::sync::watch;
+
+/// The hub's endpoint when no flag or config file names one: loopback only, so a
+/// default run never listens on, or reaches, another interface.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// zenoh mode as a flag value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    Peer,
+    Client,
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+/// Which side of the hub-and-spoke bus a process is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// world-sim: listens (default [`DEFAULT_ENDPOINT`]) in peer mode; everyone connects to it.
+    Hub,
+    /// robot-node, CCL, launch: connects to the hub (default [`DEFAULT_ENDPOINT`]) in
+    /// client mode, so hundreds of node processes do not build a peer mesh, and listens
+    /// on nothing.
+    Member,
+}
+
+/// The bus flags every binary takes (`#[command(flatten)]`), like zenoh's examples.
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct BusArgs {
+    /// Name of the run; every key lives under it, so runs on one bus do not mix.
+    #[arg(long, value_name = "NAME", default_value = "default")]
+    pub run: String,
+    /// zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long = "listen", value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// zenoh endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// zenoh configuration file (json5); the flags above override it.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// zenoh mode; default peer for world-sim, client for everything else.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+}
+
+impl Default for BusArgs {
+    fn default() -> Self {
+        BusArgs {
+            run: "default".to_owned(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            zenoh_config: None,
+            mode: None,
+        }
+    }
+}
+
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// Parse endpoints given on the command line, naming the one that is malformed.
+fn endpoints_json(flag: &str, endpoints: &[String]) -> anyhow::Result<String> {
+    for e in endpoints {
+        zenoh::config::EndPoint::from_str(e)
+            .map_err(|err| anyhow!("invalid --{flag} endpoint `{e}`: {err}"))?;
+    }
+    serde_json::to_string(endpoints).context("serialising endpoints")
+}
+
+/// Whether `key` still has zenoh's default value, i.e. the config file did not set it.
+fn is_default(config: &zenoh::Config, key: &str) -> bool {
+    let default = zenoh::Config::default();
+    match (config.get_json(key), default.get_json(key)) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => true,
+    }
+}
+
+/// The session configuration for `role`, without opening anything.
+///
+/// Precedence per setting: flag, then the `--zenoh-config` file (where it sets the key),
+/// then the role's default. Multicast and gossip scouting are off unless the file turns
+/// them on: the bus is hub-and-spoke with explicit endpoints, and a test on loopback
+/// must never send scouting packets on other interfaces.
+pub fn session_config(args: &BusArgs, role: Role) -> anyhow::Result<zenoh::Config> {
+    let mut config = match &args.zenoh_config {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| anyhow!("reading zenoh config file {}: {e}", path.display()))?,
+        None => zenoh::Config::default(),
+    };
+    let insert = |config: &mut zenoh::Config, key: &str, value: &str| {
+        config
+            .insert_json5(key, value)
+            .map_err(|e| anyhow!("setting zenoh config `{key}` to {value}: {e}"))
+    };
+
+    let mode = match (args.mode, role) {
+        (Some(m), _) => Some(m),
+        (None, _) if !is_default(&config, "mode") => None,
+        (None, Role::Hub) => Some(Mode::Peer),
+        (None, Role::Member) => Some(Mode::Client),
+    };
+    if let Some(m) = mode {
+        insert(&mut config, "mode", &format!("\"{}\"", m.as_str()))?;
+    }
+
+    let default_listen: &[&str] = match role {
+        Role::Hub => &[DEFAULT_ENDPOINT],
+        Role::Member => &[],
+    };
+    let default_connect: &[&str] = match role {
+        Role::Hub => &[],
+        Role::Member => &[DEFAULT_ENDPOINT],
+    };
+    let own = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    if !args.listen.is_empty() {
+        insert(
+            &mut config,
+            "listen/endpoints",
+            &endpoints_json("listen", &args.listen)?,
+        )?;
+    } else if is_default(&config, "listen/endpoints") {
+        // zenoh's own default (peer: tcp/[::]:0) would listen on every interface.
+        insert(
+            &mut config,
+            "listen/endpoints",
+            &endpoints_json("listen", &own(default_listen))?,
+        )?;
+    }
+    if !args.connect.is_empty() {
+        insert(
+            &mut config,
+            "connect/endpoints",
+            &endpoints_json("connect", &args.connect)?,
+        )?;
+    } else if is_default(&config, "connect/endpoints") {
+        insert(
+            &mut config,
+            "connect/endpoints",
+            &endpoints_json("connect", &own(default_connect))?,
+        )?;
+    }
+
+    for key in ["scouting/multicast/enabled", "scouting/gossip/enabled"] {
+        if is_default(&config, key) {
+            insert(&mut config, key, "false")?;
+        }
+    }
+    Ok(config)
+}
+
+/// A short description of where a session listens/connects, for error messages.
+fn describe(config: &zenoh::Config) -> String {
+    let get = |k: &str| config.get_json(k).unwrap_or_else(|_| "?".to_owned());
+    format!(
+        "mode {}, listen {}, connect {}",
+        get("mode"),
+        get("listen/endpoints"),
+        get("connect/endpoints")
+    )
+}
+
+/// Open the zenoh session for `role` (see [`session_config`]).
+pub async fn open_session(args: &BusArgs, role: Role) -> anyhow::Result<zenoh::Session> {
+    let config = session_config(args, role)?;
+    let what = describe(&config);
+    let file = args
+        .zenoh_config
+        .as_ref()
+        .map(|p| format!(", config file {}", p.display()))
+        .unwrap_or_default();
+    zenoh::open(config)
+        .await
+        .map_err(zerr)
+        .with_context(|| format!("opening zenoh session ({what}{file})"))
+}
+
+/// Counts of rejected messages of one (key kind, error kind).
+#[derive(Debug, Default)]
+struct RejectEntry {
+    count: u64,
+    unreported: u64,
+    last_report: Option<Instant>,
+}
+
+/// Counts rejected bus messages per (key kind, error kind) and reports them with
+/// `tracing::warn!` at most once per [`RejectLog::INTERVAL`] per kind, so a flood of
+/// garbage cannot flood the log. Shareable between tasks (`&self` everywhere).
+#[derive(Debug, Default)]
+pub struct RejectLog {
+    entries: Mutex<BTreeMap<(String, String), RejectEntry>>,
+}
+
+impl RejectLog {
+    /// Shortest time between two reports of the same kind.
+    pub const INTERVAL: Duration = Duration::from_secs(1);
+
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn lock(&self) -> MutexGuard<'_, BTreeMap<(String, String), RejectEntry>> {
+        // A panic elsewhere while holding the lock leaves only counters behind: keep going.
+        self.entries.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Count one rejected message; `key_kind` names the key (e.g. "frame"), `error_kind`
+    /// the reason (e.g. a `DecodeError::kind()`).
+    pub fn reject(&self, key_kind: &str, error_kind: &str, detail: &dyn fmt::Display) {
+        self.reject_at(key_kind, error_kind, detail, Instant::now());
+    }
+
+    /// [`RejectLog::reject`] with the clock injected; returns whether it logged.
+    pub fn reject_at(
+        &self,
+        key_kind: &str,
+        error_kind: &str,
+        detail: &dyn fmt::Display,
+        now: Instant,
+    ) -> bool {
+        let mut entries = self.lock();
+        let entry = entries
+            .entry((key_kind.to_owned(), error_kind.to_owned()))
+            .or_default();
+        entry.count += 1;
+        entry.unreported += 1;
+        let due = entry
+            .last_report
+            .is_none_or(|t| now.saturating_duration_since(t) >= Self::INTERVAL);
+        if due {
+            tracing::warn!(
+                key = key_kind,
+                error = error_kind,
+                "rejected {} message(s) on {key_kind} ({error_kind}) since the last report, {} in all; last: {detail}",
+                entry.unreported,
+                entry.count,
+            );
+            entry.unreported = 0;
+            entry.last_report = Some(now);
+        }
+        due
+    }
+
+    /// All rejections so far.
+    pub fn total(&self) -> u64 {
+        self.lock().values().map(|e| e.count).sum()
+    }
+
+    /// Rejections per `"<key kind>/<error kind>"`.
+    pub fn snapshot(&self) -> BTreeMap<String, u64> {
+        self.lock()
+            .iter()
+            .map(|((k, e), v)| (format!("{k}/{e}"), v.count))
+            .collect()
+    }
+}
+
+/// A process-wide shutdown signal (after mini-redis's `shutdown.rs`): clone it into
+/// every task; any of them can await [`Shutdown::recv`]. Triggered by Ctrl-C/SIGTERM
+/// once [`Shutdown::listen_for_signals`] ran, or by [`Shutdown::trigger`].
+#[derive(Debug, Clone)]
+pub struct Shutdown {
+    tx: Arc<watch::Sender<bool>>,
+    rx: watch::Receiver<bool>,
+}
+
+impl Default for Shutdown {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Shutdown {
+    pub fn new() -> Self {
+        let (tx, rx) = watch::channel(false);
+        Shutdown {
+            tx: Arc::new(tx),
+            rx,
+        }
+    }
+
+    /// Signal every holder to stop. Idempotent.
+    pub fn trigger(&self) {
+        self.tx.send_replace(true);
+    }
+
+    pub fn is_triggered(&self) -> bool {
+        *self.rx.borrow()
+    }
+
+    /// Wait until triggered (returns at once if it already was).
+    pub async fn recv(&self) {
+        let mut rx = self.rx.clone();
+        // The sender lives as long as `self`, so this only returns once triggered.
+        let _ = rx.wait_for(|t| *t).await;
+    }
+
+    /// Trigger on SIGINT (Ctrl-C) or SIGTERM. Must be called within a tokio runtime.
+    pub fn listen_for_signals(&self) -> std::io::Result<()> {
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut int = signal(SignalKind::interrupt())?;
+        let mut term = signal(SignalKind::terminate())?;
+        let this = self.clone();
+        tokio::spawn(async move {
+            let name = tokio::select! {
+                _ = int.recv() => "SIGINT",
+                _ = term.recv() => "SIGTERM",
+                _ = this.recv() => return,
+            };
+            tracing::info!("{name} received: shutting down");
+            this.trigger();
+        });
+        Ok(())
+    }
+}
+
+/// Log to stderr, or to `log_file` (appending), filtered by `RUST_LOG` (default: info,
+/// with zenoh's own chatter at warn). A second call is a no-op.
+pub fn init_tracing(log_file: Option<&Path>) -> anyhow::Result<()> {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    // try_init: tests and embedders may already have a subscriber; keep theirs.
+    match log_file {
+        Some(path) => {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(path)
+                .with_context(|| format!("opening log file {}", path.display()))?;
+            let _ = builder
+                .with_ansi(false)
+                .with_writer(Mutex::new(file))
+                .try_init();
+        }
+        None => {
+            // Colour only for a person at a terminal; launchers and tests parse stderr.
+            let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+            let _ = builder
+                .with_ansi(ansi)
+                .with_writer(std::io::stderr)
+                .try_init();
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn json(c: &zenoh::Config, k: &str) -> String {
+        c.get_json(k).unwrap_or_default()
+    }
+
+    #[test]
+    fn hub_defaults_listen_on_loopback_in_peer_mode_without_scouting() -> anyhow::Result<()> {
+        let c = session_config(&BusArgs::default(), Role::Hub)?;
+        assert_eq!(json(&c, "mode"), "\"peer\"");
+        assert_eq!(json(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
+        assert_eq!(json(&c, "connect/endpoints"), "[]");
+        assert_eq!(json(&c, "scouting/multicast/enabled"), "false");
+        assert_eq!(json(&c, "scouting/gossip/enabled"), "false");
+        Ok(())
+    }
+
+    #[test]
+    fn member_defaults_connect_as_client_and_listen_nowhere() -> anyhow::Result<()> {
+        let c = session_config(&BusArgs::default(), Role::Member)?;
+        assert_eq!(json(&c, "mode"), "\"client\"");
+        assert_eq!(json(&c, "listen/endpoints"), "[]");
+        assert_eq!(json(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
+        assert_eq!(json(&c, "scouting/multicast/enabled"), "false");
+        Ok(())
+    }
+
+    #[test]
+    fn flags_override_defaults() -> anyhow::Result<()> {
+        let args = BusArgs {
+            connect: vec!["tcp/127.0.0.1:9000".into(), "tcp/127.0.0.1:9001".into()],
+            listen: vec!["tcp/127.0.0.1:9100".into()],
+            mode: Some(Mode::Peer),
+            ..Default::default()
+        };
+        let c = session_config(&args, Role::Member)?;
+        assert_eq!(json(&c, "mode"), "\"peer\"");
+        assert_eq!(
+            json(&c, "connect/endpoints"),
+            "[\"tcp/127.0.0.1:9000\",\"tcp/127.0.0.1:9001\"]"
+        );
+        assert_eq!(json(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:9100\"]");
+        Ok(())
+    }
+
+    #[test]
+    fn config_file_is_read_and_flags_win_over_it() -> anyhow::Result<()> {
+        let dir = std::env::temp_dir().join(format!("fluidswarm-bus-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let path = dir.join("z.json5");
+        std::fs::write(
+            &path,
+            r#"{ mode: "router", connect: { endpoints: ["tcp/127.0.0.1:9200"] },
+                 scouting: { multicast: { enabled: true } } }"#,
+        )?;
+        let args = BusArgs {
+            zenoh_config: Some(path.clone()),
+            ..Default::default()
+        };
+        let c = session_config(&args, Role::Member)?;
+        // The file's settings are kept where no flag overrides them.
+        assert_eq!(json(&c, "mode"), "\"router\"");
+        assert_eq!(json(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:9200\"]");
+        assert_eq!(json(&c, "scouting/multicast/enabled"), "true");
+        assert_eq!(json(&c, "scouting/gossip/enabled"), "false");
+
+        let args = BusArgs {
+            connect: vec!["tcp/127.0.0.1:9300".into()],
+            mode: Some(Mode::Client),
+            ..args
+        };
+        let c = session_config(&args, Role::Member)?;
+        assert_eq!(json(&c, "mode"), "\"client\"");
+        assert_eq!(json(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:9300\"]");
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
+
+    #[test]
+    fn errors_name_the_bad_endpoint_or_file() {
+        let args = BusArgs {
+            connect: vec!["not an endpoint".into()],
+            ..Default::default()
+        };
+        let e = session_config(&args, Role::Member)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            e.contains("--connect") && e.contains("not an endpoint"),
+            "{e}"
+        );
+
+        let args = BusArgs {
+            zenoh_config: Some("/nonexistent/zenoh.json5".into()),
+            ..Default::default()
+        };
+        let e = session_config(&args, Role::Hub)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("/nonexistent/zenoh.json5"), "{e}");
+    }
+
+    #[test]
+    fn clap_parses_the_bus_flags() {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Cli {
+            #[command(flatten)]
+            bus: BusArgs,
+        }
+        let cli = Cli::parse_from([
+            "x",
+            "--run",
+            "r1",
+            "--connect",
+            "tcp/127.0.0.1:1",
+            "--connect",
+            "tcp/127.0.0.1:2",
+            "--mode",
+            "peer",
+        ]);
+        assert_eq!(cli.bus.run, "r1");
+        assert_eq!(cli.bus.connect.len(), 2);
+        assert_eq!(cli.bus.mode, Some(Mode::Peer));
+        let cli = Cli::parse_from(["x"]);
+        assert_eq!(cli.bus, BusArgs::default());
+    }
+
+    #[test]
+    fn reject_log_rate_limits_per_kind_and_counts_everything() {
+        let log = RejectLog::new();
+        let t0 = Instant::now();
+        let ms = |n| t0 + Duration::from_millis(n);
+        assert!(log.reject_at("frame", "version", &"v9", ms(0)));
+        assert!(!log.reject_at("frame", "version", &"v9", ms(10)));
+        assert!(!log.reject_at("frame", "version", &"v9", ms(999)));
+        // Another kind has its own limit.
+        assert!(log.reject_at("frame", "truncated", &"x", ms(20)));
+        assert!(log.reject_at("params", "version", &"x", ms(30)));
+        assert!(log.reject_at("frame", "version", &"v9", ms(1000)));
+        assert!(!log.reject_at("frame", "version", &"v9", ms(1500)));
+        assert_eq!(log.total(), 7);
+        let snap = log.snapshot();
+        assert_eq!(snap.get("frame/version"), Some(&5));
+        assert_eq!(snap.get("frame/truncated"), Some(&1));
+        assert_eq!(snap.get("params/version"), Some(&1));
+    }
+
+    #[tokio::test]
+    async fn shutdown_wakes_every_waiter() {
+        let s = Shutdown::new();
+        assert!(!s.is_triggered());
+        let waiters: Vec<_> = (0..3)
+            .map(|_| {
+                let s = s.clone();
+                tokio::spawn(async move { s.recv().await })
+            })
+            .collect();
+        tokio::task::yield_now().await;
+        s.trigger();
+        for w in waiters {
+            let r = tokio::time::timeout(Duration::from_secs(5), w).await;
+            assert!(matches!(r, Ok(Ok(()))));
+        }
+        assert!(s.is_triggered());
+        // Already triggered: returns at once; triggering again is harmless.
+        s.trigger();
+        let r = tokio::time::timeout(Duration::from_secs(1), s.recv()).await;
+        assert!(r.is_ok());
+    }
+}

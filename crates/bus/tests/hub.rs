@@ -1,0 +1,104 @@
+//! Real sessions on loopback: members (client mode) reach each other only through the
+//! hub (peer mode) — publications, liveliness and queries, which is what robot-nodes,
+//! the CCL and world-sim rely on.
+
+use std::time::Duration;
+
+use anyhow::{anyhow, ensure, Result};
+use fluidswarm_bus::{open_session, BusArgs, Role};
+use tokio::time::timeout;
+
+const WAIT: Duration = Duration::from_secs(10);
+
+fn z(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn members_talk_through_the_hub() -> Result<()> {
+    timeout(Duration::from_secs(30), async {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let hub = open_session(
+            &BusArgs {
+                listen: vec![endpoint.clone()],
+                ..Default::default()
+            },
+            Role::Hub,
+        )
+        .await?;
+        let member = BusArgs {
+            connect: vec![endpoint.clone()],
+            ..Default::default()
+        };
+        let a = open_session(&member, Role::Member).await?;
+        let b = open_session(&member, Role::Member).await?;
+
+        let sub = a.declare_subscriber("bustest/x").await.map_err(z)?;
+        let _token = a
+            .liveliness()
+            .declare_token("bustest/alive/a")
+            .await
+            .map_err(z)?;
+        let _q = a
+            .declare_queryable("bustest/q")
+            .callback(|query| {
+                let key = query.key_expr().clone();
+                if let Err(e) = zenoh::Wait::wait(query.reply(key, "answer")) {
+                    eprintln!("reply failed: {e}");
+                }
+            })
+            .await
+            .map_err(z)?;
+
+        // Publication a ← hub ← b (repeat: a's declaration may still be in flight).
+        let mut got = None;
+        for _ in 0..50 {
+            b.put("bustest/x", "hello").await.map_err(z)?;
+            if let Ok(s) = timeout(Duration::from_millis(200), sub.recv_async()).await {
+                got = Some(s.map_err(z)?);
+                break;
+            }
+        }
+        let got = got.ok_or_else(|| anyhow!("b's publication never reached a"))?;
+        ensure!(&*got.payload().to_bytes() == b"hello");
+
+        // Liveliness: b sees a's token.
+        let replies = b
+            .liveliness()
+            .get("bustest/alive/*")
+            .timeout(Duration::from_secs(2))
+            .await
+            .map_err(z)?;
+        let mut tokens = Vec::new();
+        while let Ok(r) = timeout(WAIT, replies.recv_async()).await? {
+            if let Ok(s) = r.result() {
+                tokens.push(s.key_expr().to_string());
+            }
+        }
+        ensure!(tokens == ["bustest/alive/a"], "{tokens:?}");
+
+        // Query: b's get answered by a's queryable.
+        let replies = b
+            .get("bustest/q")
+            .timeout(Duration::from_secs(2))
+            .await
+            .map_err(z)?;
+        let mut answers = Vec::new();
+        while let Ok(r) = timeout(WAIT, replies.recv_async()).await? {
+            if let Ok(s) = r.result() {
+                answers.push(s.payload().to_bytes().to_vec());
+            }
+        }
+        ensure!(answers == [b"answer".to_vec()], "{answers:?}");
+
+        for s in [a, b, hub] {
+            s.close().await.map_err(z)?;
+        }
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("over the 30 s budget"))?
+}
