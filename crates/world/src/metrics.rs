@@ -1,0 +1,136 @@
+//! Swarm statistics (the simulator's "Statistics" pane, Ch. 5.1.1 d; the thesis's figures
+//! plot coverage, mean speed, mean density and separation over time).
+//!
+//! - coverage: area of the union of the robots' R_s discs within free space, clipped to
+//!   the bounds, rasterised on cells of at most [`MAX_COVERAGE_CELL`] (a cell counts when
+//!   its centre is covered and the obstacle grid says it is free); only cells inside the
+//!   discs' bounding boxes are visited;
+//! - radio graph: an edge between i and j when d_ij ≤ min(R_c,i, R_c,j) — both can hear
+//!   each other. Separation statistics, neighbour counts and components use that edge.
+
+use crate::occupancy::Occupancy;
+use crate::spatial::SpatialIndex;
+
+/// Largest coverage cell [m].
+pub const MAX_COVERAGE_CELL: f64 = 0.05;
+
+/// Area [m²] of the union of discs of `radius` around `centres` that is free space inside
+/// the bounds.
+pub fn coverage_m2(occ: &Occupancy, centres: &[[f64; 2]], radius: f64) -> f64 {
+    if !(radius.is_finite() && radius > 0.0) || centres.is_empty() {
+        return 0.0;
+    }
+    // Subdivide the obstacle grid's cells so coverage cells nest inside them.
+    let k = ((occ.cell() / MAX_COVERAGE_CELL) - 1e-9).ceil().max(1.0) as i64;
+    let fc = occ.cell() / k as f64;
+    let b = occ.bounds();
+    let fi0 = (b[0] / fc).floor() as i64;
+    let fj0 = (b[1] / fc).floor() as i64;
+    let nx = ((b[2] / fc).ceil() as i64 - fi0).max(1);
+    let ny = ((b[3] / fc).ceil() as i64 - fj0).max(1);
+    let mut seen = vec![0u64; ((nx * ny) as usize).div_ceil(64)];
+    let r2 = radius * radius;
+    let mut count: u64 = 0;
+    for c in centres {
+        if !(c[0].is_finite() && c[1].is_finite()) {
+            continue;
+        }
+        let gi0 = (((c[0] - radius) / fc).floor() as i64 - fi0).max(0);
+        let gi1 = (((c[0] + radius) / fc).floor() as i64 - fi0).min(nx - 1);
+        let gj0 = (((c[1] - radius) / fc).floor() as i64 - fj0).max(0);
+        let gj1 = (((c[1] + radius) / fc).floor() as i64 - fj0).min(ny - 1);
+        for gj in gj0..=gj1 {
+            let y = ((fj0 + gj) as f64 + 0.5) * fc;
+            if y < b[1] || y > b[3] {
+                continue;
+            }
+            for gi in gi0..=gi1 {
+                let x = ((fi0 + gi) as f64 + 0.5) * fc;
+                if x < b[0] || x > b[2] {
+                    continue;
+                }
+                let (dx, dy) = (x - c[0], y - c[1]);
+                if dx * dx + dy * dy > r2 {
+                    continue;
+                }
+                let bit = (gj * nx + gi) as usize;
+                let (w, m) = (bit / 64, 1u64 << (bit % 64));
+                if seen[w] & m != 0 {
+                    continue;
+                }
+                seen[w] |= m;
+                if !occ.blocked_cell((fi0 + gi).div_euclid(k), (fj0 + gj).div_euclid(k)) {
+                    count += 1;
+                }
+            }
+        }
+    }
+    count as f64 * fc * fc
+}
+
+/// Statistics of the radio graph.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GraphStats {
+    /// Mean distance over connected pairs [m] (0 without pairs).
+    pub mean_separation: f64,
+    /// Population standard deviation of those distances [m].
+    pub separation_std: f64,
+    /// Mean number of graph neighbours per robot.
+    pub mean_neighbors: f64,
+    /// Connected components (isolated robots count one each).
+    pub components: u32,
+}
+
+fn find(parent: &mut [usize], mut x: usize) -> usize {
+    while parent[x] != x {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    x
+}
+
+/// Graph statistics of robots at `positions` with radio ranges `comm_radii`.
+pub fn radio_graph(positions: &[[f64; 2]], comm_radii: &[f64]) -> GraphStats {
+    let n = positions.len().min(comm_radii.len());
+    if n == 0 {
+        return GraphStats::default();
+    }
+    let rmax = comm_radii[..n]
+        .iter()
+        .copied()
+        .filter(|r| r.is_finite())
+        .fold(0.0, f64::max);
+    let index = SpatialIndex::new(&positions[..n], rmax.max(1e-6));
+    let mut parent: Vec<usize> = (0..n).collect();
+    let (mut sum, mut sum2, mut pairs) = (0.0, 0.0, 0u64);
+    for i in 0..n {
+        for j in index.within(positions[i], rmax) {
+            if j <= i {
+                continue;
+            }
+            let d = (positions[j][0] - positions[i][0]).hypot(positions[j][1] - positions[i][1]);
+            if d <= comm_radii[i].min(comm_radii[j]) {
+                sum += d;
+                sum2 += d * d;
+                pairs += 1;
+                let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+    }
+    let components = (0..n).filter(|&i| find(&mut parent, i) == i).count() as u32;
+    let (mean, std) = if pairs > 0 {
+        let m = sum / pairs as f64;
+        (m, (sum2 / pairs as f64 - m * m).max(0.0).sqrt())
+    } else {
+        (0.0, 0.0)
+    };
+    GraphStats {
+        mean_separation: mean,
+        separation_std: std,
+        mean_neighbors: 2.0 * pairs as f64 / n as f64,
+        components,
+    }
+}

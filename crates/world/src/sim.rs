@@ -1,0 +1,420 @@
+//! The world's tick: bodies, frames and the radio's delivery.
+//!
+//! ## One tick k
+//!
+//! 1. [`Sim::frames`] — one [`SensorFrame`] per live robot, sorted by id, built from the
+//!    state at tick k: own position (GPS), terrain height z, own velocity (odometry, the
+//!    velocity the body actually moved with last tick), the obstacle points within
+//!    R_s = `fluid.sensing_radius` from a fan of `sensing.rays` rays ([`crate::sensing`]),
+//!    and the neighbours whose broadcast the radio delivers in this frame.
+//! 2. The robots answer; world-sim passes their outputs to [`Sim::apply`].
+//! 3. [`Sim::apply`] — for each live robot in id order, v = its commanded velocity
+//!    (missing output or a non-finite command: v = 0, the body holds still); the body
+//!    moves straight to p + v·Δt unless that move crosses an obstacle or leaves the
+//!    walled bounds, in which case it stays where it was with v = 0 and `collisions`
+//!    grows by one — a body never enters an obstacle. Then each output's broadcast is
+//!    handed to the radio, and the tick becomes k + 1.
+//!
+//! ## The radio
+//!
+//! A broadcast sent with the output of tick k goes to every *other* live robot within the
+//! sender's `comm_radius` at send time (positions of tick k, before the move), and for
+//! each such receiver the loss draw of (k, sender, receiver) decides whether it arrives
+//! (`delivered` / `dropped` count these decisions). An arriving broadcast appears in the
+//! frame of tick k + 1 + `latency_ticks`. In that frame, receiver i gets from sender j:
+//!
+//! ```text
+//! Neighbor { id: j,
+//!            rel_pos: x_j(now) − x_i(now) + noise,   // measured at frame time, N(0, σ²) per axis
+//!            rel_vel: broadcast.velocity − v_i(now),  // v_j as j announced it
+//!            flow, mass, viscosity, smoothing_length } // from the broadcast
+//! ```
+//!
+//! The relative position is a measurement (Ch. 4.3.1 c.1: "a robot is able to measure the
+//! relative positions of its neighbors and to learn the relative velocities and some
+//! other variables of them"), hence current and noisy; the rest is what j said, hence as
+//! old as the latency. A neighbour whose broadcast was lost, or that sent none (no
+//! output), is absent from that frame: each frame lists exactly the broadcasts delivered
+//! in it, sorted by sender id. Broadcasts from or to a removed robot are discarded.
+//!
+//! ## Determinism
+//!
+//! State lives in `BTreeMap`s and sorted `Vec`s, every random draw is a function of
+//! (seed, tick, sender, receiver, purpose) ([`crate::radio`]): the same scenario, seed and
+//! outputs give bit-identical frames, whatever the order of the outputs passed in.
+
+use std::collections::BTreeMap;
+
+use fluidswarm_fdl::Neighbor;
+use fluidswarm_protocol::{Broadcast, MetricsSample, RobotOutput, SensorFrame, PROTOCOL_VERSION};
+use fluidswarm_scenario::Scenario;
+use nalgebra::Vector2;
+
+use crate::error::WorldError;
+use crate::geometry::Shape;
+use crate::metrics::{coverage_m2, radio_graph};
+use crate::occupancy::Occupancy;
+use crate::radio::Radio;
+use crate::sensing::sense;
+use crate::spatial::SpatialIndex;
+use crate::terrain::Terrain;
+
+/// One robot's body.
+#[derive(Debug, Clone, PartialEq)]
+struct Body {
+    position: [f64; 2],
+    velocity: [f64; 2],
+    /// The last broadcast it sent (for metrics: density, R_c).
+    last: Option<Broadcast>,
+}
+
+/// The simulated world of one run.
+#[derive(Debug, Clone)]
+pub struct Sim {
+    dt: f64,
+    tick: u64,
+    occupancy: Occupancy,
+    terrain: Option<Terrain>,
+    radio: Radio,
+    latency_ticks: u64,
+    sensing_radius: f64,
+    rays: u32,
+    default_comm_radius: f64,
+    initial_velocity: [f64; 2],
+    bodies: BTreeMap<u32, Body>,
+    /// Broadcasts in flight, keyed (frame tick of delivery, receiver, sender).
+    in_flight: BTreeMap<(u64, u32, u32), Broadcast>,
+    collisions: u64,
+    delivered: u64,
+    dropped: u64,
+    late_frames: u64,
+}
+
+fn finite2(v: [f64; 2]) -> bool {
+    v[0].is_finite() && v[1].is_finite()
+}
+
+impl Sim {
+    /// The world of `scenario`: loads the terrain (the error names a missing or
+    /// undecodable image), builds the obstacle map, seeds the radio. No robots yet.
+    pub fn new(scenario: &Scenario) -> Result<Sim, WorldError> {
+        if !(scenario.dt.is_finite() && scenario.dt > 0.0) {
+            return Err(WorldError::Config(format!(
+                "dt must be > 0, got {}",
+                scenario.dt
+            )));
+        }
+        let w = &scenario.world;
+        let terrain = match (&w.terrain, scenario.terrain_path()) {
+            (Some(t), Some(path)) => {
+                Some(Terrain::load(&path, t.metres_per_pixel, t.height_scale)?)
+            }
+            _ => None,
+        };
+        let bounds = match (w.bounds, &terrain) {
+            (Some(b), _) => b,
+            (None, Some(t)) => [
+                0.0,
+                0.0,
+                t.width() as f64 * t.metres_per_pixel(),
+                t.height() as f64 * t.metres_per_pixel(),
+            ],
+            (None, None) => {
+                return Err(WorldError::Config(
+                    "world.bounds is required unless world.terrain is given".into(),
+                ))
+            }
+        };
+        let shapes = w.obstacles.iter().map(Shape::from_spec).collect();
+        let occupancy = Occupancy::new(
+            bounds,
+            w.walls,
+            terrain.as_ref(),
+            w.max_inclination_deg,
+            shapes,
+        )?;
+        Ok(Sim {
+            dt: scenario.dt,
+            tick: 0,
+            occupancy,
+            terrain,
+            radio: Radio::from_spec(scenario.seed, &scenario.radio),
+            latency_ticks: u64::from(scenario.radio.latency_ticks),
+            sensing_radius: scenario.fluid.sensing_radius,
+            rays: scenario.sensing.rays,
+            default_comm_radius: scenario.fluid.communication_radius,
+            initial_velocity: if finite2(scenario.robots.initial_velocity) {
+                scenario.robots.initial_velocity
+            } else {
+                [0.0, 0.0]
+            },
+            bodies: BTreeMap::new(),
+            in_flight: BTreeMap::new(),
+            collisions: 0,
+            delivered: 0,
+            dropped: 0,
+            late_frames: 0,
+        })
+    }
+
+    /// Give robot `id` a body at `spawn` with the scenario's initial velocity. Refuses a
+    /// duplicate id, a non-finite point, a point outside the bounds or inside an obstacle.
+    pub fn add_robot(&mut self, id: u32, spawn: [f64; 2]) -> Result<(), WorldError> {
+        if self.bodies.contains_key(&id) {
+            return Err(WorldError::DuplicateRobot(id));
+        }
+        let refuse = |reason: &str| WorldError::Spawn {
+            id,
+            position: spawn,
+            reason: reason.into(),
+        };
+        if !finite2(spawn) {
+            return Err(refuse("not a finite point"));
+        }
+        if !self.occupancy.in_bounds(spawn) {
+            return Err(refuse("outside the world bounds"));
+        }
+        if !self.occupancy.is_free(spawn) {
+            return Err(refuse("inside an obstacle"));
+        }
+        self.bodies.insert(
+            id,
+            Body {
+                position: spawn,
+                velocity: self.initial_velocity,
+                last: None,
+            },
+        );
+        Ok(())
+    }
+
+    /// Remove robot `id`'s body (its node is gone): absent from later frames, neighbour
+    /// lists, metrics and poses; its broadcasts in flight are discarded.
+    pub fn remove_robot(&mut self, id: u32) {
+        if self.bodies.remove(&id).is_some() {
+            self.in_flight.retain(|&(_, r, s), _| r != id && s != id);
+        }
+    }
+
+    /// Ids of the live robots, sorted.
+    pub fn robot_ids(&self) -> Vec<u32> {
+        self.bodies.keys().copied().collect()
+    }
+
+    /// The current tick.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulated time [s] = tick · Δt.
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    /// Δt [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The obstacle map (for viewers and tests).
+    pub fn occupancy(&self) -> &Occupancy {
+        &self.occupancy
+    }
+
+    /// The terrain, if the world has one.
+    pub fn terrain(&self) -> Option<&Terrain> {
+        self.terrain.as_ref()
+    }
+
+    /// The frames of the current tick, one per live robot, sorted by id (neighbours
+    /// sorted by id). Does not change the world: calling it twice gives the same frames.
+    pub fn frames(&self) -> Vec<SensorFrame> {
+        let time = self.time();
+        self.bodies
+            .iter()
+            .map(|(&id, body)| {
+                let range = (self.tick, id, 0)..=(self.tick, id, u32::MAX);
+                let neighbors = self
+                    .in_flight
+                    .range(range)
+                    .filter_map(|(&(_, _, sender), b)| {
+                        let other = self.bodies.get(&sender)?;
+                        let noise = self.radio.noise(self.tick, sender, id);
+                        Some(Neighbor {
+                            id: sender,
+                            rel_pos: Vector2::new(
+                                other.position[0] - body.position[0] + noise[0],
+                                other.position[1] - body.position[1] + noise[1],
+                            ),
+                            rel_vel: Vector2::new(
+                                b.velocity[0] - body.velocity[0],
+                                b.velocity[1] - body.velocity[1],
+                            ),
+                            flow: b.flow,
+                            mass: b.mass,
+                            viscosity: b.viscosity,
+                            smoothing_length: b.smoothing_length,
+                        })
+                    })
+                    .collect();
+                SensorFrame {
+                    version: PROTOCOL_VERSION,
+                    id,
+                    tick: self.tick,
+                    time,
+                    position: body.position,
+                    z: self
+                        .terrain
+                        .as_ref()
+                        .map_or(0.0, |t| t.height_at(body.position)),
+                    velocity: body.velocity,
+                    obstacles: sense(
+                        &self.occupancy,
+                        body.position,
+                        self.sensing_radius,
+                        self.rays,
+                    ),
+                    neighbors,
+                }
+            })
+            .collect()
+    }
+
+    /// Apply the outputs of the current tick, move the bodies, relay the broadcasts and
+    /// advance to the next tick. Outputs of another tick or of an unknown robot are
+    /// ignored (world-sim counts late ones with [`Sim::note_late_frame`]); of several
+    /// outputs of one robot the first counts; a robot without output holds still.
+    pub fn apply(&mut self, outputs: &[RobotOutput]) {
+        let mut by_id: BTreeMap<u32, &RobotOutput> = BTreeMap::new();
+        for o in outputs {
+            if o.tick == self.tick && self.bodies.contains_key(&o.id) {
+                by_id.entry(o.id).or_insert(o);
+            }
+        }
+        // Send-time positions: the radio reaches whoever is in range at tick k.
+        let ids: Vec<u32> = self.bodies.keys().copied().collect();
+        let positions: Vec<[f64; 2]> = self.bodies.values().map(|b| b.position).collect();
+
+        for (id, body) in self.bodies.iter_mut() {
+            let cmd = by_id
+                .get(id)
+                .map(|o| o.velocity)
+                .filter(|v| finite2(*v))
+                .unwrap_or([0.0, 0.0]);
+            if cmd == [0.0, 0.0] {
+                body.velocity = cmd;
+                continue;
+            }
+            let p = body.position;
+            let q = [p[0] + cmd[0] * self.dt, p[1] + cmd[1] * self.dt];
+            if self.occupancy.move_is_free(p, q) {
+                body.position = q;
+                body.velocity = cmd;
+            } else {
+                body.velocity = [0.0, 0.0];
+                self.collisions += 1;
+            }
+        }
+
+        let max_rc = by_id
+            .values()
+            .map(|o| o.broadcast.comm_radius)
+            .filter(|r| r.is_finite())
+            .fold(0.0, f64::max);
+        let index = SpatialIndex::new(&positions, max_rc.max(1e-6));
+        let deliver_at = self.tick + 1 + self.latency_ticks;
+        for (&sender, out) in &by_id {
+            let b = out.broadcast;
+            if b.validate().is_err() {
+                continue;
+            }
+            if let Some(body) = self.bodies.get_mut(&sender) {
+                body.last = Some(b);
+            }
+            let Ok(k) = ids.binary_search(&sender) else {
+                continue;
+            };
+            let from = positions[k];
+            for r in index.within(from, b.comm_radius) {
+                let receiver = ids[r];
+                if receiver == sender {
+                    continue;
+                }
+                let d = (positions[r][0] - from[0]).hypot(positions[r][1] - from[1]);
+                if self
+                    .radio
+                    .delivered(self.tick, sender, receiver, d, b.comm_radius)
+                {
+                    self.in_flight.insert((deliver_at, receiver, sender), b);
+                    self.delivered += 1;
+                } else {
+                    self.dropped += 1;
+                }
+            }
+        }
+        // This tick's deliveries were in this tick's frames; drop them.
+        self.in_flight = self.in_flight.split_off(&(self.tick + 1, 0, 0));
+        self.tick += 1;
+    }
+
+    /// Count one robot output that arrived too late for its tick.
+    pub fn note_late_frame(&mut self) {
+        self.late_frames += 1;
+    }
+
+    /// `(id, position, velocity)` of every live robot, sorted by id.
+    pub fn poses(&self) -> Vec<(u32, [f64; 2], [f64; 2])> {
+        self.bodies
+            .iter()
+            .map(|(&id, b)| (id, b.position, b.velocity))
+            .collect()
+    }
+
+    /// Statistics of the current state ([`crate::metrics`]). A robot's R_c is the one of
+    /// its last broadcast, or the scenario's `fluid.communication_radius` before it sent
+    /// any; mean density is over the robots that have broadcast.
+    pub fn metrics(&self) -> MetricsSample {
+        let positions: Vec<[f64; 2]> = self.bodies.values().map(|b| b.position).collect();
+        let radii: Vec<f64> = self
+            .bodies
+            .values()
+            .map(|b| b.last.map_or(self.default_comm_radius, |l| l.comm_radius))
+            .collect();
+        let n = self.bodies.len();
+        let mean = |xs: &mut dyn Iterator<Item = f64>| {
+            let (s, c) = xs.fold((0.0, 0usize), |(s, c), x| (s + x, c + 1));
+            if c == 0 {
+                0.0
+            } else {
+                s / c as f64
+            }
+        };
+        let graph = radio_graph(&positions, &radii);
+        MetricsSample {
+            t: self.time(),
+            tick: self.tick,
+            robots: n as u32,
+            coverage_m2: coverage_m2(&self.occupancy, &positions, self.sensing_radius),
+            mean_speed: mean(
+                &mut self
+                    .bodies
+                    .values()
+                    .map(|b| b.velocity[0].hypot(b.velocity[1])),
+            ),
+            mean_density: mean(
+                &mut self
+                    .bodies
+                    .values()
+                    .filter_map(|b| b.last.map(|l| l.flow.density)),
+            ),
+            mean_separation: graph.mean_separation,
+            separation_std: graph.separation_std,
+            mean_neighbors: graph.mean_neighbors,
+            components: graph.components,
+            collisions: self.collisions,
+            delivered: self.delivered,
+            dropped: self.dropped,
+            late_frames: self.late_frames,
+        }
+    }
+}
