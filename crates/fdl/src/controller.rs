@@ -84,8 +84,10 @@ impl Controller {
         neighbors: &[Neighbor],
         obstacles: &[ObstaclePoint],
     ) -> TickOutput {
-        let body_force =
-            self.guidance.body_force(&mut self.guide, position, &self.params) + self.extra_force;
+        let body_force = self
+            .guidance
+            .body_force(&mut self.guide, position, &self.params)
+            + self.extra_force;
         crate::step(
             &self.params,
             &TickInput {

@@ -138,7 +138,12 @@ impl Guidance {
             Guidance::Target {
                 point,
                 force_magnitude,
-            } => seek(position, point, *force_magnitude, params.communication_radius),
+            } => seek(
+                position,
+                point,
+                *force_magnitude,
+                params.communication_radius,
+            ),
             Guidance::Route {
                 waypoints,
                 force_magnitude,

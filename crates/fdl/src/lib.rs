@@ -29,7 +29,9 @@ mod types;
 
 pub use controller::Controller;
 pub use guidance::{Guidance, GuideState};
-pub use params::{Compressibility, DensityForm, FlowMode, FluidParams, KernelKind, Model, ParamError};
+pub use params::{
+    Compressibility, DensityForm, FlowMode, FluidParams, KernelKind, Model, ParamError,
+};
 pub use types::{Diagnostics, FlowVars, Neighbor, ObstaclePoint, Strain, TickInput, TickOutput};
 
 /// One control tick of the selected model (Listing 1, steps 2–12).

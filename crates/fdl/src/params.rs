@@ -319,19 +319,31 @@ mod tests {
             ..Default::default()
         };
         let e = p.validate().unwrap_err().to_string();
-        assert!(e.contains("deployment_radius") && e.contains("communication_radius"), "{e}");
+        assert!(
+            e.contains("deployment_radius") && e.contains("communication_radius"),
+            "{e}"
+        );
 
         let p = FluidParams {
             kappa: 0.0,
             ..Default::default()
         };
-        assert!(matches!(p.validate(), Err(ParamError::NotPositive { name: "kappa", .. })));
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::NotPositive { name: "kappa", .. })
+        ));
 
         let p = FluidParams {
             viscosity: -1.0,
             ..Default::default()
         };
-        assert!(matches!(p.validate(), Err(ParamError::Negative { name: "viscosity", .. })));
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::Negative {
+                name: "viscosity",
+                ..
+            })
+        ));
     }
 
     #[test]

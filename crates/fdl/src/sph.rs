@@ -1,0 +1,291 @@
+//! The SPH robot controller of Ch. 4.3 — one pass of Listing 1.
+//!
+//! Notation follows the thesis: x_ij = x_i − x_j, v_ij = v_i − v_j, v_ji = v_j − v_i.
+//! A neighbour's ρ_j, p_j, ε_j are the values of its last broadcast (one tick old): a real
+//! robot cannot ask its neighbours for values computed in the same instant (docs/model.md,
+//! "One-tick delay").
+
+use nalgebra::Vector2;
+
+use crate::boundary::{self, Surface};
+use crate::constraints::{damping_factor, limit};
+use crate::kernel::Kernel;
+use crate::params::{Compressibility, DensityForm, FluidParams};
+use crate::types::{Diagnostics, FlowVars, Neighbor, Strain, TickInput, TickOutput};
+
+/// Densities at or below this are treated as "no density" (division guard).
+const RHO_EPS: f64 = 1e-12;
+
+/// State equation (37); B.3 eq. (12) for the linear liquid.
+pub fn pressure(params: &FluidParams, density: f64, temperature: f64) -> f64 {
+    match params.compressibility {
+        Compressibility::Gas => density * params.gas_constant * temperature,
+        Compressibility::Liquid => {
+            params.stiffness * ((density / params.rest_density).powf(params.gamma) - 1.0)
+        }
+        Compressibility::LiquidLinear => params.stiffness * (density - params.rest_density),
+    }
+}
+
+/// A neighbour with the pair quantities every later sum needs.
+struct Pair<'a> {
+    n: &'a Neighbor,
+    r: f64,
+    /// ∇_i W_ij.
+    grad: Vector2<f64>,
+    w: f64,
+}
+
+/// Whether a neighbour record is usable at all.
+fn sane(n: &Neighbor) -> bool {
+    let f = &n.flow;
+    let finite = [
+        n.rel_pos.x,
+        n.rel_pos.y,
+        n.rel_vel.x,
+        n.rel_vel.y,
+        f.density,
+        f.pressure,
+        f.strain.xx,
+        f.strain.xy,
+        f.strain.yy,
+        f.temperature,
+        n.mass,
+        n.viscosity,
+        n.smoothing_length,
+    ]
+    .iter()
+    .all(|x| x.is_finite());
+    finite && n.mass > 0.0 && n.viscosity >= 0.0 && n.smoothing_length > 0.0
+}
+
+/// Neighbours that pass [`sane`], in id order (so sums are reproducible whatever order
+/// the radio delivered them in), and the number rejected.
+pub(crate) fn ordered_neighbors(neighbors: &[Neighbor]) -> (Vec<&Neighbor>, u32) {
+    let mut ok: Vec<&Neighbor> = neighbors.iter().filter(|n| sane(n)).collect();
+    let rejected = (neighbors.len() - ok.len()) as u32;
+    ok.sort_by_key(|n| n.id);
+    (ok, rejected)
+}
+
+/// Mean distance r̄ to the neighbours heard, for (48); None without neighbours.
+pub(crate) fn mean_distance(neighbors: &[&Neighbor]) -> Option<f64> {
+    if neighbors.is_empty() {
+        return None;
+    }
+    let sum: f64 = neighbors.iter().map(|n| n.rel_pos.norm()).sum();
+    Some(sum / neighbors.len() as f64)
+}
+
+/// Sensed surfaces with their proximity factor k (43), nearest first, and the rejected count.
+pub(crate) fn sensed_surfaces(
+    input: &TickInput<'_>,
+    params: &FluidParams,
+) -> (Vec<(Surface, f64)>, u32) {
+    let (surfaces, rejected) = boundary::surfaces(input.obstacles, params);
+    let with_k = surfaces
+        .into_iter()
+        .map(|s| {
+            let k = boundary::proximity(s.distance, params);
+            (s, k)
+        })
+        .collect();
+    (with_k, rejected)
+}
+
+/// One tick of Listing 1 for the SPH model.
+pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
+    let mut diag = Diagnostics {
+        damping: 1.0,
+        proximity: 1.0,
+        ..Default::default()
+    };
+    let kernel = Kernel::from_params(params);
+    let h_i = kernel.h;
+    let m_i = params.mass;
+    let mu_i = params.viscosity;
+
+    let mut v_i = input.velocity;
+    if !(v_i.x.is_finite() && v_i.y.is_finite()) {
+        v_i = Vector2::zeros();
+        diag.rejected_inputs += 1;
+    }
+    let mut body_force = input.body_force;
+    if !(body_force.x.is_finite() && body_force.y.is_finite()) {
+        body_force = Vector2::zeros();
+        diag.rejected_inputs += 1;
+    }
+
+    // Step 2: neighbour information; step 3: the support domain Ω_i = {j : |x_ij| < R_d}.
+    let (heard, rejected) = ordered_neighbors(input.neighbors);
+    diag.rejected_inputs += rejected;
+    diag.comm_neighbors = heard.len() as u32;
+    let support: Vec<Pair<'_>> = heard
+        .iter()
+        .filter_map(|n| {
+            let x_ij = -n.rel_pos;
+            let r = x_ij.norm();
+            kernel.in_support(r).then(|| Pair {
+                n,
+                r,
+                grad: kernel.grad(x_ij),
+                w: kernel.w(r),
+            })
+        })
+        .collect();
+    diag.support_neighbors = support.len() as u32;
+
+    // Boundary: surfaces, k (43), temperature (46).
+    let (surfaces, rejected) = sensed_surfaces(input, params);
+    diag.rejected_inputs += rejected;
+    let k_min = surfaces.iter().map(|(_, k)| *k).fold(1.0, f64::min);
+    diag.proximity = k_min;
+    let temperature = boundary::temperature(k_min, params);
+
+    // Step 4: density, (33) or (27).
+    let self_term = if params.self_density {
+        m_i * kernel.w(0.0)
+    } else {
+        0.0
+    };
+    let summed: f64 = self_term + support.iter().map(|p| p.n.mass * p.w).sum::<f64>();
+    let density = match params.density_form {
+        DensityForm::Summation => summed,
+        DensityForm::Normalized => {
+            let mut den: f64 = support
+                .iter()
+                .filter(|p| p.n.flow.density > RHO_EPS)
+                .map(|p| p.n.mass / p.n.flow.density * p.w)
+                .sum();
+            if params.self_density && summed > RHO_EPS {
+                den += m_i / summed * kernel.w(0.0);
+            }
+            if den > RHO_EPS {
+                summed / den
+            } else {
+                summed
+            }
+        }
+    };
+
+    // A neighbour that broadcast no density (its support domain was empty a tick ago)
+    // is taken to have ours: the pair term is then symmetric instead of undefined.
+    let rho_j = |p: &Pair<'_>| {
+        if p.n.flow.density > RHO_EPS {
+            p.n.flow.density
+        } else {
+            density
+        }
+    };
+
+    // Step 5: shear strain rate (36), ε_i from v_ji = v_j − v_i.
+    let mut strain = Strain::default();
+    for p in &support {
+        let rho = rho_j(p);
+        if rho <= RHO_EPS {
+            continue;
+        }
+        let vol = p.n.mass / rho;
+        let (u_ji, v_ji) = (p.n.rel_vel.x, p.n.rel_vel.y);
+        let (wx, wy) = (p.grad.x, p.grad.y);
+        strain.xx += vol * (2.0 / 3.0) * (2.0 * u_ji * wx - v_ji * wy);
+        strain.xy += vol * (v_ji * wx + u_ji * wy);
+        strain.yy += vol * (2.0 / 3.0) * (2.0 * v_ji * wy - u_ji * wx);
+    }
+
+    // Step 6: pressure (37).
+    let p_i = pressure(params, density, temperature);
+
+    // Steps 8–9: artificial viscosity (35) and momentum (34).
+    let mut accel = Vector2::zeros();
+    if density > RHO_EPS {
+        for p in &support {
+            let rho = rho_j(p);
+            if rho <= RHO_EPS {
+                continue;
+            }
+            let m_j = p.n.mass;
+            let rr = density * rho;
+            // v_ij · x_ij with v_ij = −rel_vel, x_ij = −rel_pos.
+            let vx = p.n.rel_vel.dot(&p.n.rel_pos);
+            let pi_ij = if vx < 0.0 {
+                let h_ij = 0.5 * (h_i + p.n.smoothing_length);
+                let varphi = 0.1 * h_ij;
+                let phi = h_ij * vx / (p.r * p.r + varphi * varphi);
+                let rho_bar = 0.5 * (density + rho);
+                params.artificial_viscosity * phi * phi / rho_bar
+            } else {
+                0.0
+            };
+            accel -= p.grad * (m_j * ((p_i + p.n.flow.pressure) / rr + pi_ij));
+
+            if params.flow.robot_stress() {
+                let s_j = &p.n.flow.strain;
+                let mu_j = p.n.viscosity;
+                let sxx = mu_i * strain.xx + mu_j * s_j.xx;
+                let sxy = mu_i * strain.xy + mu_j * s_j.xy;
+                let syy = mu_i * strain.yy + mu_j * s_j.yy;
+                accel.x += m_j * (sxx * p.grad.x + sxy * p.grad.y) / rr;
+                accel.y += m_j * (sxy * p.grad.x + syy * p.grad.y) / rr;
+            }
+        }
+    }
+
+    // Body force plus the normal avoidance force (45) of every sensed surface.
+    let obstacle_force: Vector2<f64> = surfaces
+        .iter()
+        .map(|(s, k)| boundary::avoidance_force(s, *k, params))
+        .sum();
+    diag.obstacle_force = obstacle_force;
+    accel += body_force + obstacle_force;
+
+    // Step 10: acceleration limit (47). Step 11: integration (40).
+    let accel = limit(accel, params.max_accel);
+    diag.acceleration = accel;
+    let mut v = v_i + accel * params.dt;
+
+    // Step 12: boundary conditions (44), nearest surface first, then damping (48), then
+    // the velocity limit (47) last so that |v| ≤ V_max whatever came before.
+    let wall_mu = if params.flow.wall_friction() {
+        mu_i
+    } else {
+        0.0
+    };
+    for (s, k) in &surfaces {
+        v = boundary::apply_velocity(v, s, *k, wall_mu, params);
+    }
+    if support.is_empty() {
+        // (48): a robot with an empty support domain stops until it finds a neighbour.
+        v = Vector2::zeros();
+        diag.damping = 0.0;
+    } else if let Some(r_bar) = mean_distance(&heard) {
+        let f = damping_factor(r_bar, params);
+        diag.damping = f;
+        v *= f;
+    }
+    let v = limit(v, params.max_speed);
+
+    let flow = FlowVars {
+        density: finite_or(density, 0.0),
+        pressure: finite_or(p_i, 0.0),
+        strain: Strain {
+            xx: finite_or(strain.xx, 0.0),
+            xy: finite_or(strain.xy, 0.0),
+            yy: finite_or(strain.yy, 0.0),
+        },
+        temperature: finite_or(temperature, params.ambient_temperature),
+    };
+    TickOutput {
+        velocity: v,
+        flow,
+        diagnostics: diag,
+    }
+}
+
+pub(crate) fn finite_or(x: f64, fallback: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        fallback
+    }
+}
