@@ -1,0 +1,84 @@
+//! Helpers shared by the world's integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use fluidswarm_fdl::{FlowVars, Strain};
+use fluidswarm_protocol::{Broadcast, RobotOutput};
+use fluidswarm_scenario::Scenario;
+
+/// A fresh empty directory under the system temp dir.
+pub fn temp_dir(tag: &str) -> PathBuf {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let d = std::env::temp_dir().join(format!(
+        "fluidswarm-world-{tag}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst)
+    ));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// Write a grayscale image (rows top to bottom) as PNG or BMP, by the extension.
+pub fn write_gray(path: &Path, width: u32, height: u32, gray: &[u8]) {
+    let img = image::GrayImage::from_raw(width, height, gray.to_vec()).expect("size");
+    if path.extension().is_some_and(|e| e == "bmp") {
+        image::DynamicImage::ImageLuma8(img)
+            .to_rgb8()
+            .save(path)
+            .expect("write bmp");
+    } else {
+        img.save(path).expect("write png");
+    }
+}
+
+/// A scenario from TOML text (paths relative to `base`).
+pub fn scenario_in(text: &str, base: &Path) -> Scenario {
+    Scenario::from_toml_str(text, base, "test.toml", &[]).expect("valid scenario")
+}
+
+/// A scenario from TOML text.
+pub fn scenario(text: &str) -> Scenario {
+    scenario_in(text, Path::new("."))
+}
+
+/// An open walled arena `[0,0,w,h]` with `robots` listed robots at `points` and the given
+/// extra TOML (radio, fluid …) appended.
+pub fn arena(w: f64, h: f64, points: &[[f64; 2]], extra: &str) -> Scenario {
+    let pts: Vec<String> = points
+        .iter()
+        .map(|p| format!("[{:?}, {:?}]", p[0], p[1]))
+        .collect();
+    scenario(&format!(
+        "duration = 10.0\ndt = 0.05\nseed = 7\n\
+         [world]\nbounds = [0.0, 0.0, {w:?}, {h:?}]\n\
+         [robots]\ncount = {}\nplacement = {{ kind = \"list\", points = [{}] }}\n{extra}",
+        points.len(),
+        pts.join(", ")
+    ))
+}
+
+/// A broadcast whose density carries `marker`.
+pub fn broadcast(marker: f64, velocity: [f64; 2], comm_radius: f64) -> Broadcast {
+    Broadcast {
+        flow: FlowVars {
+            density: marker,
+            pressure: 0.5,
+            strain: Strain::default(),
+            temperature: 1.0,
+        },
+        velocity,
+        mass: 1.0,
+        viscosity: 0.0,
+        smoothing_length: 0.8,
+        comm_radius,
+        param_version: 0,
+    }
+}
+
+/// An output of robot `id` at `tick`.
+pub fn output(id: u32, tick: u64, velocity: [f64; 2], b: Broadcast) -> RobotOutput {
+    RobotOutput::new(id, tick, velocity, b)
+}
