@@ -1,1 +1,168 @@
-//! robot-node: one robot's process running the Fluid Dynamics Layer
+//! robot-node: one robot's process running the Fluid Dynamics Layer.
+//!
+//! Each robot of a swarm is one `robot-node` process. It knows only what the bus tells
+//! it: world-sim sends its sensor frame each tick (`robot/<id>/frame`), the node answers
+//! with a motor command and the broadcast its neighbours will hear (`robot/<id>/out`),
+//! and the CCL tunes it with versioned parameter sets (`ccl/params`).
+//!
+//! - [`Brain`] — the pure per-robot logic (also driven in-process by the oracle).
+//! - [`NodeArgs`] / [`run`] — the process around it: bus wiring, liveliness, hello,
+//!   watchdog and shutdown.
+
+mod brain;
+mod node;
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use fluidswarm_bus::{BusArgs, Shutdown};
+
+pub use brain::Brain;
+pub use node::{run, ALIVE_CHECK_TIMEOUT, HELLO_PERIOD, PARAMS_QUERY_TIMEOUT};
+
+/// Command line of `robot-node`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "robot-node",
+    about = "One robot of a fluidswarm: runs the Fluid Dynamics Layer on sensor frames from the bus"
+)]
+pub struct NodeArgs {
+    /// This robot's id (unique within the run).
+    #[arg(long)]
+    pub id: u32,
+    /// Requested spawn position `x,y` [m]; default: the scenario's spawn position of this id.
+    #[arg(long, value_name = "X,Y", value_parser = parse_point, allow_hyphen_values = true)]
+    pub spawn: Option<[f64; 2]>,
+    /// Scenario file giving the initial parameters and guidance (Listing 1 step 0).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Override a scenario value, `KEY=VALUE` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE", requires = "scenario")]
+    pub set: Vec<String>,
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Log to this file instead of stderr.
+    #[arg(long, value_name = "FILE")]
+    pub log_file: Option<PathBuf>,
+}
+
+/// Parse `x,y` into a finite point.
+pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected X,Y, got `{s}`"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{}` is not a finite number", v.trim()))
+    };
+    Ok([num(x)?, num(y)?])
+}
+
+/// What the robot starts with (Listing 1 step 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct InitialSetup {
+    pub params: fluidswarm_fdl::FluidParams,
+    pub guidance: fluidswarm_fdl::Guidance,
+    pub spawn: [f64; 2],
+}
+
+/// The initial parameters, guidance and spawn request: from the scenario (with `--set`)
+/// if given, else the layer's defaults without guidance; `--spawn` wins over the
+/// scenario's placement.
+pub fn initial_setup(args: &NodeArgs) -> anyhow::Result<InitialSetup> {
+    let Some(path) = &args.scenario else {
+        let spawn = args
+            .spawn
+            .context("--spawn X,Y is required when no --scenario is given")?;
+        return Ok(InitialSetup {
+            params: fluidswarm_fdl::FluidParams::default(),
+            guidance: fluidswarm_fdl::Guidance::None,
+            spawn,
+        });
+    };
+    let scenario = fluidswarm_scenario::Scenario::load(path, &args.set)
+        .with_context(|| format!("loading scenario {}", path.display()))?;
+    let spawn = match args.spawn {
+        Some(p) => p,
+        None => {
+            let spawns = scenario.spawn_positions();
+            *spawns.get(args.id as usize).with_context(|| {
+                format!(
+                    "scenario {} places {} robots, none with id {}; give --spawn",
+                    path.display(),
+                    spawns.len(),
+                    args.id
+                )
+            })?
+        }
+    };
+    Ok(InitialSetup {
+        params: scenario.robot_params(args.id),
+        guidance: scenario.guidance(),
+        spawn,
+    })
+}
+
+/// The whole process after argument parsing: a small multi-thread runtime (zenoh needs
+/// one; one worker is plenty for a robot), Ctrl-C/SIGTERM wired to [`Shutdown`], then
+/// [`run`].
+pub fn run_blocking(args: NodeArgs) -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("robot-node")
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    rt.block_on(async move {
+        let shutdown = Shutdown::new();
+        shutdown
+            .listen_for_signals()
+            .context("installing signal handlers")?;
+        run(args, shutdown).await
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[test]
+    fn parses_points() {
+        assert_eq!(parse_point("1.5,-2"), Ok([1.5, -2.0]));
+        assert_eq!(parse_point(" 0 , 3 "), Ok([0.0, 3.0]));
+        assert!(parse_point("1").is_err());
+        assert!(parse_point("nan,1").is_err());
+        assert!(parse_point("1,x").is_err());
+    }
+
+    #[test]
+    fn parses_the_command_line() -> anyhow::Result<()> {
+        let a = NodeArgs::try_parse_from([
+            "robot-node",
+            "--id",
+            "4",
+            "--spawn",
+            "-1,2",
+            "--run",
+            "r",
+            "--connect",
+            "tcp/127.0.0.1:7000",
+        ])?;
+        assert_eq!(a.id, 4);
+        assert_eq!(a.spawn, Some([-1.0, 2.0]));
+        assert_eq!(a.bus.run, "r");
+        let s = initial_setup(&a)?;
+        assert_eq!(s.spawn, [-1.0, 2.0]);
+        assert_eq!(s.guidance, fluidswarm_fdl::Guidance::None);
+        // --set needs a scenario to apply to.
+        assert!(NodeArgs::try_parse_from(["robot-node", "--id", "1", "--set", "a=1"]).is_err());
+        // No scenario and no spawn: nothing to ask the world for.
+        let a = NodeArgs::try_parse_from(["robot-node", "--id", "1"])?;
+        assert!(initial_setup(&a).is_err());
+        Ok(())
+    }
+}

@@ -1,0 +1,288 @@
+//! The pure per-robot logic: one `fdl::Controller` plus the bookkeeping that makes it
+//! safe to drive from an unreliable bus (stale ticks, parameter versions). No bus, no
+//! clock — the in-process oracle runs the very same code.
+
+use fluidswarm_fdl::{Controller, Diagnostics, FluidParams, Guidance, ParamError};
+use fluidswarm_protocol::{Broadcast, ParamSet, RobotOutput, SensorFrame};
+use nalgebra::Vector2;
+
+/// One robot's brain (Listing 1 for robot `id`).
+#[derive(Debug, Clone)]
+pub struct Brain {
+    id: u32,
+    controller: Controller,
+    /// The applied [`ParamSet::param_version`]; 0 = the initial (scenario) parameters,
+    /// so any CCL set from version 1 on replaces them.
+    param_version: u64,
+    /// Tick of the last frame handled; later frames must be newer.
+    last_tick: Option<u64>,
+    last_diagnostics: Diagnostics,
+}
+
+impl Brain {
+    /// A brain with validated initial parameters and guidance (Listing 1 step 0).
+    pub fn new(id: u32, params: FluidParams, guidance: Guidance) -> Result<Brain, ParamError> {
+        Ok(Brain {
+            id,
+            controller: Controller::new(params, guidance)?,
+            param_version: 0,
+            last_tick: None,
+            last_diagnostics: Diagnostics::default(),
+        })
+    }
+
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// The applied parameter set's version (0 until the CCL's first set).
+    pub fn param_version(&self) -> u64 {
+        self.param_version
+    }
+
+    pub fn controller(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// The tick of the last frame handled, if any.
+    pub fn last_tick(&self) -> Option<u64> {
+        self.last_tick
+    }
+
+    /// Diagnostics of the last handled tick.
+    pub fn last_diagnostics(&self) -> &Diagnostics {
+        &self.last_diagnostics
+    }
+
+    /// Forget the last tick, so a restarted world (whose ticks start again from 0) is
+    /// followed. Called by the node once frames have stopped for long.
+    pub fn reset_ticks(&mut self) {
+        self.last_tick = None;
+    }
+
+    /// One control tick (Listing 1 steps 2–13) for a frame of this robot.
+    ///
+    /// `None` — nothing to send — for a frame of another robot, or one whose tick is not
+    /// newer than the last handled (a duplicate or a reordered late frame: answering it
+    /// would advance guidance twice for one tick).
+    pub fn on_frame(&mut self, frame: &SensorFrame) -> Option<RobotOutput> {
+        if frame.id != self.id || self.last_tick.is_some_and(|t| frame.tick <= t) {
+            return None;
+        }
+        self.last_tick = Some(frame.tick);
+        let out = self.controller.tick(
+            Vector2::new(frame.position[0], frame.position[1]),
+            Vector2::new(frame.velocity[0], frame.velocity[1]),
+            &frame.neighbors,
+            &frame.obstacles,
+        );
+        self.last_diagnostics = out.diagnostics;
+        let p = self.controller.params();
+        let velocity = [out.velocity.x, out.velocity.y];
+        Some(RobotOutput::new(
+            self.id,
+            frame.tick,
+            velocity,
+            Broadcast {
+                flow: out.flow,
+                velocity,
+                mass: p.mass,
+                viscosity: p.viscosity,
+                smoothing_length: p.smoothing_length(),
+                comm_radius: p.communication_radius,
+                param_version: self.param_version,
+            },
+        ))
+    }
+
+    /// Apply the CCL's parameter set (Listing 1 step 14) if its version is strictly newer
+    /// than the applied one; returns whether it was applied. A set whose values for this
+    /// robot are invalid is refused as a whole and the old parameters, guidance and
+    /// version are kept.
+    pub fn apply_params(&mut self, set: &ParamSet) -> Result<bool, ParamError> {
+        if set.param_version <= self.param_version {
+            return Ok(false);
+        }
+        let (params, guidance, force) = set.for_robot(self.id);
+        // Stage on a copy so a refusal half-way leaves nothing changed. Rare (a CCL
+        // update), so the clone is no per-tick cost.
+        let mut staged = self.controller.clone();
+        staged.set_params(params)?;
+        staged.set_guidance(guidance)?;
+        staged.set_extra_force(Vector2::new(force[0], force[1]))?;
+        self.controller = staged;
+        self.param_version = set.param_version;
+        Ok(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fluidswarm_fdl::{FlowVars, Neighbor};
+    use fluidswarm_protocol::{RobotOverride, PROTOCOL_VERSION};
+
+    fn frame(id: u32, tick: u64, neighbors: Vec<Neighbor>) -> SensorFrame {
+        SensorFrame {
+            version: PROTOCOL_VERSION,
+            id,
+            tick,
+            time: tick as f64 * 0.05,
+            position: [0.0, 0.0],
+            z: 0.0,
+            velocity: [0.5, -0.25],
+            obstacles: Vec::new(),
+            neighbors,
+        }
+    }
+
+    fn neighbor(id: u32, x: f64, y: f64) -> Neighbor {
+        Neighbor {
+            id,
+            rel_pos: Vector2::new(x, y),
+            rel_vel: Vector2::zeros(),
+            flow: FlowVars::default(),
+            mass: 1.0,
+            viscosity: 0.0,
+            smoothing_length: 0.8,
+        }
+    }
+
+    fn brain(id: u32) -> Result<Brain, ParamError> {
+        Brain::new(id, FluidParams::default(), Guidance::None)
+    }
+
+    #[test]
+    fn no_neighbours_means_standing_still() -> Result<(), ParamError> {
+        // Empty support domain: damping (48) stops the robot even though it was moving.
+        let mut b = brain(3)?;
+        let out = b.on_frame(&frame(3, 1, vec![]));
+        let out = out.ok_or(ParamError::Relation("no output".into()))?;
+        assert_eq!(out.velocity, [0.0, 0.0]);
+        assert_eq!(out.broadcast.velocity, [0.0, 0.0]);
+        Ok(())
+    }
+
+    #[test]
+    fn output_carries_id_tick_version_and_broadcast() -> Result<(), ParamError> {
+        let mut b = brain(7)?;
+        let out = b
+            .on_frame(&frame(
+                7,
+                42,
+                vec![neighbor(8, 1.0, 0.0), neighbor(9, 0.0, 1.2)],
+            ))
+            .ok_or(ParamError::Relation("no output".into()))?;
+        assert_eq!(out.version, PROTOCOL_VERSION);
+        assert_eq!((out.id, out.tick), (7, 42));
+        assert_eq!(out.broadcast.param_version, 0);
+        let p = FluidParams::default();
+        assert_eq!(out.broadcast.mass, p.mass);
+        assert_eq!(out.broadcast.viscosity, p.viscosity);
+        assert_eq!(out.broadcast.smoothing_length, p.smoothing_length());
+        assert_eq!(out.broadcast.comm_radius, p.communication_radius);
+        assert_eq!(out.broadcast.velocity, out.velocity);
+        assert!(out.velocity.iter().all(|v| v.is_finite()));
+        assert!(fluidswarm_protocol::Message::validate(&out).is_ok());
+        assert_eq!(b.last_tick(), Some(42));
+        Ok(())
+    }
+
+    #[test]
+    fn duplicate_and_older_ticks_are_ignored() -> Result<(), ParamError> {
+        let mut b = brain(1)?;
+        assert!(b.on_frame(&frame(1, 5, vec![])).is_some());
+        assert!(b.on_frame(&frame(1, 5, vec![])).is_none());
+        assert!(b.on_frame(&frame(1, 4, vec![])).is_none());
+        assert!(b.on_frame(&frame(1, 6, vec![])).is_some());
+        // Another robot's frame is not ours to answer.
+        assert!(b.on_frame(&frame(2, 7, vec![])).is_none());
+        assert_eq!(b.last_tick(), Some(6));
+        // A restarted world counts from 0 again.
+        b.reset_ticks();
+        assert!(b.on_frame(&frame(1, 0, vec![])).is_some());
+        Ok(())
+    }
+
+    #[test]
+    fn only_strictly_newer_param_sets_apply() -> Result<(), ParamError> {
+        let mut b = brain(1)?;
+        let p2 = FluidParams {
+            mass: 2.0,
+            ..Default::default()
+        };
+        let mut set = ParamSet::new(3, p2.clone(), Guidance::None);
+        assert!(b.apply_params(&set)?);
+        assert_eq!(b.param_version(), 3);
+        assert_eq!(b.controller().params().mass, 2.0);
+
+        // Equal and older versions change nothing.
+        set.global.mass = 5.0;
+        assert!(!b.apply_params(&set)?);
+        set.param_version = 2;
+        assert!(!b.apply_params(&set)?);
+        assert_eq!(b.controller().params().mass, 2.0);
+
+        let out = b
+            .on_frame(&frame(1, 1, vec![]))
+            .ok_or(ParamError::Relation("no output".into()))?;
+        assert_eq!(out.broadcast.param_version, 3);
+        assert_eq!(out.broadcast.mass, 2.0);
+        Ok(())
+    }
+
+    #[test]
+    fn invalid_param_set_is_refused_and_old_kept() -> Result<(), ParamError> {
+        let mut b = brain(4)?;
+        assert!(b.apply_params(&ParamSet::new(1, FluidParams::default(), Guidance::None))?);
+        let bad = ParamSet::new(
+            2,
+            FluidParams {
+                mass: -1.0,
+                ..Default::default()
+            },
+            Guidance::None,
+        );
+        assert!(b.apply_params(&bad).is_err());
+        assert_eq!(b.param_version(), 1);
+        assert_eq!(b.controller().params().mass, 1.0);
+
+        // Valid params but an invalid override force for this robot: refused whole.
+        let mut bad = ParamSet::new(
+            2,
+            FluidParams {
+                mass: 3.0,
+                ..Default::default()
+            },
+            Guidance::None,
+        );
+        bad.overrides.push(RobotOverride {
+            ids: vec![4],
+            params: None,
+            guidance: None,
+            body_force: Some([f64::NAN, 0.0]),
+        });
+        assert!(b.apply_params(&bad).is_err());
+        assert_eq!(b.param_version(), 1);
+        assert_eq!(b.controller().params().mass, 1.0);
+        Ok(())
+    }
+
+    #[test]
+    fn overrides_for_this_robot_apply() -> Result<(), ParamError> {
+        let mut b = brain(4)?;
+        let mut set = ParamSet::new(1, FluidParams::default(), Guidance::None);
+        set.overrides.push(RobotOverride {
+            ids: vec![4],
+            params: Some(FluidParams {
+                viscosity: 0.5,
+                ..Default::default()
+            }),
+            guidance: None,
+            body_force: None,
+        });
+        assert!(b.apply_params(&set)?);
+        assert_eq!(b.controller().params().viscosity, 0.5);
+        Ok(())
+    }
+}

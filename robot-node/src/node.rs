@@ -1,0 +1,280 @@
+//! The robot-node process around a [`Brain`]: everything that touches the bus or the clock.
+
+use std::time::Duration;
+
+use anyhow::{anyhow, bail, Context};
+use fluidswarm_bus::{open_session, RejectLog, Role, Shutdown};
+use fluidswarm_protocol::{decode, encode, Hello, Keys, ParamSet, RunEnd, SensorFrame};
+use tokio::time::{Instant, MissedTickBehavior};
+use zenoh::bytes::ZBytes;
+use zenoh::handlers::RingChannel;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::Sample;
+use zenoh::Session;
+
+use crate::{initial_setup, Brain, NodeArgs};
+
+/// How often Hello is repeated while no frame arrives.
+pub const HELLO_PERIOD: Duration = Duration::from_millis(250);
+/// How long to wait for an existing liveliness token with our id before declaring ours.
+pub const ALIVE_CHECK_TIMEOUT: Duration = Duration::from_millis(300);
+/// How long to wait for the CCL's current parameter set at start.
+pub const PARAMS_QUERY_TIMEOUT: Duration = Duration::from_millis(500);
+/// Frames stopped for this long: warn once, we are holding still.
+const STALL_WARN_AFTER: Duration = Duration::from_secs(1);
+/// Frames stopped for this long: announce again (a restarted world-sim re-adds us) and
+/// accept its ticks from 0 again.
+const REANNOUNCE_AFTER: Duration = Duration::from_secs(2);
+/// Frames queued while we are busy; older ones are dropped (only the newest tick matters).
+const FRAME_QUEUE: usize = 8;
+
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// Run one robot until `world/end`, shutdown, or a fatal bus error.
+///
+/// Fails before joining if another node with this id is alive on the run.
+pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
+    let keys =
+        Keys::new(&args.bus.run).map_err(|e| anyhow!("invalid --run `{}`: {e}", args.bus.run))?;
+    let setup = initial_setup(&args)?;
+    let brain = Brain::new(args.id, setup.params, setup.guidance)
+        .context("the initial parameters or guidance are invalid")?;
+    let session = open_session(&args.bus, Role::Member).await?;
+    let result = serve(&session, &keys, brain, setup.spawn, shutdown).await;
+    // Close explicitly so our liveliness token disappears now, not at a transport timeout.
+    if let Err(e) = session.close().await {
+        tracing::debug!("closing the zenoh session: {e}");
+    }
+    result
+}
+
+/// Whether a node with `id` already holds its liveliness token on this run.
+async fn already_alive(session: &Session, key: &str) -> anyhow::Result<bool> {
+    let replies = session
+        .liveliness()
+        .get(key)
+        .timeout(ALIVE_CHECK_TIMEOUT)
+        .await
+        .map_err(zerr)
+        .context("querying liveliness")?;
+    let mut alive = false;
+    // The channel closes once every reply is in or the timeout passed.
+    while let Ok(reply) = replies.recv_async().await {
+        alive |= reply.result().is_ok();
+    }
+    Ok(alive)
+}
+
+/// State of the node between frames.
+struct Node<'a> {
+    id: u32,
+    brain: Brain,
+    rejects: RejectLog,
+    out: zenoh::pubsub::Publisher<'a>,
+    last_frame: Option<Instant>,
+    /// Sending Hello: no frame yet, or frames stopped for [`REANNOUNCE_AFTER`].
+    announcing: bool,
+    stall_warned: bool,
+}
+
+impl Node<'_> {
+    async fn on_frame(&mut self, sample: &Sample) {
+        let bytes = sample.payload().to_bytes();
+        let frame = match decode::<SensorFrame>(&bytes) {
+            Ok(f) => f,
+            Err(e) => return self.rejects.reject("frame", e.kind(), &e),
+        };
+        if frame.id != self.id {
+            let why = format!("frame for robot {} on robot {}'s key", frame.id, self.id);
+            return self.rejects.reject("frame", "wrong_id", &why);
+        }
+        let now = Instant::now();
+        if self.announcing {
+            tracing::info!(tick = frame.tick, "first sensor frame: running");
+        } else if self.stall_warned {
+            tracing::info!(tick = frame.tick, "sensor frames resumed");
+        }
+        self.last_frame = Some(now);
+        self.announcing = false;
+        self.stall_warned = false;
+        let Some(out) = self.brain.on_frame(&frame) else {
+            tracing::debug!(tick = frame.tick, "stale or duplicate frame ignored");
+            return;
+        };
+        if let Err(e) = self.out.put(encode(&out)).await {
+            self.rejects.reject("out", "publish", &e);
+        }
+    }
+
+    fn on_params(&mut self, sample: &Sample, via: &str) {
+        let bytes = sample.payload().to_bytes();
+        let set = match decode::<ParamSet>(&bytes) {
+            Ok(s) => s,
+            Err(e) => return self.rejects.reject("params", e.kind(), &e),
+        };
+        let before = self.brain.param_version();
+        match self.brain.apply_params(&set) {
+            Ok(true) => tracing::info!(
+                from = before,
+                to = set.param_version,
+                "applied parameter set ({via})"
+            ),
+            Ok(false) => tracing::debug!(
+                version = set.param_version,
+                running = before,
+                "parameter set not newer: ignored"
+            ),
+            Err(e) => {
+                let why = format!("parameter set v{} refused: {e}", set.param_version);
+                self.rejects.reject("params", "refused", &why);
+            }
+        }
+    }
+
+    /// Periodic housekeeping: returns whether Hello should go out now.
+    fn on_timer(&mut self, now: Instant) -> bool {
+        if let Some(last) = self.last_frame {
+            let quiet = now.saturating_duration_since(last);
+            if quiet > STALL_WARN_AFTER && !self.stall_warned {
+                tracing::warn!("no sensor frames for {quiet:.1?}: holding still");
+                self.stall_warned = true;
+            }
+            if quiet > REANNOUNCE_AFTER && !self.announcing {
+                tracing::info!("no sensor frames for {quiet:.1?}: announcing again");
+                self.announcing = true;
+                self.brain.reset_ticks();
+            }
+        }
+        self.announcing
+    }
+}
+
+async fn serve(
+    session: &Session,
+    keys: &Keys,
+    brain: Brain,
+    spawn: [f64; 2],
+    shutdown: Shutdown,
+) -> anyhow::Result<()> {
+    let id = brain.id();
+    let run = keys.run();
+    let alive_key = keys.robot_alive(id);
+    if already_alive(session, &alive_key).await? {
+        bail!("robot id {id} is already alive on run {run}");
+    }
+    let _token = session
+        .liveliness()
+        .declare_token(&alive_key)
+        .await
+        .map_err(zerr)
+        .with_context(|| format!("declaring liveliness token {alive_key}"))?;
+
+    // Subscribe before asking for the current parameters, so a set published in between
+    // is not missed.
+    let frames = session
+        .declare_subscriber(keys.robot_frame(id))
+        .with(RingChannel::new(FRAME_QUEUE))
+        .await
+        .map_err(zerr)
+        .context("subscribing to frames")?;
+    let params = session
+        .declare_subscriber(keys.ccl_params())
+        .await
+        .map_err(zerr)
+        .context("subscribing to parameter sets")?;
+    let end = session
+        .declare_subscriber(keys.world_end())
+        .await
+        .map_err(zerr)
+        .context("subscribing to the run end")?;
+    // Block, not drop: the world waits for every robot's output each tick.
+    let out = session
+        .declare_publisher(keys.robot_out(id))
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::RealTime)
+        .await
+        .map_err(zerr)
+        .context("declaring the output publisher")?;
+    let hello_pub = session
+        .declare_publisher(keys.robot_hello(id))
+        .await
+        .map_err(zerr)
+        .context("declaring the hello publisher")?;
+    let hello = ZBytes::from(encode(&Hello::new(id, spawn, std::process::id())));
+
+    let mut node = Node {
+        id,
+        brain,
+        rejects: RejectLog::new(),
+        out,
+        last_frame: None,
+        announcing: true,
+        stall_warned: false,
+    };
+
+    // The CCL's current set, if a CCL is up; no answer keeps the scenario's parameters.
+    match session
+        .get(keys.ccl_params())
+        .timeout(PARAMS_QUERY_TIMEOUT)
+        .await
+    {
+        Ok(replies) => {
+            while let Ok(reply) = replies.recv_async().await {
+                if let Ok(sample) = reply.result() {
+                    node.on_params(sample, "query");
+                }
+            }
+        }
+        Err(e) => tracing::warn!("querying the current parameter set: {e}"),
+    }
+    tracing::info!(
+        id,
+        run,
+        param_version = node.brain.param_version(),
+        "robot joined; waiting for sensor frames"
+    );
+
+    let mut timer = tokio::time::interval(HELLO_PERIOD);
+    timer.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let stop = shutdown.recv();
+    tokio::pin!(stop);
+    loop {
+        tokio::select! {
+            _ = &mut stop => {
+                tracing::info!("shutdown requested: leaving");
+                break;
+            }
+            s = frames.recv_async() => match s {
+                Ok(s) => node.on_frame(&s).await,
+                Err(e) => bail!("frame subscription closed: {e}"),
+            },
+            s = params.recv_async() => match s {
+                Ok(s) => node.on_params(&s, "published"),
+                Err(e) => bail!("parameter subscription closed: {e}"),
+            },
+            s = end.recv_async() => match s {
+                Ok(s) => match decode::<RunEnd>(&s.payload().to_bytes()) {
+                    Ok(end) => {
+                        tracing::info!(reason = %end.reason, "run ended: leaving");
+                        break;
+                    }
+                    Err(e) => node.rejects.reject("end", e.kind(), &e),
+                },
+                Err(e) => bail!("run-end subscription closed: {e}"),
+            },
+            now = timer.tick() => {
+                if node.on_timer(now) {
+                    if let Err(e) = hello_pub.put(hello.clone()).await {
+                        node.rejects.reject("hello", "publish", &e);
+                    }
+                }
+            }
+        }
+    }
+    if node.rejects.total() > 0 {
+        tracing::info!(rejected = ?node.rejects.snapshot(), "rejected messages");
+    }
+    Ok(())
+}

@@ -1,0 +1,374 @@
+//! The built `robot-node` binary against a fake world-sim: a zenoh peer session in the
+//! test, listening on a free loopback port. Every wait is bounded, and a guard kills the
+//! child on drop so a failing test leaves no process behind.
+
+use std::path::PathBuf;
+use std::process::{Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+use anyhow::{anyhow, bail, ensure, Context, Result};
+use fluidswarm_bus::{open_session, BusArgs, Role};
+use fluidswarm_protocol::{
+    decode, encode, Hello, Keys, RobotOutput, RunEnd, SensorFrame, PROTOCOL_VERSION,
+};
+use tokio::time::{sleep, timeout, Instant};
+use zenoh::Session;
+
+const TEST_BUDGET: Duration = Duration::from_secs(30);
+const WAIT: Duration = Duration::from_secs(10);
+
+/// A child process killed (and reaped) when dropped, with its stderr in a file.
+struct Child {
+    child: std::process::Child,
+    stderr: PathBuf,
+}
+
+impl Child {
+    fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.stderr).unwrap_or_default()
+    }
+
+    /// Wait (bounded) for the child to exit by itself.
+    async fn wait_exit(&mut self, within: Duration) -> Result<ExitStatus> {
+        let deadline = Instant::now() + within;
+        loop {
+            if let Some(status) = self.child.try_wait()? {
+                return Ok(status);
+            }
+            if Instant::now() > deadline {
+                bail!(
+                    "robot-node did not exit within {within:?}; stderr:\n{}",
+                    self.stderr()
+                );
+            }
+            sleep(Duration::from_millis(50)).await;
+        }
+    }
+}
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = std::fs::remove_file(&self.stderr);
+    }
+}
+
+static COUNTER: AtomicU32 = AtomicU32::new(0);
+
+/// A run name no other test (or concurrent test binary) uses.
+fn unique(prefix: &str) -> String {
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    format!("{prefix}-{}-{n}", std::process::id())
+}
+
+fn free_port() -> Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0")?;
+    Ok(l.local_addr()?.port())
+}
+
+/// The fake world-sim: a hub session listening on a fresh loopback port.
+async fn fake_world(run: &str) -> Result<(Session, String)> {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let args = BusArgs {
+        run: run.to_owned(),
+        listen: vec![endpoint.clone()],
+        ..Default::default()
+    };
+    Ok((open_session(&args, Role::Hub).await?, endpoint))
+}
+
+fn spawn_node(id: u32, run: &str, endpoint: &str, extra: &[&str]) -> Result<Child> {
+    let stderr = std::env::temp_dir().join(format!("{}-node{id}.stderr", unique(run)));
+    let file = std::fs::File::create(&stderr)?;
+    let child = Command::new(env!("CARGO_BIN_EXE_robot-node"))
+        .args(["--id", &id.to_string(), "--spawn", "1.5,-2"])
+        .args(["--run", run, "--connect", endpoint])
+        .args(extra)
+        .env("RUST_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(file)
+        .spawn()
+        .context("spawning robot-node")?;
+    Ok(Child { child, stderr })
+}
+
+fn frame(id: u32, tick: u64) -> SensorFrame {
+    SensorFrame {
+        version: PROTOCOL_VERSION,
+        id,
+        tick,
+        time: tick as f64 * 0.05,
+        position: [1.5, -2.0],
+        z: 0.0,
+        velocity: [0.0, 0.0],
+        obstacles: Vec::new(),
+        neighbors: Vec::new(),
+    }
+}
+
+fn z(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// Wait for the node's first Hello.
+async fn await_hello(world: &Session, keys: &Keys, node: &Child, id: u32) -> Result<Hello> {
+    let hellos = world
+        .declare_subscriber(keys.robot_hello(id))
+        .await
+        .map_err(z)?;
+    let sample = timeout(WAIT, hellos.recv_async())
+        .await
+        .map_err(|_| anyhow!("no Hello within {WAIT:?}; stderr:\n{}", node.stderr()))?
+        .map_err(z)?;
+    Ok(decode::<Hello>(&sample.payload().to_bytes())?)
+}
+
+/// Send `frame` (repeatedly: the node's subscription may still be on its way) until its
+/// output arrives; any output for another tick is an error.
+async fn exchange(
+    world: &Session,
+    keys: &Keys,
+    outs: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    frame: &SensorFrame,
+) -> Result<RobotOutput> {
+    let deadline = Instant::now() + WAIT;
+    let bytes = encode(frame);
+    loop {
+        world
+            .put(keys.robot_frame(frame.id), bytes.clone())
+            .await
+            .map_err(z)?;
+        if let Ok(s) = timeout(Duration::from_millis(300), outs.recv_async()).await {
+            let out = decode::<RobotOutput>(&s.map_err(z)?.payload().to_bytes())?;
+            ensure!(
+                out.tick == frame.tick,
+                "output for tick {} to frame {}",
+                out.tick,
+                frame.tick
+            );
+            return Ok(out);
+        }
+        ensure!(
+            Instant::now() < deadline,
+            "no output for tick {}",
+            frame.tick
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn node_says_hello_answers_frames_and_survives_garbage() -> Result<()> {
+    timeout(TEST_BUDGET, async {
+        let run = unique("proc");
+        let keys = Keys::new(&run)?;
+        let (world, endpoint) = fake_world(&run).await?;
+        let outs = world
+            .declare_subscriber(keys.robot_out(3))
+            .await
+            .map_err(z)?;
+        let mut node = spawn_node(3, &run, &endpoint, &[])?;
+
+        let hello = await_hello(&world, &keys, &node, 3).await?;
+        ensure!(hello.id == 3 && hello.spawn == [1.5, -2.0], "{hello:?}");
+        ensure!(hello.pid == node.child.id(), "hello pid {}", hello.pid);
+
+        let out = exchange(&world, &keys, &outs, &frame(3, 1)).await?;
+        ensure!(out.id == 3 && out.broadcast.param_version == 0, "{out:?}");
+        // Alone, with no neighbour in the support domain: stand still (48).
+        ensure!(out.velocity == [0.0, 0.0], "{out:?}");
+
+        // Garbage, a frame for another robot and a stale tick: all dropped, node alive.
+        let frame_key = keys.robot_frame(3);
+        world
+            .put(&frame_key, b"garbage".to_vec())
+            .await
+            .map_err(z)?;
+        world.put(&frame_key, Vec::<u8>::new()).await.map_err(z)?;
+        world
+            .put(&frame_key, encode(&frame(4, 9)))
+            .await
+            .map_err(z)?;
+        let mut old_version = encode(&frame(3, 7));
+        old_version[0] = 0xff;
+        world.put(&frame_key, old_version).await.map_err(z)?;
+        world
+            .put(&frame_key, encode(&frame(3, 1)))
+            .await
+            .map_err(z)?;
+        let out = exchange(&world, &keys, &outs, &frame(3, 2)).await?;
+        ensure!(out.id == 3, "{out:?}");
+        ensure!(
+            node.child.try_wait()?.is_none(),
+            "node died: {}",
+            node.stderr()
+        );
+
+        // Frames stop: the node warns, holds still (sends nothing) and, after 2 s,
+        // announces itself again; a restarted world counting from tick 0 is followed.
+        let hellos = world
+            .declare_subscriber(keys.robot_hello(3))
+            .await
+            .map_err(z)?;
+        let again = timeout(Duration::from_secs(5), hellos.recv_async())
+            .await
+            .map_err(|_| anyhow!("no Hello after frames stopped; stderr:\n{}", node.stderr()))?
+            .map_err(z)?;
+        ensure!(decode::<Hello>(&again.payload().to_bytes())?.id == 3);
+        ensure!(
+            outs.try_recv().map_err(z)?.is_none(),
+            "output without a frame"
+        );
+        ensure!(
+            node.stderr().contains("no sensor frames"),
+            "stall not logged:\n{}",
+            node.stderr()
+        );
+        let out = exchange(&world, &keys, &outs, &frame(3, 0)).await?;
+        ensure!(out.tick == 0, "{out:?}");
+
+        // world/end: a clean exit.
+        world
+            .put(keys.world_end(), encode(&RunEnd::new("test over")))
+            .await
+            .map_err(z)?;
+        let status = node.wait_exit(WAIT).await?;
+        ensure!(status.success(), "{status}; stderr:\n{}", node.stderr());
+        ensure!(
+            node.stderr().contains("rejected"),
+            "rejects not logged:\n{}",
+            node.stderr()
+        );
+        world.close().await.map_err(z)?;
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("test over its {TEST_BUDGET:?} budget"))?
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn second_node_with_the_same_id_is_refused() -> Result<()> {
+    timeout(TEST_BUDGET, async {
+        let run = unique("dup");
+        let keys = Keys::new(&run)?;
+        let (world, endpoint) = fake_world(&run).await?;
+        let mut first = spawn_node(5, &run, &endpoint, &[])?;
+        // Hello goes out after the liveliness token is declared.
+        await_hello(&world, &keys, &first, 5).await?;
+
+        let mut second = spawn_node(5, &run, &endpoint, &[])?;
+        let status = second.wait_exit(WAIT).await?;
+        ensure!(!status.success(), "second node exited {status}");
+        let msg = format!("robot id 5 is already alive on run {run}");
+        ensure!(
+            second.stderr().contains(&msg),
+            "stderr:\n{}",
+            second.stderr()
+        );
+        ensure!(
+            first.child.try_wait()?.is_none(),
+            "first node died: {}",
+            first.stderr()
+        );
+
+        // SIGTERM: the first leaves cleanly.
+        let killed = Command::new("kill")
+            .args(["-TERM", &first.child.id().to_string()])
+            .status()?;
+        ensure!(killed.success(), "kill failed");
+        let status = first.wait_exit(WAIT).await?;
+        ensure!(status.success(), "{status}; stderr:\n{}", first.stderr());
+        world.close().await.map_err(z)?;
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("test over its {TEST_BUDGET:?} budget"))?
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn node_takes_the_ccl_parameters_queried_and_published() -> Result<()> {
+    use fluidswarm_fdl::{FluidParams, Guidance};
+    use fluidswarm_protocol::ParamSet;
+    timeout(TEST_BUDGET, async {
+        let run = unique("params");
+        let keys = Keys::new(&run)?;
+        let (world, endpoint) = fake_world(&run).await?;
+        // The CCL's current set, answered to the node's start-up query.
+        let current = encode(&ParamSet::new(
+            4,
+            FluidParams {
+                mass: 2.0,
+                ..Default::default()
+            },
+            Guidance::None,
+        ));
+        let _ccl = world
+            .declare_queryable(keys.ccl_params())
+            .callback(move |q| {
+                let key = q.key_expr().clone();
+                if let Err(e) = zenoh::Wait::wait(q.reply(key, current.clone())) {
+                    eprintln!("reply failed: {e}");
+                }
+            })
+            .await
+            .map_err(z)?;
+        let outs = world
+            .declare_subscriber(keys.robot_out(8))
+            .await
+            .map_err(z)?;
+        let node = spawn_node(8, &run, &endpoint, &[])?;
+        await_hello(&world, &keys, &node, 8).await?;
+        let out = exchange(&world, &keys, &outs, &frame(8, 1)).await?;
+        ensure!(
+            out.broadcast.param_version == 4 && out.broadcast.mass == 2.0,
+            "{out:?}; stderr:\n{}",
+            node.stderr()
+        );
+
+        // Published sets: an invalid newer one is refused, an older one ignored, a
+        // newer valid one applied.
+        let bad = ParamSet::new(
+            9,
+            FluidParams {
+                mass: 2.0,
+                viscosity: -1.0,
+                ..Default::default()
+            },
+            Guidance::None,
+        );
+        let key = keys.ccl_params();
+        world.put(&key, encode(&bad)).await.map_err(z)?;
+        let old = ParamSet::new(3, FluidParams::default(), Guidance::None);
+        world.put(&key, encode(&old)).await.map_err(z)?;
+        let out = exchange(&world, &keys, &outs, &frame(8, 2)).await?;
+        ensure!(out.broadcast.param_version == 4, "{out:?}");
+        let newer = ParamSet::new(
+            5,
+            FluidParams {
+                mass: 3.0,
+                ..Default::default()
+            },
+            Guidance::None,
+        );
+        world.put(&key, encode(&newer)).await.map_err(z)?;
+        let mut tick = 3;
+        let deadline = Instant::now() + WAIT;
+        loop {
+            let out = exchange(&world, &keys, &outs, &frame(8, tick)).await?;
+            if out.broadcast.param_version == 5 {
+                ensure!(out.broadcast.mass == 3.0, "{out:?}");
+                break;
+            }
+            ensure!(Instant::now() < deadline, "v5 never applied");
+            tick += 1;
+            sleep(Duration::from_millis(50)).await;
+        }
+        drop(node);
+        world.close().await.map_err(z)?;
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("test over its {TEST_BUDGET:?} budget"))?
+}
