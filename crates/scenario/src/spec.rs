@@ -1,0 +1,350 @@
+//! The schema: one Rust type per table of the scenario file, with its defaults.
+//!
+//! Every table that has defaults is `#[serde(default, deny_unknown_fields)]`, so a
+//! misspelt key is an error rather than a silently ignored line.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::ScenarioError;
+
+/// How world-sim advances time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ClockMode {
+    /// The world steps only once every live robot has answered the current tick
+    /// (deterministic, as fast as the slowest robot). Default.
+    #[default]
+    Lockstep,
+    /// The world steps every `dt` of wall-clock time; late robots keep their last command.
+    Realtime,
+}
+
+/// `[world]`: the arena.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WorldSpec {
+    /// `[xmin, ymin, xmax, ymax]` in metres, xmin < xmax and ymin < ymax. Required unless
+    /// `terrain` is given, in which case the loader fills it with the image extent from the
+    /// origin (0, 0): `[0, 0, width·metres_per_pixel, height·metres_per_pixel]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bounds: Option<[f64; 4]>,
+    /// `[world.terrain]`: a height map. Optional; none means flat ground.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub terrain: Option<TerrainSpec>,
+    /// Steepest slope a robot can climb, degrees (Table 5 "Max. Inclination Degree"): steeper
+    /// ground acts as an obstacle. In (0, 90]. Default 50.
+    pub max_inclination_deg: f64,
+    /// Whether the edges of `bounds` are walls (sensed as obstacles). Default true; false
+    /// lets robots leave the arena (Sim 1.1's escaping nodes).
+    pub walls: bool,
+    /// `[[world.obstacles]]`: obstacle shapes. Default none.
+    pub obstacles: Vec<ObstacleSpec>,
+}
+
+impl Default for WorldSpec {
+    fn default() -> Self {
+        WorldSpec {
+            bounds: None,
+            terrain: None,
+            max_inclination_deg: 50.0,
+            walls: true,
+            obstacles: Vec::new(),
+        }
+    }
+}
+
+/// `[world.terrain]`: a gray-level height map (PNG or BMP).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TerrainSpec {
+    /// Image file. Relative paths are relative to the scenario file's directory; the
+    /// loader stores it joined with [`crate::Scenario::base_dir`] (so a resolved scenario
+    /// written elsewhere still finds it). Required; must exist.
+    pub image: PathBuf,
+    /// Ground size of one pixel, metres. > 0. Default 0.1.
+    pub metres_per_pixel: f64,
+    /// Height of gray level 255, metres: z = gray/255 · height_scale. ≥ 0. Default 1.
+    pub height_scale: f64,
+}
+
+impl Default for TerrainSpec {
+    fn default() -> Self {
+        TerrainSpec {
+            image: PathBuf::new(),
+            metres_per_pixel: 0.1,
+            height_scale: 1.0,
+        }
+    }
+}
+
+/// One `[[world.obstacles]]` entry, selected by its `shape` key. Coordinates in metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "lowercase", deny_unknown_fields)]
+pub enum ObstacleSpec {
+    /// A wall segment from `from` to `to` (distinct points).
+    Segment {
+        /// First end `[x, y]`, metres.
+        from: [f64; 2],
+        /// Second end `[x, y]`, metres.
+        to: [f64; 2],
+    },
+    /// A solid polygon, vertices in order (either orientation), at least 3.
+    Polygon {
+        /// Vertices `[x, y]`, metres; the last connects back to the first.
+        points: Vec<[f64; 2]>,
+    },
+    /// A solid disc.
+    Circle {
+        /// Centre `[x, y]`, metres.
+        center: [f64; 2],
+        /// Radius, metres. > 0.
+        radius: f64,
+    },
+}
+
+impl ObstacleSpec {
+    /// Whether `p` lies strictly inside the solid (circle, polygon). Segments have no
+    /// inside.
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        match self {
+            ObstacleSpec::Segment { .. } => false,
+            ObstacleSpec::Circle { center, radius } => {
+                let (dx, dy) = (p[0] - center[0], p[1] - center[1]);
+                dx * dx + dy * dy < radius * radius
+            }
+            ObstacleSpec::Polygon { points } => {
+                // Even–odd ray casting toward +x.
+                let mut inside = false;
+                let n = points.len();
+                for i in 0..n {
+                    let a = points[i];
+                    let b = points[(i + n - 1) % n];
+                    if (a[1] > p[1]) != (b[1] > p[1]) {
+                        let x = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+                        if p[0] < x {
+                            inside = !inside;
+                        }
+                    }
+                }
+                inside
+            }
+        }
+    }
+}
+
+/// `[robots]`: how many robots and where they start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotsSpec {
+    /// Number of robot processes; robot ids are `0..count`. 1..=10000. Default 20.
+    pub count: u32,
+    /// `[robots.placement]`: initial positions. Default: a block (spacing 0.5 m) centred on
+    /// the middle of the world bounds.
+    pub placement: Placement,
+    /// Initial velocity `[u0, v0]` of every robot, m/s (Table 5 "Initial Velocity").
+    /// Finite. Default `[0, 0]`.
+    pub initial_velocity: [f64; 2],
+}
+
+impl Default for RobotsSpec {
+    fn default() -> Self {
+        RobotsSpec {
+            count: 20,
+            placement: Placement::default(),
+            initial_velocity: [0.0, 0.0],
+        }
+    }
+}
+
+/// Initial positions, selected by the `kind` key of `[robots.placement]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Placement {
+    /// A compact near-square grid: ⌈√n⌉ columns, filled row-major from the lower-left,
+    /// the grid's bounding box centred on `center`.
+    Block {
+        /// Centre of the grid `[x, y]`, metres. Default (when omitted): the centre of the
+        /// world bounds.
+        center: [f64; 2],
+        /// Distance between grid neighbours, metres. > 0. Default 0.5.
+        #[serde(default = "default_block_spacing")]
+        spacing: f64,
+    },
+    /// Explicit positions; robot i starts at `points[i]`. Must hold at least
+    /// `robots.count` distinct points (extra points are ignored).
+    List {
+        /// Positions `[x, y]`, metres.
+        points: Vec<[f64; 2]>,
+    },
+    /// Uniformly random positions in `region`, no two closer than `min_separation`, none
+    /// inside an obstacle or outside the bounds. Deterministic for a given
+    /// [`crate::Scenario::seed`].
+    Random {
+        /// `[xmin, ymin, xmax, ymax]`, metres, xmin < xmax and ymin < ymax.
+        region: [f64; 4],
+        /// Smallest distance between two robots, metres. ≥ 0. Default 0.3.
+        #[serde(default = "default_min_separation")]
+        min_separation: f64,
+    },
+}
+
+fn default_block_spacing() -> f64 {
+    0.5
+}
+fn default_min_separation() -> f64 {
+    0.3
+}
+
+impl Default for Placement {
+    fn default() -> Self {
+        Placement::Block {
+            center: [0.0, 0.0],
+            spacing: default_block_spacing(),
+        }
+    }
+}
+
+/// Guiding mode of Table 4.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum GuidanceMode {
+    /// No body force (self-spreading). Default.
+    #[default]
+    None,
+    /// Fixed force `force`, reduced by `force_reduction` every tick.
+    Direct,
+    /// Force toward `target`.
+    Target,
+    /// Force toward each of `waypoints` in turn (Listing 3).
+    Route,
+}
+
+/// `[guidance]`: the body force the CCL sets at the start of the run. Only the keys of the
+/// selected `mode` are used; the others may stay set (e.g. for `--set guidance.mode=…`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GuidanceSpec {
+    /// `none` | `direct` | `target` | `route`. Default `none`.
+    pub mode: GuidanceMode,
+    /// Direct mode: f0 = `[f_x, f_y]`, N per unit mass. Finite. Default `[0, 0]`.
+    pub force: [f64; 2],
+    /// Direct mode: FR of f(t) = FR^(t/Δt)·f0. In (0, 1]. Default 1 (constant force).
+    pub force_reduction: f64,
+    /// Target mode: the point `[x, y]` to head for, metres. Required in target mode.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<[f64; 2]>,
+    /// Route mode: waypoints `[x, y]`, metres, visited in order. 1..=256 in route mode.
+    pub waypoints: Vec<[f64; 2]>,
+    /// Target and route modes: f_M of Listing 3, N per unit mass. ≥ 0. Default 6 (Table 6).
+    pub force_magnitude: f64,
+}
+
+impl Default for GuidanceSpec {
+    fn default() -> Self {
+        GuidanceSpec {
+            mode: GuidanceMode::None,
+            force: [0.0, 0.0],
+            force_reduction: 1.0,
+            target: None,
+            waypoints: Vec::new(),
+            force_magnitude: 6.0,
+        }
+    }
+}
+
+impl GuidanceSpec {
+    /// The on-robot guidance of the selected mode, checked by
+    /// [`fluidswarm_fdl::Guidance::validate`]. Target mode needs `target`; route mode needs
+    /// at least one waypoint.
+    pub fn to_guidance(&self) -> Result<fluidswarm_fdl::Guidance, ScenarioError> {
+        use fluidswarm_fdl::Guidance;
+        let g = match self.mode {
+            GuidanceMode::None => Guidance::None,
+            GuidanceMode::Direct => Guidance::Direct {
+                force: self.force,
+                reduction: self.force_reduction,
+            },
+            GuidanceMode::Target => match self.target {
+                Some(point) => Guidance::Target {
+                    point,
+                    force_magnitude: self.force_magnitude,
+                },
+                None => {
+                    return Err(ScenarioError::invalid(
+                        "guidance.target",
+                        "is required when guidance.mode = \"target\"",
+                    ))
+                }
+            },
+            GuidanceMode::Route => {
+                if self.waypoints.is_empty() {
+                    return Err(ScenarioError::invalid(
+                        "guidance.waypoints",
+                        "must hold at least one waypoint when guidance.mode = \"route\"",
+                    ));
+                }
+                Guidance::Route {
+                    waypoints: self.waypoints.clone(),
+                    force_magnitude: self.force_magnitude,
+                }
+            }
+        };
+        g.validate()
+            .map_err(|e| ScenarioError::from_param(e, "guidance"))?;
+        Ok(g)
+    }
+}
+
+/// How the radio drops messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LossModel {
+    /// Every message is dropped with probability `loss`. Default.
+    #[default]
+    Constant,
+    /// Dropped with p = loss · (d / R_c of the sender)², d the sender–receiver distance.
+    Distance,
+}
+
+/// `[radio]`: the simulated robot-to-robot channel (beyond R_c nothing arrives).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RadioSpec {
+    /// Message loss probability (see `loss_model`). In [0, 1]. Default 0.
+    pub loss: f64,
+    /// `constant` | `distance`. Default `constant`.
+    pub loss_model: LossModel,
+    /// Delivery delay in ticks. 0..=100. Default 0.
+    pub latency_ticks: u32,
+    /// Standard deviation of the Gaussian noise added to each measured relative position
+    /// component, metres. ≥ 0. Default 0.
+    pub noise_std: f64,
+}
+
+impl Default for RadioSpec {
+    fn default() -> Self {
+        RadioSpec {
+            loss: 0.0,
+            loss_model: LossModel::Constant,
+            latency_ticks: 0,
+            noise_std: 0.0,
+        }
+    }
+}
+
+/// `[sensing]`: the simulated obstacle sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensingSpec {
+    /// Number of rays in the obstacle-sensing fan (evenly spaced over 360°, range R_s).
+    /// 4..=720. Default 36.
+    pub rays: u32,
+}
+
+impl Default for SensingSpec {
+    fn default() -> Self {
+        SensingSpec { rays: 36 }
+    }
+}
