@@ -1,1 +1,519 @@
-//! world-sim: the environment, radio medium and clock of a fluidswarm run
+//! # world-sim — the environment of a fluidswarm run
+//!
+//! world-sim is the one process that plays everything outside the robots: terrain and
+//! obstacles, the robots' bodies and sensors, the radio medium that relays every flow
+//! broadcast like a communication broker, and the clock. The world model itself is the
+//! pure [`fluidswarm_world::Sim`]; this crate wires it to the bus.
+//!
+//! - [`WorldArgs`] / [`run`] — the process: membership from liveliness tokens and
+//!   `Hello`s, the tick loop, telemetry, the run directory.
+//! - [`recorder`] — the run directory (`metrics.csv`, `poses.csv`, `summary.json`),
+//!   shared with the in-process oracle.
+//!
+//! ## Clocks
+//! - **lockstep**: tick k+1 starts when every live robot answered tick k. A robot that
+//!   does not answer within `lockstep_timeout_ms` is marked failed and no longer waited
+//!   for (it still gets frames, and an answer in time readmits it).
+//! - **realtime**: ticks at a fixed rate 1/Δt; each robot's last command is held; a motor
+//!   watchdog stops a robot whose commands stop for [`WATCHDOG`].
+
+pub mod recorder;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context};
+use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
+use fluidswarm_protocol::{
+    decode, encode, Hello, Keys, MetricsSample, RobotOutput, RunEnd, SensorFrame,
+};
+use fluidswarm_scenario::{ClockMode, Scenario};
+use fluidswarm_world::Sim;
+use tracing::{info, warn};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::Session;
+
+pub use recorder::{Recorder, Summary};
+
+/// In realtime, a robot whose last command is older than this holds still.
+pub const WATCHDOG: Duration = Duration::from_millis(500);
+
+/// Command line of `world-sim`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "world-sim",
+    about = "The world of a fluidswarm run: terrain, bodies, sensing, radio and clock"
+)]
+pub struct WorldArgs {
+    /// Scenario file (TOML).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: PathBuf,
+    /// Override a scenario value, `KEY=VALUE` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run directory to write (default: runs/<run>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// How many robots to wait for before the first tick (default: robots.count).
+    #[arg(long)]
+    pub expect: Option<u32>,
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Log to this file instead of stderr.
+    #[arg(long, value_name = "FILE")]
+    pub log_file: Option<PathBuf>,
+}
+
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// Load the scenario named by the arguments.
+pub fn load_scenario(args: &WorldArgs) -> anyhow::Result<Scenario> {
+    Scenario::load(&args.scenario, &args.set).map_err(|e| anyhow!("{e}"))
+}
+
+/// Run world-sim until the scenario's duration is reached or `shutdown` fires.
+pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary> {
+    let scenario = load_scenario(&args)?;
+    let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("--run: {e}"))?;
+    let sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
+    let recorder = Recorder::create(&dir, &scenario)?;
+    let session = open_session(&args.bus, Role::Hub).await?;
+    let expect = args.expect.unwrap_or(scenario.robots.count);
+    let result = World::new(&session, keys, scenario, sim, expect, shutdown)
+        .await?
+        .run(recorder)
+        .await;
+    if let Err(e) = session.close().await {
+        warn!("closing zenoh session: {e}");
+    }
+    result
+}
+
+/// Something the bus told the world.
+enum Event {
+    Hello(Hello),
+    Alive(u32),
+    Gone(u32),
+    Output(RobotOutput),
+}
+
+struct World<'s> {
+    session: &'s Session,
+    keys: Keys,
+    scenario: Scenario,
+    sim: Sim,
+    expect: u32,
+    shutdown: Shutdown,
+    rejects: RejectLog,
+    out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    hello_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    frame_pubs: BTreeMap<u32, zenoh::pubsub::Publisher<'s>>,
+    metrics_pub: zenoh::pubsub::Publisher<'s>,
+    /// Robots whose liveliness token is up.
+    alive: BTreeSet<u32>,
+    /// Spawn pose each alive-or-announced robot asked for.
+    hellos: BTreeMap<u32, [f64; 2]>,
+    failed: BTreeSet<u32>,
+    departed: Vec<u32>,
+    ever_failed: BTreeSet<u32>,
+}
+
+impl<'s> World<'s> {
+    async fn new(
+        session: &'s Session,
+        keys: Keys,
+        scenario: Scenario,
+        sim: Sim,
+        expect: u32,
+        shutdown: Shutdown,
+    ) -> anyhow::Result<World<'s>> {
+        let out_sub = session
+            .declare_subscriber(keys.all_out())
+            .await
+            .map_err(zerr)
+            .context("subscribing to robot outputs")?;
+        let hello_sub = session
+            .declare_subscriber(keys.all_hello())
+            .await
+            .map_err(zerr)
+            .context("subscribing to hellos")?;
+        let alive_sub = session
+            .liveliness()
+            .declare_subscriber(keys.all_alive())
+            .history(true)
+            .await
+            .map_err(zerr)
+            .context("subscribing to liveliness")?;
+        let metrics_pub = session
+            .declare_publisher(keys.telemetry_metrics())
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::DataLow)
+            .await
+            .map_err(zerr)?;
+        Ok(World {
+            session,
+            keys,
+            scenario,
+            sim,
+            expect,
+            shutdown,
+            rejects: RejectLog::new(),
+            out_sub,
+            hello_sub,
+            alive_sub,
+            frame_pubs: BTreeMap::new(),
+            metrics_pub,
+            alive: BTreeSet::new(),
+            hellos: BTreeMap::new(),
+            failed: BTreeSet::new(),
+            departed: Vec::new(),
+            ever_failed: BTreeSet::new(),
+        })
+    }
+
+    /// Decode one sample of a subscriber into an event, counting what is refused.
+    fn event(&self, what: &str, sample: Sample) -> Option<Event> {
+        let key = sample.key_expr().as_str();
+        let Some(key_id) = self.keys.robot_id(key) else {
+            self.rejects.reject(what, "key", &format!("unexpected key {key}"));
+            return None;
+        };
+        match what {
+            "alive" => Some(match sample.kind() {
+                SampleKind::Put => Event::Alive(key_id),
+                SampleKind::Delete => Event::Gone(key_id),
+            }),
+            "hello" => match decode::<Hello>(&sample.payload().to_bytes()) {
+                Ok(h) if h.id == key_id => Some(Event::Hello(h)),
+                Ok(h) => {
+                    let detail = format!("hello for {} on the key of {key_id}", h.id);
+                    self.rejects.reject(what, "id", &detail);
+                    None
+                }
+                Err(e) => {
+                    self.rejects.reject(what, e.kind(), &e);
+                    None
+                }
+            },
+            _ => match decode::<RobotOutput>(&sample.payload().to_bytes()) {
+                Ok(o) if o.id == key_id => Some(Event::Output(o)),
+                Ok(o) => {
+                    let detail = format!("output of {} on the key of {key_id}", o.id);
+                    self.rejects.reject(what, "id", &detail);
+                    None
+                }
+                Err(e) => {
+                    self.rejects.reject(what, e.kind(), &e);
+                    None
+                }
+            },
+        }
+    }
+
+    /// Wait for the next event from the bus, or None at `deadline` / shutdown.
+    async fn next_event(&self, deadline: tokio::time::Instant) -> Option<Event> {
+        loop {
+            let (what, sample) = tokio::select! {
+                biased;
+                _ = self.shutdown.recv() => return None,
+                s = self.out_sub.recv_async() => ("out", s),
+                s = self.alive_sub.recv_async() => ("alive", s),
+                s = self.hello_sub.recv_async() => ("hello", s),
+                _ = tokio::time::sleep_until(deadline) => return None,
+            };
+            let Ok(sample) = sample else {
+                // A subscriber closed: the session is going away.
+                return None;
+            };
+            if let Some(e) = self.event(what, sample) {
+                return Some(e);
+            }
+        }
+    }
+
+    /// Apply a membership event; outputs are returned to the caller.
+    fn on_membership(&mut self, event: Event) -> Option<RobotOutput> {
+        match event {
+            Event::Alive(id) => {
+                self.alive.insert(id);
+            }
+            Event::Gone(id) => {
+                self.alive.remove(&id);
+                self.hellos.remove(&id);
+                if self.sim.robot_ids().contains(&id) {
+                    info!(robot = id, "node gone: removing its body");
+                    self.sim.remove_robot(id);
+                    self.frame_pubs.remove(&id);
+                    self.failed.remove(&id);
+                    self.departed.push(id);
+                }
+            }
+            Event::Hello(h) => {
+                self.hellos.insert(h.id, h.spawn);
+            }
+            Event::Output(o) => return Some(o),
+        }
+        None
+    }
+
+    /// Give a body to every robot that is alive and said hello, in id order.
+    async fn admit(&mut self) {
+        let ready: Vec<(u32, [f64; 2])> = self
+            .hellos
+            .iter()
+            .filter(|(id, _)| self.alive.contains(id) && !self.frame_pubs.contains_key(id))
+            .map(|(&id, &p)| (id, p))
+            .collect();
+        for (id, spawn) in ready {
+            if let Err(e) = self.sim.add_robot(id, spawn) {
+                warn!(robot = id, "refusing to admit robot: {e}");
+                self.hellos.remove(&id);
+                continue;
+            }
+            let congestion = match self.scenario.clock {
+                ClockMode::Lockstep => CongestionControl::Block,
+                ClockMode::Realtime => CongestionControl::Drop,
+            };
+            match self
+                .session
+                .declare_publisher(self.keys.robot_frame(id))
+                .congestion_control(congestion)
+                .priority(Priority::RealTime)
+                .await
+            {
+                Ok(p) => {
+                    info!(robot = id, x = spawn[0], y = spawn[1], "robot joined");
+                    self.frame_pubs.insert(id, p);
+                }
+                Err(e) => {
+                    warn!(robot = id, "cannot publish frames: {e}");
+                    self.sim.remove_robot(id);
+                }
+            }
+        }
+    }
+
+    async fn publish_frames(&self, frames: &[SensorFrame]) {
+        for f in frames {
+            if let Some(p) = self.frame_pubs.get(&f.id) {
+                if let Err(e) = p.put(encode(f)).await {
+                    warn!(robot = f.id, "publishing frame: {e}");
+                }
+            }
+        }
+    }
+
+    async fn publish_metrics(&self, m: &MetricsSample) {
+        if let Err(e) = self.metrics_pub.put(m.to_json()).await {
+            warn!("publishing metrics: {e}");
+        }
+    }
+
+    /// Wait until `expect` robots are admitted, or the join timeout passes.
+    async fn join(&mut self) {
+        let deadline = tokio::time::Instant::now()
+            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
+        info!(expect = self.expect, "waiting for robots");
+        while (self.sim.robot_ids().len() as u32) < self.expect {
+            match self.next_event(deadline).await {
+                Some(e) => {
+                    self.on_membership(e);
+                }
+                None => break,
+            }
+            self.admit().await;
+        }
+        let n = self.sim.robot_ids().len();
+        if (n as u32) < self.expect && !self.shutdown.is_triggered() {
+            warn!(joined = n, expect = self.expect, "join timeout: starting anyway");
+        }
+    }
+
+    /// Drain whatever membership events are already queued, without waiting.
+    async fn drain(&mut self, outputs: &mut Vec<RobotOutput>) {
+        let now = tokio::time::Instant::now();
+        while let Some(e) = self.next_event(now).await {
+            if let Some(o) = self.on_membership(e) {
+                outputs.push(o);
+            }
+        }
+        self.admit().await;
+    }
+
+    async fn run(mut self, mut recorder: Recorder) -> anyhow::Result<Summary> {
+        self.join().await;
+        let robots_start = self.sim.robot_ids().len() as u32;
+        let total_ticks = (self.scenario.duration / self.scenario.dt).round() as u64;
+        let started = Instant::now();
+        let end_reason = match self.scenario.clock {
+            ClockMode::Lockstep => self.lockstep(total_ticks, &mut recorder).await?,
+            ClockMode::Realtime => self.realtime(total_ticks, &mut recorder).await?,
+        };
+        let wall = started.elapsed().as_secs_f64();
+        info!(ticks = self.sim.tick(), wall_s = wall, "run ended: {end_reason}");
+        self.end(&end_reason).await;
+        let summary = Summary {
+            run: self.keys.run().to_string(),
+            scenario: self.scenario.name.clone(),
+            clock: format!("{:?}", self.scenario.clock).to_lowercase(),
+            seed: self.scenario.seed,
+            ticks: self.sim.tick(),
+            sim_time: self.sim.time(),
+            wall_time: wall,
+            ticks_per_second: if wall > 0.0 {
+                self.sim.tick() as f64 / wall
+            } else {
+                0.0
+            },
+            robots_start,
+            robots_end: self.sim.robot_ids().len() as u32,
+            failed: self.ever_failed.iter().copied().collect(),
+            departed: self.departed.clone(),
+            rejected: self.rejects.snapshot(),
+            end_reason,
+            final_metrics: None,
+        };
+        recorder.finish(summary, &self.sim)
+    }
+
+    /// Tell every node the run is over.
+    async fn end(&self, reason: &str) {
+        let msg = encode(&RunEnd::new(reason));
+        if let Err(e) = self
+            .session
+            .put(self.keys.world_end(), msg)
+            .congestion_control(CongestionControl::Block)
+            .await
+        {
+            warn!("publishing run end: {e}");
+        }
+    }
+
+    /// Record the state after a tick, publishing the metrics sample when one is taken.
+    async fn record(&self, recorder: &mut Recorder) -> anyhow::Result<()> {
+        if let Some(m) = recorder.record(&self.sim)? {
+            self.publish_metrics(&m).await;
+        }
+        Ok(())
+    }
+
+    async fn lockstep(
+        &mut self,
+        total_ticks: u64,
+        recorder: &mut Recorder,
+    ) -> anyhow::Result<String> {
+        let timeout = Duration::from_millis(self.scenario.lockstep_timeout_ms);
+        self.record(recorder).await?;
+        let mut early = Vec::new();
+        while self.sim.tick() < total_ticks {
+            if self.shutdown.is_triggered() {
+                return Ok("shutdown".into());
+            }
+            self.drain(&mut early).await;
+            let frames = self.sim.frames();
+            let tick = self.sim.tick();
+            let mut waiting: BTreeSet<u32> = frames
+                .iter()
+                .map(|f| f.id)
+                .filter(|id| !self.failed.contains(id))
+                .collect();
+            self.publish_frames(&frames).await;
+            let mut outputs: Vec<RobotOutput> = Vec::with_capacity(frames.len());
+            for o in early.drain(..) {
+                if o.tick < tick {
+                    self.sim.note_late_frame();
+                }
+            }
+            let deadline = tokio::time::Instant::now() + timeout;
+            while !waiting.is_empty() {
+                let Some(event) = self.next_event(deadline).await else {
+                    break;
+                };
+                if let Event::Gone(id) = event {
+                    waiting.remove(&id);
+                }
+                if let Some(o) = self.on_membership(event) {
+                    if o.tick == tick {
+                        waiting.remove(&o.id);
+                        if self.failed.remove(&o.id) {
+                            info!(robot = o.id, "failed robot answered again");
+                        }
+                        outputs.push(o);
+                    } else if o.tick < tick {
+                        self.sim.note_late_frame();
+                    }
+                }
+            }
+            if self.shutdown.is_triggered() {
+                return Ok("shutdown".into());
+            }
+            for id in waiting {
+                warn!(robot = id, tick, "no answer within {timeout:?}: marked failed");
+                self.failed.insert(id);
+                self.ever_failed.insert(id);
+            }
+            // Outputs in id order: the world must not depend on arrival order.
+            outputs.sort_by_key(|o| o.id);
+            self.sim.apply(&outputs);
+            self.record(recorder).await?;
+            if self.sim.robot_ids().is_empty() {
+                return Ok("no robots".into());
+            }
+        }
+        Ok("duration".into())
+    }
+
+    async fn realtime(
+        &mut self,
+        total_ticks: u64,
+        recorder: &mut Recorder,
+    ) -> anyhow::Result<String> {
+        let period = Duration::from_secs_f64(self.scenario.dt);
+        let mut interval = tokio::time::interval(period);
+        interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        // Last command of each robot and when it arrived.
+        let mut held: BTreeMap<u32, (RobotOutput, Instant)> = BTreeMap::new();
+        self.record(recorder).await?;
+        while self.sim.tick() < total_ticks {
+            tokio::select! {
+                _ = self.shutdown.recv() => return Ok("shutdown".into()),
+                _ = interval.tick() => {}
+            }
+            let mut fresh = Vec::new();
+            self.drain(&mut fresh).await;
+            let tick = self.sim.tick();
+            for o in fresh {
+                // A command answers the previous frame; older ones arrived late.
+                if o.tick + 1 < tick {
+                    self.sim.note_late_frame();
+                }
+                let newer = held.get(&o.id).is_none_or(|(h, _)| o.tick >= h.tick);
+                if newer {
+                    held.insert(o.id, (o, Instant::now()));
+                }
+            }
+            let ids = self.sim.robot_ids();
+            held.retain(|id, _| ids.binary_search(id).is_ok());
+            let now = Instant::now();
+            let outputs: Vec<RobotOutput> = held
+                .values()
+                .filter(|(_, at)| now.duration_since(*at) <= WATCHDOG)
+                .map(|(o, _)| RobotOutput { tick, ..o.clone() })
+                .collect();
+            self.sim.apply(&outputs);
+            self.record(recorder).await?;
+            let frames = self.sim.frames();
+            self.publish_frames(&frames).await;
+        }
+        Ok("duration".into())
+    }
+}

@@ -1,0 +1,108 @@
+//! The run directory: `metrics.csv`, `poses.csv`, `summary.json` and the resolved
+//! scenario. Shared by the bus run and the in-process oracle, so both write the same
+//! bytes for the same world.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use fluidswarm_protocol::{MetricsSample, METRICS_CSV_HEADER};
+use fluidswarm_scenario::Scenario;
+use fluidswarm_world::Sim;
+use serde::Serialize;
+
+/// What a finished run says about itself (`summary.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub run: String,
+    pub scenario: String,
+    pub clock: String,
+    pub seed: u64,
+    /// Ticks simulated.
+    pub ticks: u64,
+    /// Simulated time reached [s].
+    pub sim_time: f64,
+    /// Wall-clock time of the tick loop [s].
+    pub wall_time: f64,
+    /// Ticks per wall-clock second.
+    pub ticks_per_second: f64,
+    pub robots_start: u32,
+    pub robots_end: u32,
+    /// Robots that stopped answering in lockstep (marked failed).
+    pub failed: Vec<u32>,
+    /// Robots whose node went away (liveliness token gone).
+    pub departed: Vec<u32>,
+    /// Bus messages refused by decode-and-validate, by kind.
+    pub rejected: std::collections::BTreeMap<String, u64>,
+    /// Why the run ended ("duration", "shutdown", "no robots").
+    pub end_reason: String,
+    pub final_metrics: Option<MetricsSample>,
+}
+
+/// Writes one run directory.
+#[derive(Debug)]
+pub struct Recorder {
+    dir: PathBuf,
+    metrics: BufWriter<File>,
+    poses: BufWriter<File>,
+    metrics_every_ticks: u64,
+}
+
+fn create(path: &Path) -> anyhow::Result<BufWriter<File>> {
+    let f = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    Ok(BufWriter::new(f))
+}
+
+impl Recorder {
+    /// Create `dir` (and parents) and write the resolved scenario into it.
+    pub fn create(dir: &Path, scenario: &Scenario) -> anyhow::Result<Recorder> {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating run directory {}", dir.display()))?;
+        std::fs::write(dir.join("scenario.toml"), scenario.to_toml_string())
+            .with_context(|| format!("writing {}", dir.join("scenario.toml").display()))?;
+        let mut metrics = create(&dir.join("metrics.csv"))?;
+        writeln!(metrics, "{METRICS_CSV_HEADER}")?;
+        let mut poses = create(&dir.join("poses.csv"))?;
+        writeln!(poses, "t,id,x,y,vx,vy")?;
+        let every = (scenario.metrics_every / scenario.dt).round().max(1.0) as u64;
+        Ok(Recorder {
+            dir: dir.to_path_buf(),
+            metrics,
+            poses,
+            metrics_every_ticks: every,
+        })
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Record the state after a tick: poses always, metrics every `metrics_every`.
+    /// Returns the metrics sample when one was taken.
+    pub fn record(&mut self, sim: &Sim) -> anyhow::Result<Option<MetricsSample>> {
+        let t = sim.time();
+        for (id, p, v) in sim.poses() {
+            writeln!(self.poses, "{t},{id},{},{},{},{}", p[0], p[1], v[0], v[1])?;
+        }
+        if sim.tick() % self.metrics_every_ticks == 0 {
+            let m = sim.metrics();
+            writeln!(self.metrics, "{}", m.csv_row())?;
+            return Ok(Some(m));
+        }
+        Ok(None)
+    }
+
+    /// Flush the CSVs and write `summary.json`.
+    pub fn finish(mut self, mut summary: Summary, sim: &Sim) -> anyhow::Result<Summary> {
+        self.metrics.flush()?;
+        self.poses.flush()?;
+        if summary.final_metrics.is_none() {
+            summary.final_metrics = Some(sim.metrics());
+        }
+        let path = self.dir.join("summary.json");
+        let json = serde_json::to_string_pretty(&summary)?;
+        std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
+        Ok(summary)
+    }
+}
