@@ -165,4 +165,58 @@ mod tests {
         assert!(initial_setup(&a).is_err());
         Ok(())
     }
+
+    #[test]
+    fn scenario_gives_parameters_guidance_and_spawn() -> anyhow::Result<()> {
+        let dir = std::env::temp_dir().join(format!("robot-node-scn-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let path = dir.join("s.toml");
+        std::fs::write(
+            &path,
+            r#"
+duration = 10.0
+[world]
+bounds = [0.0, 0.0, 10.0, 10.0]
+[robots]
+count = 2
+placement = { kind = "list", points = [[1.0, 2.0], [3.0, 4.0]] }
+[fluid]
+mass = 2.0
+[guidance]
+mode = "target"
+target = [9.0, 9.0]
+"#,
+        )?;
+        let p = path.to_string_lossy().into_owned();
+        let base = ["robot-node", "--id", "1", "--scenario", &p];
+        let s = initial_setup(&NodeArgs::try_parse_from(base)?)?;
+        assert_eq!(s.spawn, [3.0, 4.0]);
+        assert_eq!(s.params.mass, 2.0);
+        assert!(matches!(
+            s.guidance,
+            fluidswarm_fdl::Guidance::Target {
+                point: [9.0, 9.0],
+                ..
+            }
+        ));
+
+        // --set reaches the scenario; --spawn wins over its placement.
+        let args = [&base[..], &["--set", "fluid.mass=3", "--spawn", "0,0"]].concat();
+        let s = initial_setup(&NodeArgs::try_parse_from(args)?)?;
+        assert_eq!((s.params.mass, s.spawn), (3.0, [0.0, 0.0]));
+
+        // An id the scenario does not place, and a bad override, are errors.
+        let args = ["robot-node", "--id", "5", "--scenario", &p];
+        let e = format!(
+            "{:#}",
+            initial_setup(&NodeArgs::try_parse_from(args)?)
+                .err()
+                .unwrap_or_else(|| anyhow::anyhow!(""))
+        );
+        assert!(e.contains("--spawn"), "{e}");
+        let args = [&base[..], &["--set", "fluid.no_such_key=1"]].concat();
+        assert!(initial_setup(&NodeArgs::try_parse_from(args)?).is_err());
+        std::fs::remove_dir_all(&dir)?;
+        Ok(())
+    }
 }

@@ -372,3 +372,76 @@ async fn node_takes_the_ccl_parameters_queried_and_published() -> Result<()> {
     .await
     .map_err(|_| anyhow!("test over its {TEST_BUDGET:?} budget"))?
 }
+
+/// CPU and threads of one process from /proc: (utime + stime in clock ticks, threads).
+fn proc_usage(pid: u32) -> Result<(u64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
+    // Fields after the command name, which is in parentheses and may hold spaces.
+    let rest = stat
+        .rsplit_once(')')
+        .map(|(_, r)| r)
+        .ok_or_else(|| anyhow!("bad stat"))?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let num =
+        |i: usize| -> Result<u64> { Ok(f.get(i).ok_or_else(|| anyhow!("short stat"))?.parse()?) };
+    // state is f[0]; utime = field 14 → f[11], stime → f[12], num_threads = 20 → f[17].
+    Ok((num(11)? + num(12)?, num(17)?))
+}
+
+/// Load check, not run by default (`cargo test -p robot-node --test process -- --ignored
+/// --nocapture`): N nodes idle and then at 20 Hz; prints CPU and threads per node.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore]
+async fn many_nodes_are_cheap() -> Result<()> {
+    let n: u32 = std::env::var("NODES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(50);
+    let run = unique("load");
+    let keys = Keys::new(&run)?;
+    let (world, endpoint) = fake_world(&run).await?;
+    let outs = world.declare_subscriber(keys.all_out()).await.map_err(z)?;
+    let nodes = (0..n)
+        .map(|id| spawn_node(id, &run, &endpoint, &[]))
+        .collect::<Result<Vec<_>>>()?;
+    sleep(Duration::from_secs(3)).await;
+    let usage = |nodes: &[Child]| -> Result<(u64, u64)> {
+        nodes.iter().try_fold((0, 0), |(c, t), node| {
+            let (c1, t1) = proc_usage(node.child.id())?;
+            Ok((c + c1, t + t1))
+        })
+    };
+    let (c0, threads) = usage(&nodes)?;
+    sleep(Duration::from_secs(3)).await;
+    let (c1, _) = usage(&nodes)?;
+    println!(
+        "{n} nodes idle (hello phase): {:.1} % of one core in all, {:.1} threads per node",
+        (c1 - c0) as f64 / 3.0,
+        threads as f64 / n as f64
+    );
+    let mut answered = 0u64;
+    let start = Instant::now();
+    let mut tick = 1;
+    while start.elapsed() < Duration::from_secs(3) {
+        for id in 0..n {
+            world
+                .put(keys.robot_frame(id), encode(&frame(id, tick)))
+                .await
+                .map_err(z)?;
+        }
+        tick += 1;
+        sleep(Duration::from_millis(50)).await;
+        while let Ok(Some(_)) = outs.try_recv() {
+            answered += 1;
+        }
+    }
+    let (c2, _) = usage(&nodes)?;
+    println!(
+        "{n} nodes at 20 Hz: {:.1} % of one core in all, {answered} outputs for {} frames",
+        (c2 - c1) as f64 / 3.0,
+        (tick - 1) * n as u64
+    );
+    drop(nodes);
+    world.close().await.map_err(z)?;
+    Ok(())
+}
