@@ -373,6 +373,52 @@ async fn node_takes_the_ccl_parameters_queried_and_published() -> Result<()> {
     .map_err(|_| anyhow!("test over its {TEST_BUDGET:?} budget"))?
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn node_rejoins_a_restarted_world() -> Result<()> {
+    timeout(TEST_BUDGET, async {
+        let run = unique("restart");
+        let keys = Keys::new(&run)?;
+        let (world, endpoint) = fake_world(&run).await?;
+        let outs = world
+            .declare_subscriber(keys.robot_out(2))
+            .await
+            .map_err(z)?;
+        let node = spawn_node(2, &run, &endpoint, &[])?;
+        await_hello(&world, &keys, &node, 2).await?;
+        exchange(&world, &keys, &outs, &frame(2, 10)).await?;
+        drop(outs);
+        world.close().await.map_err(z)?;
+
+        // A new world on the same endpoint: the client session reconnects by itself, and
+        // the node, without frames for 2 s, says Hello again and follows ticks from 0.
+        let args = BusArgs {
+            run: run.clone(),
+            listen: vec![endpoint.clone()],
+            ..Default::default()
+        };
+        let world = open_session(&args, Role::Hub).await?;
+        let outs = world
+            .declare_subscriber(keys.robot_out(2))
+            .await
+            .map_err(z)?;
+        let hellos = world
+            .declare_subscriber(keys.robot_hello(2))
+            .await
+            .map_err(z)?;
+        timeout(Duration::from_secs(15), hellos.recv_async())
+            .await
+            .map_err(|_| anyhow!("no Hello to the new world; stderr:\n{}", node.stderr()))?
+            .map_err(z)?;
+        let out = exchange(&world, &keys, &outs, &frame(2, 0)).await?;
+        ensure!(out.tick == 0, "{out:?}");
+        drop(node);
+        world.close().await.map_err(z)?;
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("test over its {TEST_BUDGET:?} budget"))?
+}
+
 /// CPU and threads of one process from /proc: (utime + stime in clock ticks, threads).
 fn proc_usage(pid: u32) -> Result<(u64, u64)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
