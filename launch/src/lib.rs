@@ -1,1 +1,343 @@
-//! swarm-launch: start, watch and record whole swarms
+//! # swarm-launch — start, watch and record whole swarms
+//!
+//! - `swarm-launch run SCENARIO` starts world-sim and one robot-node process per robot on
+//!   a loopback zenoh endpoint, shows progress, stops every process it started and leaves
+//!   the run directory (`metrics.csv`, `poses.csv`, `summary.json`, `scenario.toml`,
+//!   `logs/`).
+//! - `swarm-launch run --in-process SCENARIO` runs the same world model and robot logic in
+//!   one process without the bus: the test oracle ([`inprocess`]).
+//! - `swarm-launch check SCENARIO` only validates.
+//!
+//! [`supervisor`] owns the child processes: none outlives the launcher.
+
+pub mod inprocess;
+pub mod supervisor;
+
+use std::net::{TcpStream, ToSocketAddrs};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context};
+use fluidswarm_bus::Shutdown;
+use fluidswarm_protocol::Keys;
+use fluidswarm_scenario::Scenario;
+use fluidswarm_world::Sim;
+use supervisor::{spawn, Children};
+use world_sim::Summary;
+
+/// Where world-sim listens unless `--listen` says otherwise.
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "swarm-launch",
+    about = "Start, watch and record fluidswarm runs"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum Command {
+    /// Run a scenario: world-sim plus one robot-node process per robot.
+    Run(RunArgs),
+    /// Validate a scenario (schema, ranges, terrain image) without starting anything.
+    Check {
+        scenario: PathBuf,
+        /// Override a scenario value, `KEY=VALUE` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Run directory (default: runs/<scenario name>-<unix time>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Override a scenario value, `KEY=VALUE` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Seed for every random draw (overrides the scenario's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// zenoh endpoint world-sim listens on; robots connect to it.
+    #[arg(long, value_name = "ENDPOINT", default_value = DEFAULT_LISTEN)]
+    pub listen: String,
+    /// Run name: the key prefix `fluidswarm/<run>/` (default: derived from the run directory).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// No progress output (for scripts).
+    #[arg(long)]
+    pub quiet: bool,
+    /// Run world model and robot logic in this process, without the bus (the test oracle).
+    #[arg(long)]
+    pub in_process: bool,
+    /// Directory holding the world-sim and robot-node binaries (default: next to this one).
+    #[arg(long, value_name = "DIR")]
+    pub bin_dir: Option<PathBuf>,
+}
+
+impl RunArgs {
+    /// The scenario overrides, with `--seed` last so it wins.
+    fn overrides(&self) -> Vec<String> {
+        let mut sets = self.set.clone();
+        if let Some(seed) = self.seed {
+            sets.push(format!("seed={seed}"));
+        }
+        sets
+    }
+}
+
+/// Load and fully validate a scenario, including that its world can be built.
+pub fn check(scenario: &Path, set: &[String]) -> anyhow::Result<Scenario> {
+    let s = Scenario::load(scenario, set).map_err(|e| anyhow!("{e}"))?;
+    Sim::new(&s).map_err(|e| anyhow!("{}: {e}", scenario.display()))?;
+    Ok(s)
+}
+
+/// A run name from a directory name: the characters a key expression chunk allows.
+fn run_name_for(dir: &Path) -> String {
+    let raw = dir
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".into());
+    let mut name: String = raw
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(64)
+        .collect();
+    if name.is_empty() {
+        name.push_str("run");
+    }
+    name
+}
+
+fn default_out(scenario: &Scenario) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let name = if scenario.name.is_empty() {
+        "run"
+    } else {
+        &scenario.name
+    };
+    PathBuf::from("runs").join(format!("{name}-{secs}"))
+}
+
+/// `host:port` of a `tcp/host:port` endpoint.
+fn tcp_addr(endpoint: &str) -> anyhow::Result<String> {
+    let rest = endpoint.strip_prefix("tcp/").ok_or_else(|| {
+        anyhow!("--listen {endpoint}: only tcp/<host>:<port> endpoints are supported")
+    })?;
+    let addr = rest.split('#').next().unwrap_or(rest);
+    Ok(addr.to_string())
+}
+
+fn find_binary(dir: &Option<PathBuf>, name: &str) -> anyhow::Result<PathBuf> {
+    let dir = match dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .context("locating swarm-launch")?
+            .parent()
+            .map(Path::to_path_buf)
+            .ok_or_else(|| anyhow!("swarm-launch has no parent directory"))?,
+    };
+    let path = dir.join(name);
+    if !path.is_file() {
+        bail!(
+            "{name} not found at {} (build the workspace with `cargo build`, or pass --bin-dir)",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
+/// The last `n` lines of a file, for error messages.
+fn tail(path: &Path, n: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].join("\n")
+}
+
+/// Sim time and robot count from the last row of `metrics.csv`.
+fn progress(dir: &Path) -> Option<(f64, u32, f64)> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).ok()?;
+    let last = text.lines().last()?;
+    let mut cols = last.split(',');
+    let t = cols.next()?.parse().ok()?;
+    let _tick = cols.next()?;
+    let robots = cols.next()?.parse().ok()?;
+    let coverage = cols.next()?.parse().ok()?;
+    Some((t, robots, coverage))
+}
+
+/// Run a scenario as the command line says; returns the run's summary.
+pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, Summary)> {
+    let sets = args.overrides();
+    let scenario = check(&args.scenario, &sets)?;
+    let dir = args.out.clone().unwrap_or_else(|| default_out(&scenario));
+    let run_name = args.run.clone().unwrap_or_else(|| run_name_for(&dir));
+    Keys::new(&run_name).map_err(|e| anyhow!("--run {run_name}: {e}"))?;
+
+    if args.in_process {
+        let summary = inprocess::run(&scenario, &run_name, &dir)?;
+        return Ok((dir, summary));
+    }
+
+    let world_bin = find_binary(&args.bin_dir, "world-sim")?;
+    let node_bin = find_binary(&args.bin_dir, "robot-node")?;
+    let addr = tcp_addr(&args.listen)?;
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+    let scenario_path = args.scenario.display().to_string();
+    let common = |extra: &[String]| {
+        let mut v = vec!["--scenario".to_string(), scenario_path.clone()];
+        for s in &sets {
+            v.push("--set".into());
+            v.push(s.clone());
+        }
+        v.extend(["--run".to_string(), run_name.clone()]);
+        v.extend_from_slice(extra);
+        v
+    };
+
+    let mut children = Children::default();
+    let world_log = logs.join("world-sim.log");
+    let world_args = common(&[
+        "--out".into(),
+        dir.display().to_string(),
+        "--listen".into(),
+        args.listen.clone(),
+        "--log-file".into(),
+        world_log.display().to_string(),
+    ]);
+    children.push(spawn("world-sim", &world_bin, &world_args, &world_log)?);
+    wait_for_port(&addr, &mut children, &world_log).await?;
+
+    for id in 0..scenario.robots.count {
+        let log = logs.join(format!("robot-{id}.log"));
+        let node_args = common(&[
+            "--id".into(),
+            id.to_string(),
+            "--connect".into(),
+            args.listen.clone(),
+            "--log-file".into(),
+            log.display().to_string(),
+        ]);
+        children.push(spawn(
+            &format!("robot-node {id}"),
+            &node_bin,
+            &node_args,
+            &log,
+        )?);
+    }
+
+    let bar = (!args.quiet).then(|| {
+        let bar = indicatif::ProgressBar::new((scenario.duration * 1000.0).round() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{bar:30}] sim {msg} ({elapsed} wall)",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar
+    });
+    let started = Instant::now();
+    let world_status = loop {
+        if let Some(status) = children.procs[0].poll() {
+            break Some(status);
+        }
+        if shutdown.is_triggered() {
+            break None;
+        }
+        if let Some(bar) = &bar {
+            if let Some((t, robots, coverage)) = progress(&dir) {
+                bar.set_position((t * 1000.0) as u64);
+                bar.set_message(format!(
+                    "{t:.1}/{:.1} s, {robots} robots, coverage {coverage:.1} m²",
+                    scenario.duration
+                ));
+            }
+            bar.tick();
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(200)) => {}
+            _ = shutdown.recv() => {}
+        }
+    };
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    if world_status.is_none() {
+        // Stopped by the user: world-sim first, so it writes what it recorded.
+        children.procs[0].terminate();
+        if !children.wait_one(0, Duration::from_secs(5)).await {
+            children.procs[0].kill();
+        }
+    }
+    // Nodes leave on world/end; give them a moment, then make sure.
+    if !children.wait_all(Duration::from_secs(3)).await {
+        children.stop_all(Duration::from_secs(2)).await;
+    }
+    let status = children.procs[0].poll();
+    drop(children);
+
+    let summary_path = dir.join("summary.json");
+    let summary: Summary = match std::fs::read_to_string(&summary_path) {
+        Ok(text) => serde_json::from_str(&text)
+            .with_context(|| format!("reading {}", summary_path.display()))?,
+        Err(_) => bail!(
+            "world-sim ended ({}) without writing {}; last lines of its log:\n{}",
+            status.map_or("killed".to_string(), |s| s.to_string()),
+            summary_path.display(),
+            tail(&world_log, 15)
+        ),
+    };
+    if !args.quiet {
+        eprintln!(
+            "run finished in {:.1} s wall: {} ticks ({:.0} ticks/s), {} robots at the end",
+            started.elapsed().as_secs_f64(),
+            summary.ticks,
+            summary.ticks_per_second,
+            summary.robots_end
+        );
+    }
+    Ok((dir, summary))
+}
+
+/// Wait until world-sim accepts connections on `addr` (or fails).
+async fn wait_for_port(addr: &str, children: &mut Children, log: &Path) -> anyhow::Result<()> {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let reachable = addr
+            .to_socket_addrs()
+            .ok()
+            .and_then(|mut a| a.next())
+            .is_some_and(|a| TcpStream::connect_timeout(&a, Duration::from_millis(200)).is_ok());
+        if reachable {
+            return Ok(());
+        }
+        if let Some(status) = children.procs[0].poll() {
+            bail!(
+                "world-sim exited ({status}) before listening on {addr}; last lines of its log:\n{}",
+                tail(log, 15)
+            );
+        }
+        if Instant::now() >= deadline {
+            bail!("world-sim is not listening on {addr} after 20 s");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}

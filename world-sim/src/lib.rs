@@ -184,7 +184,8 @@ impl<'s> World<'s> {
     fn event(&self, what: &str, sample: Sample) -> Option<Event> {
         let key = sample.key_expr().as_str();
         let Some(key_id) = self.keys.robot_id(key) else {
-            self.rejects.reject(what, "key", &format!("unexpected key {key}"));
+            self.rejects
+                .reject(what, "key", &format!("unexpected key {key}"));
             return None;
         };
         match what {
@@ -334,7 +335,11 @@ impl<'s> World<'s> {
         }
         let n = self.sim.robot_ids().len();
         if (n as u32) < self.expect && !self.shutdown.is_triggered() {
-            warn!(joined = n, expect = self.expect, "join timeout: starting anyway");
+            warn!(
+                joined = n,
+                expect = self.expect,
+                "join timeout: starting anyway"
+            );
         }
     }
 
@@ -359,7 +364,11 @@ impl<'s> World<'s> {
             ClockMode::Realtime => self.realtime(total_ticks, &mut recorder).await?,
         };
         let wall = started.elapsed().as_secs_f64();
-        info!(ticks = self.sim.tick(), wall_s = wall, "run ended: {end_reason}");
+        info!(
+            ticks = self.sim.tick(),
+            wall_s = wall,
+            "run ended: {end_reason}"
+        );
         self.end(&end_reason).await;
         let summary = Summary {
             run: self.keys.run().to_string(),
@@ -457,7 +466,10 @@ impl<'s> World<'s> {
                 return Ok("shutdown".into());
             }
             for id in waiting {
-                warn!(robot = id, tick, "no answer within {timeout:?}: marked failed");
+                warn!(
+                    robot = id,
+                    tick, "no answer within {timeout:?}: marked failed"
+                );
                 self.failed.insert(id);
                 self.ever_failed.insert(id);
             }

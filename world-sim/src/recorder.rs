@@ -10,10 +10,10 @@ use anyhow::Context;
 use fluidswarm_protocol::{MetricsSample, METRICS_CSV_HEADER};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::Sim;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What a finished run says about itself (`summary.json`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Summary {
     pub run: String,
     pub scenario: String,
