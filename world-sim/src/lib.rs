@@ -519,7 +519,7 @@ impl<'s> World<'s> {
             let outputs: Vec<RobotOutput> = held
                 .values()
                 .filter(|(_, at)| now.duration_since(*at) <= WATCHDOG)
-                .map(|(o, _)| RobotOutput { tick, ..o.clone() })
+                .map(|(o, _)| RobotOutput { tick, ..*o })
                 .collect();
             self.sim.apply(&outputs);
             self.record(recorder).await?;

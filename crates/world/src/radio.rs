@@ -2,14 +2,18 @@
 //! wireless link of range R_c, and measures their relative positions).
 //!
 //! Every random draw is a pure function of `(seed, tick, sender, receiver, purpose)`: a
-//! fresh ChaCha8 stream is seeded from a SplitMix64 hash of the tuple. So a draw never
-//! depends on how many other draws were made before it or in which order robots are
-//! visited — adding a robot, removing one or iterating differently cannot change what
-//! any other pair experiences, and a run is reproducible from its seed alone.
+//! fresh stream is seeded from a SplitMix64 hash of the tuple. So a draw never depends on
+//! how many other draws were made before it or in which order robots are visited —
+//! adding a robot, removing one or iterating differently cannot change what any other
+//! pair experiences, and a run is reproducible from its seed alone.
+//!
+//! The stream itself is SplitMix64 ([`PairRng`]), not ChaCha: a swarm of 1000 robots
+//! makes ~60 000 (sender, receiver) draws per tick, and seeding a ChaCha8 block per draw
+//! cost more than the rest of the tick. SplitMix64 passes BigCrush, and the only thing
+//! asked of it here is a handful of uniform and Gaussian variates per tuple.
 
 use fluidswarm_scenario::{LossModel, RadioSpec};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::{Rng, RngCore};
 use rand_distr::{Distribution, Normal};
 
 /// What a draw is for; part of the hash so the loss and noise streams are independent.
@@ -28,6 +32,31 @@ fn splitmix(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
+}
+
+/// The random stream of one tuple: SplitMix64 from a hashed seed.
+#[derive(Debug, Clone)]
+pub struct PairRng {
+    state: u64,
+}
+
+impl RngCore for PairRng {
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+
+    fn next_u64(&mut self) -> u64 {
+        let out = splitmix(self.state);
+        self.state = self.state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        out
+    }
+
+    fn fill_bytes(&mut self, dst: &mut [u8]) {
+        for chunk in dst.chunks_mut(8) {
+            let bytes = self.next_u64().to_le_bytes();
+            chunk.copy_from_slice(&bytes[..chunk.len()]);
+        }
+    }
 }
 
 /// The radio channel's parameters and seed.
@@ -65,12 +94,12 @@ impl Radio {
     }
 
     /// The random stream of one `(tick, sender, receiver, purpose)`.
-    pub fn rng(&self, tick: u64, sender: u32, receiver: u32, purpose: Purpose) -> ChaCha8Rng {
+    pub fn rng(&self, tick: u64, sender: u32, receiver: u32, purpose: Purpose) -> PairRng {
         let mut h = splitmix(self.seed);
         for word in [tick, u64::from(sender), u64::from(receiver), purpose as u64] {
             h = splitmix(h ^ word);
         }
-        ChaCha8Rng::seed_from_u64(h)
+        PairRng { state: h }
     }
 
     /// Probability that a broadcast over `distance` from a sender of range `comm_radius`

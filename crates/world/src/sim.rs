@@ -43,7 +43,7 @@
 //! (seed, tick, sender, receiver, purpose) ([`crate::radio`]): the same scenario, seed and
 //! outputs give bit-identical frames, whatever the order of the outputs passed in.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 
 use fluidswarm_fdl::Neighbor;
 use fluidswarm_protocol::{Broadcast, MetricsSample, RobotOutput, SensorFrame, PROTOCOL_VERSION};
@@ -68,6 +68,17 @@ struct Body {
     last: Option<Broadcast>,
 }
 
+/// The broadcasts delivered in the frame of one tick.
+#[derive(Debug, Clone, Default)]
+struct Slot {
+    /// Frame tick of delivery.
+    tick: u64,
+    /// (sender, broadcast), one per sender, sorted by sender.
+    broadcasts: Vec<(u32, Broadcast)>,
+    /// (receiver, sender, index into `broadcasts`), sorted.
+    deliveries: Vec<(u32, u32, usize)>,
+}
+
 /// The simulated world of one run.
 #[derive(Debug, Clone)]
 pub struct Sim {
@@ -82,8 +93,8 @@ pub struct Sim {
     default_comm_radius: f64,
     initial_velocity: [f64; 2],
     bodies: BTreeMap<u32, Body>,
-    /// Broadcasts in flight, keyed (frame tick of delivery, receiver, sender).
-    in_flight: BTreeMap<(u64, u32, u32), Broadcast>,
+    /// Broadcasts in flight, one slot per frame tick of delivery, oldest first.
+    in_flight: VecDeque<Slot>,
     collisions: u64,
     delivered: u64,
     dropped: u64,
@@ -149,7 +160,7 @@ impl Sim {
                 [0.0, 0.0]
             },
             bodies: BTreeMap::new(),
-            in_flight: BTreeMap::new(),
+            in_flight: VecDeque::new(),
             collisions: 0,
             delivered: 0,
             dropped: 0,
@@ -192,7 +203,9 @@ impl Sim {
     /// lists, metrics and poses; its broadcasts in flight are discarded.
     pub fn remove_robot(&mut self, id: u32) {
         if self.bodies.remove(&id).is_some() {
-            self.in_flight.retain(|&(_, r, s), _| r != id && s != id);
+            for slot in &mut self.in_flight {
+                slot.deliveries.retain(|&(r, s, _)| r != id && s != id);
+            }
         }
     }
 
@@ -230,14 +243,19 @@ impl Sim {
     /// sorted by id). Does not change the world: calling it twice gives the same frames.
     pub fn frames(&self) -> Vec<SensorFrame> {
         let time = self.time();
+        let slot = self.in_flight.iter().find(|s| s.tick == self.tick);
         self.bodies
             .iter()
             .map(|(&id, body)| {
-                let range = (self.tick, id, 0)..=(self.tick, id, u32::MAX);
-                let neighbors = self
-                    .in_flight
-                    .range(range)
-                    .filter_map(|(&(_, _, sender), b)| {
+                let heard = slot.map_or(&[][..], |s| {
+                    let lo = s.deliveries.partition_point(|d| d.0 < id);
+                    let hi = s.deliveries.partition_point(|d| d.0 <= id);
+                    &s.deliveries[lo..hi]
+                });
+                let neighbors = heard
+                    .iter()
+                    .filter_map(|&(_, sender, k)| {
+                        let b = &slot?.broadcasts[k].1;
                         let other = self.bodies.get(&sender)?;
                         let noise = self.radio.noise(self.tick, sender, id);
                         Some(Neighbor {
@@ -322,12 +340,17 @@ impl Sim {
             .filter(|r| r.is_finite())
             .fold(0.0, f64::max);
         let index = SpatialIndex::new(&positions, max_rc.max(1e-6));
-        let deliver_at = self.tick + 1 + self.latency_ticks;
+        let mut slot = Slot {
+            tick: self.tick + 1 + self.latency_ticks,
+            ..Slot::default()
+        };
         for (&sender, out) in &by_id {
             let b = out.broadcast;
             if b.validate().is_err() {
                 continue;
             }
+            let bidx = slot.broadcasts.len();
+            slot.broadcasts.push((sender, b));
             if let Some(body) = self.bodies.get_mut(&sender) {
                 body.last = Some(b);
             }
@@ -345,15 +368,19 @@ impl Sim {
                     .radio
                     .delivered(self.tick, sender, receiver, d, b.comm_radius)
                 {
-                    self.in_flight.insert((deliver_at, receiver, sender), b);
+                    slot.deliveries.push((receiver, sender, bidx));
                     self.delivered += 1;
                 } else {
                     self.dropped += 1;
                 }
             }
         }
+        slot.deliveries.sort_unstable();
         // This tick's deliveries were in this tick's frames; drop them.
-        self.in_flight = self.in_flight.split_off(&(self.tick + 1, 0, 0));
+        while self.in_flight.front().is_some_and(|s| s.tick <= self.tick) {
+            self.in_flight.pop_front();
+        }
+        self.in_flight.push_back(slot);
         self.tick += 1;
     }
 
