@@ -222,6 +222,13 @@ impl Occupancy {
         p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3]
     }
 
+    /// Whether `p` lies strictly inside the bounds: where a body may be when the edges are
+    /// walls (never on a wall, so a sensed wall is always at a range > 0).
+    pub fn strictly_inside(&self, p: [f64; 2]) -> bool {
+        let b = &self.bounds;
+        p[0] > b[0] && p[0] < b[2] && p[1] > b[1] && p[1] < b[3]
+    }
+
     /// The combined grid's verdict at `p`: outside the grid, blocked when the edges are
     /// walls, free otherwise.
     pub fn blocked_at(&self, p: [f64; 2]) -> bool {
@@ -257,13 +264,13 @@ impl Occupancy {
             .collect()
     }
 
-    /// Whether a body may stand at `p`: finite, inside the bounds when they are walls, not
+    /// Whether a body may stand at `p`: finite, strictly inside the bounds when they are walls, not
     /// on a slope cell, not inside a solid and not on a thin wall.
     pub fn is_free(&self, p: [f64; 2]) -> bool {
         if !(p[0].is_finite() && p[1].is_finite()) {
             return false;
         }
-        if self.walls && !self.in_bounds(p) {
+        if self.walls && !self.strictly_inside(p) {
             return false;
         }
         if self.terrain_blocked(p) {
@@ -286,7 +293,7 @@ impl Occupancy {
         if !(q[0].is_finite() && q[1].is_finite()) {
             return false;
         }
-        if self.walls && !self.in_bounds(q) {
+        if self.walls && !self.strictly_inside(q) {
             return false;
         }
         let d = [q[0] - p[0], q[1] - p[1]];

@@ -209,6 +209,16 @@ impl Sim {
         }
     }
 
+    /// Whether robot `id` has a body.
+    pub fn contains(&self, id: u32) -> bool {
+        self.bodies.contains_key(&id)
+    }
+
+    /// Number of live robots.
+    pub fn robot_count(&self) -> usize {
+        self.bodies.len()
+    }
+
     /// Ids of the live robots, sorted.
     pub fn robot_ids(&self) -> Vec<u32> {
         self.bodies.keys().copied().collect()
