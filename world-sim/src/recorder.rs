@@ -88,6 +88,8 @@ impl Recorder {
         if sim.tick() % self.metrics_every_ticks == 0 {
             let m = sim.metrics();
             writeln!(self.metrics, "{}", m.csv_row())?;
+            // Flushed per sample so progress readers (swarm-launch, tests) see it live.
+            self.metrics.flush()?;
             return Ok(Some(m));
         }
         Ok(None)

@@ -1,0 +1,370 @@
+//! The distributed loop with real processes over loopback: world-sim plus one robot-node
+//! process per robot, in lockstep.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use fluidswarm_tests::{
+    bin, free_port, pids_with, scratch, serial, summary, workspace, Csv, Procs,
+};
+
+/// Start world-sim and `n` robot nodes of `scenario` on a fresh port and run name.
+fn start_swarm(scenario: &Path, dir: &Path, n: u32, extra: &[&str]) -> (Procs, String) {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let run = dir
+        .file_name()
+        .and_then(|s| s.to_str())
+        .expect("scratch dir name")
+        .replace('.', "_");
+    let mut sets = Vec::new();
+    for s in extra {
+        sets.push("--set".to_string());
+        sets.push(s.to_string());
+    }
+    let mut procs = Procs::default();
+    let mut world_args = vec![
+        "--scenario".to_string(),
+        scenario.display().to_string(),
+        "--out".into(),
+        dir.join("run").display().to_string(),
+        "--run".into(),
+        run.clone(),
+        "--listen".into(),
+        endpoint.clone(),
+    ];
+    world_args.extend(sets.iter().cloned());
+    procs.spawn(
+        "world-sim",
+        &bin("world-sim"),
+        &world_args,
+        &dir.join("world-sim.log"),
+    );
+    // Nodes connect as zenoh clients and fail fast if nobody listens yet.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "world-sim never listened");
+        assert!(
+            procs.running().contains(&"world-sim".to_string()),
+            "world-sim exited early: {}",
+            std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for id in 0..n {
+        let mut args = vec![
+            "--id".to_string(),
+            id.to_string(),
+            "--scenario".into(),
+            scenario.display().to_string(),
+            "--run".into(),
+            run.clone(),
+            "--connect".into(),
+            endpoint.clone(),
+        ];
+        args.extend(sets.iter().cloned());
+        procs.spawn(
+            &format!("robot-{id}"),
+            &bin("robot-node"),
+            &args,
+            &dir.join(format!("robot-{id}.log")),
+        );
+    }
+    (procs, run)
+}
+
+fn corridor() -> std::path::PathBuf {
+    workspace().join("tests/scenarios/corridor.toml")
+}
+
+/// Wait for world-sim to finish and every node to leave on world/end.
+fn finish(procs: &mut Procs, dir: &Path) {
+    let status = procs.wait("world-sim", Duration::from_secs(240));
+    let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "world-sim: {status:?}\n{log}"
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !procs.running().is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        procs.running().is_empty(),
+        "nodes still running after world/end: {:?}",
+        procs.running()
+    );
+}
+
+#[test]
+fn a_lockstep_swarm_spreads_stays_connected_and_never_enters_an_obstacle() {
+    let _serial = serial();
+    let dir = scratch("spread");
+    let (mut procs, _) = start_swarm(&corridor(), &dir, 20, &[]);
+    finish(&mut procs, &dir);
+    let run = dir.join("run");
+
+    let metrics = Csv::read(&run.join("metrics.csv"));
+    let sep = metrics.column("mean_separation");
+    let comps = metrics.column("components");
+    let robots = metrics.column("robots");
+    assert!(metrics.rows.len() >= 30, "a sample every 0.5 s over 15 s");
+    assert!(robots.iter().all(|&r| r == 20.0), "{robots:?}");
+    // Released 0.4 m apart, the gas spreads toward the spacing R_d sets.
+    let last = sep[sep.len() - 1];
+    assert!(sep[0] < 1.0, "starts compact: {}", sep[0]);
+    assert!(
+        last > 1.4 * sep[0],
+        "spread out: mean separation {} → {last}",
+        sep[0]
+    );
+    assert!(
+        comps.iter().all(|&c| c == 1.0),
+        "stays one radio component: {comps:?}"
+    );
+
+    // No body ever inside the obstacle (circle at (7.5, 4), r = 1) or out of bounds.
+    let poses = Csv::read(&run.join("poses.csv"));
+    let (x, y) = (poses.col("x"), poses.col("y"));
+    assert!(poses.rows.len() >= 20 * 300);
+    for row in &poses.rows {
+        let d = ((row[x] - 7.5).powi(2) + (row[y] - 4.0).powi(2)).sqrt();
+        assert!(d >= 1.0, "a body entered the obstacle: {row:?}");
+        assert!(
+            row[x] > 0.0 && row[x] < 14.0 && row[y] > 0.0 && row[y] < 8.0,
+            "{row:?}"
+        );
+    }
+    // The force drives robots onto the obstacle: it was actually met.
+    let closest = poses
+        .rows
+        .iter()
+        .map(|r| ((r[x] - 7.5).powi(2) + (r[y] - 4.0).powi(2)).sqrt())
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        closest < 1.8,
+        "the swarm reached the obstacle: closest {closest}"
+    );
+
+    let s = summary(&run);
+    assert_eq!(s["end_reason"], "duration");
+    assert_eq!(s["ticks"], 300);
+    assert!(s["failed"].as_array().is_some_and(|a| a.is_empty()), "{s}");
+}
+
+#[test]
+fn the_bus_run_and_the_in_process_oracle_write_identical_poses() {
+    let _serial = serial();
+    let dir = scratch("differential");
+    let sets = [
+        "radio.loss=0.15",
+        "radio.noise_std=0.05",
+        "radio.latency_ticks=1",
+        "duration=8",
+    ];
+    let (mut procs, _) = start_swarm(&corridor(), &dir, 20, &sets);
+    finish(&mut procs, &dir);
+
+    let oracle = dir.join("oracle");
+    let mut args = vec![
+        "run".to_string(),
+        corridor().display().to_string(),
+        "--in-process".into(),
+        "--quiet".into(),
+        "--out".into(),
+        oracle.display().to_string(),
+    ];
+    for s in sets {
+        args.push("--set".into());
+        args.push(s.into());
+    }
+    let status = std::process::Command::new(bin("swarm-launch"))
+        .args(&args)
+        .status()
+        .expect("running swarm-launch");
+    assert!(status.success());
+
+    let bus = std::fs::read(dir.join("run/poses.csv")).expect("bus poses");
+    let inproc = std::fs::read(oracle.join("poses.csv")).expect("oracle poses");
+    assert!(bus.len() > 10_000);
+    assert!(
+        bus == inproc,
+        "poses.csv differ between the bus run and the oracle"
+    );
+    // Loss and noise were really on: the radio dropped some broadcasts.
+    let m = Csv::read(&oracle.join("metrics.csv"));
+    let dropped = m.column("dropped");
+    assert!(dropped[dropped.len() - 1] > 0.0);
+    assert_eq!(
+        std::fs::read(dir.join("run/metrics.csv")).expect("bus metrics"),
+        std::fs::read(oracle.join("metrics.csv")).expect("oracle metrics"),
+    );
+}
+
+#[test]
+fn sigkilled_robots_are_gone_and_the_run_finishes() {
+    let _serial = serial();
+    let dir = scratch("sigkill");
+    let (mut procs, _) = start_swarm(&corridor(), &dir, 20, &["duration=60"]);
+    let metrics = dir.join("run/metrics.csv");
+    // Wait until the run is under way (sim time ≥ 2 s), then SIGKILL two nodes.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let t = std::fs::read_to_string(&metrics)
+            .ok()
+            .and_then(|s| s.lines().last()?.split(',').next()?.parse::<f64>().ok())
+            .unwrap_or(0.0);
+        if t >= 2.0 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the run never got going");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    procs.kill("robot-3");
+    procs.kill("robot-11");
+    finish(&mut procs, &dir);
+
+    let run = dir.join("run");
+    let s = summary(&run);
+    assert_eq!(s["end_reason"], "duration");
+    assert_eq!(s["robots_start"], 20);
+    assert_eq!(s["robots_end"], 18, "{s}");
+    let departed: Vec<u64> = s["departed"]
+        .as_array()
+        .expect("departed list")
+        .iter()
+        .filter_map(|v| v.as_u64())
+        .collect();
+    assert!(
+        departed.contains(&3) && departed.contains(&11),
+        "{departed:?}"
+    );
+
+    let poses = Csv::read(&run.join("poses.csv"));
+    let (t, id) = (poses.col("t"), poses.col("id"));
+    let last_seen = |who: f64| {
+        poses
+            .rows
+            .iter()
+            .filter(|r| r[id] == who)
+            .map(|r| r[t])
+            .fold(0.0, f64::max)
+    };
+    for who in [3.0, 11.0] {
+        let seen = last_seen(who);
+        assert!(
+            seen >= 2.0 && seen < 59.0,
+            "robot {who} last seen at {seen}"
+        );
+    }
+    assert_eq!(last_seen(4.0), 60.0, "the others run to the end");
+    let m = Csv::read(&run.join("metrics.csv"));
+    let robots = m.column("robots");
+    assert_eq!(robots[robots.len() - 1], 18.0);
+}
+
+#[test]
+fn swarm_launch_runs_a_scenario_and_leaves_no_process() {
+    let _serial = serial();
+    let dir = scratch("launch");
+    let out = dir.join("run");
+    let port = free_port();
+    let status = std::process::Command::new(bin("swarm-launch"))
+        .args([
+            "run",
+            &workspace()
+                .join("launch/scenarios/spread.toml")
+                .display()
+                .to_string(),
+            "--quiet",
+            "--set",
+            "duration=3",
+            "--seed",
+            "42",
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--out",
+            &out.display().to_string(),
+        ])
+        .status()
+        .expect("running swarm-launch");
+    assert!(status.success());
+    for f in ["metrics.csv", "poses.csv", "summary.json", "scenario.toml"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let s = summary(&out);
+    assert_eq!(s["seed"], 42);
+    assert_eq!(s["ticks"], 60);
+    assert_eq!(s["robots_end"], 20);
+    assert_eq!(
+        std::fs::read_dir(out.join("logs")).expect("logs").count(),
+        21,
+        "one log per process"
+    );
+    let resolved = std::fs::read_to_string(out.join("scenario.toml")).expect("scenario");
+    assert!(resolved.contains("seed = 42"), "{resolved}");
+    // Every process it started is gone.
+    let left = pids_with(&format!("{}", out.display()));
+    assert!(left.is_empty(), "processes left behind: {left:?}");
+}
+
+#[test]
+fn a_bad_scenario_is_refused_naming_the_problem() {
+    let dir = scratch("bad");
+    let world = "[world]\nbounds = [0.0, 0.0, 10.0, 10.0]\n";
+    let cases = [
+        (
+            format!("duration = 5\n{world}[fluid]\ngas_constnt = 1.0\n"),
+            "gas_constnt",
+        ),
+        (
+            format!("duration = 5\n{world}[fluid]\ncompressibility = \"plasma\"\n"),
+            "plasma",
+        ),
+        (
+            "duration = 5\n[world.terrain]\nimage = \"missing.png\"\n".to_string(),
+            "missing.png",
+        ),
+        (
+            format!("duration = 5\n{world}[fluid]\ngas_constant = nan\n"),
+            "gas_constant",
+        ),
+        (format!("durration = 5\n{world}"), "durration"),
+    ];
+    for (i, (text, needle)) in cases.iter().enumerate() {
+        let path = dir.join(format!("bad-{i}.toml"));
+        std::fs::write(&path, text).expect("write scenario");
+        let out = std::process::Command::new(bin("swarm-launch"))
+            .args(["check", &path.display().to_string()])
+            .output()
+            .expect("running swarm-launch check");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "accepted: {text}");
+        assert!(stderr.contains(needle), "`{needle}` not named in: {stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    let ok = std::process::Command::new(bin("swarm-launch"))
+        .args([
+            "check",
+            &workspace()
+                .join("launch/scenarios/spread.toml")
+                .display()
+                .to_string(),
+        ])
+        .output()
+        .expect("running swarm-launch check");
+    assert!(ok.status.success());
+}
+
+#[test]
+fn pids_helper_finds_a_live_process() {
+    // The no-orphans assertion above is only as good as this lookup.
+    let mut child = std::process::Command::new("sleep")
+        .arg("30")
+        .spawn()
+        .expect("sleep");
+    let found = pids_with("sleep 30");
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(found.contains(&child.id()), "{found:?}");
+}
