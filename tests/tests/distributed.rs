@@ -253,7 +253,7 @@ fn sigkilled_robots_are_gone_and_the_run_finishes() {
     for who in [3.0, 11.0] {
         let seen = last_seen(who);
         assert!(
-            seen >= 2.0 && seen < 59.0,
+            (2.0..59.0).contains(&seen),
             "robot {who} last seen at {seen}"
         );
     }
