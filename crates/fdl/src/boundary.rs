@@ -126,11 +126,11 @@ pub fn proximity(distance: f64, params: &FluidParams) -> f64 {
     (d / (2.0 * rs - d)).clamp(0.0, 1.0)
 }
 
-/// Thermal boundary condition (46): T = T_amb + (1 − k)(T_b − T_amb); with the default
-/// T_b = 2·T_amb this is the thesis's T_amb + (1 − k)T_amb.
+/// Thermal boundary condition (46): T = T_amb + (1 − k)(T_b − T_amb) with
+/// T_b = ratio·T_amb; with the default ratio 2 this is the thesis's T_amb + (1 − k)T_amb.
 pub fn temperature(k: f64, params: &FluidParams) -> f64 {
     let t_amb = params.ambient_temperature;
-    t_amb + (1.0 - k) * (params.boundary_temperature - t_amb)
+    t_amb + (1.0 - k) * (params.boundary_temperature_ratio - 1.0) * t_amb
 }
 
 /// Normal avoidance force (45): A/(k + 0.001) along the surface normal, away from it.
@@ -270,6 +270,14 @@ mod tests {
         assert_eq!(temperature(1.0, &p), 1.0);
         assert_eq!(temperature(0.0, &p), 2.0);
         assert_eq!(temperature(0.5, &p), 1.5);
+        // The surface stays hotter than the robots whatever T_amb is.
+        let warm = FluidParams {
+            ambient_temperature: 3.0,
+            boundary_temperature_ratio: 3.0,
+            ..p
+        };
+        assert_eq!(temperature(1.0, &warm), 3.0);
+        assert_eq!(temperature(0.0, &warm), 9.0);
     }
 
     #[test]

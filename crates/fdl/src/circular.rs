@@ -76,7 +76,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
         .iter()
         .map(|(s, _)| smoothing_factor(s.distance, params))
         .fold(1.0, f64::min);
-    diag.proximity = k_min;
+    diag.proximity = k_min.clamp(0.0, 1.0);
     // (5): T = 1 + (1 − K), generalised to T_amb and T_b like (46).
     let temperature = boundary::temperature(k_min.clamp(0.0, 1.0), params);
     // (4): p = ρRT.
@@ -86,7 +86,6 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     let mut dp = Vector2::zeros();
     let mut du = Vector2::zeros();
     let mut dv = Vector2::zeros();
-    let mut n_used = 0usize;
     for n in &near {
         let r2 = n.rel_pos.norm_squared();
         if r2 <= 1e-18 {
@@ -96,10 +95,11 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
         dp += w * (n.flow.pressure - p_i);
         du += w * n.rel_vel.x; // u_j − u_i
         dv += w * n.rel_vel.y; // v_j − v_i
-        n_used += 1;
     }
-    if n_used > 0 {
-        let inv = 1.0 / n_used as f64;
+    // 1/n_i over the whole neighbourhood, as (6) writes it; a coincident node adds no
+    // difference term but still counts.
+    if !near.is_empty() {
+        let inv = 1.0 / near.len() as f64;
         dp *= inv;
         du *= inv;
         dv *= inv;
@@ -115,7 +115,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     diag.acceleration = dvdt;
 
     // (10): V^{t+Δt} = F·V^t + (∂V/∂t)Δt, F over the mean distance to the nodes heard.
-    let f = mean_distance(&heard)
+    let f = mean_distance(&heard, params.communication_radius)
         .map(|r_bar| damping_factor(r_bar, params))
         .unwrap_or(params.max_nodal_spacing);
     diag.damping = f;

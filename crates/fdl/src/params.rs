@@ -115,9 +115,11 @@ pub struct FluidParams {
     pub gas_constant: f64,
     /// T_amb, ambient temperature of (46). ≥ 0. Default 1.
     pub ambient_temperature: f64,
-    /// Surface temperature T_b that (46) approaches as d → 0 (Table 3 "Boundary
-    /// Temperature"). ≥ 0. Default 2 = 2·T_amb as in Ch. 4.3.5.
-    pub boundary_temperature: f64,
+    /// Surface temperature as a multiple of T_amb, T_b/T_amb, that (46) approaches as
+    /// d → 0 (Table 3 "Boundary Temperature"). ≥ 1: a surface colder than the robots would
+    /// draw neighbours toward it. Default 2, "twice the ambient temperature" (Ch. 4.3.5);
+    /// more than 2 also repels the robots behind the boundary ones.
+    pub boundary_temperature_ratio: f64,
     /// β, stiffness constant of the liquid state equation (37)/(12). ≥ 0. Default 1.
     pub stiffness: f64,
     /// ρ0, rest (initial) density of the liquid (37). > 0. Default 1.
@@ -127,7 +129,7 @@ pub struct FluidParams {
     /// μ, dynamic viscosity (34), (44). ≥ 0. Default 0.
     pub viscosity: f64,
     /// M of (44): strength of viscosity on the tangential velocity at a wall. ≥ 0.
-    /// The thesis gives no value; default 10 so that μ = 0.1 halves it roughly (e^−1).
+    /// The thesis gives no value; default 10, so that μ = 0.1 leaves e^−1 ≈ 37 % of it.
     pub wall_viscous_factor: f64,
     /// B_Π of the reduced artificial viscosity (35). ≥ 0. Default 1 ("typically around 1").
     pub artificial_viscosity: f64,
@@ -163,7 +165,7 @@ impl Default for FluidParams {
             mass: 1.0,
             gas_constant: 5.0,
             ambient_temperature: 1.0,
-            boundary_temperature: 2.0,
+            boundary_temperature_ratio: 2.0,
             stiffness: 1.0,
             rest_density: 1.0,
             gamma: 7.0,
@@ -241,7 +243,16 @@ impl FluidParams {
         positive("mass", self.mass)?;
         non_negative("gas_constant", self.gas_constant)?;
         non_negative("ambient_temperature", self.ambient_temperature)?;
-        non_negative("boundary_temperature", self.boundary_temperature)?;
+        finite(
+            "boundary_temperature_ratio",
+            self.boundary_temperature_ratio,
+        )?;
+        if self.boundary_temperature_ratio < 1.0 {
+            return Err(ParamError::Relation(format!(
+                "parameter `boundary_temperature_ratio` (T_b/T_amb) must be >= 1, got {}",
+                self.boundary_temperature_ratio
+            )));
+        }
         non_negative("stiffness", self.stiffness)?;
         positive("rest_density", self.rest_density)?;
         positive("gamma", self.gamma)?;

@@ -68,13 +68,16 @@ pub(crate) fn ordered_neighbors(neighbors: &[Neighbor]) -> (Vec<&Neighbor>, u32)
     (ok, rejected)
 }
 
-/// Mean distance r̄ to the neighbours heard, for (48); None without neighbours.
-pub(crate) fn mean_distance(neighbors: &[&Neighbor]) -> Option<f64> {
-    if neighbors.is_empty() {
-        return None;
-    }
-    let sum: f64 = neighbors.iter().map(|n| n.rel_pos.norm()).sum();
-    Some(sum / neighbors.len() as f64)
+/// Mean distance r̄ to the neighbours heard within the robot's own R_c, for (48) and
+/// (10); None without any. A farther one (a leader with a larger radio range, Fig. 24,
+/// or a corrupt record) is not part of the robot's connectivity.
+pub(crate) fn mean_distance(neighbors: &[&Neighbor], comm_radius: f64) -> Option<f64> {
+    let (sum, n) = neighbors
+        .iter()
+        .map(|n| n.rel_pos.norm())
+        .filter(|&r| r <= comm_radius)
+        .fold((0.0, 0usize), |(s, c), r| (s + r, c + 1));
+    (n > 0).then(|| sum / n as f64)
 }
 
 /// Sensed surfaces with their proximity factor k (43), nearest first, and the rejected count.
@@ -143,28 +146,30 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     let temperature = boundary::temperature(k_min, params);
 
     // Step 4: density, (33) or (27).
-    let self_term = if params.self_density {
-        m_i * kernel.w(0.0)
-    } else {
-        0.0
-    };
-    let summed: f64 = self_term + support.iter().map(|p| p.n.mass * p.w).sum::<f64>();
+    let w0 = kernel.w(0.0);
+    let summed: f64 = support.iter().map(|p| p.n.mass * p.w).sum::<f64>();
     let density = match params.density_form {
+        DensityForm::Summation if params.self_density => summed + m_i * w0,
         DensityForm::Summation => summed,
         DensityForm::Normalized => {
-            let mut den: f64 = support
-                .iter()
-                .filter(|p| p.n.flow.density > RHO_EPS)
-                .map(|p| p.n.mass / p.n.flow.density * p.w)
-                .sum();
-            if params.self_density && summed > RHO_EPS {
-                den += m_i / summed * kernel.w(0.0);
-            }
-            if den > RHO_EPS {
-                summed / den
-            } else {
-                summed
-            }
+            // (27) always counts the robot itself: without it the ratio is a weighted
+            // mean of the neighbours' densities and no longer follows the spacing. The
+            // robot's own m_i/ρ_i uses its summation density (33) with the self term;
+            // a neighbour that broadcast no density is taken to have that density too.
+            let own = summed + m_i * w0;
+            let den: f64 = m_i / own * w0
+                + support
+                    .iter()
+                    .map(|p| {
+                        let rho = if p.n.flow.density > RHO_EPS {
+                            p.n.flow.density
+                        } else {
+                            own
+                        };
+                        p.n.mass / rho * p.w
+                    })
+                    .sum::<f64>();
+            own / den
         }
     };
 
@@ -258,7 +263,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
         // (48): a robot with an empty support domain stops until it finds a neighbour.
         v = Vector2::zeros();
         diag.damping = 0.0;
-    } else if let Some(r_bar) = mean_distance(&heard) {
+    } else if let Some(r_bar) = mean_distance(&heard, params.communication_radius) {
         let f = damping_factor(r_bar, params);
         diag.damping = f;
         v *= f;

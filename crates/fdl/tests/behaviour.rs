@@ -515,3 +515,194 @@ proptest! {
         prop_assert!(out.flow.strain.xx.is_finite() && out.flow.strain.xy.is_finite() && out.flow.strain.yy.is_finite());
     }
 }
+
+#[test]
+fn normalised_density_by_hand() {
+    use fluidswarm_fdl::DensityForm;
+    let p = FluidParams {
+        density_form: DensityForm::Normalized,
+        ..open_params()
+    };
+    let alpha = 1.0 / (std::f64::consts::PI * 0.64);
+    let w = alpha * (-(0.6f64 / 0.8).powi(2)).exp();
+    let n = [neighbor(
+        1,
+        Vector2::new(0.6, 0.0),
+        Vector2::zeros(),
+        flow(0.5, 1.0),
+    )];
+    let out = step(&p, &input(&n, &[]));
+    // (27) with the self term: (W + α) / (α/(W + α) + W/ρ_j).
+    let own = w + alpha;
+    let expected = own / (alpha / own + w / 0.5);
+    assert!(
+        (out.flow.density - expected).abs() < 1e-12,
+        "{} vs {expected}",
+        out.flow.density
+    );
+    // Closer neighbours still mean a higher density.
+    let near = [neighbor(
+        1,
+        Vector2::new(0.3, 0.0),
+        Vector2::zeros(),
+        flow(0.5, 1.0),
+    )];
+    assert!(step(&p, &input(&near, &[])).flow.density > out.flow.density);
+}
+
+#[test]
+fn strain_rate_by_hand() {
+    let p = open_params();
+    let alpha = 1.0 / (std::f64::consts::PI * 0.64);
+    let w = alpha * (-(0.5f64 / 0.8).powi(2)).exp();
+    // j at +x (x_ij = −0.5), moving (0.2, 0.1) relative to i; ρ_j = 0.4, m_j = 1.
+    let n = [neighbor(
+        1,
+        Vector2::new(0.5, 0.0),
+        Vector2::new(0.2, 0.1),
+        flow(0.4, 1.0),
+    )];
+    let out = step(&p, &input(&n, &[]));
+    let wx = 2.0 / 0.64 * 0.5 * w; // ∂W/∂x_i = −(2/h²) x_ij W
+    let vol = 1.0 / 0.4;
+    let s = out.flow.strain;
+    assert!(
+        (s.xx - vol * (2.0 / 3.0) * (2.0 * 0.2 * wx)).abs() < 1e-12,
+        "{s:?}"
+    );
+    assert!((s.xy - vol * 0.1 * wx).abs() < 1e-12, "{s:?}");
+    assert!(
+        (s.yy - vol * (2.0 / 3.0) * (-0.2 * wx)).abs() < 1e-12,
+        "{s:?}"
+    );
+    assert!(
+        s.xx > 0.0,
+        "a faster neighbour ahead in x stretches the flow: ∂u/∂x > 0"
+    );
+}
+
+#[test]
+fn viscous_stress_drags_a_robot_along_with_its_neighbour() {
+    let base = FluidParams {
+        gas_constant: 0.0,
+        artificial_viscosity: 0.0,
+        viscosity: 0.5,
+        ..open_params()
+    };
+    // j beside i (at +y), moving in +x relative to i: shear. With stress on, i is pulled
+    // in +x; inviscid, nothing happens.
+    let mut n = neighbor(
+        1,
+        Vector2::new(0.0, 0.5),
+        Vector2::new(1.0, 0.0),
+        flow(0.3, 0.0),
+    );
+    n.viscosity = 0.5;
+    n.flow.strain.xy = 0.2;
+    let stress = FluidParams {
+        flow: FlowMode::Stress,
+        ..base.clone()
+    };
+    let a = step(&stress, &input(std::slice::from_ref(&n), &[]))
+        .diagnostics
+        .acceleration;
+    assert!(a.x > 0.0, "{a:?}");
+    let inviscid = step(&base, &input(std::slice::from_ref(&n), &[]))
+        .diagnostics
+        .acceleration;
+    assert_eq!(inviscid, Vector2::zeros());
+}
+
+#[test]
+fn damping_ignores_neighbours_beyond_the_robots_own_radio_range() {
+    let p = FluidParams {
+        gas_constant: 0.0,
+        artificial_viscosity: 0.0,
+        damping: 4.0,
+        ..Default::default()
+    }; // R_c = 2.4
+    let near = neighbor(1, Vector2::new(0.0, 1.2), Vector2::zeros(), flow(0.0, 0.0));
+    let far = neighbor(2, Vector2::new(0.0, -6.0), Vector2::zeros(), flow(0.0, 0.0));
+    let mut i = input(std::slice::from_ref(&near), &[]);
+    i.velocity = Vector2::new(1.0, 0.0);
+    let alone = step(&p, &i);
+    let both = [near, far];
+    i.neighbors = &both;
+    let with_far = step(&p, &i);
+    assert_eq!(alone.velocity, with_far.velocity);
+    assert!((alone.diagnostics.damping - (1.0 - 0.5f64.powi(4))).abs() < 1e-12);
+}
+
+#[test]
+fn circular_damping_and_boundary_follow_eqs_9_and_10() {
+    let p = FluidParams {
+        model: Model::Circular,
+        gas_constant: 0.0,
+        max_nodal_spacing: 0.8,
+        sensing_radius: 1.0,
+        approach_bias: 0.2,
+        ..Default::default()
+    };
+    // (10) alone in open space: V = F·V with F = C.
+    let mut i = input(&[], &[]);
+    i.velocity = Vector2::new(1.0, 0.0);
+    let out = step(&p, &i);
+    assert!((out.velocity.x - 0.8).abs() < 1e-12, "{:?}", out.velocity);
+    // (9): heading into a wall 0.7 m below, the normal part is scaled by K = d'/(2R_s − d').
+    let obstacles = wall(0.7, 1.0);
+    let mut i = input(&[], &obstacles);
+    i.velocity = Vector2::new(0.5, -1.0);
+    let out = step(&p, &i);
+    let k = 0.5 / 1.5;
+    assert!(
+        (out.velocity.y + 0.8 * k).abs() < 1e-9,
+        "{:?}",
+        out.velocity
+    );
+    assert!((out.velocity.x - 0.8 * 0.5).abs() < 1e-9);
+    // Inside the bias distance K < 0: the approach is reversed, the node is repelled.
+    let obstacles = wall(0.1, 1.0);
+    i.obstacles = &obstacles;
+    let out = step(&p, &i);
+    assert!(out.velocity.y > 0.0, "{:?}", out.velocity);
+}
+
+#[test]
+fn the_controller_restarts_guidance_only_when_it_changes() {
+    use fluidswarm_fdl::{Controller, Guidance};
+    let direct = Guidance::Direct {
+        force: [1.0, 0.0],
+        reduction: 0.5,
+    };
+    let mut c = Controller::new(FluidParams::default(), direct.clone()).expect("valid");
+    for _ in 0..3 {
+        c.tick(Vector2::zeros(), Vector2::zeros(), &[], &[]);
+    }
+    assert_eq!(c.guide_state().ticks, 3);
+    c.set_guidance(direct.clone()).expect("valid");
+    assert_eq!(
+        c.guide_state().ticks,
+        3,
+        "the same guidance again changes nothing"
+    );
+    c.set_guidance(Guidance::Direct {
+        force: [0.0, 1.0],
+        reduction: 0.5,
+    })
+    .expect("valid");
+    assert_eq!(
+        c.guide_state().ticks,
+        0,
+        "new guidance restarts the force reduction"
+    );
+    let bad = FluidParams {
+        deployment_radius: 9.0,
+        ..Default::default()
+    };
+    assert!(c.set_params(bad).is_err());
+    assert_eq!(
+        c.params().deployment_radius,
+        1.6,
+        "a refused set keeps the old one"
+    );
+}
