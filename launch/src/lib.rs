@@ -212,6 +212,11 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         v
     };
 
+    if accepting(&addr) {
+        bail!(
+            "something already listens on {addr} (another run?); pass --listen tcp/127.0.0.1:<free port>"
+        );
+    }
     let mut children = Children::default();
     let world_log = logs.join("world-sim.log");
     let world_args = common(&[
@@ -317,16 +322,19 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     Ok((dir, summary))
 }
 
+/// Whether a TCP connection to `addr` succeeds.
+fn accepting(addr: &str) -> bool {
+    addr.to_socket_addrs()
+        .ok()
+        .and_then(|mut a| a.next())
+        .is_some_and(|a| TcpStream::connect_timeout(&a, Duration::from_millis(200)).is_ok())
+}
+
 /// Wait until world-sim accepts connections on `addr` (or fails).
 async fn wait_for_port(addr: &str, children: &mut Children, log: &Path) -> anyhow::Result<()> {
     let deadline = Instant::now() + Duration::from_secs(20);
     loop {
-        let reachable = addr
-            .to_socket_addrs()
-            .ok()
-            .and_then(|mut a| a.next())
-            .is_some_and(|a| TcpStream::connect_timeout(&a, Duration::from_millis(200)).is_ok());
-        if reachable {
+        if accepting(addr) {
             return Ok(());
         }
         if let Some(status) = children.procs[0].poll() {
