@@ -368,3 +368,103 @@ fn pids_helper_finds_a_live_process() {
     let _ = child.wait();
     assert!(found.contains(&child.id()), "{found:?}");
 }
+
+fn signal(procs: &Procs, name: &str, sig: &str) {
+    let status = std::process::Command::new("kill")
+        .args([sig, &procs.pid(name).to_string()])
+        .status()
+        .expect("kill");
+    assert!(status.success());
+}
+
+/// Sim time of the last metrics sample written so far.
+fn sim_time(metrics: &Path) -> f64 {
+    std::fs::read_to_string(metrics)
+        .ok()
+        .and_then(|s| s.lines().last()?.split(',').next()?.parse::<f64>().ok())
+        .unwrap_or(0.0)
+}
+
+#[test]
+fn realtime_holds_the_rate_and_the_watchdog_stops_a_frozen_robot() {
+    let _serial = serial();
+    let dir = scratch("realtime");
+    let started = Instant::now();
+    let (mut procs, _) = start_swarm(
+        &corridor(),
+        &dir,
+        10,
+        &[
+            "clock=\"realtime\"",
+            "duration=6",
+            "robots.count=10",
+            "join_timeout_s=20",
+            // A weak gas under a steady force: the block drifts as one, so every robot
+            // would keep moving if nothing stopped it.
+            "fluid.gas_constant=0.05",
+            "fluid.max_speed=0.3",
+            "guidance.force_reduction=1.0",
+        ],
+    );
+    let metrics = dir.join("run/metrics.csv");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while sim_time(&metrics) < 1.5 {
+        assert!(Instant::now() < deadline, "the run never got going");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // Freeze robot 4 (it keeps its session and token, it just stops answering).
+    signal(&procs, "robot-4", "-STOP");
+    let frozen_at = sim_time(&metrics);
+    std::thread::sleep(Duration::from_millis(2000));
+    signal(&procs, "robot-4", "-CONT");
+    let thawed_at = sim_time(&metrics);
+    finish(&mut procs, &dir);
+    let wall = started.elapsed().as_secs_f64();
+
+    let s = summary(&dir.join("run"));
+    assert_eq!(s["clock"], "realtime");
+    assert_eq!(s["ticks"], 120);
+    let run_wall = s["wall_time"].as_f64().expect("wall_time");
+    assert!(
+        run_wall >= 5.5,
+        "120 ticks at 20 Hz take 6 s, took {run_wall}"
+    );
+    assert!(wall >= run_wall);
+
+    let poses = Csv::read(&dir.join("run/poses.csv"));
+    let (t, id, vx, vy) = (
+        poses.col("t"),
+        poses.col("id"),
+        poses.col("vx"),
+        poses.col("vy"),
+    );
+    let speed = |r: &Vec<f64>| r[vx].hypot(r[vy]);
+    // While frozen (after the 0.5 s watchdog), robot 4's body holds still; the others
+    // keep flowing under the body force.
+    let window = |r: &&Vec<f64>| r[t] > frozen_at + 1.0 && r[t] < thawed_at - 0.2;
+    let frozen: Vec<f64> = poses
+        .rows
+        .iter()
+        .filter(window)
+        .filter(|r| r[id] == 4.0)
+        .map(speed)
+        .collect();
+    assert!(!frozen.is_empty(), "no samples in the frozen window");
+    assert!(frozen.iter().all(|&v| v == 0.0), "watchdog: {frozen:?}");
+    let others = poses
+        .rows
+        .iter()
+        .filter(window)
+        .filter(|r| r[id] != 4.0)
+        .map(speed)
+        .fold(0.0, f64::max);
+    assert!(others > 0.05, "the others move meanwhile: {others}");
+    // Thawed, it answers again and moves.
+    let after = poses
+        .rows
+        .iter()
+        .filter(|r| r[id] == 4.0 && r[t] > thawed_at + 0.5)
+        .map(speed)
+        .fold(0.0, f64::max);
+    assert!(after > 0.0, "robot 4 moves again after SIGCONT");
+}
