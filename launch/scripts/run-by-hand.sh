@@ -98,6 +98,9 @@ until port_open; do
     ((SECONDS < deadline)) || die "world-sim not listening on $HOST:$PORT after ${READY_TIMEOUT}s"
     sleep 0.1
 done
+# The port answered; make sure it was ours (a world-sim that lost the port exits at once).
+sleep 0.2
+kill -0 "$world" 2>/dev/null || die "world-sim exited; see $OUT/logs/world-sim.log"
 
 # --- robots --------------------------------------------------------------------------
 say "starting $N robot-node processes"
