@@ -8,7 +8,7 @@ use nalgebra::Vector2;
 
 use crate::boundary;
 use crate::constraints::{damping_factor, limit};
-use crate::sph::{finite_or, mean_distance, ordered_neighbors, sensed_surfaces};
+use crate::sph::{finite_or, mean_distance, ordered_neighbors, own_inputs, sensed_surfaces};
 use crate::types::{Diagnostics, FlowVars, Strain, TickInput, TickOutput};
 use crate::FluidParams;
 
@@ -45,16 +45,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
         proximity: 1.0,
         ..Default::default()
     };
-    let mut v_i = input.velocity;
-    if !(v_i.x.is_finite() && v_i.y.is_finite()) {
-        v_i = Vector2::zeros();
-        diag.rejected_inputs += 1;
-    }
-    let mut body_force = input.body_force;
-    if !(body_force.x.is_finite() && body_force.y.is_finite()) {
-        body_force = Vector2::zeros();
-        diag.rejected_inputs += 1;
-    }
+    let (v_i, body_force) = own_inputs(input, &mut diag);
 
     let (heard, rejected) = ordered_neighbors(input.neighbors);
     diag.rejected_inputs += rejected;

@@ -80,6 +80,26 @@ pub(crate) fn mean_distance(neighbors: &[&Neighbor], comm_radius: f64) -> Option
     (n > 0).then(|| sum / n as f64)
 }
 
+/// The robot's own velocity and body force; a non-finite one is replaced by zero and
+/// counted, so a corrupted odometry reading cannot propagate.
+pub(crate) fn own_inputs(
+    input: &TickInput<'_>,
+    diag: &mut Diagnostics,
+) -> (Vector2<f64>, Vector2<f64>) {
+    let mut finite_or_zero = |v: Vector2<f64>| {
+        if v.x.is_finite() && v.y.is_finite() {
+            v
+        } else {
+            diag.rejected_inputs += 1;
+            Vector2::zeros()
+        }
+    };
+    (
+        finite_or_zero(input.velocity),
+        finite_or_zero(input.body_force),
+    )
+}
+
 /// Sensed surfaces with their proximity factor k (43), nearest first, and the rejected count.
 pub(crate) fn sensed_surfaces(
     input: &TickInput<'_>,
@@ -108,16 +128,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     let m_i = params.mass;
     let mu_i = params.viscosity;
 
-    let mut v_i = input.velocity;
-    if !(v_i.x.is_finite() && v_i.y.is_finite()) {
-        v_i = Vector2::zeros();
-        diag.rejected_inputs += 1;
-    }
-    let mut body_force = input.body_force;
-    if !(body_force.x.is_finite() && body_force.y.is_finite()) {
-        body_force = Vector2::zeros();
-        diag.rejected_inputs += 1;
-    }
+    let (v_i, body_force) = own_inputs(input, &mut diag);
 
     // Step 2: neighbour information; step 3: the support domain Ω_i = {j : |x_ij| < R_d}.
     let (heard, rejected) = ordered_neighbors(input.neighbors);
