@@ -193,30 +193,34 @@ impl<'s> World<'s> {
                 SampleKind::Put => Event::Alive(key_id),
                 SampleKind::Delete => Event::Gone(key_id),
             }),
-            "hello" => match decode::<Hello>(&sample.payload().to_bytes()) {
-                Ok(h) if h.id == key_id => Some(Event::Hello(h)),
-                Ok(h) => {
-                    let detail = format!("hello for {} on the key of {key_id}", h.id);
-                    self.rejects.reject(what, "id", &detail);
-                    None
-                }
-                Err(e) => {
-                    self.rejects.reject(what, e.kind(), &e);
-                    None
-                }
-            },
-            _ => match decode::<RobotOutput>(&sample.payload().to_bytes()) {
-                Ok(o) if o.id == key_id => Some(Event::Output(o)),
-                Ok(o) => {
-                    let detail = format!("output of {} on the key of {key_id}", o.id);
-                    self.rejects.reject(what, "id", &detail);
-                    None
-                }
-                Err(e) => {
-                    self.rejects.reject(what, e.kind(), &e);
-                    None
-                }
-            },
+            "hello" => self
+                .decode_for::<Hello>(what, key_id, &sample, |h| h.id)
+                .map(Event::Hello),
+            _ => self
+                .decode_for::<RobotOutput>(what, key_id, &sample, |o| o.id)
+                .map(Event::Output),
+        }
+    }
+
+    /// Decode a robot's message and check it is the robot its key names.
+    fn decode_for<M: fluidswarm_protocol::Message>(
+        &self,
+        what: &str,
+        key_id: u32,
+        sample: &Sample,
+        id_of: impl Fn(&M) -> u32,
+    ) -> Option<M> {
+        match decode::<M>(&sample.payload().to_bytes()) {
+            Ok(m) if id_of(&m) == key_id => Some(m),
+            Ok(m) => {
+                let detail = format!("{what} of robot {} on the key of {key_id}", id_of(&m));
+                self.rejects.reject(what, "id", &detail);
+                None
+            }
+            Err(e) => {
+                self.rejects.reject(what, e.kind(), &e);
+                None
+            }
         }
     }
 
