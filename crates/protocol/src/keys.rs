@@ -107,12 +107,18 @@ impl Keys {
         format!("{}/ccl/params", self.prefix)
     }
 
+    /// `…/ccl/command`: the CCL's JSON command API (queryable; see [`crate::CclCommand`]).
+    pub fn ccl_command(&self) -> String {
+        format!("{}/ccl/command", self.prefix)
+    }
+
     /// `…/world/end`: world-sim → everyone, [`crate::RunEnd`].
     pub fn world_end(&self) -> String {
         format!("{}/world/end", self.prefix)
     }
 
-    /// `…/world/state`: world-sim's snapshot of the bodies for viewers (JSON).
+    /// `…/world/state`: world-sim's queryable answering a [`crate::WorldState`] (JSON):
+    /// the bodies after the last tick.
     pub fn world_state(&self) -> String {
         format!("{}/world/state", self.prefix)
     }
@@ -155,6 +161,7 @@ mod tests {
         assert_eq!(k.all_out(), "fluidswarm/run_1-a/robot/*/out");
         assert_eq!(k.ccl_params(), "fluidswarm/run_1-a/ccl/params");
         assert_eq!(k.world_end(), "fluidswarm/run_1-a/world/end");
+        assert_eq!(k.ccl_command(), "fluidswarm/run_1-a/ccl/command");
         assert_eq!(k.world_state(), "fluidswarm/run_1-a/world/state");
         assert_eq!(
             k.telemetry_metrics(),

@@ -17,12 +17,17 @@
 //! docs/protocol.md lists each key expression with its publisher, subscribers, rate and
 //! zenoh QoS.
 
+mod ccl;
 mod codec;
 mod guidance_wire;
 mod keys;
 mod messages;
 mod metrics;
 
+pub use ccl::{
+    group_name_ok, BodyState, CclCommand, WorldState, MAX_COMMAND_BYTES, MAX_COMMAND_ROBOTS,
+    MAX_GROUP_NAME,
+};
 pub use codec::{
     decode, encode, DecodeError, Message, MAX_IDS_PER_OVERRIDE, MAX_MESSAGE_BYTES, MAX_NEIGHBORS,
     MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,

@@ -105,6 +105,7 @@
 //! Modules: [`spec`] (the schema types), [`overrides`] (`--set`), [`placement`] (initial
 //! positions), [`error`] ([`ScenarioError`]).
 
+pub mod ccl;
 pub mod error;
 mod locate;
 pub mod overrides;
@@ -116,6 +117,7 @@ use std::path::{Path, PathBuf};
 use fluidswarm_fdl::{FluidParams, Guidance};
 use serde::{Deserialize, Serialize};
 
+pub use ccl::{CclSpec, DeploymentMode, DeploymentSpec, TimedChange};
 pub use error::ScenarioError;
 pub use overrides::Override;
 pub use spec::{
@@ -201,6 +203,10 @@ pub struct Scenario {
     /// `[sensing]`: simulated obstacle sensor.
     #[serde(default)]
     pub sensing: SensingSpec,
+    /// `[ccl]`: timed parameter changes and adaptive deployment ([`ccl`]). Default: no
+    /// timed changes, invariant deployment.
+    #[serde(default)]
+    pub ccl: CclSpec,
     /// Directory of the scenario file, for relative paths. Not a file key.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -226,6 +232,7 @@ struct FileView<'a> {
     guidance: &'a GuidanceSpec,
     radio: &'a RadioSpec,
     sensing: &'a SensingSpec,
+    ccl: &'a CclSpec,
 }
 
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
@@ -471,6 +478,10 @@ impl Scenario {
             ));
         }
         non_negative("radio.noise_std", r.noise_std)?;
+
+        self.ccl.validate(self.world.bounds, &|p| {
+            self.world.obstacles.iter().position(|o| o.contains(p))
+        })?;
 
         if !RAYS_RANGE.contains(&self.sensing.rays) {
             return Err(ScenarioError::invalid(
@@ -753,6 +764,7 @@ impl Scenario {
             guidance: &self.guidance,
             radio: &self.radio,
             sensing: &self.sensing,
+            ccl: &self.ccl,
         };
         toml::to_string(&view)
             .unwrap_or_else(|e| format!("# cannot write this scenario as TOML: {e}\n"))
