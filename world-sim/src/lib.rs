@@ -21,12 +21,14 @@ pub mod recorder;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
 use fluidswarm_protocol::{
-    decode, encode, Hello, Keys, MetricsSample, RobotOutput, RunEnd, SensorFrame,
+    decode, encode, BodyState, Hello, Keys, MetricsSample, RobotOutput, RunEnd, SensorFrame,
+    WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -125,6 +127,34 @@ struct World<'s> {
     failed: BTreeSet<u32>,
     departed: Vec<u32>,
     ever_failed: BTreeSet<u32>,
+    /// The bodies after the last tick, answered on the `world/state` queryable.
+    snapshot: Arc<Mutex<WorldState>>,
+}
+
+/// Answer `world/state` queries with the latest snapshot until the session closes.
+async fn serve_state(
+    session: &Session,
+    keys: &Keys,
+    snapshot: Arc<Mutex<WorldState>>,
+) -> anyhow::Result<()> {
+    let key = keys.world_state();
+    let queryable = session
+        .declare_queryable(&key)
+        .await
+        .map_err(zerr)
+        .context("declaring the world/state queryable")?;
+    tokio::spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let json = snapshot
+                .lock()
+                .map(|s| s.to_json())
+                .unwrap_or_else(|p| p.into_inner().to_json());
+            if let Err(e) = query.reply(key.as_str(), json).await {
+                tracing::debug!("answering a world/state query: {e}");
+            }
+        }
+    });
+    Ok(())
 }
 
 impl<'s> World<'s> {
@@ -159,6 +189,11 @@ impl<'s> World<'s> {
             .priority(Priority::DataLow)
             .await
             .map_err(zerr)?;
+        let snapshot = Arc::new(Mutex::new(WorldState {
+            dt: scenario.dt,
+            ..Default::default()
+        }));
+        serve_state(session, &keys, snapshot.clone()).await?;
         Ok(World {
             session,
             keys,
@@ -177,6 +212,7 @@ impl<'s> World<'s> {
             failed: BTreeSet::new(),
             departed: Vec::new(),
             ever_failed: BTreeSet::new(),
+            snapshot,
         })
     }
 
@@ -413,6 +449,24 @@ impl<'s> World<'s> {
 
     /// Record the state after a tick, publishing the metrics sample when one is taken.
     async fn record(&self, recorder: &mut Recorder) -> anyhow::Result<()> {
+        let state = WorldState {
+            tick: self.sim.tick(),
+            time: self.sim.time(),
+            dt: self.scenario.dt,
+            robots: self
+                .sim
+                .poses()
+                .into_iter()
+                .map(|(id, position, velocity)| BodyState {
+                    id,
+                    position,
+                    velocity,
+                })
+                .collect(),
+        };
+        if let Ok(mut s) = self.snapshot.lock() {
+            *s = state;
+        }
         if let Some(m) = recorder.record(&self.sim)? {
             self.publish_metrics(&m).await;
         }
