@@ -107,6 +107,7 @@
 
 pub mod ccl;
 pub mod error;
+pub mod events;
 mod locate;
 pub mod overrides;
 pub mod placement;
@@ -119,6 +120,7 @@ use serde::{Deserialize, Serialize};
 
 pub use ccl::{CclSpec, DeploymentMode, DeploymentSpec, TimedChange};
 pub use error::ScenarioError;
+pub use events::EventSpec;
 pub use overrides::Override;
 pub use spec::{
     ClockMode, GuidanceMode, GuidanceSpec, LossModel, ObstacleSpec, Placement, RadioSpec,
@@ -203,6 +205,9 @@ pub struct Scenario {
     /// `[sensing]`: simulated obstacle sensor.
     #[serde(default)]
     pub sensing: SensingSpec,
+    /// `[[events]]`: world changes at given sim times ([`events`]). Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<EventSpec>,
     /// `[ccl]`: timed parameter changes and adaptive deployment ([`ccl`]). Default: no
     /// timed changes, invariant deployment.
     #[serde(default)]
@@ -232,6 +237,8 @@ struct FileView<'a> {
     guidance: &'a GuidanceSpec,
     radio: &'a RadioSpec,
     sensing: &'a SensingSpec,
+    #[serde(skip_serializing_if = "<[EventSpec]>::is_empty")]
+    events: &'a [EventSpec],
     ccl: &'a CclSpec,
 }
 
@@ -482,6 +489,12 @@ impl Scenario {
         self.ccl.validate(self.world.bounds, &|p| {
             self.world.obstacles.iter().position(|o| o.contains(p))
         })?;
+
+        events::validate(
+            &self.events,
+            self.world.obstacles.len(),
+            self.world.terrain.is_some(),
+        )?;
 
         if !RAYS_RANGE.contains(&self.sensing.rays) {
             return Err(ScenarioError::invalid(
@@ -764,6 +777,7 @@ impl Scenario {
             guidance: &self.guidance,
             radio: &self.radio,
             sensing: &self.sensing,
+            events: &self.events,
             ccl: &self.ccl,
         };
         toml::to_string(&view)
