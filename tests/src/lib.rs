@@ -211,3 +211,93 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
     serde_json::from_str(&text).expect("summary.json is JSON")
 }
+
+/// The end-to-end test world (tests/scenarios/corridor.toml).
+pub fn corridor() -> PathBuf {
+    workspace().join("tests/scenarios/corridor.toml")
+}
+
+/// Start world-sim and `n` robot nodes of `scenario` on a fresh port and run name;
+/// returns the processes, the run name and the endpoint.
+pub fn start_swarm(scenario: &Path, dir: &Path, n: u32, extra: &[&str]) -> (Procs, String, String) {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let run = dir
+        .file_name()
+        .and_then(|s| s.to_str())
+        .expect("scratch dir name")
+        .replace('.', "_");
+    let mut sets = Vec::new();
+    for s in extra {
+        sets.push("--set".to_string());
+        sets.push(s.to_string());
+    }
+    let mut procs = Procs::default();
+    let mut world_args = vec![
+        "--scenario".to_string(),
+        scenario.display().to_string(),
+        "--out".into(),
+        dir.join("run").display().to_string(),
+        "--run".into(),
+        run.clone(),
+        "--listen".into(),
+        endpoint.clone(),
+    ];
+    world_args.extend(sets.iter().cloned());
+    procs.spawn(
+        "world-sim",
+        &bin("world-sim"),
+        &world_args,
+        &dir.join("world-sim.log"),
+    );
+    // Nodes connect as zenoh clients and fail fast if nobody listens yet.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "world-sim never listened");
+        assert!(
+            procs.running().contains(&"world-sim".to_string()),
+            "world-sim exited early: {}",
+            std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for id in 0..n {
+        let mut args = vec![
+            "--id".to_string(),
+            id.to_string(),
+            "--scenario".into(),
+            scenario.display().to_string(),
+            "--run".into(),
+            run.clone(),
+            "--connect".into(),
+            endpoint.clone(),
+        ];
+        args.extend(sets.iter().cloned());
+        procs.spawn(
+            &format!("robot-{id}"),
+            &bin("robot-node"),
+            &args,
+            &dir.join(format!("robot-{id}.log")),
+        );
+    }
+    (procs, run, endpoint)
+}
+
+/// Wait for world-sim to finish and every node to leave on world/end.
+pub fn finish(procs: &mut Procs, dir: &Path) {
+    let status = procs.wait("world-sim", Duration::from_secs(240));
+    let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "world-sim: {status:?}\n{log}"
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !procs.running().is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        procs.running().is_empty(),
+        "nodes still running after world/end: {:?}",
+        procs.running()
+    );
+}

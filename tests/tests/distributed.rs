@@ -5,102 +5,15 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, free_port, pids_with, scratch, serial, summary, workspace, Csv, Procs,
+    bin, corridor, finish, free_port, pids_with, scratch, serial, start_swarm, summary, workspace,
+    Csv, Procs,
 };
-
-/// Start world-sim and `n` robot nodes of `scenario` on a fresh port and run name.
-fn start_swarm(scenario: &Path, dir: &Path, n: u32, extra: &[&str]) -> (Procs, String) {
-    let port = free_port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let run = dir
-        .file_name()
-        .and_then(|s| s.to_str())
-        .expect("scratch dir name")
-        .replace('.', "_");
-    let mut sets = Vec::new();
-    for s in extra {
-        sets.push("--set".to_string());
-        sets.push(s.to_string());
-    }
-    let mut procs = Procs::default();
-    let mut world_args = vec![
-        "--scenario".to_string(),
-        scenario.display().to_string(),
-        "--out".into(),
-        dir.join("run").display().to_string(),
-        "--run".into(),
-        run.clone(),
-        "--listen".into(),
-        endpoint.clone(),
-    ];
-    world_args.extend(sets.iter().cloned());
-    procs.spawn(
-        "world-sim",
-        &bin("world-sim"),
-        &world_args,
-        &dir.join("world-sim.log"),
-    );
-    // Nodes connect as zenoh clients and fail fast if nobody listens yet.
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(Instant::now() < deadline, "world-sim never listened");
-        assert!(
-            procs.running().contains(&"world-sim".to_string()),
-            "world-sim exited early: {}",
-            std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    for id in 0..n {
-        let mut args = vec![
-            "--id".to_string(),
-            id.to_string(),
-            "--scenario".into(),
-            scenario.display().to_string(),
-            "--run".into(),
-            run.clone(),
-            "--connect".into(),
-            endpoint.clone(),
-        ];
-        args.extend(sets.iter().cloned());
-        procs.spawn(
-            &format!("robot-{id}"),
-            &bin("robot-node"),
-            &args,
-            &dir.join(format!("robot-{id}.log")),
-        );
-    }
-    (procs, run)
-}
-
-fn corridor() -> std::path::PathBuf {
-    workspace().join("tests/scenarios/corridor.toml")
-}
-
-/// Wait for world-sim to finish and every node to leave on world/end.
-fn finish(procs: &mut Procs, dir: &Path) {
-    let status = procs.wait("world-sim", Duration::from_secs(240));
-    let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
-    assert!(
-        status.is_some_and(|s| s.success()),
-        "world-sim: {status:?}\n{log}"
-    );
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !procs.running().is_empty() && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    assert!(
-        procs.running().is_empty(),
-        "nodes still running after world/end: {:?}",
-        procs.running()
-    );
-}
 
 #[test]
 fn a_lockstep_swarm_spreads_stays_connected_and_never_enters_an_obstacle() {
     let _serial = serial();
     let dir = scratch("spread");
-    let (mut procs, _) = start_swarm(&corridor(), &dir, 20, &[]);
+    let (mut procs, ..) = start_swarm(&corridor(), &dir, 20, &[]);
     finish(&mut procs, &dir);
     let run = dir.join("run");
 
@@ -162,7 +75,7 @@ fn the_bus_run_and_the_in_process_oracle_write_identical_poses() {
         "radio.latency_ticks=1",
         "duration=8",
     ];
-    let (mut procs, _) = start_swarm(&corridor(), &dir, 20, &sets);
+    let (mut procs, ..) = start_swarm(&corridor(), &dir, 20, &sets);
     finish(&mut procs, &dir);
 
     let oracle = dir.join("oracle");
@@ -205,7 +118,7 @@ fn the_bus_run_and_the_in_process_oracle_write_identical_poses() {
 fn sigkilled_robots_are_gone_and_the_run_finishes() {
     let _serial = serial();
     let dir = scratch("sigkill");
-    let (mut procs, _) = start_swarm(&corridor(), &dir, 20, &["duration=60"]);
+    let (mut procs, ..) = start_swarm(&corridor(), &dir, 20, &["duration=60"]);
     let metrics = dir.join("run/metrics.csv");
     // Wait until the run is under way (sim time ≥ 2 s), then SIGKILL two nodes.
     let deadline = Instant::now() + Duration::from_secs(120);
@@ -390,7 +303,7 @@ fn realtime_holds_the_rate_and_the_watchdog_stops_a_frozen_robot() {
     let _serial = serial();
     let dir = scratch("realtime");
     let started = Instant::now();
-    let (mut procs, _) = start_swarm(
+    let (mut procs, ..) = start_swarm(
         &corridor(),
         &dir,
         10,
