@@ -38,6 +38,8 @@ pub struct Occupancy {
     blocked: Vec<bool>,
     terrain: Option<TerrainCells>,
     shapes: Vec<(Shape, Aabb)>,
+    /// Shapes taken away by a scenario event; their index stays reserved.
+    removed: Vec<bool>,
 }
 
 /// The terrain's slope-obstacle cells on the grid's lattice.
@@ -136,6 +138,7 @@ impl Occupancy {
                 (s, bb)
             })
             .collect();
+        let removed = vec![false; shapes.len()];
         let mut occ = Occupancy {
             bounds,
             walls,
@@ -147,6 +150,7 @@ impl Occupancy {
             blocked: vec![false; nx * ny],
             terrain,
             shapes,
+            removed,
         };
         occ.rasterise();
         Ok(occ)
@@ -161,7 +165,10 @@ impl Occupancy {
                 }
             }
         }
-        for (shape, bb) in &self.shapes {
+        for (k, (shape, bb)) in self.shapes.iter().enumerate() {
+            if self.removed[k] {
+                continue;
+            }
             let c = self.cell;
             let gi_lo = ((bb[0] / c).floor() as i64 - self.i0).max(0);
             let gj_lo = ((bb[1] / c).floor() as i64 - self.j0).max(0);
@@ -211,9 +218,53 @@ impl Occupancy {
         &self.blocked
     }
 
-    /// The vector shapes.
+    /// The vector shapes in place (not removed by an event).
     pub fn shapes(&self) -> impl Iterator<Item = &Shape> {
-        self.shapes.iter().map(|(s, _)| s)
+        self.shapes
+            .iter()
+            .zip(&self.removed)
+            .filter(|(_, r)| !**r)
+            .map(|((s, _), _)| s)
+    }
+
+    /// Add a vector shape (a scenario event); returns its index. The grid is rebuilt.
+    pub fn add_shape(&mut self, shape: Shape) -> Result<usize, WorldError> {
+        if !shape.is_valid() {
+            return Err(WorldError::Config(
+                "added obstacle is degenerate or not finite".into(),
+            ));
+        }
+        let bb = shape.aabb();
+        self.shapes.push((shape, bb));
+        self.removed.push(false);
+        self.rasterise();
+        Ok(self.shapes.len() - 1)
+    }
+
+    /// Take shape `k` away (a scenario event); false when there is no such shape in
+    /// place. The grid is rebuilt. Indices of the other shapes do not change.
+    pub fn remove_shape(&mut self, k: usize) -> bool {
+        match self.removed.get_mut(k) {
+            Some(r) if !*r => {
+                *r = true;
+                self.rasterise();
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Replace the terrain's slope cells by those of `terrain` (after it changed, e.g. a
+    /// levelled hill). The grid is rebuilt.
+    pub fn set_terrain(&mut self, terrain: &Terrain, max_inclination_deg: f64) {
+        let blocked = terrain.slope_obstacles(max_inclination_deg);
+        self.terrain = Some(TerrainCells {
+            width: terrain.width(),
+            height: terrain.height(),
+            any: blocked.iter().any(|b| *b),
+            blocked,
+        });
+        self.rasterise();
     }
 
     /// Whether `p` lies within the bounds (closed).
@@ -260,7 +311,7 @@ impl Occupancy {
     /// Indices of the shapes whose bounding box meets `bb`.
     pub fn shapes_near(&self, bb: &Aabb) -> Vec<usize> {
         (0..self.shapes.len())
-            .filter(|&k| aabb_overlap(&self.shapes[k].1, bb))
+            .filter(|&k| !self.removed[k] && aabb_overlap(&self.shapes[k].1, bb))
             .collect()
     }
 
@@ -381,6 +432,9 @@ impl Occupancy {
             best = best.min(t);
         }
         for &k in candidates {
+            if self.removed.get(k).copied().unwrap_or(true) {
+                continue;
+            }
             if let Some((shape, _)) = self.shapes.get(k) {
                 if let Some(t) = shape.ray_hit(o, u) {
                     best = best.min(t);

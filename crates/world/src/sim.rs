@@ -47,7 +47,7 @@ use std::collections::{BTreeMap, VecDeque};
 
 use fluidswarm_fdl::Neighbor;
 use fluidswarm_protocol::{Broadcast, MetricsSample, RobotOutput, SensorFrame, PROTOCOL_VERSION};
-use fluidswarm_scenario::Scenario;
+use fluidswarm_scenario::{EventSpec, Scenario};
 use nalgebra::Vector2;
 
 use crate::error::WorldError;
@@ -99,6 +99,22 @@ pub struct Sim {
     delivered: u64,
     dropped: u64,
     late_frames: u64,
+    max_inclination_deg: f64,
+    /// Scenario events not applied yet, (tick, event) in the order they apply.
+    pending: VecDeque<(u64, EventSpec)>,
+}
+
+/// What one scenario event did ([`Sim::apply_due_events`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventOutcome {
+    /// Tick at which it was applied.
+    pub tick: u64,
+    /// Its `action`.
+    pub action: &'static str,
+    /// Robots destroyed by it, sorted (their processes must be stopped).
+    pub destroyed: Vec<u32>,
+    /// Human-readable account for the log.
+    pub detail: String,
 }
 
 fn finite2(v: [f64; 2]) -> bool {
@@ -165,7 +181,99 @@ impl Sim {
             delivered: 0,
             dropped: 0,
             late_frames: 0,
+            max_inclination_deg: w.max_inclination_deg,
+            pending: {
+                let mut ev: Vec<(u64, EventSpec)> = scenario
+                    .events
+                    .iter()
+                    .map(|e| (e.tick(scenario.dt), e.clone()))
+                    .collect();
+                // Stable: events of one tick apply in file order.
+                ev.sort_by_key(|(k, _)| *k);
+                ev.into()
+            },
         })
+    }
+
+    /// Apply the scenario events due at the current tick (those whose tick ≤ now), in
+    /// order. Call it at the start of a tick, before [`Sim::frames`]; world-sim and the
+    /// in-process oracle both do, so they stay identical.
+    pub fn apply_due_events(&mut self) -> Vec<EventOutcome> {
+        self.apply_events_through(self.tick)
+    }
+
+    /// Apply every pending event whose tick is ≤ `tick` (viewers rebuilding the world
+    /// of a past time use this on a fresh [`Sim`]).
+    pub fn apply_events_through(&mut self, tick: u64) -> Vec<EventOutcome> {
+        let mut out = Vec::new();
+        while self.pending.front().is_some_and(|(k, _)| *k <= tick) {
+            let Some((_, event)) = self.pending.pop_front() else {
+                break;
+            };
+            out.push(self.apply_event(&event));
+        }
+        out
+    }
+
+    fn apply_event(&mut self, event: &EventSpec) -> EventOutcome {
+        let mut destroyed = Vec::new();
+        let detail = match event {
+            EventSpec::Destroy { region, max, .. } => {
+                let c = [(region[0] + region[2]) / 2.0, (region[1] + region[3]) / 2.0];
+                let mut inside: Vec<(f64, u32)> = self
+                    .bodies
+                    .iter()
+                    .filter(|(_, b)| {
+                        let p = b.position;
+                        p[0] >= region[0]
+                            && p[0] <= region[2]
+                            && p[1] >= region[1]
+                            && p[1] <= region[3]
+                    })
+                    .map(|(&id, b)| ((b.position[0] - c[0]).hypot(b.position[1] - c[1]), id))
+                    .collect();
+                inside.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                if let Some(m) = max {
+                    inside.truncate(*m as usize);
+                }
+                destroyed = inside.into_iter().map(|(_, id)| id).collect();
+                destroyed.sort_unstable();
+                for &id in &destroyed {
+                    self.remove_robot(id);
+                }
+                format!(
+                    "destroyed {} robots in {region:?}: {destroyed:?}",
+                    destroyed.len()
+                )
+            }
+            EventSpec::RemoveObstacle { obstacle, .. } => {
+                if self.occupancy.remove_shape(*obstacle) {
+                    format!("removed obstacle {obstacle}")
+                } else {
+                    format!("obstacle {obstacle} was not in place: nothing removed")
+                }
+            }
+            EventSpec::AddObstacle { obstacle, .. } => {
+                match self.occupancy.add_shape(Shape::from_spec(obstacle)) {
+                    Ok(k) => format!("added obstacle {k}"),
+                    Err(e) => format!("obstacle not added: {e}"),
+                }
+            }
+            EventSpec::Flatten { region, .. } => match &mut self.terrain {
+                Some(t) => {
+                    let n = t.flatten(*region);
+                    self.occupancy.set_terrain(t, self.max_inclination_deg);
+                    format!("levelled {n} terrain cells in {region:?}")
+                }
+                None => "no terrain to level".to_string(),
+            },
+        };
+        EventOutcome {
+            tick: self.tick,
+            action: event.action(),
+            destroyed,
+            detail,
+        }
     }
 
     /// Give robot `id` a body at `spawn` with the scenario's initial velocity. Refuses a

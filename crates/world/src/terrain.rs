@@ -159,6 +159,38 @@ impl Terrain {
         gx.hypot(gy)
     }
 
+    /// Level the cells whose centre lies in `region` (`[xmin, ymin, xmax, ymax]`, m) to
+    /// the lowest height among them (a collapsed hill becomes flat ground). Returns the
+    /// number of cells changed.
+    pub fn flatten(&mut self, region: [f64; 4]) -> usize {
+        let d = self.metres_per_pixel;
+        let inside = |i: usize, j: usize| {
+            let (x, y) = ((i as f64 + 0.5) * d, (j as f64 + 0.5) * d);
+            x >= region[0] && x <= region[2] && y >= region[1] && y <= region[3]
+        };
+        let mut level = f64::INFINITY;
+        for j in 0..self.height {
+            for i in 0..self.width {
+                if inside(i, j) {
+                    level = level.min(self.cell_z(i, j));
+                }
+            }
+        }
+        if !level.is_finite() {
+            return 0;
+        }
+        let mut changed = 0;
+        for j in 0..self.height {
+            for i in 0..self.width {
+                if inside(i, j) && self.z[j * self.width + i] != level {
+                    self.z[j * self.width + i] = level;
+                    changed += 1;
+                }
+            }
+        }
+        changed
+    }
+
     /// Obstacle cells, row-major from the bottom: ground whose inclination atan(|∇z|)
     /// exceeds `max_inclination_deg` (Table 4 "Max. Inclination Degree").
     pub fn slope_obstacles(&self, max_inclination_deg: f64) -> Vec<bool> {

@@ -1,0 +1,116 @@
+//! Scenario events: destroyed robots, removed and added obstacles, levelled terrain.
+
+mod common;
+
+use common::{arena, broadcast, output, scenario_in, temp_dir, write_gray};
+use fluidswarm_world::Sim;
+
+fn sim_with(points: &[[f64; 2]], extra: &str) -> Sim {
+    let s = arena(10.0, 10.0, points, extra);
+    let mut sim = Sim::new(&s).expect("sim");
+    for (id, p) in points.iter().enumerate() {
+        sim.add_robot(id as u32, *p).expect("spawn");
+    }
+    sim
+}
+
+fn step(sim: &mut Sim, velocities: &[(u32, [f64; 2])]) {
+    let tick = sim.tick();
+    let outs: Vec<_> = velocities
+        .iter()
+        .map(|&(id, v)| output(id, tick, v, broadcast(0.0, v, 2.0)))
+        .collect();
+    sim.apply(&outs);
+}
+
+#[test]
+fn a_destroy_event_removes_the_robots_in_its_region_at_its_tick() {
+    let pts = [[1.0, 1.0], [2.0, 1.0], [2.5, 1.2], [8.0, 8.0]];
+    let mut sim = sim_with(
+        &pts,
+        "[[events]]\nt = 0.1\naction = \"destroy\"\nregion = [0.5, 0.5, 3.0, 3.0]\nmax = 2\n",
+    );
+    assert!(sim.apply_due_events().is_empty(), "not yet at tick 0");
+    step(&mut sim, &[]);
+    assert!(sim.apply_due_events().is_empty(), "not yet at tick 1");
+    step(&mut sim, &[]);
+    let done = sim.apply_due_events();
+    assert_eq!(done.len(), 1);
+    // The two nearest the region's centre (1.75, 1.75): robots 1 (2,1) and 2 (2.5,1.2).
+    assert_eq!(done[0].destroyed, vec![1, 2]);
+    assert_eq!(sim.robot_ids(), vec![0, 3]);
+    assert_eq!(sim.frames().len(), 2);
+    assert!(sim.apply_due_events().is_empty(), "applied once");
+}
+
+#[test]
+fn removing_and_adding_an_obstacle_changes_sensing_and_collisions() {
+    // A disc right of robot 0; removed at t = 0, a wall added at t = 0.05.
+    let extra = "[[world.obstacles]]\nshape = \"circle\"\ncenter = [5.6, 5.0]\nradius = 0.3\n\
+                 [[events]]\nt = 0.0\naction = \"remove_obstacle\"\nobstacle = 0\n\
+                 [[events]]\nt = 0.05\naction = \"add_obstacle\"\n\
+                 obstacle = { shape = \"segment\", from = [5.2, 4.0], to = [5.2, 6.0] }\n";
+    let mut sim = sim_with(&[[5.0, 5.0]], extra);
+    let before = sim.frames()[0].obstacles.len();
+    assert!(before > 0, "the disc is sensed before the event");
+    let done = sim.apply_due_events();
+    assert_eq!(done.len(), 1);
+    assert!(
+        sim.frames()[0].obstacles.is_empty(),
+        "nothing within R_s once removed"
+    );
+    assert!(!sim.occupancy().blocked_at([5.6, 5.0]));
+    // Free to move right now.
+    step(&mut sim, &[(0, [2.0, 0.0])]);
+    assert!((sim.poses()[0].1[0] - 5.1).abs() < 1e-12);
+    // The wall appears at tick 1: sensed, and the next move across it is refused.
+    assert_eq!(sim.apply_due_events().len(), 1);
+    let f = &sim.frames()[0];
+    let ahead = f
+        .obstacles
+        .iter()
+        .find(|o| o.bearing == 0.0)
+        .expect("wall ahead");
+    assert!((ahead.range - 0.1).abs() < 1e-9, "{}", ahead.range);
+    let collisions = sim.metrics().collisions;
+    step(&mut sim, &[(0, [4.0, 0.0])]);
+    assert!(
+        (sim.poses()[0].1[0] - 5.1).abs() < 1e-12,
+        "blocked by the added wall"
+    );
+    assert_eq!(sim.metrics().collisions, collisions + 1);
+}
+
+#[test]
+fn flattening_a_hill_removes_its_slope_obstacles() {
+    let dir = temp_dir("flatten");
+    // 40×40 px at 0.25 m: a 10 m square, a steep block in the middle.
+    let (w, h) = (40u32, 40u32);
+    let gray: Vec<u8> = (0..w * h)
+        .map(|k| {
+            let (i, j) = (k % w, k / w);
+            if (15..25).contains(&i) && (15..25).contains(&j) {
+                255
+            } else {
+                0
+            }
+        })
+        .collect();
+    write_gray(&dir.join("hill.png"), w, h, &gray);
+    let s = scenario_in(
+        "duration = 5.0\n[world]\n[world.terrain]\nimage = \"hill.png\"\nmetres_per_pixel = 0.25\n\
+         height_scale = 2.0\n[robots]\ncount = 1\nplacement = { kind = \"list\", points = [[1.0, 1.0]] }\n\
+         [[events]]\nt = 0.0\naction = \"flatten\"\nregion = [3.0, 3.0, 7.0, 7.0]\n",
+        &dir,
+    );
+    let mut sim = Sim::new(&s).expect("sim");
+    let edge = [3.8, 5.0];
+    assert!(
+        sim.occupancy().blocked_at(edge),
+        "the hill's flank is an obstacle"
+    );
+    assert_eq!(sim.apply_due_events().len(), 1);
+    assert!(!sim.occupancy().blocked_at(edge), "levelled");
+    assert!(sim.occupancy().is_free([5.0, 5.0]));
+    assert_eq!(sim.terrain().map(|t| t.height_at([5.0, 5.0])), Some(0.0));
+}
