@@ -4,7 +4,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_bus::{open_session, RejectLog, Role, Shutdown};
-use fluidswarm_protocol::{decode, encode, Hello, Keys, ParamSet, RunEnd, SensorFrame};
+use fluidswarm_protocol::{decode, encode, Hello, Keys, ParamSet, RunEnd, SensorFrame, Stop};
 use tokio::time::{Instant, MissedTickBehavior};
 use zenoh::bytes::ZBytes;
 use zenoh::handlers::RingChannel;
@@ -184,6 +184,11 @@ async fn serve(
         .await
         .map_err(zerr)
         .context("subscribing to parameter sets")?;
+    let stop_sub = session
+        .declare_subscriber(keys.robot_stop(id))
+        .await
+        .map_err(zerr)
+        .context("subscribing to stop")?;
     let end = session
         .declare_subscriber(keys.world_end())
         .await
@@ -253,6 +258,20 @@ async fn serve(
             s = params.recv_async() => match s {
                 Ok(s) => node.on_params(&s, "published"),
                 Err(e) => bail!("parameter subscription closed: {e}"),
+            },
+            s = stop_sub.recv_async() => match s {
+                Ok(s) => match decode::<Stop>(&s.payload().to_bytes()) {
+                    Ok(stop) if stop.id == id => {
+                        tracing::info!(reason = %stop.reason, "told to stop: leaving");
+                        break;
+                    }
+                    Ok(stop) => {
+                        let why = format!("stop for robot {} on robot {id}'s key", stop.id);
+                        node.rejects.reject("stop", "wrong_id", &why);
+                    }
+                    Err(e) => node.rejects.reject("stop", e.kind(), &e),
+                },
+                Err(e) => bail!("stop subscription closed: {e}"),
             },
             s = end.recv_async() => match s {
                 Ok(s) => match decode::<RunEnd>(&s.payload().to_bytes()) {

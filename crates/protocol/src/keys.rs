@@ -87,6 +87,12 @@ impl Keys {
         self.robot(id, "out")
     }
 
+    /// `…/robot/<id>/stop`: world-sim → robot-node, [`crate::Stop`]: the body was destroyed,
+    /// the process must exit.
+    pub fn robot_stop(&self, id: u32) -> String {
+        self.robot(id, "stop")
+    }
+
     /// `…/robot/*/alive`: every robot's liveliness token (membership).
     pub fn all_alive(&self) -> String {
         format!("{}/robot/*/alive", self.prefix)
@@ -156,6 +162,7 @@ mod tests {
         assert_eq!(k.robot_hello(7), "fluidswarm/run_1-a/robot/7/hello");
         assert_eq!(k.robot_frame(7), "fluidswarm/run_1-a/robot/7/frame");
         assert_eq!(k.robot_out(7), "fluidswarm/run_1-a/robot/7/out");
+        assert_eq!(k.robot_stop(7), "fluidswarm/run_1-a/robot/7/stop");
         assert_eq!(k.all_alive(), "fluidswarm/run_1-a/robot/*/alive");
         assert_eq!(k.all_hello(), "fluidswarm/run_1-a/robot/*/hello");
         assert_eq!(k.all_out(), "fluidswarm/run_1-a/robot/*/out");

@@ -23,6 +23,7 @@ mod guidance_wire;
 mod keys;
 mod messages;
 mod metrics;
+mod stop;
 
 pub use ccl::{
     group_name_ok, BodyState, CclCommand, WorldState, MAX_COMMAND_BYTES, MAX_COMMAND_ROBOTS,
@@ -35,6 +36,7 @@ pub use codec::{
 pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
 pub use messages::{Broadcast, Hello, ParamSet, RobotOutput, RobotOverride, RunEnd, SensorFrame};
 pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
+pub use stop::Stop;
 
 /// Version of the wire format; the first field of every control-path message.
 ///
