@@ -1,0 +1,388 @@
+//! `ccl-operator console`: an interactive console (history, help, tab completion) that
+//! turns short lines into the API's JSON commands and prints the replies.
+//! [`parse_line`] is the pure part.
+
+use rustyline::completion::Completer;
+use rustyline::highlight::Highlighter;
+use rustyline::hint::Hinter;
+use rustyline::validate::Validator;
+use serde_json::{json, Value};
+
+/// What one console line asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Line {
+    /// Send this command.
+    Send(Value),
+    Help,
+    Quit,
+    Empty,
+}
+
+/// The console's words, for help and completion.
+pub const COMMANDS: &[(&str, &str)] = &[
+    (
+        "status",
+        "robots alive, applied versions (who lags), last metrics, deployment",
+    ),
+    ("get", "the full parameter set"),
+    (
+        "set",
+        "set PARAM VALUE [robots 1,2 | group NAME]   e.g. set gas_constant 0.5",
+    ),
+    ("unset", "unset PARAM|guidance (robots 1,2 | group NAME)"),
+    ("group", "group NAME 1,2,3   (group NAME alone deletes it)"),
+    (
+        "waypoints",
+        "waypoints X,Y X,Y ... [force F] [robots ..|group ..]   route guidance",
+    ),
+    (
+        "append",
+        "append X,Y ...   add waypoints to the current route",
+    ),
+    ("clear", "clear   no guidance (self-spreading)"),
+    ("target", "target X,Y [force F]"),
+    ("force", "force FX,FY [REDUCTION]   direct guidance"),
+    ("body-force", "body-force 1,2 FX,FY | off"),
+    ("gas", "compressible (compressibility = gas)"),
+    ("liquid", "incompressible (compressibility = liquid)"),
+    ("inject", "inject on|off   adaptive deployment"),
+    ("json", "json {...}   send a raw JSON command"),
+    ("help", "this list"),
+    ("quit", "leave the console (the swarm keeps running)"),
+];
+
+fn point(s: &str) -> Result<[f64; 2], String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected X,Y, got `{s}`"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{}` is not a finite number", v.trim()))
+    };
+    Ok([num(x)?, num(y)?])
+}
+
+fn ids(s: &str) -> Result<Vec<u32>, String> {
+    s.split(',')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            p.trim()
+                .parse::<u32>()
+                .map_err(|_| format!("`{}` is not a robot id", p.trim()))
+        })
+        .collect()
+}
+
+fn number(s: &str) -> Result<f64, String> {
+    s.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| format!("`{s}` is not a finite number"))
+}
+
+/// A VALUE word: a number, `true`/`false`, or else a string (`liquid`, `inf`).
+fn value(s: &str) -> Value {
+    if let Ok(n) = s.parse::<f64>() {
+        if let Some(n) = serde_json::Number::from_f64(n) {
+            return Value::Number(n);
+        }
+    }
+    match s {
+        "true" => Value::Bool(true),
+        "false" => Value::Bool(false),
+        _ => Value::String(s.to_string()),
+    }
+}
+
+/// Split off trailing `robots IDS` / `group NAME` / `force F` options.
+struct Opts {
+    robots: Option<Vec<u32>>,
+    group: Option<String>,
+    force: Option<f64>,
+}
+
+fn opts<'a>(words: &[&'a str]) -> Result<(Vec<&'a str>, Opts), String> {
+    let mut rest = Vec::new();
+    let mut o = Opts {
+        robots: None,
+        group: None,
+        force: None,
+    };
+    let mut it = words.iter();
+    while let Some(w) = it.next() {
+        match *w {
+            "robots" | "robot" => {
+                o.robots = Some(ids(it
+                    .next()
+                    .ok_or("`robots` needs ids, e.g. robots 1,2")?)?)
+            }
+            "group" => o.group = Some(it.next().ok_or("`group` needs a name")?.to_string()),
+            "force" => o.force = Some(number(it.next().ok_or("`force` needs a number")?)?),
+            _ => rest.push(*w),
+        }
+    }
+    Ok((rest, o))
+}
+
+fn with_target(mut v: Value, o: &Opts) -> Value {
+    if let Some(r) = &o.robots {
+        v["robots"] = json!(r);
+    }
+    if let Some(g) = &o.group {
+        v["group"] = json!(g);
+    }
+    v
+}
+
+/// Parse one console line.
+pub fn parse_line(line: &str) -> Result<Line, String> {
+    let line = line.trim();
+    if line.is_empty() || line.starts_with('#') {
+        return Ok(Line::Empty);
+    }
+    let (head, tail) = line.split_once(char::is_whitespace).unwrap_or((line, ""));
+    let words: Vec<&str> = tail.split_whitespace().collect();
+    let send = |v: Value| Ok(Line::Send(v));
+    match head {
+        "help" | "?" => Ok(Line::Help),
+        "quit" | "exit" => Ok(Line::Quit),
+        "status" => send(json!({"cmd": "status"})),
+        "get" => send(json!({"cmd": "get"})),
+        "json" => serde_json::from_str(tail)
+            .map(Line::Send)
+            .map_err(|e| format!("not JSON: {e}")),
+        "gas" | "liquid" => send(json!({"cmd": "set", "param": "compressibility", "value": head})),
+        "inject" => match words.as_slice() {
+            ["on"] => send(json!({"cmd": "inject", "on": true})),
+            ["off"] => send(json!({"cmd": "inject", "on": false})),
+            _ => Err("usage: inject on|off".into()),
+        },
+        "set" => {
+            let (rest, o) = opts(&words)?;
+            match rest.as_slice() {
+                [param, v] => send(with_target(
+                    json!({"cmd": "set", "param": param, "value": value(v)}),
+                    &o,
+                )),
+                _ => Err("usage: set PARAM VALUE [robots 1,2 | group NAME]".into()),
+            }
+        }
+        "unset" => {
+            let (rest, o) = opts(&words)?;
+            match rest.as_slice() {
+                [param] => send(with_target(json!({"cmd": "unset", "param": param}), &o)),
+                _ => Err("usage: unset PARAM (robots 1,2 | group NAME)".into()),
+            }
+        }
+        "group" => match words.as_slice() {
+            [name] => send(json!({"cmd": "group", "name": name, "robots": []})),
+            [name, list] => send(json!({"cmd": "group", "name": name, "robots": ids(list)?})),
+            _ => Err("usage: group NAME 1,2,3".into()),
+        },
+        "waypoints" | "append" => {
+            let (rest, o) = opts(&words)?;
+            if rest.is_empty() {
+                return Err(format!("usage: {head} X,Y [X,Y ...]"));
+            }
+            let points = rest
+                .iter()
+                .map(|p| point(p))
+                .collect::<Result<Vec<_>, _>>()?;
+            let mut v = json!({"cmd": "waypoints", "points": points});
+            if head == "append" {
+                v["append"] = json!(true);
+            }
+            if let Some(f) = o.force {
+                v["force_magnitude"] = json!(f);
+            }
+            send(with_target(v, &o))
+        }
+        "clear" => {
+            let (_, o) = opts(&words)?;
+            send(with_target(json!({"cmd": "clear_waypoints"}), &o))
+        }
+        "target" => {
+            let (rest, o) = opts(&words)?;
+            match rest.as_slice() {
+                [p] => {
+                    let mut v = json!({"cmd": "target", "point": point(p)?});
+                    if let Some(f) = o.force {
+                        v["force_magnitude"] = json!(f);
+                    }
+                    send(with_target(v, &o))
+                }
+                _ => Err("usage: target X,Y [force F]".into()),
+            }
+        }
+        "force" => {
+            let (rest, o) = opts(&words)?;
+            let v = match rest.as_slice() {
+                [f] => json!({"cmd": "force", "force": point(f)?}),
+                [f, r] => json!({"cmd": "force", "force": point(f)?, "reduction": number(r)?}),
+                _ => return Err("usage: force FX,FY [REDUCTION]".into()),
+            };
+            send(with_target(v, &o))
+        }
+        "body-force" | "body_force" => match words.as_slice() {
+            [list, "off"] => {
+                send(json!({"cmd": "body_force", "robots": ids(list)?, "force": null}))
+            }
+            [list, f] => {
+                send(json!({"cmd": "body_force", "robots": ids(list)?, "force": point(f)?}))
+            }
+            _ => Err("usage: body-force 1,2 FX,FY | off".into()),
+        },
+        other => Err(format!("unknown command `{other}`; `help` lists them")),
+    }
+}
+
+/// The help text.
+pub fn help() -> String {
+    let mut s = String::from("commands:\n");
+    for (name, what) in COMMANDS {
+        s.push_str(&format!("  {name:<11} {what}\n"));
+    }
+    s.push_str(&format!(
+        "parameters: {}\n",
+        fluidswarm_scenario::ccl::fluid_param_names().join(", ")
+    ));
+    s
+}
+
+/// Completion candidates for the word being typed at `pos`.
+pub fn complete(line: &str, pos: usize) -> (usize, Vec<String>) {
+    let before = line.get(..pos).unwrap_or(line);
+    let start = before.rfind(char::is_whitespace).map_or(0, |i| i + 1);
+    let word = &before[start..];
+    let words: Vec<&str> = before[..start].split_whitespace().collect();
+    let pool: Vec<String> = match words.as_slice() {
+        [] => COMMANDS.iter().map(|(c, _)| c.to_string()).collect(),
+        ["set"] => fluidswarm_scenario::ccl::fluid_param_names(),
+        ["unset"] => {
+            let mut p = fluidswarm_scenario::ccl::fluid_param_names();
+            p.push("guidance".into());
+            p
+        }
+        ["inject"] => vec!["on".into(), "off".into()],
+        ["set", "compressibility"] => vec!["gas".into(), "liquid".into(), "liquid_linear".into()],
+        ["set", "flow"] => ["inviscid", "friction", "stress", "both"]
+            .map(String::from)
+            .to_vec(),
+        _ => vec!["robots".into(), "group".into(), "force".into()],
+    };
+    let mut c: Vec<String> = pool.into_iter().filter(|p| p.starts_with(word)).collect();
+    c.sort();
+    (start, c)
+}
+
+/// rustyline glue: completion from [`complete`], nothing else.
+#[derive(Debug, Default)]
+pub struct ConsoleHelper;
+
+impl Completer for ConsoleHelper {
+    type Candidate = String;
+    fn complete(
+        &self,
+        line: &str,
+        pos: usize,
+        _ctx: &rustyline::Context<'_>,
+    ) -> rustyline::Result<(usize, Vec<String>)> {
+        Ok(complete(line, pos))
+    }
+}
+
+impl Hinter for ConsoleHelper {
+    type Hint = String;
+}
+impl Highlighter for ConsoleHelper {}
+impl Validator for ConsoleHelper {}
+impl rustyline::Helper for ConsoleHelper {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sent(line: &str) -> Value {
+        match parse_line(line) {
+            Ok(Line::Send(v)) => v,
+            other => panic!("{line}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn lines_become_api_commands() {
+        assert_eq!(sent("status"), json!({"cmd": "status"}));
+        assert_eq!(
+            sent("set gas_constant 0.5"),
+            json!({"cmd": "set", "param": "gas_constant", "value": 0.5})
+        );
+        assert_eq!(
+            sent("set mass 2 robots 1,2"),
+            json!({"cmd": "set", "param": "mass", "value": 2.0, "robots": [1, 2]})
+        );
+        assert_eq!(
+            sent("set damping inf"),
+            json!({"cmd": "set", "param": "damping", "value": "inf"})
+        );
+        assert_eq!(
+            sent("liquid"),
+            json!({"cmd": "set", "param": "compressibility", "value": "liquid"})
+        );
+        assert_eq!(
+            sent("waypoints 16,16 39,7 force 4"),
+            json!({"cmd": "waypoints", "points": [[16.0, 16.0], [39.0, 7.0]], "force_magnitude": 4.0})
+        );
+        assert_eq!(
+            sent("append 49,17"),
+            json!({"cmd": "waypoints", "points": [[49.0, 17.0]], "append": true})
+        );
+        assert_eq!(sent("clear"), json!({"cmd": "clear_waypoints"}));
+        assert_eq!(
+            sent("force 10,-2 0.94"),
+            json!({"cmd": "force", "force": [10.0, -2.0], "reduction": 0.94})
+        );
+        assert_eq!(sent("inject off"), json!({"cmd": "inject", "on": false}));
+        assert_eq!(
+            sent("body-force 3 off"),
+            json!({"cmd": "body_force", "robots": [3], "force": null})
+        );
+        assert_eq!(sent(r#"json {"cmd":"get"}"#), json!({"cmd": "get"}));
+        assert_eq!(parse_line("  "), Ok(Line::Empty));
+        assert_eq!(parse_line("help"), Ok(Line::Help));
+        assert_eq!(parse_line("quit"), Ok(Line::Quit));
+    }
+
+    #[test]
+    fn bad_lines_say_why() {
+        for bad in [
+            "fly",
+            "set gas_constant",
+            "waypoints",
+            "waypoints 1",
+            "waypoints nan,1",
+            "target 1,2 3,4",
+            "inject maybe",
+            "set mass 1 robots a",
+            "json {",
+        ] {
+            assert!(parse_line(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn completion_offers_commands_parameters_and_values() {
+        assert_eq!(complete("sta", 3), (0, vec!["status".to_string()]));
+        let (start, c) = complete("set gas_c", 9);
+        assert_eq!((start, c), (4, vec!["gas_constant".to_string()]));
+        assert_eq!(
+            complete("inject o", 8).1,
+            vec!["off".to_string(), "on".to_string()]
+        );
+        assert!(complete("set compressibility l", 21)
+            .1
+            .contains(&"liquid".to_string()));
+    }
+}

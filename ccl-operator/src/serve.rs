@@ -1,0 +1,763 @@
+//! `ccl-operator serve`: the CCL service on the bus.
+//!
+//! - holds the [`ParamState`], publishes every new version on `ccl/params` (and again
+//!   every [`REPUBLISH`], so a robot that started while the operator was down catches
+//!   up) and answers the `ccl/params` queryable with the current set;
+//! - answers JSON commands on `ccl/command`;
+//! - applies the scenario's `[[ccl.at]]` changes at their sim time;
+//! - runs adaptive deployment ([`crate::deploy`]) on world-sim's `world/state` snapshots,
+//!   injecting robot-node processes;
+//! - follows every robot's `robot/<id>/out` (the applied `param_version`), the liveliness
+//!   tokens and `telemetry/metrics` for `status`;
+//! - persists its state (JSON, atomically) after every change and resumes from it.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context};
+use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
+use fluidswarm_fdl::Guidance;
+use fluidswarm_protocol::{
+    decode, encode, CclCommand, Keys, MetricsSample, ParamSet, RobotOutput, RunEnd, WorldState,
+};
+use fluidswarm_scenario::{DeploymentMode, Scenario};
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use zenoh::handlers::RingChannel;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::Query;
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::Session;
+
+use crate::children::{Children, Spawner};
+use crate::deploy::DeployState;
+use crate::state::{params_to_json, ParamState};
+
+/// The current set is published again this often, whether it changed or not.
+pub const REPUBLISH: Duration = Duration::from_secs(1);
+/// world-sim is asked for its snapshot this often.
+pub const WORLD_POLL: Duration = Duration::from_millis(50);
+/// A robot whose output is older than this is not counted as following.
+const HEARD_WITHIN: Duration = Duration::from_secs(2);
+
+/// Command line of `ccl-operator serve`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeArgs {
+    /// Scenario file (TOML): initial parameters, `[[ccl.at]]`, `[ccl.deployment]`.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: PathBuf,
+    /// Override a scenario value, `KEY=VALUE` (repeatable); passed on to injected robots.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Run directory: the state file `ccl-state.json` and injected robots' `logs/`
+    /// (default: runs/<run>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// State file (default: <out>/ccl-state.json). Resumed from when it exists.
+    #[arg(long, value_name = "FILE")]
+    pub state: Option<PathBuf>,
+    /// robot-node binary for injection (default: next to this binary).
+    #[arg(long, value_name = "FILE")]
+    pub robot_node: Option<PathBuf>,
+    #[command(flatten)]
+    pub bus: BusArgs,
+    /// Log to this file instead of stderr.
+    #[arg(long, value_name = "FILE")]
+    pub log_file: Option<PathBuf>,
+}
+
+/// What is written to the state file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Persisted {
+    pub run: String,
+    pub params: ParamState,
+    pub deploy: DeployState,
+    /// Index of the next `[[ccl.at]]` change to apply.
+    pub timed_next: usize,
+}
+
+impl Persisted {
+    /// Read a state file; `Ok(None)` when there is none.
+    pub fn load(path: &Path) -> anyhow::Result<Option<Persisted>> {
+        match std::fs::read_to_string(path) {
+            Ok(text) => serde_json::from_str(&text)
+                .map(Some)
+                .with_context(|| format!("the state file {} is corrupt", path.display())),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+        }
+    }
+
+    /// Write atomically (temporary file, then rename).
+    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
+        let text = serde_json::to_string_pretty(self).context("serialising the state")?;
+        let tmp = path.with_extension("json.tmp");
+        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
+    }
+}
+
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// What the operator knows of the robots.
+#[derive(Debug, Default)]
+struct Monitor {
+    alive: BTreeSet<u32>,
+    /// Applied `param_version` of each robot and when it was last heard.
+    applied: BTreeMap<u32, (u64, Instant)>,
+    metrics: Option<MetricsSample>,
+    world: Option<WorldState>,
+    /// The version being propagated and when it was published.
+    propagating: Option<(u64, Instant)>,
+    /// (version, ms until every following robot ran it) of the last completed one.
+    last_propagation: Option<(u64, f64)>,
+}
+
+impl Monitor {
+    fn following(&self, now: Instant) -> Vec<u32> {
+        self.applied
+            .iter()
+            .filter(|(id, (_, at))| {
+                self.alive.contains(id) && now.saturating_duration_since(*at) <= HEARD_WITHIN
+            })
+            .map(|(id, _)| *id)
+            .collect()
+    }
+}
+
+struct Operator {
+    keys: Keys,
+    scenario: Scenario,
+    scenario_path: PathBuf,
+    sets: Vec<String>,
+    bus: BusArgs,
+    state_path: PathBuf,
+    logs: PathBuf,
+    node_bin: PathBuf,
+    p: Persisted,
+    mon: Monitor,
+    children: Children,
+    spawner: Spawner,
+    /// Injected ids not yet seen in the world, with when they were started.
+    pending: BTreeMap<u32, Instant>,
+    rejects: RejectLog,
+    /// The version last put on the bus.
+    published: u64,
+}
+
+/// Run the service until the run ends or `shutdown` fires.
+pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
+    let keys =
+        Keys::new(&args.bus.run).map_err(|e| anyhow!("invalid --run `{}`: {e}", args.bus.run))?;
+    let scenario = Scenario::load(&args.scenario, &args.set).map_err(|e| anyhow!("{e}"))?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
+    let state_path = args
+        .state
+        .clone()
+        .unwrap_or_else(|| out.join("ccl-state.json"));
+    if let Some(dir) = state_path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let logs = out.join("logs");
+    let node_bin = match &args.robot_node {
+        Some(p) => p.clone(),
+        None => std::env::current_exe()
+            .context("locating ccl-operator")?
+            .with_file_name("robot-node"),
+    };
+    let p = match Persisted::load(&state_path)? {
+        Some(p) => {
+            tracing::info!(
+                version = p.params.version,
+                injected = p.deploy.spent,
+                "resuming from {}",
+                state_path.display()
+            );
+            if p.run != keys.run() {
+                tracing::warn!(
+                    "the state file is of run `{}`, this is `{}`",
+                    p.run,
+                    keys.run()
+                );
+            }
+            // Rendering it checks it the way the robots will.
+            p.params
+                .param_set()
+                .map_err(|e| anyhow!("the state file holds an invalid set: {e}"))?;
+            p
+        }
+        None => Persisted {
+            run: keys.run().to_string(),
+            params: ParamState::initial(scenario.robot_params(0), scenario.guidance()),
+            deploy: DeployState::initial(&scenario.ccl.deployment, scenario.robots.count),
+            timed_next: 0,
+        },
+    };
+    let session = open_session(&args.bus, Role::Member).await?;
+    let mut op = Operator {
+        keys,
+        scenario,
+        scenario_path: args.scenario.clone(),
+        sets: args.set.clone(),
+        bus: args.bus.clone(),
+        state_path,
+        logs,
+        node_bin,
+        p,
+        mon: Monitor::default(),
+        children: Children::default(),
+        spawner: Spawner::new()?,
+        pending: BTreeMap::new(),
+        rejects: RejectLog::new(),
+        published: 0,
+    };
+    op.persist();
+    let result = op.run(&session, shutdown).await;
+    op.children.stop_all(Duration::from_secs(3)).await;
+    op.persist();
+    if let Err(e) = session.close().await {
+        tracing::debug!("closing the zenoh session: {e}");
+    }
+    result
+}
+
+impl Operator {
+    fn persist(&self) {
+        if let Err(e) = self.p.save(&self.state_path) {
+            tracing::error!("{e:#}");
+        }
+    }
+
+    fn param_set(&self) -> Option<ParamSet> {
+        match self.p.params.param_set() {
+            Ok(s) => Some(s),
+            Err(e) => {
+                // Every change was validated before it was accepted: a bug if reached.
+                tracing::error!("the current parameter set does not validate: {e}");
+                None
+            }
+        }
+    }
+
+    async fn publish(&mut self, publisher: &zenoh::pubsub::Publisher<'_>) {
+        let Some(set) = self.param_set() else { return };
+        if let Err(e) = publisher.put(encode(&set)).await {
+            tracing::warn!("publishing parameter set v{}: {e}", set.param_version);
+            return;
+        }
+        if set.param_version != self.published {
+            tracing::info!(version = set.param_version, "published parameter set");
+            self.published = set.param_version;
+            self.mon.propagating = Some((set.param_version, Instant::now()));
+        }
+    }
+
+    async fn run(&mut self, session: &Session, shutdown: Shutdown) -> anyhow::Result<()> {
+        let keys = self.keys.clone();
+        let publisher = session
+            .declare_publisher(keys.ccl_params())
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::DataHigh)
+            .await
+            .map_err(zerr)
+            .context("declaring the parameter publisher")?;
+        let params_q = session
+            .declare_queryable(keys.ccl_params())
+            .await
+            .map_err(zerr)
+            .context("declaring the ccl/params queryable")?;
+        let command_q = session
+            .declare_queryable(keys.ccl_command())
+            .await
+            .map_err(zerr)
+            .context("declaring the ccl/command queryable")?;
+        // A ring: a slow operator drops old outputs instead of pushing back on the bus.
+        let outs = session
+            .declare_subscriber(keys.all_out())
+            .with(RingChannel::new(4096))
+            .await
+            .map_err(zerr)
+            .context("subscribing to robot outputs")?;
+        let alive = session
+            .liveliness()
+            .declare_subscriber(keys.all_alive())
+            .history(true)
+            .await
+            .map_err(zerr)
+            .context("subscribing to liveliness")?;
+        let metrics = session
+            .declare_subscriber(keys.telemetry_metrics())
+            .with(RingChannel::new(4))
+            .await
+            .map_err(zerr)
+            .context("subscribing to metrics")?;
+        let end = session
+            .declare_subscriber(keys.world_end())
+            .await
+            .map_err(zerr)
+            .context("subscribing to the run end")?;
+        let (world_tx, mut world_rx) = tokio::sync::mpsc::channel::<WorldState>(1);
+        let poller = tokio::spawn(poll_world(session.clone(), keys.world_state(), world_tx));
+
+        tracing::info!(
+            run = keys.run(),
+            version = self.p.params.version,
+            deployment = ?self.scenario.ccl.deployment.mode,
+            "ccl-operator serving"
+        );
+        self.publish(&publisher).await;
+        let mut timer = tokio::time::interval(Duration::from_millis(250));
+        timer.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let mut last_publish = Instant::now();
+        let stop = shutdown.recv();
+        tokio::pin!(stop);
+        let result = loop {
+            let before = self.p.params.version;
+            tokio::select! {
+                _ = &mut stop => {
+                    tracing::info!("shutdown requested");
+                    break Ok(());
+                }
+                q = command_q.recv_async() => match q {
+                    Ok(q) => self.on_command(&q).await,
+                    Err(e) => break Err(anyhow!("command queryable closed: {e}")),
+                },
+                q = params_q.recv_async() => match q {
+                    Ok(q) => {
+                        if let Some(set) = self.param_set() {
+                            if let Err(e) = q.reply(keys.ccl_params(), encode(&set)).await {
+                                tracing::debug!("answering a ccl/params query: {e}");
+                            }
+                        }
+                    }
+                    Err(e) => break Err(anyhow!("params queryable closed: {e}")),
+                },
+                s = outs.recv_async() => match s {
+                    Ok(s) => self.on_output(&s),
+                    Err(e) => break Err(anyhow!("output subscription closed: {e}")),
+                },
+                s = alive.recv_async() => match s {
+                    Ok(s) => self.on_alive(&s),
+                    Err(e) => break Err(anyhow!("liveliness subscription closed: {e}")),
+                },
+                s = metrics.recv_async() => match s {
+                    Ok(s) => match std::str::from_utf8(&s.payload().to_bytes())
+                        .map_err(|e| e.to_string())
+                        .and_then(|t| MetricsSample::from_json(t).map_err(|e| e.to_string()))
+                    {
+                        Ok(m) => self.mon.metrics = Some(m),
+                        Err(e) => self.rejects.reject("metrics", "malformed", &e),
+                    },
+                    Err(e) => break Err(anyhow!("metrics subscription closed: {e}")),
+                },
+                s = end.recv_async() => match s {
+                    Ok(s) => match decode::<RunEnd>(&s.payload().to_bytes()) {
+                        Ok(end) => {
+                            tracing::info!(reason = %end.reason, "run ended: stopping");
+                            break Ok(());
+                        }
+                        Err(e) => self.rejects.reject("end", e.kind(), &e),
+                    },
+                    Err(e) => break Err(anyhow!("run-end subscription closed: {e}")),
+                },
+                w = world_rx.recv() => {
+                    if let Some(w) = w {
+                        self.on_world(w).await;
+                    }
+                }
+                _ = timer.tick() => self.housekeeping(),
+            }
+            if self.p.params.version != before || last_publish.elapsed() >= REPUBLISH {
+                self.publish(&publisher).await;
+                last_publish = Instant::now();
+            }
+        };
+        poller.abort();
+        if self.rejects.total() > 0 {
+            tracing::info!(rejected = ?self.rejects.snapshot(), "rejected messages");
+        }
+        result
+    }
+
+    fn on_output(&mut self, sample: &Sample) {
+        let key = sample.key_expr().as_str();
+        let Some(id) = self.keys.robot_id(key) else {
+            return self.rejects.reject("out", "key", &key);
+        };
+        let o = match decode::<RobotOutput>(&sample.payload().to_bytes()) {
+            Ok(o) if o.id == id => o,
+            Ok(o) => {
+                let why = format!("output of {} on the key of {id}", o.id);
+                return self.rejects.reject("out", "id", &why);
+            }
+            Err(e) => return self.rejects.reject("out", e.kind(), &e),
+        };
+        let now = Instant::now();
+        let v = o.broadcast.param_version;
+        self.mon.applied.insert(id, (v, now));
+        if v > self.p.params.version {
+            // A robot runs a newer set than ours: our state was lost. Move past it.
+            tracing::warn!(
+                robot = id,
+                version = v,
+                ours = self.p.params.version,
+                "a robot runs a newer version: renumbering"
+            );
+            self.p.params.version = v + 1;
+            self.persist();
+        }
+        if let Some((pv, at)) = self.mon.propagating {
+            let following = self.mon.following(now);
+            let done = !following.is_empty()
+                && following
+                    .iter()
+                    .all(|id| self.mon.applied.get(id).is_some_and(|(v, _)| *v >= pv));
+            if done {
+                let ms = now.saturating_duration_since(at).as_secs_f64() * 1000.0;
+                tracing::info!(
+                    version = pv,
+                    robots = following.len(),
+                    "every robot runs v{pv} after {ms:.0} ms"
+                );
+                self.mon.last_propagation = Some((pv, ms));
+                self.mon.propagating = None;
+            }
+        }
+    }
+
+    fn on_alive(&mut self, sample: &Sample) {
+        let key = sample.key_expr().as_str();
+        let Some(id) = self.keys.robot_id(key) else {
+            return self.rejects.reject("alive", "key", &key);
+        };
+        match sample.kind() {
+            SampleKind::Put => {
+                self.mon.alive.insert(id);
+            }
+            SampleKind::Delete => {
+                self.mon.alive.remove(&id);
+                self.mon.applied.remove(&id);
+            }
+        }
+    }
+
+    fn housekeeping(&mut self) {
+        for (id, status) in self.children.reap() {
+            tracing::info!(robot = id, %status, "injected robot-node exited");
+            self.pending.remove(&id);
+        }
+        let timeout = Duration::from_secs_f64(self.scenario.ccl.deployment.join_timeout_s);
+        let late: Vec<u32> = self
+            .pending
+            .iter()
+            .filter(|(_, at)| at.elapsed() > timeout)
+            .map(|(id, _)| *id)
+            .collect();
+        for id in late {
+            tracing::warn!(
+                robot = id,
+                "injected robot not admitted after {timeout:?}: given up"
+            );
+            self.pending.remove(&id);
+        }
+    }
+
+    /// One world snapshot: timed changes, then deployment.
+    async fn on_world(&mut self, w: WorldState) {
+        let mut changed = false;
+        while let Some(c) = self.scenario.ccl.at.get(self.p.timed_next) {
+            if c.t > w.time {
+                break;
+            }
+            let cmd = c.command.clone();
+            let t = c.t;
+            self.p.timed_next += 1;
+            let reply = self.execute(&cmd);
+            if crate::client::is_ok(&reply) {
+                tracing::info!(
+                    t,
+                    sim_time = w.time,
+                    cmd = cmd.name(),
+                    "timed change applied"
+                );
+            } else {
+                tracing::warn!(
+                    t,
+                    cmd = cmd.name(),
+                    "timed change refused: {}",
+                    reply["error"]
+                );
+            }
+            changed = true;
+        }
+        for b in &w.robots {
+            self.pending.remove(&b.id);
+        }
+        if w.tick == 0 && w.robots.is_empty() {
+            // world-sim is still waiting for its first robots.
+            self.mon.world = Some(w);
+            if changed {
+                self.persist();
+            }
+            return;
+        }
+        let spec = self.scenario.ccl.deployment.clone();
+        let pending: Vec<u32> = self.pending.keys().copied().collect();
+        let rd = self.p.params.global.deployment_radius;
+        let spent = self.p.deploy.spent;
+        let stopped = self.p.deploy.stopped.is_some();
+        let injections = self.p.deploy.decide(&spec, rd, &w, &pending);
+        changed |= self.p.deploy.spent != spent || self.p.deploy.stopped.is_some() != stopped;
+        for inj in injections {
+            if let Some(force) = spec.injection_force {
+                let g = Guidance::Direct {
+                    force,
+                    reduction: spec.injection_reduction,
+                };
+                if let Err(e) = self.p.params.set_robot_guidance(inj.id, Some(g)) {
+                    tracing::warn!(robot = inj.id, "injection force refused: {e}");
+                }
+            }
+            self.inject(inj.id, inj.spawn).await;
+        }
+        // Injection forces that have died out, or whose robot never came: drop them.
+        let gone: Vec<u32> = self
+            .p
+            .deploy
+            .nodes
+            .iter()
+            .filter(|(id, n)| {
+                n.joined.is_none()
+                    && !self.pending.contains_key(id)
+                    && !self.children.procs.contains_key(id)
+            })
+            .map(|(id, _)| *id)
+            .collect();
+        for id in self.p.deploy.expired_forces(&spec, w.dt, w.time, &gone) {
+            if let Some(n) = self.p.deploy.nodes.get_mut(&id) {
+                n.forced = false;
+            }
+            let own = self
+                .p
+                .params
+                .robots
+                .get(&id)
+                .and_then(|r| r.guidance.clone());
+            if matches!(own, Some(Guidance::Direct { .. })) {
+                if let Err(e) = self.p.params.set_robot_guidance(id, None) {
+                    tracing::warn!(robot = id, "removing the injection force: {e}");
+                }
+            }
+            changed = true;
+        }
+        self.mon.world = Some(w);
+        if changed {
+            self.persist();
+        }
+    }
+
+    /// Start robot-node `id` at `spawn`.
+    async fn inject(&mut self, id: u32, spawn: [f64; 2]) {
+        if let Err(e) = std::fs::create_dir_all(&self.logs) {
+            tracing::error!("creating {}: {e}", self.logs.display());
+        }
+        let log = self.logs.join(format!("robot-{id}.log"));
+        let mut args = vec![
+            "--id".to_string(),
+            id.to_string(),
+            "--spawn".into(),
+            format!("{},{}", spawn[0], spawn[1]),
+            "--scenario".into(),
+            self.scenario_path.display().to_string(),
+        ];
+        for s in &self.sets {
+            args.extend(["--set".to_string(), s.clone()]);
+        }
+        args.extend(["--run".to_string(), self.keys.run().to_string()]);
+        for c in &self.bus.connect {
+            args.extend(["--connect".to_string(), c.clone()]);
+        }
+        if let Some(z) = &self.bus.zenoh_config {
+            args.extend(["--zenoh-config".to_string(), z.display().to_string()]);
+        }
+        args.extend(["--log-file".to_string(), log.display().to_string()]);
+        match self.spawner.spawn(&self.node_bin, args, &log).await {
+            Ok(child) => {
+                tracing::info!(
+                    robot = id,
+                    pid = child.id(),
+                    x = spawn[0],
+                    y = spawn[1],
+                    "injected a robot-node"
+                );
+                self.children.procs.insert(id, child);
+                self.pending.insert(id, Instant::now());
+            }
+            Err(e) => tracing::error!(robot = id, "injection failed: {e:#}"),
+        }
+    }
+
+    async fn on_command(&mut self, q: &Query) {
+        let reply = match q.payload() {
+            None => refuse(
+                "empty query: send a JSON command as the payload".into(),
+                self.p.params.version,
+            ),
+            Some(bytes) => match CclCommand::from_json(&bytes.to_bytes()) {
+                Ok(cmd) => {
+                    let r = self.execute(&cmd);
+                    if !cmd.is_query() {
+                        tracing::info!(cmd = cmd.name(), ok = crate::client::is_ok(&r), "command");
+                    }
+                    r
+                }
+                Err(e) => refuse(e, self.p.params.version),
+            },
+        };
+        if let Err(e) = q.reply(self.keys.ccl_command(), reply.to_string()).await {
+            tracing::debug!("answering a command: {e}");
+        }
+    }
+
+    /// Carry out one command; the reply JSON.
+    fn execute(&mut self, cmd: &CclCommand) -> Value {
+        let v = self.p.params.version;
+        match cmd {
+            CclCommand::Status {} => self.status(),
+            CclCommand::Get {} => json!({
+                "ok": true,
+                "version": v,
+                "params": self.p.params.to_json(),
+                "default_force_magnitude": self.scenario.guidance.force_magnitude,
+            }),
+            CclCommand::Inject { on } => {
+                let d = &self.scenario.ccl.deployment;
+                if *on && d.entrances.is_empty() {
+                    return refuse(
+                        "no entrances: adaptive deployment needs `ccl.deployment.entrances` in the scenario".into(),
+                        v,
+                    );
+                }
+                self.p.deploy.switch(*on);
+                self.persist();
+                json!({"ok": true, "version": v, "injecting": on})
+            }
+            other => match self
+                .p
+                .params
+                .apply(other, self.scenario.guidance.force_magnitude)
+            {
+                Ok(changed) => {
+                    self.persist();
+                    json!({"ok": true, "version": self.p.params.version, "changed": changed})
+                }
+                Err(e) => refuse(e, v),
+            },
+        }
+    }
+
+    fn status(&self) -> Value {
+        let now = Instant::now();
+        let v = self.p.params.version;
+        let applied: serde_json::Map<String, Value> = self
+            .mon
+            .applied
+            .iter()
+            .map(|(id, (pv, _))| (id.to_string(), json!(pv)))
+            .collect();
+        let lagging: Vec<u32> = self
+            .mon
+            .alive
+            .iter()
+            .filter(|id| self.mon.applied.get(id).is_none_or(|(pv, _)| *pv < v))
+            .copied()
+            .collect();
+        let silent: Vec<u32> = self
+            .mon
+            .alive
+            .iter()
+            .filter(|id| {
+                self.mon
+                    .applied
+                    .get(id)
+                    .is_none_or(|(_, at)| now.saturating_duration_since(*at) > HEARD_WITHIN)
+            })
+            .copied()
+            .collect();
+        let d = &self.p.deploy;
+        let spec = &self.scenario.ccl.deployment;
+        json!({
+            "ok": true,
+            "run": self.keys.run(),
+            "version": v,
+            "sim_time": self.mon.world.as_ref().map(|w| w.time),
+            "tick": self.mon.world.as_ref().map(|w| w.tick),
+            "robots_alive": self.mon.alive.len(),
+            "robots_in_world": self.mon.world.as_ref().map(|w| w.robots.len()),
+            "alive": self.mon.alive,
+            "applied": applied,
+            "lagging": lagging,
+            "silent": silent,
+            "last_propagation": self.mon.last_propagation.map(|(v, ms)| json!({"version": v, "ms": ms})),
+            "metrics": self.mon.metrics,
+            "guidance": self.p.params.guidance,
+            "global": params_to_json(&self.p.params.global),
+            "deployment": {
+                "mode": match spec.mode { DeploymentMode::Adaptive => "adaptive", DeploymentMode::Invariant => "invariant" },
+                "injecting": d.on && d.stopped.is_none(),
+                "on": d.on,
+                "stopped": d.stopped,
+                "stopped_at": d.stopped_at,
+                "injected": d.spent,
+                "budget": spec.budget,
+                "pending": self.pending.keys().collect::<Vec<_>>(),
+                "children_running": self.children.running(),
+                "entrances": spec.entrances,
+                "lambda": spec.lambda,
+            },
+            "timed_changes": {"applied": self.p.timed_next, "total": self.scenario.ccl.at.len()},
+        })
+    }
+}
+
+fn refuse(error: String, version: u64) -> Value {
+    json!({"ok": false, "error": error, "version": version})
+}
+
+/// Ask world-sim for its snapshot every [`WORLD_POLL`]; hand on each newer one.
+async fn poll_world(session: Session, key: String, tx: tokio::sync::mpsc::Sender<WorldState>) {
+    let mut last_tick = None;
+    let mut interval = tokio::time::interval(WORLD_POLL);
+    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        interval.tick().await;
+        let replies = match session.get(&key).timeout(Duration::from_millis(500)).await {
+            Ok(r) => r,
+            Err(e) => {
+                tracing::debug!("querying {key}: {e}");
+                continue;
+            }
+        };
+        while let Ok(reply) = replies.recv_async().await {
+            let Ok(sample) = reply.result() else { continue };
+            match WorldState::from_json(&sample.payload().to_bytes()) {
+                Ok(w) => {
+                    let seen = (w.tick, w.robots.len());
+                    if last_tick != Some(seen) {
+                        last_tick = Some(seen);
+                        if tx.send(w).await.is_err() {
+                            return;
+                        }
+                    }
+                }
+                Err(e) => tracing::debug!("bad world state: {e}"),
+            }
+        }
+    }
+}
