@@ -130,14 +130,15 @@ pub fn session_config(args: &BusArgs, role: Role) -> anyhow::Result<zenoh::Confi
         insert(&mut config, "mode", &format!("\"{}\"", m.as_str()))?;
     }
 
-    let default_listen: &[&str] = match role {
-        Role::Hub => &[DEFAULT_ENDPOINT],
-        Role::Member => &[],
-    };
-    let default_connect: &[&str] = match role {
-        Role::Hub => &[],
-        Role::Member => &[DEFAULT_ENDPOINT],
-    };
+    // A hub run as a zenoh client (behind a router) cannot listen: it takes a member's
+    // defaults and connects to the router.
+    let client = config
+        .get_json("mode")
+        .map(|m| m.trim_matches('"') == "client")
+        .unwrap_or(false);
+    let hub = role == Role::Hub && !client;
+    let default_listen: &[&str] = if hub { &[DEFAULT_ENDPOINT] } else { &[] };
+    let default_connect: &[&str] = if hub { &[] } else { &[DEFAULT_ENDPOINT] };
     let own = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     if !args.listen.is_empty() {
         insert(
@@ -388,6 +389,19 @@ mod tests {
         assert_eq!(json(&c, "connect/endpoints"), "[]");
         assert_eq!(json(&c, "scouting/multicast/enabled"), "false");
         assert_eq!(json(&c, "scouting/gossip/enabled"), "false");
+        Ok(())
+    }
+
+    #[test]
+    fn a_hub_in_client_mode_connects_instead_of_listening() -> anyhow::Result<()> {
+        let args = BusArgs {
+            mode: Some(Mode::Client),
+            ..BusArgs::default()
+        };
+        let c = session_config(&args, Role::Hub)?;
+        assert_eq!(json(&c, "mode"), "\"client\"");
+        assert_eq!(json(&c, "listen/endpoints"), "[]");
+        assert_eq!(json(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
         Ok(())
     }
 
