@@ -26,7 +26,14 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
     let total_ticks = (scenario.duration / scenario.dt).round() as u64;
     let started = Instant::now();
     recorder.record(&sim)?;
+    let robots_start = sim.robot_ids().len() as u32;
+    let mut end_reason = "duration";
     while sim.tick() < total_ticks {
+        // Scenario events first, exactly as world-sim applies them.
+        let outcomes = sim.apply_due_events();
+        if !outcomes.is_empty() {
+            recorder.record_events(&sim, &outcomes)?;
+        }
         let outputs: Vec<_> = sim
             .frames()
             .iter()
@@ -34,6 +41,10 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
             .collect();
         sim.apply(&outputs);
         recorder.record(&sim)?;
+        if sim.robot_ids().is_empty() {
+            end_reason = "no robots";
+            break;
+        }
     }
     let wall = started.elapsed().as_secs_f64();
     let n = sim.robot_ids().len() as u32;
@@ -50,12 +61,12 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
         } else {
             0.0
         },
-        robots_start: n,
+        robots_start,
         robots_end: n,
         failed: Vec::new(),
         departed: Vec::new(),
         rejected: Default::default(),
-        end_reason: "duration".into(),
+        end_reason: end_reason.into(),
         final_metrics: None,
     };
     recorder.finish(summary, &sim)

@@ -11,7 +11,9 @@
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
 pub mod inprocess;
+pub mod report;
 pub mod supervisor;
+pub mod terrain_gen;
 
 use std::net::{TcpStream, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -42,6 +44,33 @@ pub struct Cli {
 pub enum Command {
     /// Run a scenario: world-sim plus one robot-node process per robot.
     Run(RunArgs),
+    /// Draw the PNG plots of a run directory into DIR/report/.
+    Report {
+        /// Run directory (holds metrics.csv, poses.csv, scenario.toml).
+        dir: PathBuf,
+        /// Also draw swarm snapshots at these sim times [s] (comma-separated).
+        #[arg(long, value_delimiter = ',', value_name = "T,...")]
+        at: Vec<f64>,
+    },
+    /// Overlay one metric of several runs in one PNG.
+    Compare {
+        /// Run directories.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// A metrics.csv column (coverage_m2, mean_speed, mean_density, mean_separation,
+        /// robots, …) or node_density.
+        #[arg(long, default_value = "coverage_m2")]
+        metric: String,
+        /// Output PNG.
+        #[arg(long, value_name = "FILE", default_value = "compare.png")]
+        out: PathBuf,
+    },
+    /// Generate one of the deterministic terrain height maps (launch/scenarios/terrain/).
+    Terrain {
+        kind: terrain_gen::TerrainKind,
+        /// Output image (.png or .bmp).
+        out: PathBuf,
+    },
     /// Validate a scenario (schema, ranges, terrain image) without starting anything.
     Check {
         scenario: PathBuf,
@@ -79,6 +108,29 @@ pub struct RunArgs {
     /// Directory holding the world-sim and robot-node binaries (default: next to this one).
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
+    /// Do not draw the report (PNGs in DIR/report/) at the end of the run.
+    #[arg(long)]
+    pub no_report: bool,
+    /// Snapshot times [s] for the report, besides the end (comma-separated).
+    #[arg(long, value_delimiter = ',', value_name = "T,...")]
+    pub at: Vec<f64>,
+}
+
+/// Draw the report of a finished run unless `--no-report`; a failure to draw is a
+/// warning, the run itself stands.
+fn end_report(args: &RunArgs, dir: &Path) {
+    if args.no_report {
+        return;
+    }
+    match report::report(dir, &args.at) {
+        Ok(w) if !args.quiet => eprintln!(
+            "report: {} plots in {}",
+            w.files.len(),
+            dir.join("report").display()
+        ),
+        Ok(_) => {}
+        Err(e) => eprintln!("swarm-launch: warning: no report: {e:#}"),
+    }
 }
 
 impl RunArgs {
@@ -192,6 +244,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
 
     if args.in_process {
         let summary = inprocess::run(&scenario, &run_name, &dir)?;
+        end_report(&args, &dir);
         return Ok((dir, summary));
     }
 
@@ -319,6 +372,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             summary.robots_end
         );
     }
+    end_report(&args, &dir);
     Ok((dir, summary))
 }
 

@@ -12,6 +12,40 @@ fn main() -> ExitCode {
         let _ = fluidswarm_bus::init_tracing(None);
     }
     match cli.command {
+        Command::Report { dir, at } => match swarm_launch::report::report(&dir, &at) {
+            Ok(w) => {
+                for f in &w.files {
+                    println!("{}", f.display());
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("swarm-launch: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
+        Command::Compare { dirs, metric, out } => {
+            match swarm_launch::report::compare(&dirs, &metric, &out) {
+                Ok(()) => {
+                    println!("{}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("swarm-launch: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Command::Terrain { kind, out } => match swarm_launch::terrain_gen::write(kind, &out) {
+            Ok(g) => {
+                println!("{} ({}×{} px)", out.display(), g.width, g.height);
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("swarm-launch: {e:#}");
+                ExitCode::FAILURE
+            }
+        },
         Command::Check { scenario, set } => match swarm_launch::check(&scenario, &set) {
             Ok(s) => {
                 println!(

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context};
 use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
 use fluidswarm_protocol::{
-    decode, encode, BodyState, Hello, Keys, MetricsSample, RobotOutput, RunEnd, SensorFrame,
+    decode, encode, BodyState, Hello, Keys, MetricsSample, RobotOutput, RunEnd, SensorFrame, Stop,
     WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
@@ -127,6 +127,8 @@ struct World<'s> {
     failed: BTreeSet<u32>,
     departed: Vec<u32>,
     ever_failed: BTreeSet<u32>,
+    /// Robots destroyed by a scenario event: never admitted again.
+    destroyed: BTreeSet<u32>,
     /// The bodies after the last tick, answered on the `world/state` queryable.
     snapshot: Arc<Mutex<WorldState>>,
 }
@@ -212,6 +214,7 @@ impl<'s> World<'s> {
             failed: BTreeSet::new(),
             departed: Vec::new(),
             ever_failed: BTreeSet::new(),
+            destroyed: BTreeSet::new(),
             snapshot,
         })
     }
@@ -311,7 +314,11 @@ impl<'s> World<'s> {
         let ready: Vec<(u32, [f64; 2])> = self
             .hellos
             .iter()
-            .filter(|(id, _)| self.alive.contains(id) && !self.frame_pubs.contains_key(id))
+            .filter(|(id, _)| {
+                self.alive.contains(id)
+                    && !self.frame_pubs.contains_key(id)
+                    && !self.destroyed.contains(id)
+            })
             .map(|(&id, &p)| (id, p))
             .collect();
         for (id, spawn) in ready {
@@ -473,6 +480,41 @@ impl<'s> World<'s> {
         Ok(())
     }
 
+    /// Apply the scenario events due now: log them, record them, and tell the nodes of
+    /// destroyed robots to stop.
+    async fn events(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
+        let outcomes = self.sim.apply_due_events();
+        if outcomes.is_empty() {
+            return Ok(());
+        }
+        recorder.record_events(&self.sim, &outcomes)?;
+        for o in outcomes {
+            info!(
+                tick = o.tick,
+                action = o.action,
+                "scenario event: {}",
+                o.detail
+            );
+            for id in o.destroyed {
+                self.destroyed.insert(id);
+                self.frame_pubs.remove(&id);
+                self.failed.remove(&id);
+                self.hellos.remove(&id);
+                let reason = format!("destroyed at t = {} s", self.sim.time());
+                if let Err(e) = self
+                    .session
+                    .put(self.keys.robot_stop(id), encode(&Stop::new(id, &reason)))
+                    .congestion_control(CongestionControl::Block)
+                    .priority(Priority::DataHigh)
+                    .await
+                {
+                    warn!(robot = id, "publishing stop: {e}");
+                }
+            }
+        }
+        Ok(())
+    }
+
     async fn lockstep(
         &mut self,
         total_ticks: u64,
@@ -485,6 +527,7 @@ impl<'s> World<'s> {
             if self.shutdown.is_triggered() {
                 return Ok("shutdown".into());
             }
+            self.events(recorder).await?;
             self.drain(&mut early).await;
             let frames = self.sim.frames();
             let tick = self.sim.tick();
@@ -558,6 +601,7 @@ impl<'s> World<'s> {
                 _ = self.shutdown.recv() => return Ok("shutdown".into()),
                 _ = interval.tick() => {}
             }
+            self.events(recorder).await?;
             let mut fresh = Vec::new();
             self.drain(&mut fresh).await;
             let tick = self.sim.tick();

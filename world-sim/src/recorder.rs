@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use fluidswarm_protocol::{MetricsSample, METRICS_CSV_HEADER};
 use fluidswarm_scenario::Scenario;
-use fluidswarm_world::Sim;
+use fluidswarm_world::{EventOutcome, Sim};
 use serde::{Deserialize, Serialize};
 
 /// What a finished run says about itself (`summary.json`).
@@ -46,6 +46,8 @@ pub struct Recorder {
     dir: PathBuf,
     metrics: BufWriter<File>,
     poses: BufWriter<File>,
+    /// `events.csv`, created with the first event.
+    events: Option<BufWriter<File>>,
     metrics_every_ticks: u64,
 }
 
@@ -70,6 +72,7 @@ impl Recorder {
             dir: dir.to_path_buf(),
             metrics,
             poses,
+            events: None,
             metrics_every_ticks: every,
         })
     }
@@ -93,6 +96,32 @@ impl Recorder {
             return Ok(Some(m));
         }
         Ok(None)
+    }
+
+    /// Append applied scenario events to `events.csv` (`t,tick,action,destroyed,detail`;
+    /// `destroyed` is the ids joined by `;`).
+    pub fn record_events(&mut self, sim: &Sim, outcomes: &[EventOutcome]) -> anyhow::Result<()> {
+        if self.events.is_none() {
+            let mut w = create(&self.dir.join("events.csv"))?;
+            writeln!(w, "t,tick,action,destroyed,detail")?;
+            self.events = Some(w);
+        }
+        if let Some(w) = &mut self.events {
+            for o in outcomes {
+                let ids: Vec<String> = o.destroyed.iter().map(u32::to_string).collect();
+                let detail = o.detail.replace([',', '"', '\n'], " ");
+                writeln!(
+                    w,
+                    "{},{},{},{},{detail}",
+                    sim.time(),
+                    o.tick,
+                    o.action,
+                    ids.join(";")
+                )?;
+            }
+            w.flush()?;
+        }
+        Ok(())
     }
 
     /// Flush the CSVs and write `summary.json`.
