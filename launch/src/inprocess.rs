@@ -28,17 +28,21 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
     recorder.record(&sim)?;
     let robots_start = sim.robot_ids().len() as u32;
     let mut end_reason = "duration";
+    let mut frames_sent = 0u64;
+    let mut answers = 0u64;
     while sim.tick() < total_ticks {
         // Scenario events first, exactly as world-sim applies them.
         let outcomes = sim.apply_due_events();
         if !outcomes.is_empty() {
             recorder.record_events(&sim, &outcomes)?;
         }
-        let outputs: Vec<_> = sim
-            .frames()
+        let frames = sim.frames();
+        frames_sent += frames.len() as u64;
+        let outputs: Vec<_> = frames
             .iter()
             .filter_map(|f| brains.get_mut(f.id as usize)?.on_frame(f))
             .collect();
+        answers += outputs.len() as u64;
         sim.apply(&outputs);
         recorder.record(&sim)?;
         if sim.robot_ids().is_empty() {
@@ -67,6 +71,8 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
         departed: Vec::new(),
         rejected: Default::default(),
         end_reason: end_reason.into(),
+        frames_sent,
+        answers_on_time: answers,
         final_metrics: None,
     };
     recorder.finish(summary, &sim)

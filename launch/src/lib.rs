@@ -10,6 +10,7 @@
 //!
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
+pub mod bench;
 pub mod inprocess;
 pub mod report;
 pub mod supervisor;
@@ -71,6 +72,11 @@ pub enum Command {
         /// Output image (.png or .bmp).
         out: PathBuf,
     },
+    /// Measure how many robot processes this machine carries (docs/performance.md).
+    Bench(bench::BenchArgs),
+    /// One echo client of `bench` (started by it).
+    #[command(hide = true)]
+    EchoClient(bench::EchoClientArgs),
     /// Validate a scenario (schema, ranges, terrain image) without starting anything.
     Check {
         scenario: PathBuf,

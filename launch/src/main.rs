@@ -1,10 +1,36 @@
 //! `swarm-launch`: thin wiring around the library.
 
+use std::future::Future;
 use std::process::ExitCode;
 
 use clap::Parser;
 use fluidswarm_bus::Shutdown;
 use swarm_launch::{Cli, Command};
+
+/// Run `f` on a tokio runtime with Ctrl-C/SIGTERM wired to a [`Shutdown`].
+///
+/// The future runs on this (main) thread, which is the thread that forks children: their
+/// parent-death signal is tied to it. zenoh needs a multi-thread runtime where it is used.
+fn block_on<T, F, Fut>(workers: usize, f: F) -> anyhow::Result<T>
+where
+    F: FnOnce(Shutdown) -> Fut,
+    Fut: Future<Output = anyhow::Result<T>>,
+{
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(workers)
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let shutdown = Shutdown::new();
+        shutdown.listen_for_signals()?;
+        f(shutdown).await
+    })
+}
+
+fn fail(e: anyhow::Error) -> ExitCode {
+    eprintln!("swarm-launch: {e:#}");
+    ExitCode::FAILURE
+}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -57,31 +83,11 @@ fn main() -> ExitCode {
                 );
                 ExitCode::SUCCESS
             }
-            Err(e) => {
-                eprintln!("swarm-launch: {e:#}");
-                ExitCode::FAILURE
-            }
+            Err(e) => fail(e),
         },
         Command::Run(args) => {
-            // The launcher forks its children from this (main) thread: their
-            // parent-death signal is tied to it.
-            let runtime = match tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-            {
-                Ok(rt) => rt,
-                Err(e) => {
-                    eprintln!("swarm-launch: starting the async runtime: {e}");
-                    return ExitCode::FAILURE;
-                }
-            };
             let quiet = args.quiet;
-            let result = runtime.block_on(async {
-                let shutdown = Shutdown::new();
-                shutdown.listen_for_signals()?;
-                swarm_launch::run(args, shutdown).await
-            });
-            match result {
+            match block_on(1, |shutdown| swarm_launch::run(args, shutdown)) {
                 Ok((dir, summary)) => {
                     if !quiet {
                         println!("{}", dir.display());
@@ -93,10 +99,21 @@ fn main() -> ExitCode {
                         ExitCode::FAILURE
                     }
                 }
-                Err(e) => {
-                    eprintln!("swarm-launch: {e:#}");
-                    ExitCode::FAILURE
-                }
+                Err(e) => fail(e),
+            }
+        }
+        Command::Bench(args) => match block_on(2, |s| swarm_launch::bench::run(args, s)) {
+            Ok(_) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Command::EchoClient(args) => {
+            // As lean as a robot-node: one worker, one zenoh rx thread.
+            if std::env::var_os("ZENOH_RUNTIME").is_none() {
+                std::env::set_var("ZENOH_RUNTIME", "(rx: (worker_threads: 1))");
+            }
+            match block_on(1, |s| swarm_launch::bench::echo_client(args, s)) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => fail(e),
             }
         }
     }

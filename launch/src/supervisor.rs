@@ -37,6 +37,17 @@ mod sys {
         }
     }
 
+    /// Clock ticks per second of /proc/<pid>/stat's CPU times.
+    pub fn clock_ticks_per_second() -> f64 {
+        // SAFETY: sysconf reads a system constant.
+        let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+        if t > 0 {
+            t as f64
+        } else {
+            100.0
+        }
+    }
+
     /// Send `signal` to process `pid`.
     pub fn signal(pid: u32, signal: libc::c_int) {
         // SAFETY: kill(2) on a pid we spawned and have not reaped yet, so the pid
@@ -46,6 +57,8 @@ mod sys {
         }
     }
 }
+
+pub use sys::clock_ticks_per_second;
 
 /// A started child with its role, for messages.
 #[derive(Debug)]

@@ -131,6 +131,10 @@ struct World<'s> {
     destroyed: BTreeSet<u32>,
     /// The bodies after the last tick, answered on the `world/state` queryable.
     snapshot: Arc<Mutex<WorldState>>,
+    /// Frames published, and answers that came for the frame of their tick in time (in
+    /// lockstep before the timeout, in realtime before the next tick).
+    frames_sent: u64,
+    answers_on_time: u64,
 }
 
 /// Answer `world/state` queries with the latest snapshot until the session closes.
@@ -214,6 +218,8 @@ impl<'s> World<'s> {
             failed: BTreeSet::new(),
             departed: Vec::new(),
             ever_failed: BTreeSet::new(),
+            frames_sent: 0,
+            answers_on_time: 0,
             destroyed: BTreeSet::new(),
             snapshot,
         })
@@ -350,11 +356,12 @@ impl<'s> World<'s> {
         }
     }
 
-    async fn publish_frames(&self, frames: &[SensorFrame]) {
+    async fn publish_frames(&mut self, frames: &[SensorFrame]) {
         for f in frames {
             if let Some(p) = self.frame_pubs.get(&f.id) {
-                if let Err(e) = p.put(encode(f)).await {
-                    warn!(robot = f.id, "publishing frame: {e}");
+                match p.put(encode(f)).await {
+                    Ok(()) => self.frames_sent += 1,
+                    Err(e) => warn!(robot = f.id, "publishing frame: {e}"),
                 }
             }
         }
@@ -436,6 +443,8 @@ impl<'s> World<'s> {
             departed: self.departed.clone(),
             rejected: self.rejects.snapshot(),
             end_reason,
+            frames_sent: self.frames_sent,
+            answers_on_time: self.answers_on_time,
             final_metrics: None,
         };
         recorder.finish(summary, &self.sim)
@@ -515,6 +524,15 @@ impl<'s> World<'s> {
         Ok(())
     }
 
+    /// An answer for an older frame: counted late; from a robot marked failed it also
+    /// proves the robot is back, so from the next tick on it is waited for again.
+    fn late_answer(&mut self, o: &RobotOutput) {
+        self.sim.note_late_frame();
+        if self.failed.remove(&o.id) {
+            info!(robot = o.id, "failed robot answered again");
+        }
+    }
+
     async fn lockstep(
         &mut self,
         total_ticks: u64,
@@ -540,7 +558,7 @@ impl<'s> World<'s> {
             let mut outputs: Vec<RobotOutput> = Vec::with_capacity(frames.len());
             for o in early.drain(..) {
                 if o.tick < tick {
-                    self.sim.note_late_frame();
+                    self.late_answer(&o);
                 }
             }
             let deadline = tokio::time::Instant::now() + timeout;
@@ -553,13 +571,14 @@ impl<'s> World<'s> {
                 }
                 if let Some(o) = self.on_membership(event) {
                     if o.tick == tick {
+                        self.answers_on_time += 1;
                         waiting.remove(&o.id);
                         if self.failed.remove(&o.id) {
                             info!(robot = o.id, "failed robot answered again");
                         }
                         outputs.push(o);
                     } else if o.tick < tick {
-                        self.sim.note_late_frame();
+                        self.late_answer(&o);
                     }
                 }
             }
@@ -606,8 +625,11 @@ impl<'s> World<'s> {
             self.drain(&mut fresh).await;
             let tick = self.sim.tick();
             for o in fresh {
-                // A command answers the previous frame; older ones arrived late.
-                if o.tick + 1 < tick {
+                // The frames of this tick went out at the end of the last one: an answer
+                // for them is on time, an answer for an older frame is late.
+                if o.tick == tick {
+                    self.answers_on_time += 1;
+                } else if o.tick < tick {
                     self.sim.note_late_frame();
                 }
                 let newer = held.get(&o.id).is_none_or(|(h, _)| o.tick >= h.tick);
@@ -625,8 +647,11 @@ impl<'s> World<'s> {
                 .collect();
             self.sim.apply(&outputs);
             self.record(recorder).await?;
-            let frames = self.sim.frames();
-            self.publish_frames(&frames).await;
+            // After the last tick there is no next one to answer for.
+            if self.sim.tick() < total_ticks {
+                let frames = self.sim.frames();
+                self.publish_frames(&frames).await;
+            }
         }
         Ok("duration".into())
     }

@@ -37,6 +37,13 @@ pub struct Summary {
     pub rejected: std::collections::BTreeMap<String, u64>,
     /// Why the run ended ("duration", "shutdown", "no robots").
     pub end_reason: String,
+    /// Sensor frames sent to robots.
+    #[serde(default)]
+    pub frames_sent: u64,
+    /// Answers that arrived for their own frame in time (lockstep: before the timeout;
+    /// realtime: before the next tick). `answers_on_time / frames_sent` is the on-time rate.
+    #[serde(default)]
+    pub answers_on_time: u64,
     pub final_metrics: Option<MetricsSample>,
 }
 
