@@ -457,6 +457,7 @@ impl<'s> World<'s> {
             .session
             .put(self.keys.world_end(), msg)
             .congestion_control(CongestionControl::Block)
+            .priority(Priority::DataHigh)
             .await
         {
             warn!("publishing run end: {e}");
