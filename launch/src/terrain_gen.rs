@@ -9,7 +9,7 @@
 //! - **outdoor** (Fig. 42, Sim 2.x): 50 m × 20 m at 0.25 m/pixel, gently rolling ground
 //!   (well under 50°) with steep-sided hills: one in the middle of the way from the lower
 //!   left to the upper right (the swarm splits around it) and two further on with a
-//!   narrow pass between them. Gray 255 = 10 m (`height_scale = 10`).
+//!   narrow pass (about 3 m) between them. Gray 255 = 3 m in the scenarios (`height_scale = 3`).
 //!
 //! The images are committed under `launch/scenarios/terrain/`; this code regenerates them
 //! byte for byte (no randomness beyond a fixed integer hash).
@@ -114,7 +114,7 @@ pub fn outdoor() -> Gray {
     let hills = [
         [20.0, 9.0, 3.2, 0.8],  // splits the flow
         [34.0, 15.5, 3.6, 0.9], // the pass lies between these two …
-        [36.5, 4.0, 3.4, 0.85], // … at about (35.5, 9.5), ~1.6 m wide
+        [36.5, 4.0, 3.4, 0.85], // … at about (35.3, 9.6), about 3 m wide
         [8.0, 16.0, 2.2, 0.6],
         [46.0, 5.0, 2.0, 0.6],
     ];
@@ -141,10 +141,19 @@ pub fn write(kind: TerrainKind, out: &Path) -> anyhow::Result<Gray> {
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     if !matches!(ext.as_deref(), Some("png" | "bmp")) {
-        bail!("{}: the terrain image must end in .png or .bmp", out.display());
+        bail!(
+            "{}: the terrain image must end in .png or .bmp",
+            out.display()
+        );
     }
-    image::save_buffer(out, &g.pixels, g.width, g.height, image::ExtendedColorType::L8)
-        .with_context(|| format!("writing {}", out.display()))?;
+    image::save_buffer(
+        out,
+        &g.pixels,
+        g.width,
+        g.height,
+        image::ExtendedColorType::L8,
+    )
+    .with_context(|| format!("writing {}", out.display()))?;
     Ok(g)
 }
 
