@@ -29,6 +29,18 @@
 //! t = 100.0
 //! action = "flatten"                  # the terrain in `region` becomes level ground
 //! region = [20.0, 8.0, 24.0, 12.0]
+//!
+//! [[events]]                          # a radio fault: a loss burst with extra latency …
+//! t = 20.0
+//! action = "radio"
+//! loss = 0.6                          # any of loss, latency_ticks, noise_std
+//! latency_ticks = 3
+//!
+//! [[events]]                          # … until t = 25 s
+//! t = 25.0
+//! action = "radio"
+//! loss = 0.0
+//! latency_ticks = 0
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -69,6 +81,21 @@ pub enum EventSpec {
         /// The shape.
         obstacle: ObstacleSpec,
     },
+    /// Change the radio from now on (fault injection: loss bursts, latency changes):
+    /// each given field replaces the `[radio]` value of the same name; the others stay.
+    Radio {
+        /// Sim time [s]. ≥ 0, finite.
+        t: f64,
+        /// Loss probability in [0, 1].
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        loss: Option<f64>,
+        /// Delivery latency [ticks], ≤ 100.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        latency_ticks: Option<u32>,
+        /// Standard deviation of the relative-position noise [m], ≥ 0.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        noise_std: Option<f64>,
+    },
     /// Level the terrain inside `region`: its slope obstacles disappear (a collapsed hill).
     Flatten {
         /// Sim time [s]. ≥ 0, finite.
@@ -85,6 +112,7 @@ impl EventSpec {
             EventSpec::Destroy { t, .. }
             | EventSpec::RemoveObstacle { t, .. }
             | EventSpec::AddObstacle { t, .. }
+            | EventSpec::Radio { t, .. }
             | EventSpec::Flatten { t, .. } => *t,
         }
     }
@@ -95,6 +123,7 @@ impl EventSpec {
             EventSpec::Destroy { .. } => "destroy",
             EventSpec::RemoveObstacle { .. } => "remove_obstacle",
             EventSpec::AddObstacle { .. } => "add_obstacle",
+            EventSpec::Radio { .. } => "radio",
             EventSpec::Flatten { .. } => "flatten",
         }
     }
@@ -143,6 +172,40 @@ pub(crate) fn validate(
         }
         match e {
             EventSpec::Destroy { region, .. } => region_ok(key("region"), region)?,
+            EventSpec::Radio {
+                loss,
+                latency_ticks,
+                noise_std,
+                ..
+            } => {
+                if loss.is_none() && latency_ticks.is_none() && noise_std.is_none() {
+                    return Err(invalid(
+                        key("action"),
+                        "`radio` needs at least one of loss, latency_ticks, noise_std",
+                    ));
+                }
+                if let Some(p) = loss {
+                    if !(p.is_finite() && (0.0..=1.0).contains(p)) {
+                        return Err(invalid(key("loss"), format!("must be in [0, 1], got {p}")));
+                    }
+                }
+                if let Some(l) = latency_ticks {
+                    if *l > crate::MAX_LATENCY_TICKS {
+                        return Err(invalid(
+                            key("latency_ticks"),
+                            format!("must be <= {}, got {l}", crate::MAX_LATENCY_TICKS),
+                        ));
+                    }
+                }
+                if let Some(s) = noise_std {
+                    if !(s.is_finite() && *s >= 0.0) {
+                        return Err(invalid(
+                            key("noise_std"),
+                            format!("must be a finite number >= 0, got {s}"),
+                        ));
+                    }
+                }
+            }
             EventSpec::Flatten { region, .. } => {
                 region_ok(key("region"), region)?;
                 if !has_terrain {
@@ -236,6 +299,31 @@ obstacle = 1
         let again = Scenario::from_toml_str(&s.to_toml_string(), Path::new("."), "", &[])
             .expect("round trip");
         assert_eq!(again.events, s.events);
+    }
+
+    #[test]
+    fn radio_events_parse_and_bad_ones_are_refused() {
+        let s = load("[[events]]\nt = 1.0\naction = \"radio\"\nloss = 0.5\nlatency_ticks = 3\n")
+            .expect("valid");
+        assert_eq!(
+            s.events[0],
+            EventSpec::Radio {
+                t: 1.0,
+                loss: Some(0.5),
+                latency_ticks: Some(3),
+                noise_std: None
+            }
+        );
+        let again = Scenario::from_toml_str(&s.to_toml_string(), Path::new("."), "", &[])
+            .expect("round trip");
+        assert_eq!(again.events, s.events);
+        let e = load("[[events]]\nt = 1.0\naction = \"radio\"\nloss = 1.5\n").unwrap_err();
+        assert!(e.to_string().contains("events[0].loss"), "{e}");
+        let e = load("[[events]]\nt = 1.0\naction = \"radio\"\n").unwrap_err();
+        assert!(e.to_string().contains("at least one"), "{e}");
+        let e =
+            load("[[events]]\nt = 1.0\naction = \"radio\"\nlatency_ticks = 1000\n").unwrap_err();
+        assert!(e.to_string().contains("events[0].latency_ticks"), "{e}");
     }
 
     #[test]

@@ -88,6 +88,16 @@ impl Radio {
         }
     }
 
+    /// The same channel (seed and loss model) with new loss and noise (fault injection).
+    pub fn with(&self, loss: Option<f64>, noise_std: Option<f64>) -> Radio {
+        Radio::new(
+            self.seed,
+            loss.unwrap_or(self.loss),
+            self.model,
+            noise_std.unwrap_or(self.noise_std),
+        )
+    }
+
     /// The channel of a scenario's `[radio]` table.
     pub fn from_spec(seed: u64, spec: &RadioSpec) -> Radio {
         Radio::new(seed, spec.loss, spec.loss_model, spec.noise_std)

@@ -259,6 +259,21 @@ impl Sim {
                     Err(e) => format!("obstacle not added: {e}"),
                 }
             }
+            EventSpec::Radio {
+                loss,
+                latency_ticks,
+                noise_std,
+                ..
+            } => {
+                self.radio = self.radio.with(*loss, *noise_std);
+                if let Some(l) = latency_ticks {
+                    self.latency_ticks = u64::from(*l);
+                }
+                format!(
+                    "radio: loss {:?}, latency {} ticks, noise σ {:?}",
+                    loss, self.latency_ticks, noise_std
+                )
+            }
             EventSpec::Flatten { region, .. } => match &mut self.terrain {
                 Some(t) => {
                     let n = t.flatten(*region);

@@ -114,3 +114,33 @@ fn flattening_a_hill_removes_its_slope_obstacles() {
     assert!(sim.occupancy().is_free([5.0, 5.0]));
     assert_eq!(sim.terrain().map(|t| t.height_at([5.0, 5.0])), Some(0.0));
 }
+
+#[test]
+fn a_radio_event_changes_loss_and_latency_from_its_tick_on() {
+    // Two robots in range; everything lost from t = 0.1 s, back with 2 ticks of latency
+    // from t = 0.2 s.
+    let pts = [[1.0, 1.0], [2.0, 1.0]];
+    let mut sim = sim_with(
+        &pts,
+        "[[events]]\nt = 0.1\naction = \"radio\"\nloss = 1.0\n\n\
+         [[events]]\nt = 0.2\naction = \"radio\"\nloss = 0.0\nlatency_ticks = 2\n",
+    );
+    let heard = |sim: &Sim| {
+        sim.frames()
+            .iter()
+            .map(|f| f.neighbors.len())
+            .sum::<usize>()
+    };
+    let mut log = Vec::new();
+    for _ in 0..10 {
+        sim.apply_due_events();
+        log.push(heard(&sim));
+        step(&mut sim, &[(0, [0.0, 0.0]), (1, [0.0, 0.0])]);
+    }
+    // Tick 0: nothing sent yet. Ticks 1–2 hear the sends of ticks 0–1. The burst from tick
+    // 2 loses the sends of ticks 2–3, so ticks 3–4 hear nothing; from tick 4 the loss is
+    // gone but sends arrive 1 + 2 ticks later, so ticks 5–6 hear nothing either.
+    assert_eq!(log, vec![0, 2, 2, 0, 0, 0, 0, 2, 2, 2], "{log:?}");
+    let m = sim.metrics();
+    assert_eq!(m.dropped, 4, "ticks 2 and 3 lost both directions");
+}
