@@ -6,7 +6,6 @@ use anyhow::{anyhow, bail, Context};
 use fluidswarm_bus::{open_session, RejectLog, Role, Shutdown};
 use fluidswarm_protocol::{decode, encode, Hello, Keys, ParamSet, RunEnd, SensorFrame, Stop};
 use tokio::time::{Instant, MissedTickBehavior};
-use zenoh::bytes::ZBytes;
 use zenoh::handlers::RingChannel;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
@@ -77,6 +76,9 @@ struct Node<'a> {
     /// Sending Hello: no frame yet, or frames stopped for [`REANNOUNCE_AFTER`].
     announcing: bool,
     stall_warned: bool,
+    /// Where the robot is: its spawn point until the first frame, then its last GPS fix.
+    /// A Hello carries it, so a restarted world-sim puts the body back where it was.
+    position: [f64; 2],
 }
 
 impl Node<'_> {
@@ -97,6 +99,7 @@ impl Node<'_> {
             tracing::info!(tick = frame.tick, "sensor frames resumed");
         }
         self.last_frame = Some(now);
+        self.position = frame.position;
         self.announcing = false;
         self.stall_warned = false;
         let Some(out) = self.brain.on_frame(&frame) else {
@@ -207,7 +210,6 @@ async fn serve(
         .await
         .map_err(zerr)
         .context("declaring the hello publisher")?;
-    let hello = ZBytes::from(encode(&Hello::new(id, spawn, std::process::id())));
 
     let mut node = Node {
         id,
@@ -217,6 +219,7 @@ async fn serve(
         last_frame: None,
         announcing: true,
         stall_warned: false,
+        position: spawn,
     };
 
     // The CCL's current set, if a CCL is up; no answer keeps the scenario's parameters.
@@ -285,7 +288,8 @@ async fn serve(
             },
             now = timer.tick() => {
                 if node.on_timer(now) {
-                    if let Err(e) = hello_pub.put(hello.clone()).await {
+                    let hello = Hello::new(id, node.position, std::process::id());
+                    if let Err(e) = hello_pub.put(encode(&hello)).await {
                         node.rejects.reject("hello", "publish", &e);
                     }
                 }
