@@ -620,6 +620,12 @@ impl Operator {
                 Err(e) => refuse(e, self.p.params.version),
             },
         };
+        let mut reply = reply;
+        if let Some(obj) = reply.as_object_mut() {
+            // When, in the run's time, the command took effect (the last snapshot seen).
+            obj.entry("sim_time")
+                .or_insert(json!(self.mon.world.as_ref().map(|w| w.time)));
+        }
         if let Err(e) = q.reply(self.keys.ccl_command(), reply.to_string()).await {
             tracing::debug!("answering a command: {e}");
         }

@@ -7,6 +7,8 @@
 //! - `swarm-launch run --in-process SCENARIO` runs the same world model and robot logic in
 //!   one process without the bus: the test oracle ([`inprocess`]).
 //! - `swarm-launch check SCENARIO` only validates.
+//! - Every bus run also starts `ccl-operator serve` (after world-sim listens, before the
+//!   robots): the CCL, its command API and adaptive deployment.
 //!
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
@@ -256,6 +258,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
 
     let world_bin = find_binary(&args.bin_dir, "world-sim")?;
     let node_bin = find_binary(&args.bin_dir, "robot-node")?;
+    let ccl_bin = find_binary(&args.bin_dir, "ccl-operator")?;
     let addr = tcp_addr(&args.listen)?;
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
@@ -288,6 +291,32 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     ]);
     children.push(spawn("world-sim", &world_bin, &world_args, &world_log)?);
     wait_for_port(&addr, &mut children, &world_log).await?;
+
+    // The CCL before the robots, so they find its parameter set when they start. Its
+    // injected robot-nodes die with it (parent-death signal), so stopping it stops them.
+    let ccl_log = logs.join("ccl-operator.log");
+    let mut ccl_args = vec!["serve".to_string()];
+    ccl_args.extend(common(&[
+        "--out".into(),
+        dir.display().to_string(),
+        "--connect".into(),
+        args.listen.clone(),
+        "--robot-node".into(),
+        node_bin.display().to_string(),
+        "--log-file".into(),
+        ccl_log.display().to_string(),
+    ]));
+    children.push(spawn("ccl-operator", &ccl_bin, &ccl_args, &ccl_log)?);
+    let ready = Instant::now() + Duration::from_secs(5);
+    while !dir.join("ccl-state.json").is_file() && Instant::now() < ready {
+        if children.procs[1].poll().is_some() {
+            bail!(
+                "ccl-operator exited at start; last lines of its log:\n{}",
+                tail(&ccl_log, 15)
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
 
     for id in 0..scenario.robots.count {
         let log = logs.join(format!("robot-{id}.log"));

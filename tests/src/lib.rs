@@ -41,6 +41,8 @@ pub fn bin_dir() -> &'static Path {
             "robot-node",
             "-p",
             "swarm-launch",
+            "-p",
+            "ccl-operator",
         ]);
         if profile == "release" {
             cmd.arg("--release");
