@@ -61,6 +61,10 @@ pub struct WorldArgs {
     /// How many robots to wait for before the first tick (default: robots.count).
     #[arg(long)]
     pub expect: Option<u32>,
+    /// Continue the run in `--out` where a world-sim that died left it: the robots rejoin
+    /// at their last position and the gap is noted in `gaps.csv`.
+    #[arg(long)]
+    pub resume: bool,
     #[command(flatten)]
     pub bus: BusArgs,
     /// Log to this file instead of stderr.
@@ -81,12 +85,19 @@ pub fn load_scenario(args: &WorldArgs) -> anyhow::Result<Scenario> {
 pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary> {
     let scenario = load_scenario(&args)?;
     let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("--run: {e}"))?;
-    let sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
+    let mut sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
     let dir = args
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
-    let recorder = Recorder::create(&dir, &scenario)?;
+    let recorder = if args.resume {
+        let (recorder, tick) = Recorder::resume(&dir, &scenario)?;
+        info!(tick, t = tick as f64 * scenario.dt, "resuming the run in {}", dir.display());
+        sim.skip_to(tick);
+        recorder
+    } else {
+        Recorder::create(&dir, &scenario)?
+    };
     let session = open_session(&args.bus, Role::Hub).await?;
     let expect = args.expect.unwrap_or(scenario.robots.count);
     let result = World::new(&session, keys, scenario, sim, expect, shutdown)

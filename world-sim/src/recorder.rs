@@ -84,6 +84,70 @@ impl Recorder {
         })
     }
 
+    /// Continue the run directory `dir` of a world-sim that died: keep every complete
+    /// row before the last recorded tick (whose rows may be cut short), append from
+    /// there, and note the gap in `gaps.csv` (`tick,t,down_s`, the wall time since the
+    /// last write). Returns the recorder and the tick to resume at.
+    pub fn resume(dir: &Path, scenario: &Scenario) -> anyhow::Result<(Recorder, u64)> {
+        let poses_path = dir.join("poses.csv");
+        let down = std::fs::metadata(&poses_path)
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|m| m.elapsed().ok())
+            .map_or(0.0, |d| d.as_secs_f64());
+        let poses = std::fs::read_to_string(&poses_path)
+            .with_context(|| format!("resuming: reading {}", poses_path.display()))?;
+        let complete: Vec<&str> = poses.lines().skip(1).filter(|l| l.split(',').count() == 6).collect();
+        let t_of = |l: &str| l.split(',').next().and_then(|t| t.parse::<f64>().ok());
+        let last_t = complete.iter().rev().find_map(|l| t_of(l)).unwrap_or(0.0);
+        let tick = (last_t / scenario.dt).round() as u64;
+        let resume_t = tick as f64 * scenario.dt;
+        // Rewrite both CSVs with the rows strictly before the resumed tick.
+        let keep = |text: &str, header: &str| -> String {
+            let mut out = format!("{header}\n");
+            for l in text.lines().skip(1) {
+                if let Some(t) = t_of(l) {
+                    if t < resume_t - 1e-9 && l.split(',').count() == header.split(',').count() {
+                        out.push_str(l);
+                        out.push('\n');
+                    }
+                }
+            }
+            out
+        };
+        std::fs::write(&poses_path, keep(&poses, "t,id,x,y,vx,vy"))?;
+        let metrics_path = dir.join("metrics.csv");
+        let metrics = std::fs::read_to_string(&metrics_path).unwrap_or_default();
+        std::fs::write(&metrics_path, keep(&metrics, METRICS_CSV_HEADER))?;
+        let append = |path: &Path| -> anyhow::Result<BufWriter<File>> {
+            let f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(path)
+                .with_context(|| format!("resuming: opening {}", path.display()))?;
+            Ok(BufWriter::new(f))
+        };
+        let gaps_path = dir.join("gaps.csv");
+        let new = !gaps_path.is_file();
+        let mut gaps = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&gaps_path)
+            .with_context(|| format!("writing {}", gaps_path.display()))?;
+        if new {
+            writeln!(gaps, "tick,t,down_s")?;
+        }
+        writeln!(gaps, "{tick},{resume_t},{down:.3}")?;
+        let every = (scenario.metrics_every / scenario.dt).round().max(1.0) as u64;
+        let recorder = Recorder {
+            dir: dir.to_path_buf(),
+            metrics: append(&metrics_path)?,
+            poses: append(&poses_path)?,
+            events: None,
+            metrics_every_ticks: every,
+        };
+        Ok((recorder, tick))
+    }
+
     pub fn dir(&self) -> &Path {
         &self.dir
     }

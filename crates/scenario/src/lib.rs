@@ -108,6 +108,7 @@
 pub mod ccl;
 pub mod error;
 pub mod events;
+pub mod faults;
 mod locate;
 pub mod overrides;
 pub mod placement;
@@ -121,6 +122,7 @@ use serde::{Deserialize, Serialize};
 pub use ccl::{CclSpec, DeploymentMode, DeploymentSpec, TimedChange};
 pub use error::ScenarioError;
 pub use events::EventSpec;
+pub use faults::{FaultSpec, Service};
 pub use overrides::Override;
 pub use spec::{
     ClockMode, GuidanceMode, GuidanceSpec, LossModel, ObstacleSpec, Placement, RadioSpec,
@@ -208,6 +210,9 @@ pub struct Scenario {
     /// `[[events]]`: world changes at given sim times ([`events`]). Default none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub events: Vec<EventSpec>,
+    /// `[[faults]]`: process faults swarm-launch injects ([`faults`]). Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<FaultSpec>,
     /// `[ccl]`: timed parameter changes and adaptive deployment ([`ccl`]). Default: no
     /// timed changes, invariant deployment.
     #[serde(default)]
@@ -239,6 +244,8 @@ struct FileView<'a> {
     sensing: &'a SensingSpec,
     #[serde(skip_serializing_if = "<[EventSpec]>::is_empty")]
     events: &'a [EventSpec],
+    #[serde(skip_serializing_if = "<[FaultSpec]>::is_empty")]
+    faults: &'a [FaultSpec],
     ccl: &'a CclSpec,
 }
 
@@ -489,6 +496,8 @@ impl Scenario {
         self.ccl.validate(self.world.bounds, &|p| {
             self.world.obstacles.iter().position(|o| o.contains(p))
         })?;
+
+        faults::validate(&self.faults, self.robots.count)?;
 
         events::validate(
             &self.events,
@@ -778,6 +787,7 @@ impl Scenario {
             radio: &self.radio,
             sensing: &self.sensing,
             events: &self.events,
+            faults: &self.faults,
             ccl: &self.ccl,
         };
         toml::to_string(&view)

@@ -202,6 +202,15 @@ impl Sim {
         self.apply_events_through(self.tick)
     }
 
+    /// Continue at `tick` (a restarted world-sim): the events before it take effect, the
+    /// clock jumps there. Call before any robot is added.
+    pub fn skip_to(&mut self, tick: u64) {
+        if tick > 0 {
+            self.apply_events_through(tick - 1);
+        }
+        self.tick = self.tick.max(tick);
+    }
+
     /// Apply every pending event whose tick is ≤ `tick` (viewers rebuilding the world
     /// of a past time use this on a fresh [`Sim`]).
     pub fn apply_events_through(&mut self, tick: u64) -> Vec<EventOutcome> {
