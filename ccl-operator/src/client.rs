@@ -24,7 +24,8 @@ pub async fn request(
         .await
         .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("querying {key}"))?;
-    while let Ok(reply) = replies.recv_async().await {
+    // The first reply is the answer (one operator serves a run).
+    if let Ok(reply) = replies.recv_async().await {
         match reply.result() {
             Ok(sample) => {
                 let bytes = sample.payload().to_bytes();
