@@ -65,7 +65,11 @@ impl Table {
             .collect();
         let rows = lines
             .filter(|l| !l.trim().is_empty())
-            .map(|l| l.split(',').map(|c| c.parse().unwrap_or(f64::NAN)).collect())
+            .map(|l| {
+                l.split(',')
+                    .map(|c| c.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
             .collect();
         Ok(Table { header, rows })
     }
@@ -263,8 +267,7 @@ fn read_poses(dir: &Path, every: f64) -> anyhow::Result<(Poses, f64)> {
     let step = every.max(1e-6);
     for line in text.lines().skip(1) {
         let mut c = line.split(',');
-        let (Some(t), Some(id), Some(x), Some(y)) = (c.next(), c.next(), c.next(), c.next())
-        else {
+        let (Some(t), Some(id), Some(x), Some(y)) = (c.next(), c.next(), c.next(), c.next()) else {
             continue;
         };
         let (Ok(t), Ok(id), Ok(x), Ok(y)) = (
@@ -328,9 +331,19 @@ pub fn report(dir: &Path, at: &[f64]) -> anyhow::Result<Written> {
         written.files.push(p);
         Ok(())
     };
-    one("coverage.png", "Coverage", "coverage [m²]", &col("coverage_m2")?)?;
+    one(
+        "coverage.png",
+        "Coverage",
+        "coverage [m²]",
+        &col("coverage_m2")?,
+    )?;
     one("robots.png", "Robots", "robots", &col("robots")?)?;
-    one("speed.png", "Mean speed", "mean speed [m/s]", &col("mean_speed")?)?;
+    one(
+        "speed.png",
+        "Mean speed",
+        "mean speed [m/s]",
+        &col("mean_speed")?,
+    )?;
 
     let robots = m.column("robots")?;
     let cov = m.column("coverage_m2")?;
@@ -515,7 +528,10 @@ fn snapshot(
 
 /// Background: ground height as shading, obstacles dark.
 fn draw_world(
-    chart: &ChartContext<BitMapBackend, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
+    chart: &ChartContext<
+        BitMapBackend,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
     sim: &Sim,
 ) -> anyhow::Result<()> {
     let area: &DrawingArea<BitMapBackend, Shift> = &chart.plotting_area().strip_coord_spec();
