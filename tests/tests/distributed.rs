@@ -211,8 +211,8 @@ fn swarm_launch_runs_a_scenario_and_leaves_no_process() {
     assert_eq!(s["robots_end"], 20);
     assert_eq!(
         std::fs::read_dir(out.join("logs")).expect("logs").count(),
-        21,
-        "one log per process"
+        22,
+        "one log per process: world-sim, ccl-operator, 20 robots"
     );
     let resolved = std::fs::read_to_string(out.join("scenario.toml")).expect("scenario");
     assert!(resolved.contains("seed = 42"), "{resolved}");
