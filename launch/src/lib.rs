@@ -13,6 +13,7 @@
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
 pub mod bench;
+pub mod faults;
 pub mod inprocess;
 pub mod report;
 pub mod supervisor;
@@ -25,7 +26,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_bus::Shutdown;
 use fluidswarm_protocol::Keys;
-use fluidswarm_scenario::Scenario;
+use fluidswarm_scenario::{Scenario, Service};
 use fluidswarm_world::Sim;
 use supervisor::{spawn, Children};
 use world_sim::Summary;
@@ -318,7 +319,10 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 
+    // Which child runs which robot, for the fault injector.
+    let mut robot_index = std::collections::BTreeMap::new();
     for id in 0..scenario.robots.count {
+        robot_index.insert(id, children.procs.len());
         let log = logs.join(format!("robot-{id}.log"));
         let node_args = common(&[
             "--id".into(),
@@ -348,9 +352,66 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         bar
     });
     let started = Instant::now();
+    let mut injector = faults::Injector::new(&scenario.faults, scenario.seed, Some(&dir))?;
+    // world-sim killed on purpose by a restart fault, and due back.
+    let mut world_down = false;
     let world_status = loop {
         if let Some(status) = children.procs[0].poll() {
-            break Some(status);
+            if !world_down {
+                break Some(status);
+            }
+        }
+        if !injector.is_done() {
+            let sim_t = progress(&dir).map_or(0.0, |p| p.0);
+            let live: Vec<u32> = robot_index
+                .iter()
+                .filter_map(|(&id, &i)| children.procs[i].poll().is_none().then_some(id))
+                .collect();
+            for action in injector.due(sim_t, Instant::now(), &live) {
+                match action {
+                    faults::Action::Kill(ids) => {
+                        for id in ids {
+                            children.procs[robot_index[&id]].kill();
+                        }
+                    }
+                    faults::Action::Freeze(ids) => {
+                        for id in ids {
+                            children.procs[robot_index[&id]].freeze(true);
+                        }
+                    }
+                    faults::Action::Thaw(ids) => {
+                        for id in ids {
+                            children.procs[robot_index[&id]].freeze(false);
+                        }
+                    }
+                    faults::Action::Down(service) => {
+                        let i = match service {
+                            Service::WorldSim => {
+                                world_down = true;
+                                0
+                            }
+                            Service::CclOperator => 1,
+                        };
+                        children.procs[i].kill();
+                    }
+                    faults::Action::Up(Service::WorldSim) => {
+                        // It resumes the run directory; the robots rejoin where they are.
+                        let mut again = world_args.clone();
+                        again.extend([
+                            "--resume".to_string(),
+                            "--expect".into(),
+                            live.len().to_string(),
+                        ]);
+                        children.procs[0] = spawn("world-sim", &world_bin, &again, &world_log)?;
+                        wait_for_port(&addr, &mut children, &world_log).await?;
+                        world_down = false;
+                    }
+                    faults::Action::Up(Service::CclOperator) => {
+                        // It resumes from ccl-state.json in the run directory.
+                        children.procs[1] = spawn("ccl-operator", &ccl_bin, &ccl_args, &ccl_log)?;
+                    }
+                }
+            }
         }
         if shutdown.is_triggered() {
             break None;

@@ -83,6 +83,16 @@ impl Proc {
         self.status
     }
 
+    /// SIGSTOP (`true`) or SIGCONT (`false`): a frozen node that may come back.
+    pub fn freeze(&mut self, frozen: bool) {
+        if self.poll().is_none() {
+            sys::signal(
+                self.pid(),
+                if frozen { libc::SIGSTOP } else { libc::SIGCONT },
+            );
+        }
+    }
+
     pub fn terminate(&mut self) {
         if self.poll().is_none() {
             sys::signal(self.pid(), libc::SIGTERM);
