@@ -106,7 +106,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     diag.acceleration = dvdt;
 
     // (10): V^{t+Δt} = F·V^t + (∂V/∂t)Δt, F over the mean distance to the nodes heard.
-    let f = mean_distance(&heard, params.communication_radius)
+    let f = mean_distance(&heard)
         .map(|r_bar| damping_factor(r_bar, params))
         .unwrap_or(params.max_nodal_spacing);
     diag.damping = f;

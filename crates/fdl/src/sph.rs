@@ -68,16 +68,17 @@ pub(crate) fn ordered_neighbors(neighbors: &[Neighbor]) -> (Vec<&Neighbor>, u32)
     (ok, rejected)
 }
 
-/// Mean distance r̄ to the neighbours heard within the robot's own R_c, for (48) and
-/// (10); None without any. A farther one (a leader with a larger radio range, Fig. 24,
-/// or a corrupt record) is not part of the robot's connectivity.
-pub(crate) fn mean_distance(neighbors: &[&Neighbor], comm_radius: f64) -> Option<f64> {
-    let (sum, n) = neighbors
-        .iter()
-        .map(|n| n.rel_pos.norm())
-        .filter(|&r| r <= comm_radius)
-        .fold((0.0, 0usize), |(s, c), r| (s + r, c + 1));
-    (n > 0).then(|| sum / n as f64)
+/// Mean distance r̄ to the neighbours heard, for (48) and (10); None without any.
+///
+/// Every neighbour whose broadcast arrived counts, also one measured a little beyond the
+/// robot's own R_c (it moved since it sent, or it has a longer range, Fig. 24): r̄/R_c > 1
+/// then drives F to 0, which is exactly the brake that keeps the swarm connected.
+pub(crate) fn mean_distance(neighbors: &[&Neighbor]) -> Option<f64> {
+    if neighbors.is_empty() {
+        return None;
+    }
+    let sum: f64 = neighbors.iter().map(|n| n.rel_pos.norm()).sum();
+    Some(sum / neighbors.len() as f64)
 }
 
 /// The robot's own velocity and body force; a non-finite one is replaced by zero and
@@ -274,7 +275,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
         // (48): a robot with an empty support domain stops until it finds a neighbour.
         v = Vector2::zeros();
         diag.damping = 0.0;
-    } else if let Some(r_bar) = mean_distance(&heard, params.communication_radius) {
+    } else if let Some(r_bar) = mean_distance(&heard) {
         let f = damping_factor(r_bar, params);
         diag.damping = f;
         v *= f;

@@ -614,7 +614,7 @@ fn viscous_stress_drags_a_robot_along_with_its_neighbour() {
 }
 
 #[test]
-fn damping_ignores_neighbours_beyond_the_robots_own_radio_range() {
+fn a_neighbour_heard_beyond_the_own_radio_range_brakes_to_a_stop() {
     let p = FluidParams {
         gas_constant: 0.0,
         artificial_viscosity: 0.0,
@@ -622,15 +622,17 @@ fn damping_ignores_neighbours_beyond_the_robots_own_radio_range() {
         ..Default::default()
     }; // R_c = 2.4
     let near = neighbor(1, Vector2::new(0.0, 1.2), Vector2::zeros(), flow(0.0, 0.0));
-    let far = neighbor(2, Vector2::new(0.0, -6.0), Vector2::zeros(), flow(0.0, 0.0));
     let mut i = input(std::slice::from_ref(&near), &[]);
     i.velocity = Vector2::new(1.0, 0.0);
     let alone = step(&p, &i);
+    assert!((alone.diagnostics.damping - (1.0 - 0.5f64.powi(4))).abs() < 1e-12);
+    // A second one heard at 4 m: r̄ = 2.6 > R_c, F = 1 − (2.6/2.4)^4 < 0 → clamped to 0.
+    let far = neighbor(2, Vector2::new(0.0, -4.0), Vector2::zeros(), flow(0.0, 0.0));
     let both = [near, far];
     i.neighbors = &both;
-    let with_far = step(&p, &i);
-    assert_eq!(alone.velocity, with_far.velocity);
-    assert!((alone.diagnostics.damping - (1.0 - 0.5f64.powi(4))).abs() < 1e-12);
+    let braked = step(&p, &i);
+    assert_eq!(braked.diagnostics.damping, 0.0);
+    assert_eq!(braked.velocity, Vector2::zeros());
 }
 
 #[test]
