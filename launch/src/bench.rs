@@ -19,7 +19,7 @@ use fluidswarm_bus::{open_session, BusArgs, Role, Shutdown};
 use serde::Serialize;
 use zenoh::qos::{CongestionControl, Priority};
 
-use crate::supervisor::{clock_ticks_per_second, spawn, Children};
+use crate::supervisor::{clock_ticks_per_second, proc_usage, spawn, Children};
 use world_sim::Summary;
 
 /// Bytes of an echo frame: about a sensor frame with six neighbours and a few obstacle
@@ -92,22 +92,6 @@ pub struct BenchReport {
     pub echo: Vec<ScaleRow>,
     pub realtime: Vec<ScaleRow>,
     pub lockstep: Vec<LockstepRow>,
-}
-
-/// CPU ticks (user + system) and RSS [kB] of a process, from /proc.
-fn proc_usage(pid: u32) -> Option<(u64, u64)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the parenthesised command name; utime and stime are 14 and 15.
-    let rest = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let rss = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0);
-    Some((ticks, rss))
 }
 
 /// CPU ticks of a set of processes and their RSS.

@@ -20,6 +20,8 @@ use rand::SeedableRng;
 pub enum Action {
     /// SIGKILL these robots' processes.
     Kill(Vec<u32>),
+    /// Start these robots' processes again (same ids, fresh processes).
+    Respawn(Vec<u32>),
     /// SIGSTOP these robots' processes.
     Freeze(Vec<u32>),
     /// SIGCONT them.
@@ -115,9 +117,18 @@ impl Injector {
             };
             match f {
                 FaultSpec::Kill {
-                    robots, fraction, ..
+                    robots,
+                    fraction,
+                    restart_after,
+                    ..
                 } => {
                     let ids = targets(&robots, fraction, live, &mut self.rng);
+                    if let Some(after) = restart_after {
+                        self.later.push((
+                            now + Duration::from_secs_f64(after),
+                            Action::Respawn(ids.clone()),
+                        ));
+                    }
                     out.push(Action::Kill(ids));
                 }
                 FaultSpec::Freeze {
@@ -153,6 +164,7 @@ impl Injector {
         self.injected += 1;
         let (name, detail) = match action {
             Action::Kill(ids) => ("kill", format!("{ids:?}")),
+            Action::Respawn(ids) => ("respawn", format!("{ids:?}")),
             Action::Freeze(ids) => ("freeze", format!("{ids:?}")),
             Action::Thaw(ids) => ("thaw", format!("{ids:?}")),
             Action::Down(s) => ("down", format!("{s:?}")),
@@ -184,6 +196,7 @@ mod tests {
                 t: 1.0,
                 robots: vec![3, 99],
                 fraction: None,
+                restart_after: None,
             },
             FaultSpec::Restart {
                 t: 3.0,
@@ -218,6 +231,7 @@ mod tests {
             t: 0.0,
             robots: vec![],
             fraction: Some(0.3),
+            restart_after: None,
         }];
         let live: Vec<u32> = (10..30).collect();
         let pick = |seed| {

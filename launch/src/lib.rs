@@ -319,8 +319,9 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
 
-    // Which child runs which robot, for the fault injector.
+    // Which child runs which robot, and how it was started, for the fault injector.
     let mut robot_index = std::collections::BTreeMap::new();
+    let mut robot_args = std::collections::BTreeMap::new();
     for id in 0..scenario.robots.count {
         robot_index.insert(id, children.procs.len());
         let log = logs.join(format!("robot-{id}.log"));
@@ -338,6 +339,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             &node_args,
             &log,
         )?);
+        robot_args.insert(id, (node_args, log));
     }
 
     let bar = (!args.quiet).then(|| {
@@ -353,6 +355,9 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     });
     let started = Instant::now();
     let mut injector = faults::Injector::new(&scenario.faults, scenario.seed, Some(&dir))?;
+    // Memory of every process: once the run is under way, and the last look before the end.
+    let mut rss = supervisor::RssLog::default();
+    let mut next_rss = Instant::now();
     // world-sim killed on purpose by a restart fault, and due back.
     let mut world_down = false;
     let world_status = loop {
@@ -360,6 +365,11 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             if !world_down {
                 break Some(status);
             }
+        }
+        if Instant::now() >= next_rss && !world_down {
+            next_rss = Instant::now() + Duration::from_secs(2);
+            let under_way = progress(&dir).is_some_and(|p| p.0 >= 2.0);
+            rss.sample(&children, under_way);
         }
         if !injector.is_done() {
             let sim_t = progress(&dir).map_or(0.0, |p| p.0);
@@ -372,6 +382,13 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
                     faults::Action::Kill(ids) => {
                         for id in ids {
                             children.procs[robot_index[&id]].kill();
+                        }
+                    }
+                    faults::Action::Respawn(ids) => {
+                        for id in ids {
+                            let (a, log) = &robot_args[&id];
+                            let name = format!("robot-node {id}");
+                            children.procs[robot_index[&id]] = spawn(&name, &node_bin, a, log)?;
                         }
                     }
                     faults::Action::Freeze(ids) => {
@@ -447,6 +464,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     }
     let status = children.procs[0].poll();
     drop(children);
+    rss.write(&dir.join("processes.csv"))?;
 
     let summary_path = dir.join("summary.json");
     let summary: Summary = match std::fs::read_to_string(&summary_path) {

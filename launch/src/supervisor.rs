@@ -60,6 +60,22 @@ mod sys {
 
 pub use sys::clock_ticks_per_second;
 
+/// CPU ticks (user + system) and RSS [kB] of a process, from /proc.
+pub fn proc_usage(pid: u32) -> Option<(u64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name; utime and stime are 14 and 15.
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let rss = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0);
+    Some((ticks, rss))
+}
+
 /// A started child with its role, for messages.
 #[derive(Debug)]
 pub struct Proc {
@@ -129,6 +145,52 @@ pub fn spawn(name: &str, program: &Path, args: &[String], log: &Path) -> anyhow:
         child,
         status: None,
     })
+}
+
+/// Resident memory of a run's processes: a first sample once the run is under way and
+/// the latest one, per process name (a restarted process keeps its name).
+#[derive(Debug, Default)]
+pub struct RssLog {
+    first: std::collections::BTreeMap<String, (u32, u64)>,
+    last: std::collections::BTreeMap<String, (u32, u64)>,
+}
+
+impl RssLog {
+    /// Look at every running child; `first` samples only count once `under_way`.
+    pub fn sample(&mut self, children: &Children, under_way: bool) {
+        for p in &children.procs {
+            if p.status.is_some() {
+                continue;
+            }
+            if let Some((_, kb)) = proc_usage(p.pid()) {
+                if under_way {
+                    self.first.entry(p.name.clone()).or_insert((p.pid(), kb));
+                }
+                self.last.insert(p.name.clone(), (p.pid(), kb));
+            }
+        }
+    }
+
+    /// `processes.csv`: `name,pid_start,rss_start_kb,pid_end,rss_end_kb`.
+    pub fn write(&self, path: &Path) -> anyhow::Result<()> {
+        let mut out = String::from("name,pid_start,rss_start_kb,pid_end,rss_end_kb\n");
+        for (name, &(pid1, kb1)) in &self.last {
+            let (pid0, kb0) = self.first.get(name).copied().unwrap_or((pid1, kb1));
+            out.push_str(&format!("{name},{pid0},{kb0},{pid1},{kb1}\n"));
+        }
+        std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// (start, end) RSS in kB of each process name.
+    pub fn pairs(&self) -> Vec<(String, u64, u64)> {
+        self.last
+            .iter()
+            .map(|(n, &(_, end))| {
+                let start = self.first.get(n).map_or(end, |&(_, kb)| kb);
+                (n.clone(), start, end)
+            })
+            .collect()
+    }
 }
 
 /// Every process a run started; dropping it kills the survivors.

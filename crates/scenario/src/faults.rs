@@ -16,6 +16,7 @@
 //! t = 12.0
 //! kind = "kill"
 //! fraction = 0.1                # … or this share of the live ones, chosen by the seed
+//! restart_after = 3.0           # optional: replacements with the same ids, 3 s later
 //!
 //! [[faults]]
 //! t = 15.0
@@ -56,6 +57,10 @@ pub enum FaultSpec {
         /// Or this fraction in (0, 1] of the running robots, chosen with the seed.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         fraction: Option<f64>,
+        /// Start replacement processes with the same ids this many wall seconds later
+        /// (they rejoin at their spawn point). Default: the robots stay dead.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        restart_after: Option<f64>,
     },
     /// SIGSTOP robot processes, SIGCONT them `seconds` later (a frozen node that comes
     /// back).
@@ -132,8 +137,21 @@ pub(crate) fn validate(faults: &[FaultSpec], count: u32) -> Result<(), ScenarioE
         };
         match f {
             FaultSpec::Kill {
-                robots, fraction, ..
-            } => targets(robots, fraction)?,
+                robots,
+                fraction,
+                restart_after,
+                ..
+            } => {
+                targets(robots, fraction)?;
+                if let Some(r) = restart_after {
+                    if !(r.is_finite() && *r >= 0.0) {
+                        return Err(ScenarioError::invalid(
+                            key("restart_after"),
+                            format!("must be >= 0, got {r}"),
+                        ));
+                    }
+                }
+            }
             FaultSpec::Freeze {
                 robots,
                 fraction,
