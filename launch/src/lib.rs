@@ -16,6 +16,7 @@ pub mod bench;
 pub mod faults;
 pub mod inprocess;
 pub mod report;
+pub mod soak;
 pub mod supervisor;
 pub mod terrain_gen;
 
@@ -77,6 +78,8 @@ pub enum Command {
     },
     /// Measure how many robot processes this machine carries (docs/performance.md).
     Bench(bench::BenchArgs),
+    /// A long realtime run under a seeded random fault schedule, with a report.
+    Soak(soak::SoakArgs),
     /// One echo client of `bench` (started by it).
     #[command(hide = true)]
     EchoClient(bench::EchoClientArgs),

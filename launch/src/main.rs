@@ -106,6 +106,21 @@ fn main() -> ExitCode {
             Ok(_) => ExitCode::SUCCESS,
             Err(e) => fail(e),
         },
+        Command::Soak(args) => match block_on(1, |s| swarm_launch::soak::run(args, s)) {
+            Ok(r) if r.panics.is_empty() && r.orphans.is_empty() && r.end_reason == "duration" => {
+                ExitCode::SUCCESS
+            }
+            Ok(r) => {
+                eprintln!(
+                    "swarm-launch: soak failed: {} panics, {} orphans, ended by {}",
+                    r.panics.len(),
+                    r.orphans.len(),
+                    r.end_reason
+                );
+                ExitCode::FAILURE
+            }
+            Err(e) => fail(e),
+        },
         Command::EchoClient(args) => {
             // As lean as a robot-node: one worker, one zenoh rx thread.
             if std::env::var_os("ZENOH_RUNTIME").is_none() {
