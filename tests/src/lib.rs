@@ -303,3 +303,20 @@ pub fn finish(procs: &mut Procs, dir: &Path) {
         procs.running()
     );
 }
+
+/// Send `sig` (e.g. "-STOP") to the child `name` with kill(1).
+pub fn signal(procs: &Procs, name: &str, sig: &str) {
+    let status = Command::new("kill")
+        .args([sig, &procs.pid(name).to_string()])
+        .status()
+        .expect("kill");
+    assert!(status.success());
+}
+
+/// Sim time of the last metrics sample written so far (0 before the first).
+pub fn sim_time(metrics: &Path) -> f64 {
+    std::fs::read_to_string(metrics)
+        .ok()
+        .and_then(|s| s.lines().last()?.split(',').next()?.parse::<f64>().ok())
+        .unwrap_or(0.0)
+}

@@ -1,12 +1,11 @@
 //! The distributed loop with real processes over loopback: world-sim plus one robot-node
 //! process per robot, in lockstep.
 
-use std::path::Path;
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, corridor, finish, free_port, pids_with, scratch, serial, start_swarm, summary, workspace,
-    Csv, Procs,
+    bin, corridor, finish, free_port, pids_with, scratch, serial, signal, sim_time, start_swarm,
+    summary, workspace, Csv,
 };
 
 #[test]
@@ -123,11 +122,7 @@ fn sigkilled_robots_are_gone_and_the_run_finishes() {
     // Wait until the run is under way (sim time ≥ 2 s), then SIGKILL two nodes.
     let deadline = Instant::now() + Duration::from_secs(120);
     loop {
-        let t = std::fs::read_to_string(&metrics)
-            .ok()
-            .and_then(|s| s.lines().last()?.split(',').next()?.parse::<f64>().ok())
-            .unwrap_or(0.0);
-        if t >= 2.0 {
+        if sim_time(&metrics) >= 2.0 {
             break;
         }
         assert!(Instant::now() < deadline, "the run never got going");
@@ -280,22 +275,6 @@ fn pids_helper_finds_a_live_process() {
     let _ = child.kill();
     let _ = child.wait();
     assert!(found.contains(&child.id()), "{found:?}");
-}
-
-fn signal(procs: &Procs, name: &str, sig: &str) {
-    let status = std::process::Command::new("kill")
-        .args([sig, &procs.pid(name).to_string()])
-        .status()
-        .expect("kill");
-    assert!(status.success());
-}
-
-/// Sim time of the last metrics sample written so far.
-fn sim_time(metrics: &Path) -> f64 {
-    std::fs::read_to_string(metrics)
-        .ok()
-        .and_then(|s| s.lines().last()?.split(',').next()?.parse::<f64>().ok())
-        .unwrap_or(0.0)
 }
 
 #[test]

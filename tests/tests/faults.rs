@@ -1,25 +1,11 @@
 //! Faults in lockstep: a frozen node (SIGSTOP) is marked failed and the run goes on; when
 //! it comes back (SIGCONT) its late answer readmits it.
 
-use std::path::Path;
 use std::time::{Duration, Instant};
 
-use fluidswarm_tests::{corridor, finish, scratch, serial, start_swarm, summary, Csv, Procs};
-
-fn signal(procs: &Procs, name: &str, sig: &str) {
-    let status = std::process::Command::new("kill")
-        .args([sig, &procs.pid(name).to_string()])
-        .status()
-        .expect("kill");
-    assert!(status.success());
-}
-
-fn sim_time(metrics: &Path) -> f64 {
-    std::fs::read_to_string(metrics)
-        .ok()
-        .and_then(|s| s.lines().last()?.split(',').next()?.parse::<f64>().ok())
-        .unwrap_or(0.0)
-}
+use fluidswarm_tests::{
+    corridor, finish, scratch, serial, signal, sim_time, start_swarm, summary, Csv,
+};
 
 #[test]
 fn a_frozen_robot_is_marked_failed_and_readmitted_when_it_answers_again() {
