@@ -1,0 +1,449 @@
+//! Seed inputs built from valid messages: what `tests/corpus.rs` writes to
+//! `corpus/<target>/seed-*` (`FLUIDSWARM_WRITE_SEEDS=1 cargo test`) and mutates.
+
+use fluidswarm_fdl::{FlowVars, FluidParams, Guidance, Neighbor, ObstaclePoint, Strain};
+use fluidswarm_protocol::{
+    encode, BodyState, Broadcast, Hello, MetricsSample, ParamSet, RobotOutput, RobotOverride,
+    RunEnd, SensorFrame, Stop, WorldState,
+};
+
+fn flow() -> FlowVars {
+    FlowVars {
+        density: 0.8,
+        pressure: 4.0,
+        strain: Strain {
+            xx: 0.1,
+            xy: -0.2,
+            yy: 0.3,
+        },
+        temperature: 1.5,
+    }
+}
+
+fn broadcast() -> Broadcast {
+    Broadcast {
+        flow: flow(),
+        velocity: [0.5, -0.25],
+        mass: 1.0,
+        viscosity: 0.1,
+        smoothing_length: 0.8,
+        comm_radius: 2.4,
+        param_version: 3,
+    }
+}
+
+fn neighbor(id: u32) -> Neighbor {
+    Neighbor {
+        id,
+        rel_pos: [1.0, -0.5].into(),
+        rel_vel: [0.0, 0.25].into(),
+        flow: flow(),
+        mass: 1.0,
+        viscosity: 0.0,
+        smoothing_length: 0.8,
+    }
+}
+
+fn hellos() -> Vec<Vec<u8>> {
+    vec![
+        encode(&Hello::new(0, [0.0, 0.0], 1)),
+        encode(&Hello::new(7, [12.5, -3.25], 4242)),
+        encode(&Hello::new(u32::MAX, [-1e300, 1e-300], u32::MAX)),
+    ]
+}
+
+fn frames() -> Vec<Vec<u8>> {
+    let base = SensorFrame {
+        version: fluidswarm_protocol::PROTOCOL_VERSION,
+        id: 3,
+        tick: 0,
+        time: 0.0,
+        position: [1.0, 2.0],
+        z: 0.0,
+        velocity: [0.0, 0.0],
+        obstacles: Vec::new(),
+        neighbors: Vec::new(),
+    };
+    vec![
+        encode(&base),
+        encode(&SensorFrame {
+            tick: 120,
+            time: 6.0,
+            z: 0.75,
+            velocity: [0.5, -0.5],
+            obstacles: vec![
+                ObstaclePoint {
+                    range: 0.5,
+                    bearing: 1.5,
+                },
+                ObstaclePoint {
+                    range: 0.0,
+                    bearing: -3.0,
+                },
+            ],
+            neighbors: vec![neighbor(1), neighbor(9)],
+            ..base.clone()
+        }),
+        encode(&SensorFrame {
+            tick: u64::MAX,
+            time: 1e9,
+            neighbors: (0..20).map(neighbor).collect(),
+            ..base
+        }),
+    ]
+}
+
+fn outputs() -> Vec<Vec<u8>> {
+    vec![
+        encode(&RobotOutput::new(1, 0, [0.0, 0.0], broadcast())),
+        encode(&RobotOutput::new(
+            42,
+            987_654,
+            [-3.5, 4.0],
+            Broadcast {
+                param_version: u64::MAX,
+                flow: FlowVars::default(),
+                ..broadcast()
+            },
+        )),
+    ]
+}
+
+fn param_sets() -> Vec<Vec<u8>> {
+    let plain = ParamSet::new(1, FluidParams::default(), Guidance::None);
+    let liquid = FluidParams {
+        compressibility: fluidswarm_fdl::Compressibility::Liquid,
+        kernel: fluidswarm_fdl::KernelKind::Wendland,
+        flow: fluidswarm_fdl::FlowMode::Both,
+        viscosity: 0.1,
+        damping: f64::INFINITY,
+        ..FluidParams::default()
+    };
+    let mut with_overrides = ParamSet::new(
+        7,
+        liquid,
+        Guidance::Route {
+            waypoints: vec![[16.0, 16.0], [39.0, 7.0], [49.0, 17.0]],
+            force_magnitude: 5.0,
+        },
+    );
+    with_overrides.overrides = vec![
+        RobotOverride {
+            ids: vec![1, 2, 3],
+            params: Some(FluidParams {
+                communication_radius: 3.0,
+                ..FluidParams::default()
+            }),
+            guidance: Some(Guidance::Target {
+                point: [49.0, 17.0],
+                force_magnitude: 2.0,
+            }),
+            body_force: None,
+        },
+        RobotOverride {
+            ids: vec![2],
+            params: None,
+            guidance: Some(Guidance::Direct {
+                force: [10.0, -2.0],
+                reduction: 0.94,
+            }),
+            body_force: Some([1.0, 0.5]),
+        },
+        RobotOverride {
+            ids: vec![9],
+            params: None,
+            guidance: Some(Guidance::None),
+            body_force: None,
+        },
+    ];
+    vec![encode(&plain), encode(&with_overrides)]
+}
+
+fn run_ends() -> Vec<Vec<u8>> {
+    vec![
+        encode(&RunEnd::new("")),
+        encode(&RunEnd::new("duration reached")),
+        encode(&RunEnd::new("opérateur: arrêt ✋")),
+        encode(&RunEnd::new(&"x".repeat(300))),
+    ]
+}
+
+fn stops() -> Vec<Vec<u8>> {
+    vec![
+        encode(&Stop::new(0, "")),
+        encode(&Stop::new(5, "destroyed at t = 60 s")),
+        encode(&Stop::new(u32::MAX, &"é".repeat(300))),
+    ]
+}
+
+fn ccl_commands() -> Vec<Vec<u8>> {
+    [
+        r#"{"cmd":"status"}"#,
+        r#"{"cmd":"get"}"#,
+        r#"{"cmd":"set","param":"gas_constant","value":0.5}"#,
+        r#"{"cmd":"set","param":"compressibility","value":"liquid","group":"front"}"#,
+        r#"{"cmd":"set","param":"damping","value":"inf","robots":[1,2]}"#,
+        r#"{"cmd":"unset","param":"gas_constant","robots":[1]}"#,
+        r#"{"cmd":"group","name":"front","robots":[1,2,3]}"#,
+        r#"{"cmd":"waypoints","points":[[16,16],[39,7],[49,17]],"force_magnitude":5}"#,
+        r#"{"cmd":"waypoints","points":[[1.5,2.5]],"append":true,"group":"front"}"#,
+        r#"{"cmd":"clear_waypoints","robots":[4]}"#,
+        r#"{"cmd":"target","point":[49,17]}"#,
+        r#"{"cmd":"force","force":[10,-2],"reduction":0.94}"#,
+        r#"{"cmd":"body_force","robots":[1,2],"force":[1.0,0.0]}"#,
+        r#"{"cmd":"body_force","robots":[1],"force":null}"#,
+        r#"{"cmd":"inject","on":true}"#,
+    ]
+    .iter()
+    .map(|s| s.as_bytes().to_vec())
+    .collect()
+}
+
+fn world_states() -> Vec<Vec<u8>> {
+    let one = WorldState {
+        tick: 3,
+        time: 0.15,
+        dt: 0.05,
+        robots: vec![
+            BodyState {
+                id: 1,
+                position: [1.0, 2.0],
+                velocity: [0.0, 0.5],
+            },
+            BodyState {
+                id: 2,
+                position: [-4.5, 1e-7],
+                velocity: [3.25, -0.125],
+            },
+        ],
+    };
+    vec![
+        WorldState {
+            dt: 0.05,
+            ..WorldState::default()
+        }
+        .to_json()
+        .into_bytes(),
+        one.to_json().into_bytes(),
+    ]
+}
+
+fn metrics() -> Vec<Vec<u8>> {
+    let full = MetricsSample {
+        t: 12.5,
+        tick: 250,
+        robots: 50,
+        coverage_m2: 123.456,
+        mean_speed: 0.75,
+        mean_density: 0.31,
+        mean_separation: 1.62,
+        separation_std: 0.2,
+        mean_neighbors: 4.5,
+        components: 1,
+        collisions: 3,
+        delivered: 100_000,
+        dropped: 12,
+        late_frames: 0,
+    };
+    vec![
+        MetricsSample::default().to_json().into_bytes(),
+        full.to_json().into_bytes(),
+        // Integers where floats are expected, and an unknown field (accepted and dropped).
+        br#"{"t":1,"tick":2,"robots":3,"coverage_m2":4,"mean_speed":0,"mean_density":1e-3,"mean_separation":2,"separation_std":0,"mean_neighbors":3,"components":1,"collisions":0,"delivered":5,"dropped":1,"late_frames":0,"extra":[null]}"#.to_vec(),
+    ]
+}
+
+const SMALL: &str = r#"duration = 10.0
+[world]
+bounds = [0.0, 0.0, 20.0, 10.0]
+[robots]
+count = 4
+"#;
+
+const SECTIONS: &str = r#"name = "sections"
+duration = 30.0
+dt = 0.1
+seed = 9
+clock = "realtime"
+[world]
+bounds = [0.0, 0.0, 40.0, 20.0]
+walls = false
+[[world.obstacles]]
+shape = "circle"
+center = [30.0, 10.0]
+radius = 2.0
+[[world.obstacles]]
+shape = "segment"
+from = [20.0, 0.0]
+to = [20.0, 8.0]
+[[world.obstacles]]
+shape = "polygon"
+points = [[25.0, 15.0], [28.0, 15.0], [28.0, 18.0]]
+[robots]
+count = 6
+initial_velocity = [1.0, 0.0]
+placement = { kind = "list", points = [[1, 1], [2, 1], [3, 1], [1, 2], [2, 2], [3, 2]] }
+[fluid]
+compressibility = "liquid_linear"
+kernel = "cubic_spline"
+damping = inf
+[guidance]
+mode = "target"
+target = [35.0, 5.0]
+force_magnitude = 2.0
+[radio]
+loss = 0.2
+latency_ticks = 3
+[sensing]
+rays = 36
+[[events]]
+t = 5.0
+action = "destroy"
+region = [0.0, 0.0, 2.5, 2.5]
+max = 2
+[[events]]
+t = 6.0
+action = "remove_obstacle"
+obstacle = 0
+[[events]]
+t = 7.0
+action = "radio"
+loss = 0.5
+[[ccl.at]]
+t = 2.0
+cmd = "set"
+param = "compressibility"
+value = "gas"
+[[ccl.at]]
+t = 3.0
+cmd = "waypoints"
+points = [[9.0, 9.0]]
+[ccl.deployment]
+mode = "adaptive"
+entrances = [[1.0, 5.0]]
+lambda = 3
+budget = 10
+injection_force = [10.0, -2.0]
+"#;
+
+const RANDOM: &str = r#"duration = 5.0
+[world]
+bounds = [0.0, 0.0, 10.0, 10.0]
+[robots]
+count = 20
+placement = { kind = "random", region = [0.0, 0.0, 10.0, 10.0], min_separation = 0.5 }
+"#;
+
+const TERRAIN: &str = r#"duration = 20.0
+[world.terrain]
+image = "terrain/indoor-rubble.png"
+metres_per_pixel = 0.1
+[robots]
+count = 1
+placement = { kind = "list", points = [[0.8, 6.0]] }
+[[events]]
+t = 1.0
+action = "flatten"
+region = [1.0, 1.0, 3.0, 3.0]
+"#;
+
+const FAULTS: &str = r#"duration = 30.0
+[world]
+bounds = [0.0, 0.0, 20.0, 20.0]
+[robots]
+count = 10
+[[faults]]
+t = 10.0
+kind = "kill"
+robots = [3, 7]
+[[faults]]
+t = 12.0
+kind = "kill"
+fraction = 0.1
+restart_after = 3.0
+[[faults]]
+t = 15.0
+kind = "freeze"
+robots = [5]
+seconds = 2.0
+[[faults]]
+t = 20.0
+kind = "restart"
+process = "world-sim"
+seconds = 1.0
+"#;
+
+/// Scenario seeds: inline files covering every section, some with `--set` overrides;
+/// [`scenario_files`] adds the repository's own scenarios when generating.
+fn scenarios() -> Vec<Vec<u8>> {
+    use crate::join_scenario_input as join;
+    vec![
+        join(SMALL, &[]),
+        join(SMALL, &["fluid.gas_constant=2.5", "robots.count=9"]),
+        join(
+            SMALL,
+            &["guidance.mode=route", "guidance.waypoints=[[1,1],[5,5]]"],
+        ),
+        join(SECTIONS, &[]),
+        join(
+            SECTIONS,
+            &["world.obstacles.0.radius=1.5", "fluid.flow=both"],
+        ),
+        join(RANDOM, &[]),
+        join(FAULTS, &[]),
+        join(
+            FAULTS,
+            &["faults.1.fraction=0.5", "faults.3.process=ccl-operator"],
+        ),
+        join(TERRAIN, &[]),
+        join(TERRAIN, &["world.terrain.height_scale=2", "dt=0.02"]),
+    ]
+}
+
+/// The scenario files of the repository (`launch/scenarios`, `tests/scenarios`, the
+/// scenario crate's full.toml), if they are there.
+fn scenario_files() -> Vec<Vec<u8>> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let mut files = Vec::new();
+    for dir in ["launch/scenarios", "tests/scenarios"] {
+        if let Ok(rd) = std::fs::read_dir(root.join(dir)) {
+            let mut paths: Vec<_> = rd
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .collect();
+            paths.sort();
+            files.extend(paths);
+        }
+    }
+    files.push(root.join("crates/scenario/testdata/full.toml"));
+    files
+        .into_iter()
+        .filter_map(|p| std::fs::read(p).ok())
+        .collect()
+}
+
+/// Seeds of `target`, valid inputs the check accepts.
+pub fn seeds(target: &str) -> Vec<Vec<u8>> {
+    match target {
+        "decode_hello" => hellos(),
+        "decode_frame" => frames(),
+        "decode_output" => outputs(),
+        "decode_params" => param_sets(),
+        "decode_run_end" => run_ends(),
+        "decode_stop" => stops(),
+        "ccl_command" => ccl_commands(),
+        "world_state" => world_states(),
+        "metrics_json" => metrics(),
+        "scenario_toml" => {
+            let mut s = scenarios();
+            s.extend(scenario_files());
+            s
+        }
+        "ccl_apply" => vec![
+            b"group front 1,2,3\nset gas_constant 0.5 group front\nset mass 2 robots 4\nunset mass robots 4\n".to_vec(),
+            b"waypoints 1,1 5,5 force 3\nappend 9,9\ntarget 4,4 robots 1\nforce 1,0 0.9 group x\nbody-force 1,2 0.5,0.5\nbody-force 1 off\n".to_vec(),
+            ccl_commands().join(&b'\n'),
+        ],
+        _ => Vec::new(),
+    }
+}
