@@ -14,37 +14,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 
-#[allow(unsafe_code)]
-mod sys {
-    use std::os::unix::process::CommandExt;
-    use std::process::Command;
-
-    /// SIGTERM the child when the forking thread (the spawner, alive as long as the
-    /// operator) dies.
-    pub fn die_with_parent(cmd: &mut Command) {
-        // SAFETY: prctl and getppid are async-signal-safe and touch no memory of the
-        // parent; this runs in the forked child before exec.
-        unsafe {
-            cmd.pre_exec(|| {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) == -1 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                if libc::getppid() == 1 {
-                    libc::_exit(1);
-                }
-                Ok(())
-            });
-        }
-    }
-
-    pub fn terminate(pid: u32) {
-        // SAFETY: kill(2) on a child we spawned and have not reaped, so the pid is ours.
-        unsafe {
-            libc::kill(pid as libc::pid_t, libc::SIGTERM);
-        }
-    }
-}
-
 struct Request {
     program: PathBuf,
     args: Vec<String>,
@@ -116,7 +85,7 @@ fn start(program: &Path, args: &[String], log: &Path) -> std::io::Result<Child> 
     let mut cmd = Command::new(program);
     cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-    sys::die_with_parent(&mut cmd);
+    fluidswarm_procs::die_with_parent(&mut cmd);
     cmd.spawn()
 }
 
@@ -150,7 +119,7 @@ impl Children {
     /// SIGTERM every child, wait up to `grace`, SIGKILL the rest.
     pub async fn stop_all(&mut self, grace: Duration) {
         for c in self.procs.values() {
-            sys::terminate(c.id());
+            fluidswarm_procs::signal(c.id(), fluidswarm_procs::Signal::Term);
         }
         let deadline = Instant::now() + grace;
         while !self.procs.is_empty() && Instant::now() < deadline {

@@ -12,69 +12,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-/// Low-level process calls that the standard library does not offer.
-#[allow(unsafe_code)]
-mod sys {
-    use std::os::unix::process::CommandExt;
-    use std::process::Command;
-
-    /// Ask the kernel to SIGTERM the child when the thread that forked it dies.
-    /// Children are forked from the launcher's main thread, which lives as long as it.
-    pub fn die_with_parent(cmd: &mut Command) {
-        // SAFETY: prctl is async-signal-safe and touches no memory of the parent; this
-        // runs in the forked child before exec.
-        unsafe {
-            cmd.pre_exec(|| {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) == -1 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                // The parent may have died between fork and prctl.
-                if libc::getppid() == 1 {
-                    libc::_exit(1);
-                }
-                Ok(())
-            });
-        }
-    }
-
-    /// Clock ticks per second of /proc/<pid>/stat's CPU times.
-    pub fn clock_ticks_per_second() -> f64 {
-        // SAFETY: sysconf reads a system constant.
-        let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-        if t > 0 {
-            t as f64
-        } else {
-            100.0
-        }
-    }
-
-    /// Send `signal` to process `pid`.
-    pub fn signal(pid: u32, signal: libc::c_int) {
-        // SAFETY: kill(2) on a pid we spawned and have not reaped yet, so the pid
-        // cannot have been reused.
-        unsafe {
-            libc::kill(pid as libc::pid_t, signal);
-        }
-    }
-}
-
-pub use sys::clock_ticks_per_second;
-
-/// CPU ticks (user + system) and RSS [kB] of a process, from /proc.
-pub fn proc_usage(pid: u32) -> Option<(u64, u64)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the parenthesised command name; utime and stime are 14 and 15.
-    let rest = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let rss = status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0);
-    Some((ticks, rss))
-}
+pub use fluidswarm_procs::{clock_ticks_per_second, proc_usage};
+use fluidswarm_procs::{die_with_parent, signal, Signal};
 
 /// A started child with its role, for messages.
 #[derive(Debug)]
@@ -102,16 +41,13 @@ impl Proc {
     /// SIGSTOP (`true`) or SIGCONT (`false`): a frozen node that may come back.
     pub fn freeze(&mut self, frozen: bool) {
         if self.poll().is_none() {
-            sys::signal(
-                self.pid(),
-                if frozen { libc::SIGSTOP } else { libc::SIGCONT },
-            );
+            signal(self.pid(), if frozen { Signal::Stop } else { Signal::Cont });
         }
     }
 
     pub fn terminate(&mut self) {
         if self.poll().is_none() {
-            sys::signal(self.pid(), libc::SIGTERM);
+            signal(self.pid(), Signal::Term);
         }
     }
 
@@ -136,7 +72,7 @@ pub fn spawn(name: &str, program: &Path, args: &[String], log: &Path) -> anyhow:
     let mut cmd = Command::new(program);
     cmd.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-    sys::die_with_parent(&mut cmd);
+    die_with_parent(&mut cmd);
     let child = cmd
         .spawn()
         .with_context(|| format!("starting {name} ({})", program.display()))?;
