@@ -92,7 +92,12 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
     let recorder = if args.resume {
         let (recorder, tick) = Recorder::resume(&dir, &scenario)?;
-        info!(tick, t = tick as f64 * scenario.dt, "resuming the run in {}", dir.display());
+        info!(
+            tick,
+            t = tick as f64 * scenario.dt,
+            "resuming the run in {}",
+            dir.display()
+        );
         sim.skip_to(tick);
         recorder
     } else {

@@ -97,7 +97,11 @@ impl Recorder {
             .map_or(0.0, |d| d.as_secs_f64());
         let poses = std::fs::read_to_string(&poses_path)
             .with_context(|| format!("resuming: reading {}", poses_path.display()))?;
-        let complete: Vec<&str> = poses.lines().skip(1).filter(|l| l.split(',').count() == 6).collect();
+        let complete: Vec<&str> = poses
+            .lines()
+            .skip(1)
+            .filter(|l| l.split(',').count() == 6)
+            .collect();
         let t_of = |l: &str| l.split(',').next().and_then(|t| t.parse::<f64>().ok());
         let last_t = complete.iter().rev().find_map(|l| t_of(l)).unwrap_or(0.0);
         let tick = (last_t / scenario.dt).round() as u64;
