@@ -249,16 +249,43 @@ fn zombie(pid: u32) -> bool {
         .unwrap_or(true)
 }
 
+/// This process and its ancestors (a `timeout` or shell wrapper names the run directory
+/// in its command line too, and is no orphan).
+fn ancestors() -> Vec<u32> {
+    let mut out = vec![std::process::id()];
+    let mut pid = std::process::id();
+    while pid > 1 {
+        let ppid = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .ok()
+            .and_then(|s| {
+                s.rsplit_once(')')?
+                    .1
+                    .split_whitespace()
+                    .nth(1)?
+                    .parse()
+                    .ok()
+            });
+        match ppid {
+            Some(p) if p != pid => {
+                out.push(p);
+                pid = p;
+            }
+            _ => break,
+        }
+    }
+    out
+}
+
 fn running_with(dir: &Path) -> Vec<u32> {
     let needle = dir.display().to_string();
-    let me = std::process::id();
+    let mine = ancestors();
     let Ok(entries) = std::fs::read_dir("/proc") else {
         return Vec::new();
     };
     entries
         .flatten()
         .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|&pid| pid != me)
+        .filter(|pid| !mine.contains(pid))
         .filter(|pid| {
             std::fs::read(format!("/proc/{pid}/cmdline"))
                 .map(|b| String::from_utf8_lossy(&b).contains(&needle))
@@ -421,6 +448,14 @@ pub fn markdown(r: &SoakReport) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_wrapper_naming_the_run_directory_is_no_orphan() {
+        let me = std::process::id();
+        let a = ancestors();
+        assert_eq!(a[0], me);
+        assert!(a.len() >= 2, "the test runner has a parent: {a:?}");
+    }
 
     #[test]
     fn the_schedule_is_seeded_and_meets_every_kind() {
