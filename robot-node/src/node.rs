@@ -1,12 +1,12 @@
 //! The robot-node process around a [`Brain`]: everything that touches the bus or the clock.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_bus::{open_session, RejectLog, Role, Shutdown};
 use fluidswarm_protocol::{decode, encode, Hello, Keys, ParamSet, RunEnd, SensorFrame, Stop};
 use tokio::time::{Instant, MissedTickBehavior};
-use zenoh::handlers::RingChannel;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 use zenoh::Session;
@@ -24,7 +24,7 @@ const STALL_WARN_AFTER: Duration = Duration::from_secs(1);
 /// Frames stopped for this long: announce again (a restarted world-sim re-adds us) and
 /// accept its ticks from 0 again.
 const REANNOUNCE_AFTER: Duration = Duration::from_secs(2);
-/// Frames queued while we are busy; older ones are dropped (only the newest tick matters).
+/// Valid frames queued while we are busy; a full queue drops (and counts) the newest.
 const FRAME_QUEUE: usize = 8;
 
 fn zerr(e: zenoh::Error) -> anyhow::Error {
@@ -68,9 +68,8 @@ async fn already_alive(session: &Session, key: &str) -> anyhow::Result<bool> {
 
 /// State of the node between frames.
 struct Node<'a> {
-    id: u32,
     brain: Brain,
-    rejects: RejectLog,
+    rejects: Arc<RejectLog>,
     out: zenoh::pubsub::Publisher<'a>,
     last_frame: Option<Instant>,
     /// Sending Hello: no frame yet, or frames stopped for [`REANNOUNCE_AFTER`].
@@ -82,16 +81,8 @@ struct Node<'a> {
 }
 
 impl Node<'_> {
-    async fn on_frame(&mut self, sample: &Sample) {
-        let bytes = sample.payload().to_bytes();
-        let frame = match decode::<SensorFrame>(&bytes) {
-            Ok(f) => f,
-            Err(e) => return self.rejects.reject("frame", e.kind(), &e),
-        };
-        if frame.id != self.id {
-            let why = format!("frame for robot {} on robot {}'s key", frame.id, self.id);
-            return self.rejects.reject("frame", "wrong_id", &why);
-        }
+    /// A frame that already passed decode-and-validate and names this robot.
+    async fn on_frame(&mut self, frame: SensorFrame) {
         let now = Instant::now();
         if self.announcing {
             tracing::info!(tick = frame.tick, "first sensor frame: running");
@@ -176,9 +167,29 @@ async fn serve(
 
     // Subscribe before asking for the current parameters, so a set published in between
     // is not missed.
-    let frames = session
+    // Frames are decoded and checked as they arrive, and only valid ones of this robot
+    // are queued: a flood of garbage on our key can then never push a real frame out of
+    // the queue (in lockstep a lost frame stalls the whole world for its timeout).
+    let rejects = Arc::new(RejectLog::new());
+    let (frame_tx, mut frames) = tokio::sync::mpsc::channel::<SensorFrame>(FRAME_QUEUE);
+    let edge_rejects = rejects.clone();
+    let _frames_sub = session
         .declare_subscriber(keys.robot_frame(id))
-        .with(RingChannel::new(FRAME_QUEUE))
+        .callback(move |sample| {
+            match decode::<SensorFrame>(&sample.payload().to_bytes()) {
+                Ok(f) if f.id == id => {
+                    if frame_tx.try_send(f).is_err() {
+                        // Only a node that cannot keep up fills it; the world notices.
+                        edge_rejects.reject("frame", "queue_full", &"frame queue full");
+                    }
+                }
+                Ok(f) => {
+                    let why = format!("frame for robot {} on robot {id}'s key", f.id);
+                    edge_rejects.reject("frame", "wrong_id", &why);
+                }
+                Err(e) => edge_rejects.reject("frame", e.kind(), &e),
+            }
+        })
         .await
         .map_err(zerr)
         .context("subscribing to frames")?;
@@ -212,9 +223,8 @@ async fn serve(
         .context("declaring the hello publisher")?;
 
     let mut node = Node {
-        id,
         brain,
-        rejects: RejectLog::new(),
+        rejects,
         out,
         last_frame: None,
         announcing: true,
@@ -254,9 +264,9 @@ async fn serve(
                 tracing::info!("shutdown requested: leaving");
                 break;
             }
-            s = frames.recv_async() => match s {
-                Ok(s) => node.on_frame(&s).await,
-                Err(e) => bail!("frame subscription closed: {e}"),
+            f = frames.recv() => match f {
+                Some(f) => node.on_frame(f).await,
+                None => bail!("frame subscription closed"),
             },
             s = params.recv_async() => match s {
                 Ok(s) => node.on_params(&s, "published"),
