@@ -2,6 +2,7 @@
 //! turns short lines into the API's JSON commands and prints the replies.
 //! [`parse_line`] is the pure part.
 
+use fluidswarm_scenario::parse_point;
 use rustyline::completion::Completer;
 use rustyline::highlight::Highlighter;
 use rustyline::hint::Hinter;
@@ -50,20 +51,6 @@ pub const COMMANDS: &[(&str, &str)] = &[
     ("help", "this list"),
     ("quit", "leave the console (the swarm keeps running)"),
 ];
-
-fn point(s: &str) -> Result<[f64; 2], String> {
-    let (x, y) = s
-        .split_once(',')
-        .ok_or_else(|| format!("expected X,Y, got `{s}`"))?;
-    let num = |v: &str| {
-        v.trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("`{}` is not a finite number", v.trim()))
-    };
-    Ok([num(x)?, num(y)?])
-}
 
 fn ids(s: &str) -> Result<Vec<u32>, String> {
     s.split(',')
@@ -189,7 +176,7 @@ pub fn parse_line(line: &str) -> Result<Line, String> {
             }
             let points = rest
                 .iter()
-                .map(|p| point(p))
+                .map(|p| parse_point(p))
                 .collect::<Result<Vec<_>, _>>()?;
             let mut v = json!({"cmd": "waypoints", "points": points});
             if head == "append" {
@@ -208,7 +195,7 @@ pub fn parse_line(line: &str) -> Result<Line, String> {
             let (rest, o) = opts(&words)?;
             match rest.as_slice() {
                 [p] => {
-                    let mut v = json!({"cmd": "target", "point": point(p)?});
+                    let mut v = json!({"cmd": "target", "point": parse_point(p)?});
                     if let Some(f) = o.force {
                         v["force_magnitude"] = json!(f);
                     }
@@ -220,8 +207,10 @@ pub fn parse_line(line: &str) -> Result<Line, String> {
         "force" => {
             let (rest, o) = opts(&words)?;
             let v = match rest.as_slice() {
-                [f] => json!({"cmd": "force", "force": point(f)?}),
-                [f, r] => json!({"cmd": "force", "force": point(f)?, "reduction": number(r)?}),
+                [f] => json!({"cmd": "force", "force": parse_point(f)?}),
+                [f, r] => {
+                    json!({"cmd": "force", "force": parse_point(f)?, "reduction": number(r)?})
+                }
                 _ => return Err("usage: force FX,FY [REDUCTION]".into()),
             };
             send(with_target(v, &o))
@@ -231,7 +220,7 @@ pub fn parse_line(line: &str) -> Result<Line, String> {
                 send(json!({"cmd": "body_force", "robots": ids(list)?, "force": null}))
             }
             [list, f] => {
-                send(json!({"cmd": "body_force", "robots": ids(list)?, "force": point(f)?}))
+                send(json!({"cmd": "body_force", "robots": ids(list)?, "force": parse_point(f)?}))
             }
             _ => Err("usage: body-force 1,2 FX,FY | off".into()),
         },

@@ -46,20 +46,8 @@ pub struct NodeArgs {
     pub log_file: Option<PathBuf>,
 }
 
-/// Parse `x,y` into a finite point.
-pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
-    let (x, y) = s
-        .split_once(',')
-        .ok_or_else(|| format!("expected X,Y, got `{s}`"))?;
-    let num = |v: &str| {
-        v.trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("`{}` is not a finite number", v.trim()))
-    };
-    Ok([num(x)?, num(y)?])
-}
+/// Parse `x,y` into a finite point (shared with the operator console).
+pub use fluidswarm_scenario::parse_point;
 
 /// What the robot starts with (Listing 1 step 0).
 #[derive(Debug, Clone, PartialEq)]

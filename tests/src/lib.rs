@@ -320,3 +320,24 @@ pub fn sim_time(metrics: &Path) -> f64 {
         .and_then(|s| s.lines().last()?.split(',').next()?.parse::<f64>().ok())
         .unwrap_or(0.0)
 }
+
+/// Run `scenario` with `sets` through `swarm-launch run --in-process` into `out` (the
+/// oracle a bus run is compared with) and wait for it.
+pub fn run_oracle(scenario: &Path, out: &Path, sets: &[&str]) {
+    let mut args = vec![
+        "run".to_string(),
+        scenario.display().to_string(),
+        "--in-process".into(),
+        "--quiet".into(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    for s in sets {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    let status = Command::new(bin("swarm-launch"))
+        .args(&args)
+        .status()
+        .expect("running swarm-launch");
+    assert!(status.success(), "the in-process oracle failed");
+}

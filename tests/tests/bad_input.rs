@@ -10,7 +10,7 @@ use fluidswarm_fdl::{FlowVars, FluidParams, Guidance};
 use fluidswarm_protocol::{
     encode, Broadcast, Hello, Keys, ParamSet, RobotOutput, SensorFrame, PROTOCOL_VERSION,
 };
-use fluidswarm_tests::{bin, corridor, finish, scratch, serial, start_swarm, summary, Procs};
+use fluidswarm_tests::{corridor, finish, run_oracle, scratch, serial, start_swarm, summary};
 use rand::{Rng, SeedableRng};
 
 fn broadcast() -> Broadcast {
@@ -236,26 +236,7 @@ fn garbage_on_every_key_is_counted_and_changes_nothing() {
 
     // Nothing valid was injected, so the run is the oracle's, bit for bit.
     let oracle = dir.join("oracle");
-    let mut args = vec![
-        "run".to_string(),
-        corridor().display().to_string(),
-        "--in-process".into(),
-        "--quiet".into(),
-        "--out".into(),
-        oracle.display().to_string(),
-    ];
-    for s in sets {
-        args.extend(["--set".to_string(), s.to_string()]);
-    }
-    let mut oracle_procs = Procs::default();
-    oracle_procs.spawn(
-        "oracle",
-        &bin("swarm-launch"),
-        &args,
-        &dir.join("oracle.txt"),
-    );
-    let status = oracle_procs.wait("oracle", Duration::from_secs(120));
-    assert!(status.is_some_and(|s| s.success()));
+    run_oracle(&corridor(), &oracle, &sets);
     assert!(
         std::fs::read(run_dir.join("poses.csv")).expect("poses")
             == std::fs::read(oracle.join("poses.csv")).expect("oracle poses"),

@@ -4,8 +4,8 @@
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, corridor, finish, free_port, pids_with, scratch, serial, signal, sim_time, start_swarm,
-    summary, workspace, Csv,
+    bin, corridor, finish, free_port, pids_with, run_oracle, scratch, serial, signal, sim_time,
+    start_swarm, summary, workspace, Csv,
 };
 
 #[test]
@@ -78,23 +78,7 @@ fn the_bus_run_and_the_in_process_oracle_write_identical_poses() {
     finish(&mut procs, &dir);
 
     let oracle = dir.join("oracle");
-    let mut args = vec![
-        "run".to_string(),
-        corridor().display().to_string(),
-        "--in-process".into(),
-        "--quiet".into(),
-        "--out".into(),
-        oracle.display().to_string(),
-    ];
-    for s in sets {
-        args.push("--set".into());
-        args.push(s.into());
-    }
-    let status = std::process::Command::new(bin("swarm-launch"))
-        .args(&args)
-        .status()
-        .expect("running swarm-launch");
-    assert!(status.success());
+    run_oracle(&corridor(), &oracle, &sets);
 
     let bus = std::fs::read(dir.join("run/poses.csv")).expect("bus poses");
     let inproc = std::fs::read(oracle.join("poses.csv")).expect("oracle poses");
@@ -271,7 +255,13 @@ fn pids_helper_finds_a_live_process() {
         .arg("30")
         .spawn()
         .expect("sleep");
-    let found = pids_with("sleep 30");
+    // Right after fork the child may not have exec'd yet (its cmdline is still ours).
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut found = pids_with("sleep 30");
+    while !found.contains(&child.id()) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(10));
+        found = pids_with("sleep 30");
+    }
     let _ = child.kill();
     let _ = child.wait();
     assert!(found.contains(&child.id()), "{found:?}");

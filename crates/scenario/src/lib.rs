@@ -795,6 +795,21 @@ impl Scenario {
     }
 }
 
+/// Parse `x,y` (a command-line point, e.g. `--spawn 1.5,-2`) into a finite point.
+pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    let (x, y) = s
+        .split_once(',')
+        .ok_or_else(|| format!("expected X,Y, got `{s}`"))?;
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{}` is not a finite number", v.trim()))
+    };
+    Ok([num(x)?, num(y)?])
+}
+
 /// The dotted key of a schema error: serde's path, plus the offending key of an
 /// "unknown field" error when the path stops at its table.
 fn schema_key(e: &serde_path_to_error::Error<toml::de::Error>) -> String {
