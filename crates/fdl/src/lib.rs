@@ -30,7 +30,8 @@ mod types;
 pub use controller::Controller;
 pub use guidance::{Guidance, GuideState};
 pub use params::{
-    Compressibility, DensityForm, FlowMode, FluidParams, KernelKind, Model, ParamError,
+    Compressibility, DensityForm, FlowMode, FluidParams, IsolatedRule, KernelKind, Model,
+    ParamError,
 };
 pub use types::{Diagnostics, FlowVars, Neighbor, ObstaclePoint, Strain, TickInput, TickOutput};
 

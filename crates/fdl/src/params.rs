@@ -81,6 +81,21 @@ impl FlowMode {
     }
 }
 
+/// What a robot with an empty support domain Ω_i does (the second branch of (48)).
+///
+/// docs/model.md §4.18 says why the default departs from the literal rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum IsolatedRule {
+    /// (48) as written: V = 0 whenever Ω_i = ∅, body force or not.
+    Stop,
+    /// V = 0 when Ω_i = ∅ unless a body force of at least `isolated_force_min` acts; then
+    /// V = F·(v + a·Δt) as for a robot with neighbours, with F over the neighbours heard
+    /// and F = 0 when none is heard.
+    #[default]
+    Guided,
+}
+
 /// Parameters of one robot's Fluid Dynamics Layer.
 ///
 /// Units follow the thesis: metres, seconds, unit mass. Every field is validated by
@@ -141,6 +156,14 @@ pub struct FluidParams {
     pub damping: f64,
     /// C, maximum nodal spacing of (48)/(10), in proportion to R_c. 0 < C ≤ 1. Default 1.
     pub max_nodal_spacing: f64,
+    /// What a robot with an empty support domain does under a body force (48). Default
+    /// `guided`; `stop` is the literal (48).
+    pub isolated: IsolatedRule,
+    /// Smallest guidance body force |f| [m/s²] that keeps a robot with an empty support
+    /// domain moving under `isolated = "guided"`. The obstacle force (45) does not count.
+    /// ≥ 0. Default 0.05: Listing 2's decaying injection force (10, −2)·0.94^k falls below
+    /// it after 4.3 s, so injected nodes come to rest.
+    pub isolated_force_min: f64,
     /// A, normal avoidance factor of (45). ≥ 0. Default 2.
     pub normal_avoidance: f64,
     /// B, approach bias of App. B eq. (9) [m]: k uses d' = d − B. 0 ≤ B < R_s. Default 0.
@@ -176,6 +199,8 @@ impl Default for FluidParams {
             max_accel: 2.0,
             damping: 14.0,
             max_nodal_spacing: 1.0,
+            isolated: IsolatedRule::Guided,
+            isolated_force_min: 0.05,
             normal_avoidance: 2.0,
             approach_bias: 0.0,
             dt: 0.05,
@@ -281,6 +306,7 @@ impl FluidParams {
                 self.max_nodal_spacing
             )));
         }
+        non_negative("isolated_force_min", self.isolated_force_min)?;
         non_negative("normal_avoidance", self.normal_avoidance)?;
         non_negative("approach_bias", self.approach_bias)?;
         positive("dt", self.dt)?;

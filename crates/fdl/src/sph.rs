@@ -10,7 +10,7 @@ use nalgebra::Vector2;
 use crate::boundary::{self, Surface};
 use crate::constraints::{damping_factor, limit};
 use crate::kernel::Kernel;
-use crate::params::{Compressibility, DensityForm, FluidParams};
+use crate::params::{Compressibility, DensityForm, FluidParams, IsolatedRule};
 use crate::types::{Diagnostics, FlowVars, Neighbor, Strain, TickInput, TickOutput};
 
 /// Densities at or below this are treated as "no density" (division guard).
@@ -271,13 +271,21 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     for (s, k) in &surfaces {
         v = boundary::apply_velocity(v, s, *k, wall_mu, params);
     }
-    if support.is_empty() {
-        // (48): a robot with an empty support domain stops until it finds a neighbour.
+    // (48): damping by F over the neighbours heard. With an empty support domain the
+    // literal rule stops the robot; `guided` lets a guidance force keep it moving, and
+    // F = 0 (stop) when nobody is heard at all (docs/model.md §4.18).
+    let guided = params.isolated == IsolatedRule::Guided
+        && body_force.norm() >= params.isolated_force_min
+        && body_force != Vector2::zeros();
+    let f = match mean_distance(&heard) {
+        Some(_) if support.is_empty() && !guided => 0.0,
+        Some(r_bar) => damping_factor(r_bar, params),
+        None => 0.0,
+    };
+    diag.damping = f;
+    if f == 0.0 {
         v = Vector2::zeros();
-        diag.damping = 0.0;
-    } else if let Some(r_bar) = mean_distance(&heard) {
-        let f = damping_factor(r_bar, params);
-        diag.damping = f;
+    } else {
         v *= f;
     }
     let v = limit(v, params.max_speed);

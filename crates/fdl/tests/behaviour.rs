@@ -2,8 +2,8 @@
 
 use fluidswarm_fdl::sph::pressure;
 use fluidswarm_fdl::{
-    step, Compressibility, FlowMode, FlowVars, FluidParams, Model, Neighbor, ObstaclePoint, Strain,
-    TickInput,
+    step, Compressibility, FlowMode, FlowVars, FluidParams, IsolatedRule, Model, Neighbor,
+    ObstaclePoint, Strain, TickInput,
 };
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -159,7 +159,11 @@ fn alone_and_unforced_a_robot_stays_still() {
 
 #[test]
 fn an_empty_support_domain_stops_the_robot_even_when_moving() {
-    let p = FluidParams::default(); // R_d = 1.6, R_c = 2.4
+    // The literal (48).
+    let p = FluidParams {
+        isolated: IsolatedRule::Stop,
+        ..Default::default()
+    }; // R_d = 1.6, R_c = 2.4
     let far = [neighbor(
         1,
         Vector2::new(2.0, 0.0),
@@ -173,6 +177,72 @@ fn an_empty_support_domain_stops_the_robot_even_when_moving() {
     assert_eq!(out.velocity, Vector2::zeros());
     assert_eq!(out.diagnostics.support_neighbors, 0);
     assert_eq!(out.diagnostics.comm_neighbors, 1);
+}
+
+/// `isolated = "guided"` (the default): a guidance force keeps a robot with an empty
+/// support domain moving, damped by F over the neighbours it hears.
+#[test]
+fn a_body_force_moves_a_robot_with_an_empty_support_domain() {
+    let p = FluidParams::default(); // R_d = 1.6, R_c = 2.4, D = 14, a_max = 2, Δt = 0.05
+    let far = [neighbor(
+        1,
+        Vector2::new(2.0, 0.0),
+        Vector2::zeros(),
+        flow(0.2, 1.0),
+    )];
+    let mut i = input(&far, &[]);
+    i.velocity = Vector2::new(1.0, 0.0);
+    i.body_force = Vector2::new(3.0, 0.0);
+    let out = step(&p, &i);
+    // a = limit(f, a_max) = (2, 0); F = 1 − (2.0/2.4)^14; V = F·(1 + 2·0.05).
+    let f = 1.0 - (2.0f64 / 2.4).powi(14);
+    assert!(
+        (out.velocity.x - f * 1.1).abs() < 1e-12,
+        "{:?}",
+        out.velocity
+    );
+    assert_eq!(out.velocity.y, 0.0);
+    assert!((out.diagnostics.damping - f).abs() < 1e-12);
+    assert_eq!(out.diagnostics.support_neighbors, 0);
+
+    // Below `isolated_force_min`: no body force, the robot stops as (48) says.
+    i.body_force = Vector2::new(0.04, 0.0);
+    let out = step(&p, &i);
+    assert_eq!(out.velocity, Vector2::zeros());
+    assert_eq!(out.diagnostics.damping, 0.0);
+
+    // Nobody heard at all: F = 0, whatever the force.
+    let mut alone = input(&[], &[]);
+    alone.velocity = Vector2::new(1.0, 0.0);
+    alone.body_force = Vector2::new(3.0, 0.0);
+    assert_eq!(step(&p, &alone).velocity, Vector2::zeros());
+}
+
+/// The obstacle force (45) is not a body force for the isolated rule: a robot next to a
+/// wall with an empty support domain and no guidance holds still.
+#[test]
+fn the_obstacle_force_alone_does_not_move_an_isolated_robot() {
+    let p = FluidParams::default();
+    let far = [neighbor(
+        1,
+        Vector2::new(-2.0, 0.0),
+        Vector2::zeros(),
+        flow(0.2, 1.0),
+    )];
+    // A wall 0.3 m ahead (rays toward +x hit it).
+    let wall: Vec<ObstaclePoint> = (-3..=3)
+        .map(|k| ObstaclePoint {
+            range: (0.3f64.powi(2) + (0.1 * f64::from(k)).powi(2)).sqrt(),
+            bearing: (0.1 * f64::from(k)).atan2(0.3),
+        })
+        .collect();
+    let i = input(&far, &wall);
+    let out = step(&p, &i);
+    assert!(
+        out.diagnostics.obstacle_force.norm() > 0.0,
+        "the wall is sensed"
+    );
+    assert_eq!(out.velocity, Vector2::zeros());
 }
 
 #[test]
