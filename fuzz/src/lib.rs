@@ -307,6 +307,10 @@ pub fn metrics_json(data: &[u8]) {
         ("mean_separation", m.mean_separation),
         ("separation_std", m.separation_std),
         ("mean_neighbors", m.mean_neighbors),
+        ("mean_neighbor_distance", m.mean_neighbor_distance),
+        ("neighbor_distance_std", m.neighbor_distance_std),
+        ("nearest_spacing", m.nearest_spacing),
+        ("nearest_spacing_std", m.nearest_spacing_std),
     ] {
         assert!(v.is_finite(), "JSON gave a non-finite `{name}`: {v}");
     }

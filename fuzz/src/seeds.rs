@@ -244,12 +244,18 @@ fn metrics() -> Vec<Vec<u8>> {
         delivered: 100_000,
         dropped: 12,
         late_frames: 0,
+        mean_neighbor_distance: 1.41,
+        neighbor_distance_std: 0.06,
+        nearest_spacing: 1.18,
+        nearest_spacing_std: 0.04,
     };
     vec![
         MetricsSample::default().to_json().into_bytes(),
         full.to_json().into_bytes(),
         // Integers where floats are expected, and an unknown field (accepted and dropped).
-        br#"{"t":1,"tick":2,"robots":3,"coverage_m2":4,"mean_speed":0,"mean_density":1e-3,"mean_separation":2,"separation_std":0,"mean_neighbors":3,"components":1,"collisions":0,"delivered":5,"dropped":1,"late_frames":0,"extra":[null]}"#.to_vec(),
+        br#"{"t":1,"tick":2,"robots":3,"coverage_m2":4,"mean_speed":0,"mean_density":1e-3,"mean_separation":2,"separation_std":0,"mean_neighbors":3,"components":1,"collisions":0,"delivered":5,"dropped":1,"late_frames":0,"mean_neighbor_distance":2,"neighbor_distance_std":0,"nearest_spacing":1,"nearest_spacing_std":0,"extra":[null]}"#.to_vec(),
+        // A sample from before the per-robot separation fields (they default to 0).
+        br#"{"t":1,"tick":2,"robots":3,"coverage_m2":4,"mean_speed":0,"mean_density":1e-3,"mean_separation":2,"separation_std":0,"mean_neighbors":3,"components":1,"collisions":0,"delivered":5,"dropped":1,"late_frames":0}"#.to_vec(),
     ]
 }
 

@@ -63,7 +63,8 @@ pub enum Command {
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
         /// A metrics.csv column (coverage_m2, mean_speed, mean_density, mean_separation,
-        /// robots, …) or node_density.
+        /// separation_std, mean_neighbor_distance, neighbor_distance_std, nearest_spacing,
+        /// nearest_spacing_std, robots, …) or node_density.
         #[arg(long, default_value = "coverage_m2")]
         metric: String,
         /// Output PNG.

@@ -7,8 +7,10 @@
 //!   against time (Figs 23, 31, 34, 41, B.3.8);
 //! - `density.png` — mean SPH density ρ (33) and node density λ = robots / coverage
 //!   (Fig. 32, 38);
-//! - `separation.png` — mean separation of radio neighbours ± one standard deviation
-//!   (Fig. 17, 33);
+//! - `separation.png` — separation of radio neighbours (Fig. 17, 33): the mean over all
+//!   connected pairs ± one standard deviation, the per-robot mean neighbour distance ± its
+//!   standard deviation across robots, and the mean nearest-neighbour spacing (the last
+//!   two only when `metrics.csv` has their columns);
 //! - `coverage_vs_robots.png` (Fig. 34, 37);
 //! - `snapshot-<t>.png` — the swarm over the terrain at time t: slope and vector
 //!   obstacles dark, height as shading, each robot's R_s coverage circle and its trail
@@ -97,6 +99,12 @@ struct Series<'a> {
     color: RGBColor,
 }
 
+/// A shaded ± band of a plot: (t, mean, std) per sample, drawn as mean ± std.
+struct Band<'a> {
+    points: &'a [(f64, f64, f64)],
+    color: RGBColor,
+}
+
 const PALETTE: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -132,7 +140,7 @@ fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing: {e:?}")
 }
 
-/// A line plot of `series` against time, with optional ± band and vertical event marks.
+/// A line plot of `series` against time, with shaded ± `bands` and vertical event marks.
 #[allow(clippy::too_many_arguments)]
 fn line_plot(
     path: &Path,
@@ -140,7 +148,7 @@ fn line_plot(
     x_label: &str,
     y_label: &str,
     series: &[Series],
-    band: Option<&[(f64, f64, f64)]>,
+    bands: &[Band],
     marks: &[f64],
     y_from_zero: bool,
 ) -> anyhow::Result<()> {
@@ -151,9 +159,9 @@ fn line_plot(
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
         root.fill(&WHITE).map_err(draw_err)?;
         let (x0, x1) = range_of(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
-        let band_vals = band
-            .into_iter()
-            .flatten()
+        let band_vals = bands
+            .iter()
+            .flat_map(|b| b.points.iter())
             .flat_map(|b| [b.1 - b.2, b.1 + b.2]);
         let (mut y0, mut y1) = range_of(
             series
@@ -181,14 +189,14 @@ fn line_plot(
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(draw_err)?;
-        if let Some(b) = band {
-            let upper: Vec<(f64, f64)> = b.iter().map(|p| (p.0, p.1 + p.2)).collect();
-            let lower: Vec<(f64, f64)> = b.iter().rev().map(|p| (p.0, p.1 - p.2)).collect();
+        for b in bands {
+            let upper: Vec<(f64, f64)> = b.points.iter().map(|p| (p.0, p.1 + p.2)).collect();
+            let lower: Vec<(f64, f64)> = b.points.iter().rev().map(|p| (p.0, p.1 - p.2)).collect();
             let poly: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
             chart
                 .draw_series(std::iter::once(Polygon::new(
                     poly,
-                    PALETTE[0].mix(0.2).filled(),
+                    b.color.mix(0.2).filled(),
                 )))
                 .map_err(draw_err)?;
         }
@@ -216,7 +224,7 @@ fn line_plot(
                     PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
                 });
         }
-        if series.len() > 1 || band.is_some() {
+        if series.len() > 1 || !bands.is_empty() {
             chart
                 .configure_series_labels()
                 .label_font(("sans-serif", 13))
@@ -324,7 +332,7 @@ pub fn report(dir: &Path, at: &[f64]) -> anyhow::Result<Written> {
             "t [s]",
             y,
             &s,
-            None,
+            &[],
             &marks,
             true,
         )?;
@@ -371,32 +379,64 @@ pub fn report(dir: &Path, at: &[f64]) -> anyhow::Result<Written> {
                 color: PALETTE[1],
             },
         ],
-        None,
+        &[],
         &marks,
         true,
     )?;
     written.files.push(p);
 
-    let sep = m.column("mean_separation")?;
-    let std = m.column("separation_std")?;
-    let band: Vec<(f64, f64, f64)> = t
-        .iter()
-        .zip(sep.iter().zip(&std))
-        .map(|(&t, (&s, &d))| (t, s, d))
-        .collect();
-    let sep_pts: Vec<(f64, f64)> = band.iter().map(|b| (b.0, b.1)).collect();
+    // Three separation statistics (metrics.csv columns, docs/protocol.md): over all radio
+    // pairs, per robot, and to the nearest neighbour. Run directories from before the
+    // per-robot columns existed only have the pair statistic.
+    let with_std = |mean: &str, std: &str| -> anyhow::Result<Vec<(f64, f64, f64)>> {
+        let (mean, std) = (m.column(mean)?, m.column(std)?);
+        Ok(t.iter()
+            .zip(mean.iter().zip(&std))
+            .map(|(&t, (&s, &d))| (t, s, d))
+            .collect())
+    };
+    let pair = with_std("mean_separation", "separation_std")?;
+    let per_robot = with_std("mean_neighbor_distance", "neighbor_distance_std").ok();
+    let nearest = col("nearest_spacing").ok();
+    let means =
+        |b: &[(f64, f64, f64)]| -> Vec<(f64, f64)> { b.iter().map(|b| (b.0, b.1)).collect() };
+    let pair_pts = means(&pair);
+    let per_robot_pts = per_robot.as_deref().map(means);
+    let mut series = vec![Series {
+        label: "all radio pairs: mean ± std".into(),
+        points: &pair_pts,
+        color: PALETTE[0],
+    }];
+    let mut bands = vec![Band {
+        points: &pair,
+        color: PALETTE[0],
+    }];
+    if let (Some(b), Some(pts)) = (&per_robot, &per_robot_pts) {
+        series.push(Series {
+            label: "per-robot mean neighbour distance: mean ± std over robots".into(),
+            points: pts,
+            color: PALETTE[1],
+        });
+        bands.push(Band {
+            points: b,
+            color: PALETTE[1],
+        });
+    }
+    if let Some(pts) = &nearest {
+        series.push(Series {
+            label: "nearest-neighbour spacing: mean over robots".into(),
+            points: pts,
+            color: PALETTE[2],
+        });
+    }
     let p = out.join("separation.png");
     line_plot(
         &p,
         &format!("Separation of radio neighbours — {name}"),
         "t [s]",
         "separation [m]",
-        &[Series {
-            label: "mean ± std".into(),
-            points: &sep_pts,
-            color: PALETTE[0],
-        }],
-        Some(&band),
+        &series,
+        &bands,
         &marks,
         true,
     )?;
@@ -414,7 +454,7 @@ pub fn report(dir: &Path, at: &[f64]) -> anyhow::Result<Written> {
             points: &cvr,
             color: PALETTE[0],
         }],
-        None,
+        &[],
         &[],
         true,
     )?;
@@ -620,8 +660,60 @@ pub fn compare(dirs: &[PathBuf], metric: &str, out: &Path) -> anyhow::Result<()>
         "t [s]",
         metric,
         &series,
-        None,
+        &[],
         &[],
         true,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run directory holding only `metrics.csv` with `header` and `rows`.
+    fn run_dir(tag: &str, header: &str, rows: &[&str]) -> PathBuf {
+        let d =
+            std::env::temp_dir().join(format!("swarm-launch-report-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("mkdir");
+        let mut text = format!("{header}\n");
+        for r in rows {
+            text.push_str(r);
+            text.push('\n');
+        }
+        std::fs::write(d.join("metrics.csv"), text).expect("write");
+        d
+    }
+
+    fn assert_png(p: &Path) {
+        let bytes = std::fs::read(p).expect("png written");
+        assert!(bytes.starts_with(b"\x89PNG"), "{}", p.display());
+    }
+
+    #[test]
+    fn separation_plot_with_and_without_the_per_robot_columns() {
+        // Today's columns.
+        let d = run_dir(
+            "new",
+            fluidswarm_protocol::METRICS_CSV_HEADER,
+            &[
+                "0,0,3,2,0,0,1.5,0.5,1.3,1,0,0,0,0,1.5,0.41,1.33,0.47",
+                "1,20,3,2.5,0.1,0.2,1.4,0.4,1.3,1,0,5,0,0,1.4,0.3,1.2,0.2",
+            ],
+        );
+        let w = report(&d, &[]).expect("report");
+        assert!(w.files.contains(&d.join("report/separation.png")));
+        assert_png(&d.join("report/separation.png"));
+        let _ = std::fs::remove_dir_all(&d);
+        // A run directory from before the per-robot columns: the pair statistic alone.
+        let d = run_dir(
+            "old",
+            "t,tick,robots,coverage_m2,mean_speed,mean_density,mean_separation,separation_std,mean_neighbors,components,collisions,delivered,dropped,late_frames",
+            &["0,0,3,2,0,0,1.5,0.5,1.3,1,0,0,0,0", "1,20,3,2.5,0.1,0.2,1.4,0.4,1.3,1,0,5,0,0"],
+        );
+        let w = report(&d, &[]).expect("report of an older run");
+        assert!(w.files.contains(&d.join("report/separation.png")));
+        assert_png(&d.join("report/separation.png"));
+        let _ = std::fs::remove_dir_all(&d);
+    }
 }

@@ -7,6 +7,20 @@
 //!   discs' bounding boxes are visited;
 //! - radio graph: an edge between i and j when d_ij ≤ min(R_c,i, R_c,j) — both can hear
 //!   each other. Separation statistics, neighbour counts and components use that edge.
+//!
+//! Three separation statistics, because pairs within R_c mix the first and second lattice
+//! rings of a settled swarm, so the pair statistic spreads widely even on a perfect lattice
+//! (hexagonal, spacing a, √3·a < R_c < 2a: std ≈ 28 % of the mean; 21.6 % measured at
+//! R_d = 1.0 m in docs/experiments.md):
+//! - pair separation (`mean_separation`, `separation_std`): over all edges of the graph;
+//! - per-robot mean neighbour distance (`mean_neighbor_distance`, `neighbor_distance_std`):
+//!   r̄_i = mean distance from robot i to its graph neighbours, then mean and population
+//!   std of r̄_i over the robots with at least one neighbour;
+//! - nearest-neighbour spacing (`nearest_spacing`, `nearest_spacing_std`): distance from
+//!   each robot to its nearest graph neighbour, then mean and population std over the
+//!   robots with at least one neighbour.
+//!
+//! Isolated robots are left out of the per-robot statistics; means over empty sets are 0.
 
 use crate::occupancy::Occupancy;
 use crate::spatial::SpatialIndex;
@@ -75,6 +89,16 @@ pub struct GraphStats {
     pub mean_separation: f64,
     /// Population standard deviation of those distances [m].
     pub separation_std: f64,
+    /// Mean over robots with ≥ 1 graph neighbour of r̄_i, the robot's mean distance to its
+    /// graph neighbours [m] (0 without such robots).
+    pub mean_neighbor_distance: f64,
+    /// Population standard deviation of r̄_i over those robots [m].
+    pub neighbor_distance_std: f64,
+    /// Mean over robots with ≥ 1 graph neighbour of the distance to the nearest graph
+    /// neighbour [m] (0 without such robots).
+    pub nearest_spacing: f64,
+    /// Population standard deviation of those nearest distances [m].
+    pub nearest_spacing_std: f64,
     /// Mean number of graph neighbours per robot.
     pub mean_neighbors: f64,
     /// Connected components (isolated robots count one each).
@@ -89,7 +113,19 @@ fn find(parent: &mut [usize], mut x: usize) -> usize {
     x
 }
 
-/// Graph statistics of robots at `positions` with radio ranges `comm_radii`.
+/// Mean and population standard deviation of `xs` (two passes; (0, 0) when empty).
+fn mean_std(xs: &[f64]) -> (f64, f64) {
+    if xs.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = xs.len() as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    let var = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, var.max(0.0).sqrt())
+}
+
+/// Graph statistics of robots at `positions` with radio ranges `comm_radii`. One pass over
+/// the edges (found through a [`SpatialIndex`]) plus O(n) per-robot work.
 pub fn radio_graph(positions: &[[f64; 2]], comm_radii: &[f64]) -> GraphStats {
     let n = positions.len().min(comm_radii.len());
     if n == 0 {
@@ -103,6 +139,12 @@ pub fn radio_graph(positions: &[[f64; 2]], comm_radii: &[f64]) -> GraphStats {
     let index = SpatialIndex::new(&positions[..n], rmax.max(1e-6));
     let mut parent: Vec<usize> = (0..n).collect();
     let (mut sum, mut sum2, mut pairs) = (0.0, 0.0, 0u64);
+    // Per robot: sum of distances to its neighbours, their count, the nearest one. Each
+    // robot's sum is accumulated in increasing neighbour index order (edges to lower
+    // indices come first, from their outer iterations; `within` is sorted).
+    let mut nsum = vec![0.0f64; n];
+    let mut ncount = vec![0u32; n];
+    let mut nmin = vec![f64::INFINITY; n];
     for i in 0..n {
         for j in index.within(positions[i], rmax) {
             if j <= i {
@@ -113,6 +155,11 @@ pub fn radio_graph(positions: &[[f64; 2]], comm_radii: &[f64]) -> GraphStats {
                 sum += d;
                 sum2 += d * d;
                 pairs += 1;
+                for k in [i, j] {
+                    nsum[k] += d;
+                    ncount[k] += 1;
+                    nmin[k] = nmin[k].min(d);
+                }
                 let (a, b) = (find(&mut parent, i), find(&mut parent, j));
                 if a != b {
                     parent[a.max(b)] = a.min(b);
@@ -127,9 +174,19 @@ pub fn radio_graph(positions: &[[f64; 2]], comm_radii: &[f64]) -> GraphStats {
     } else {
         (0.0, 0.0)
     };
+    // Robots in index order, isolated ones skipped.
+    let linked = || (0..n).filter(|&k| ncount[k] > 0);
+    let per_robot: Vec<f64> = linked().map(|k| nsum[k] / f64::from(ncount[k])).collect();
+    let nearest: Vec<f64> = linked().map(|k| nmin[k]).collect();
+    let (mean_neighbor_distance, neighbor_distance_std) = mean_std(&per_robot);
+    let (nearest_spacing, nearest_spacing_std) = mean_std(&nearest);
     GraphStats {
         mean_separation: mean,
         separation_std: std,
+        mean_neighbor_distance,
+        neighbor_distance_std,
+        nearest_spacing,
+        nearest_spacing_std,
         mean_neighbors: 2.0 * pairs as f64 / n as f64,
         components,
     }

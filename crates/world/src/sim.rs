@@ -584,6 +584,10 @@ impl Sim {
             delivered: self.delivered,
             dropped: self.dropped,
             late_frames: self.late_frames,
+            mean_neighbor_distance: graph.mean_neighbor_distance,
+            neighbor_distance_std: graph.neighbor_distance_std,
+            nearest_spacing: graph.nearest_spacing,
+            nearest_spacing_std: graph.nearest_spacing_std,
         }
     }
 }

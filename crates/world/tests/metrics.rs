@@ -105,7 +105,155 @@ fn sim_metrics_sample() {
         "over the robots that broadcast"
     );
     assert!((m.mean_separation - 0.95).abs() < 1e-12);
+    // Robot 2 is isolated: the per-robot statistics are over robots 0 and 1 only.
+    assert!((m.mean_neighbor_distance - 0.95).abs() < 1e-12);
+    assert!(m.neighbor_distance_std.abs() < 1e-12);
+    assert!((m.nearest_spacing - 0.95).abs() < 1e-12);
+    assert!(m.nearest_spacing_std.abs() < 1e-12);
     assert_eq!(m.late_frames, 1);
     assert_eq!(m.delivered, 2);
     assert!(m.coverage_m2 > 2.0 * PI * 0.64 && m.coverage_m2 < 3.0 * PI * 0.64);
+}
+
+fn near(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-12
+}
+
+/// A centre robot and a hexagonal ring of 6 around it at spacing `a` (the ring's side is
+/// `a` too).
+fn hexagon(a: f64) -> Vec<[f64; 2]> {
+    let mut pts = vec![[5.0, 5.0]];
+    for k in 0..6 {
+        let phi = f64::from(k) * PI / 3.0;
+        pts.push([5.0 + a * phi.cos(), 5.0 + a * phi.sin()]);
+    }
+    pts
+}
+
+#[test]
+fn hexagon_with_only_the_first_ring_in_range() {
+    // a < R_c < √3·a: the 12 edges (6 spokes, 6 ring sides) all have length a.
+    let a = 0.8;
+    let g = radio_graph(&hexagon(a), &[1.5 * a; 7]);
+    assert_eq!(g.components, 1);
+    assert!(near(g.mean_neighbors, 24.0 / 7.0));
+    assert!(near(g.mean_separation, a));
+    // The pair std is √(E[d²] − mean²): rounding of ~1e-16 in the difference shows as
+    // ~1e-8 after the root. The per-robot statistics are computed in two passes.
+    assert!(g.separation_std < 1e-7, "{}", g.separation_std);
+    assert!(near(g.mean_neighbor_distance, a));
+    assert!(g.neighbor_distance_std < 1e-12);
+    assert!(near(g.nearest_spacing, a));
+    assert!(g.nearest_spacing_std < 1e-12);
+}
+
+#[test]
+fn hexagon_with_the_second_ring_in_range() {
+    // √3·a < R_c < 2a: the ring robots also hear their second neighbours on the ring
+    // (√3·a away), not the opposite one (2a).
+    let a = 0.8;
+    let s3 = 3f64.sqrt();
+    let g = radio_graph(&hexagon(a), &[1.9 * a; 7]);
+    assert_eq!(g.components, 1);
+    // 12 edges of length a, 6 of length √3·a.
+    assert!(near(g.mean_neighbors, 36.0 / 7.0));
+    // Pairs: mean (12 + 6√3)a/18 = (2 + √3)a/3; E[d²] = (12 + 18)a²/18 = 5a²/3, so
+    // var = (8 − 4√3)a²/9 and std = 2√(2 − √3)·a/3 = (√6 − √2)a/3 (≈ 28 % of the mean).
+    assert!(near(g.mean_separation, (2.0 + s3) * a / 3.0));
+    assert!(near(
+        g.separation_std,
+        (6f64.sqrt() - 2f64.sqrt()) * a / 3.0
+    ));
+    // Per robot: the centre has r̄ = a (six spokes); a ring robot has the centre and two
+    // ring sides at a and two at √3·a, so r̄ = (3 + 2√3)a/5.
+    let r_ring = (3.0 + 2.0 * s3) * a / 5.0;
+    let mean = (a + 6.0 * r_ring) / 7.0;
+    assert!(near(mean, (23.0 + 12.0 * s3) * a / 35.0));
+    assert!(near(g.mean_neighbor_distance, mean));
+    // Two values with weights 1/7 and 6/7: std = |r_ring − a|·√(1/7 · 6/7)
+    // = 2(√3 − 1)√6·a/35.
+    let std = 2.0 * (s3 - 1.0) * 6f64.sqrt() * a / 35.0;
+    assert!(near(g.neighbor_distance_std, std));
+    // Everyone's nearest neighbour is a away.
+    assert!(near(g.nearest_spacing, a));
+    assert!(g.nearest_spacing_std < 1e-12);
+}
+
+#[test]
+fn line_of_three_at_unequal_spacing() {
+    // 0 —1— 1 ——2—— 2; R_c = 2.5 links 0–1 (1) and 1–2 (2) but not 0–2 (3).
+    let pts = [[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]];
+    let g = radio_graph(&pts, &[2.5; 3]);
+    assert_eq!(g.components, 1);
+    assert!(near(g.mean_neighbors, 4.0 / 3.0));
+    // Pairs 1 and 2.
+    assert!(near(g.mean_separation, 1.5));
+    assert!(near(g.separation_std, 0.5));
+    // r̄ = 1, 1.5, 2: mean 1.5, var (0.25 + 0 + 0.25)/3 = 1/6.
+    assert!(near(g.mean_neighbor_distance, 1.5));
+    assert!(near(g.neighbor_distance_std, (1.0f64 / 6.0).sqrt()));
+    // Nearest = 1, 1, 2: mean 4/3, deviations −1/3, −1/3, 2/3, var 2/9.
+    assert!(near(g.nearest_spacing, 4.0 / 3.0));
+    assert!(near(g.nearest_spacing_std, 2f64.sqrt() / 3.0));
+}
+
+#[test]
+fn isolated_robots_are_left_out_of_the_per_robot_statistics() {
+    let line = [[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]];
+    let alone = radio_graph(&line, &[2.5; 3]);
+    // A far robot, and one 1.5 from robot 2 whose own R_c (1.0) is too short to link:
+    // both isolated.
+    let pts = [line[0], line[1], line[2], [9.0, 9.0], [4.5, 0.0]];
+    let g = radio_graph(&pts, &[2.5, 2.5, 2.5, 2.5, 1.0]);
+    assert_eq!(g.components, 3);
+    assert!(near(g.mean_neighbors, 4.0 / 5.0), "counted over all robots");
+    assert_eq!(g.mean_separation, alone.mean_separation);
+    assert_eq!(g.separation_std, alone.separation_std);
+    assert_eq!(g.mean_neighbor_distance, alone.mean_neighbor_distance);
+    assert_eq!(g.neighbor_distance_std, alone.neighbor_distance_std);
+    assert_eq!(g.nearest_spacing, alone.nearest_spacing);
+    assert_eq!(g.nearest_spacing_std, alone.nearest_spacing_std);
+    assert!(near(g.mean_neighbor_distance, 1.5));
+    assert!(near(g.nearest_spacing, 4.0 / 3.0));
+    // Nobody linked: every separation statistic is 0, not NaN.
+    for g in [
+        radio_graph(&[[0.0, 0.0], [5.0, 5.0]], &[1.0; 2]),
+        radio_graph(&[[0.0, 0.0]], &[1.0]),
+        radio_graph(&[], &[]),
+    ] {
+        assert_eq!(
+            [
+                g.mean_separation,
+                g.separation_std,
+                g.mean_neighbor_distance,
+                g.neighbor_distance_std,
+                g.nearest_spacing,
+                g.nearest_spacing_std
+            ],
+            [0.0; 6]
+        );
+    }
+}
+
+#[test]
+fn per_robot_statistics_do_not_depend_on_the_input_order() {
+    let mut pts = hexagon(0.8);
+    pts.extend([[6.5, 5.2], [3.1, 4.4], [7.9, 7.9]]);
+    let radii = [1.5; 10];
+    let g = radio_graph(&pts, &radii);
+    pts.reverse();
+    let r = radio_graph(&pts, &radii);
+    assert_eq!(g.components, r.components);
+    for (x, y) in [
+        (g.mean_separation, r.mean_separation),
+        (g.separation_std, r.separation_std),
+        (g.mean_neighbor_distance, r.mean_neighbor_distance),
+        (g.neighbor_distance_std, r.neighbor_distance_std),
+        (g.nearest_spacing, r.nearest_spacing),
+        (g.nearest_spacing_std, r.nearest_spacing_std),
+    ] {
+        assert!(near(x, y), "{x} vs {y}");
+    }
+    // Same input, same bits.
+    assert_eq!(radio_graph(&pts, &radii), r);
 }
