@@ -4,20 +4,27 @@
 //!
 //! Per decision (one per new world snapshot):
 //! 1. before `start`, or when injection is off or stopped: nothing;
-//! 2. step 8 — once `epsilon_window` has passed since injection began, the rate of new
-//!    nodes `(N_T(t) − N_T(t − W)) / W` is compared with ε: below it, injection stops for
-//!    good (the room is full, or nodes are escaping); N_T counts the bodies in the world;
+//! 2. step 8 (rule `epsilon`, Sim 1.x) — once `epsilon_window` has passed since injection
+//!    began, the rate of new nodes `(N_T(t) − N_T(t − W)) / W` is compared with ε: below
+//!    it, injection stops for good (the room is full, or nodes are escaping); N_T counts
+//!    the bodies in the world. Rule `hold` (App. B.2.4: "new successors are placed in these
+//!    initial locations to attain or preserve a certain density level", injection stopped
+//!    "temporarily or permanently") skips this step: injection only pauses while every
+//!    entrance holds λ nodes, and resumes when nodes are lost;
 //! 3. the budget: once spent, injection stops for good;
 //! 4. steps 4–6 — at each entrance k, N_k = bodies within R_d of it plus nodes started
 //!    there that the world has not admitted yet; if N_k < λ one node is injected there.
 //!
 //! Step 8 with the literal Δt of one tick would read a rate of 0 between any two
 //! injections, so the rate is taken over a window W (`epsilon_window`).
+//!
+//! Everything here is a function of the snapshots and sim times it is given, never of
+//! wall time, so a lockstep run replays its injections exactly.
 
 use std::collections::{BTreeMap, VecDeque};
 
 use fluidswarm_protocol::WorldState;
-use fluidswarm_scenario::{DeploymentMode, DeploymentSpec};
+use fluidswarm_scenario::{DeploymentMode, DeploymentSpec, InjectionRule};
 use serde::{Deserialize, Serialize};
 
 /// A node the operator injected.
@@ -35,6 +42,9 @@ pub struct Injected {
     /// Whether its injection-force override is still in the parameter set.
     #[serde(default)]
     pub forced: bool,
+    /// Its process exited, or it was not admitted within `join_timeout_s`: it will not come.
+    #[serde(default)]
+    pub given_up: bool,
 }
 
 /// The deployment's persistent state.
@@ -128,7 +138,7 @@ impl DeployState {
         while self.history.len() >= 2 && self.history[1].0 <= t - w {
             self.history.pop_front();
         }
-        if t - began >= w {
+        if spec.rule == InjectionRule::Epsilon && t - began >= w {
             if let Some(&(t0, n0)) = self.history.front().filter(|(t0, _)| *t0 <= t - w) {
                 let rate = (f64::from(n_total) - f64::from(n0)) / (t - t0).max(f64::EPSILON);
                 if rate < spec.epsilon {
@@ -177,6 +187,7 @@ impl DeployState {
                         spawn,
                         joined: None,
                         forced: spec.injection_force.is_some(),
+                        given_up: false,
                     },
                 );
                 out.push(Injection {
@@ -190,17 +201,42 @@ impl DeployState {
     }
 
     /// Injected nodes whose injection force has died out by sim time `t` (FR^(ticks)
-    /// below 0.1 %), or that never joined: their override can go.
-    pub fn expired_forces(&self, spec: &DeploymentSpec, dt: f64, t: f64, gone: &[u32]) -> Vec<u32> {
+    /// below 0.1 %), or that will never join: their override can go.
+    pub fn expired_forces(&self, spec: &DeploymentSpec, dt: f64, t: f64) -> Vec<u32> {
         let ticks = (0.001f64.ln() / spec.injection_reduction.ln()).ceil();
         let decay = ticks * dt;
         self.nodes
             .iter()
-            .filter(|(id, n)| {
-                n.forced && (gone.contains(id) || n.joined.is_some_and(|j| t - j >= decay))
-            })
+            .filter(|(_, n)| n.forced && (n.given_up || n.joined.is_some_and(|j| t - j >= decay)))
             .map(|(id, _)| *id)
             .collect()
+    }
+
+    /// Injected nodes that may still join at sim time `t`: started, not in the world yet,
+    /// not given up. Those older than `join_timeout_s` are given up now.
+    pub fn pending(&mut self, spec: &DeploymentSpec, t: f64) -> Vec<u32> {
+        let mut out = Vec::new();
+        for (id, n) in &mut self.nodes {
+            if n.joined.is_some() || n.given_up {
+                continue;
+            }
+            if t - n.t > spec.join_timeout_s {
+                tracing::warn!(
+                    robot = id,
+                    "injected robot not admitted after {} s: given up",
+                    spec.join_timeout_s
+                );
+                n.given_up = true;
+            } else {
+                out.push(*id);
+            }
+        }
+        out
+    }
+
+    /// Whether injection is running (on, not stopped).
+    pub fn active(&self) -> bool {
+        self.on && self.stopped.is_none()
     }
 }
 
@@ -329,13 +365,11 @@ mod tests {
         assert_eq!(inj.len(), 1);
         d.decide(&s, 1.6, &world(1.0, &[(0, [3.0, 5.0])]), &[0]);
         // 0.94^112 < 0.001: 112 ticks = 5.6 s after joining at t = 1.
-        assert!(d.expired_forces(&s, 0.05, 6.5, &[]).is_empty());
-        assert_eq!(d.expired_forces(&s, 0.05, 6.7, &[]), vec![0]);
-        assert_eq!(
-            d.expired_forces(&s, 0.05, 1.5, &[0]),
-            vec![0],
-            "gone: expired"
-        );
+        assert!(d.expired_forces(&s, 0.05, 6.5).is_empty());
+        assert_eq!(d.expired_forces(&s, 0.05, 6.7), vec![0]);
+        let mut gone = d.clone();
+        gone.nodes.get_mut(&0).expect("node 0").given_up = true;
+        assert_eq!(gone.expired_forces(&s, 0.05, 1.5), vec![0], "gone: expired");
     }
 
     #[test]

@@ -4,9 +4,10 @@
 //!   every [`REPUBLISH`], so a robot that started while the operator was down catches
 //!   up) and answers the `ccl/params` queryable with the current set;
 //! - answers JSON commands on `ccl/command`;
-//! - applies the scenario's `[[ccl.at]]` changes at their sim time;
-//! - runs adaptive deployment ([`crate::deploy`]) on world-sim's `world/state` snapshots,
-//!   injecting robot-node processes;
+//! - makes its decisions ([`crate::rounds`]: `[[ccl.at]]` changes, adaptive deployment
+//!   with [`crate::deploy`]) — in lockstep when world-sim asks on `ccl/round` at the ticks
+//!   the last decision named, in real time on world-sim's `world/state` snapshots — and
+//!   starts the robot-node processes it injects;
 //! - follows every robot's `robot/<id>/out` (the applied `param_version`), the liveliness
 //!   tokens and `telemetry/metrics` for `status`;
 //! - persists its state (JSON, atomically) after every change and resumes from it.
@@ -17,11 +18,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
-use fluidswarm_fdl::Guidance;
 use fluidswarm_protocol::{
-    decode, encode, CclCommand, Keys, MetricsSample, ParamSet, RobotOutput, RunEnd, WorldState,
+    decode, encode, CclCommand, CclDecision, CclRound, Keys, MetricsSample, ParamSet, ParamStamp,
+    RobotOutput, RunEnd, WorldState,
 };
-use fluidswarm_scenario::{DeploymentMode, Scenario};
+use fluidswarm_scenario::{ClockMode, DeploymentMode, Scenario};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use zenoh::handlers::RingChannel;
@@ -31,8 +32,8 @@ use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
 use crate::children::{Children, Spawner};
-use crate::deploy::DeployState;
-use crate::state::{params_to_json, ParamState};
+use crate::rounds::{refuse, Ccl, CclState, Decision};
+use crate::state::params_to_json;
 
 /// The current set is published again this often, whether it changed or not.
 pub const REPUBLISH: Duration = Duration::from_secs(1);
@@ -71,10 +72,8 @@ pub struct ServeArgs {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Persisted {
     pub run: String,
-    pub params: ParamState,
-    pub deploy: DeployState,
-    /// Index of the next `[[ccl.at]]` change to apply.
-    pub timed_next: usize,
+    #[serde(flatten)]
+    pub state: CclState,
 }
 
 impl Persisted {
@@ -106,12 +105,12 @@ fn zerr(e: zenoh::Error) -> anyhow::Error {
 #[derive(Debug, Default)]
 struct Monitor {
     alive: BTreeSet<u32>,
-    /// Applied `param_version` of each robot and when it was last heard.
-    applied: BTreeMap<u32, (u64, Instant)>,
+    /// Applied parameter set of each robot and when it was last heard.
+    applied: BTreeMap<u32, (ParamStamp, Instant)>,
     metrics: Option<MetricsSample>,
     world: Option<WorldState>,
-    /// The version being propagated and when it was published.
-    propagating: Option<(u64, Instant)>,
+    /// The set being propagated and when it was published.
+    propagating: Option<(ParamStamp, Instant)>,
     /// (version, ms until every following robot ran it) of the last completed one.
     last_propagation: Option<(u64, f64)>,
 }
@@ -137,15 +136,15 @@ struct Operator {
     state_path: PathBuf,
     logs: PathBuf,
     node_bin: PathBuf,
-    p: Persisted,
+    ccl: Ccl,
     mon: Monitor,
     children: Children,
     spawner: Spawner,
-    /// Injected ids not yet seen in the world, with when they were started.
-    pending: BTreeMap<u32, Instant>,
     rejects: RejectLog,
-    /// The version last put on the bus.
-    published: u64,
+    /// The set last put on the bus.
+    published: ParamStamp,
+    /// Lockstep: decisions only in world-sim's rounds on `ccl/round`.
+    lockstep: bool,
 }
 
 /// Run the service until the run ends or `shutdown` fires.
@@ -174,8 +173,8 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let p = match Persisted::load(&state_path)? {
         Some(p) => {
             tracing::info!(
-                version = p.params.version,
-                injected = p.deploy.spent,
+                version = p.state.params.version,
+                injected = p.state.deploy.spent,
                 "resuming from {}",
                 state_path.display()
             );
@@ -187,21 +186,22 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
                 );
             }
             // Rendering it checks it the way the robots will.
-            p.params
+            p.state
+                .params
                 .param_set()
                 .map_err(|e| anyhow!("the state file holds an invalid set: {e}"))?;
             p
         }
         None => Persisted {
             run: keys.run().to_string(),
-            params: ParamState::initial(scenario.robot_params(0), scenario.guidance()),
-            deploy: DeployState::initial(&scenario.ccl.deployment, scenario.robots.count),
-            timed_next: 0,
+            state: CclState::initial(&scenario),
         },
     };
     let session = open_session(&args.bus, Role::Member).await?;
+    let lockstep = scenario.clock == ClockMode::Lockstep;
     let mut op = Operator {
         keys,
+        ccl: Ccl::new(&scenario, p.state),
         scenario,
         scenario_path: args.scenario.clone(),
         sets: args.set.clone(),
@@ -209,13 +209,12 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         state_path,
         logs,
         node_bin,
-        p,
         mon: Monitor::default(),
         children: Children::default(),
         spawner: Spawner::new()?,
-        pending: BTreeMap::new(),
         rejects: RejectLog::new(),
-        published: 0,
+        published: ParamStamp::default(),
+        lockstep,
     };
     op.persist();
     let result = op.run(&session, shutdown).await;
@@ -229,13 +228,21 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
 
 impl Operator {
     fn persist(&self) {
-        if let Err(e) = self.p.save(&self.state_path) {
+        let p = Persisted {
+            run: self.keys.run().to_string(),
+            state: self.ccl.state.clone(),
+        };
+        if let Err(e) = p.save(&self.state_path) {
             tracing::error!("{e:#}");
         }
     }
 
+    fn stamp(&self) -> ParamStamp {
+        self.ccl.state.params.stamp()
+    }
+
     fn param_set(&self) -> Option<ParamSet> {
-        match self.p.params.param_set() {
+        match self.ccl.param_set() {
             Ok(s) => Some(s),
             Err(e) => {
                 // Every change was validated before it was accepted: a bug if reached.
@@ -247,14 +254,15 @@ impl Operator {
 
     async fn publish(&mut self, publisher: &zenoh::pubsub::Publisher<'_>) {
         let Some(set) = self.param_set() else { return };
+        let stamp = set.stamp();
         if let Err(e) = publisher.put(encode(&set)).await {
-            tracing::warn!("publishing parameter set v{}: {e}", set.param_version);
+            tracing::warn!("publishing parameter set {stamp}: {e}");
             return;
         }
-        if set.param_version != self.published {
-            tracing::info!(version = set.param_version, "published parameter set");
-            self.published = set.param_version;
-            self.mon.propagating = Some((set.param_version, Instant::now()));
+        if stamp != self.published {
+            tracing::info!(%stamp, "published parameter set");
+            self.published = stamp;
+            self.mon.propagating = Some((stamp, Instant::now()));
         }
     }
 
@@ -277,6 +285,18 @@ impl Operator {
             .await
             .map_err(zerr)
             .context("declaring the ccl/command queryable")?;
+        let round_q = session
+            .declare_queryable(keys.ccl_round())
+            .await
+            .map_err(zerr)
+            .context("declaring the ccl/round queryable")?;
+        // Announced once every queryable is up: world-sim starts its rounds on it.
+        let _alive = session
+            .liveliness()
+            .declare_token(keys.ccl_alive())
+            .await
+            .map_err(zerr)
+            .context("declaring the ccl liveliness token")?;
         // A ring: a slow operator drops old outputs instead of pushing back on the bus.
         let outs = session
             .declare_subscriber(keys.all_out())
@@ -307,8 +327,9 @@ impl Operator {
 
         tracing::info!(
             run = keys.run(),
-            version = self.p.params.version,
+            stamp = %self.stamp(),
             deployment = ?self.scenario.ccl.deployment.mode,
+            lockstep = self.lockstep,
             "ccl-operator serving"
         );
         self.publish(&publisher).await;
@@ -318,7 +339,7 @@ impl Operator {
         let stop = shutdown.recv();
         tokio::pin!(stop);
         let result = loop {
-            let before = self.p.params.version;
+            let before = self.stamp();
             tokio::select! {
                 _ = &mut stop => {
                     tracing::info!("shutdown requested");
@@ -327,6 +348,10 @@ impl Operator {
                 q = command_q.recv_async() => match q {
                     Ok(q) => self.on_command(&q).await,
                     Err(e) => break Err(anyhow!("command queryable closed: {e}")),
+                },
+                q = round_q.recv_async() => match q {
+                    Ok(q) => self.on_round(&q, &publisher).await,
+                    Err(e) => break Err(anyhow!("round queryable closed: {e}")),
                 },
                 q = params_q.recv_async() => match q {
                     Ok(q) => {
@@ -373,7 +398,7 @@ impl Operator {
                 }
                 _ = timer.tick() => self.housekeeping(),
             }
-            if self.p.params.version != before || last_publish.elapsed() >= REPUBLISH {
+            if self.stamp() != before || last_publish.elapsed() >= REPUBLISH {
                 self.publish(&publisher).await;
                 last_publish = Instant::now();
             }
@@ -399,17 +424,17 @@ impl Operator {
             Err(e) => return self.rejects.reject("out", e.kind(), &e),
         };
         let now = Instant::now();
-        let v = o.broadcast.param_version;
+        let v = o.broadcast.params();
         self.mon.applied.insert(id, (v, now));
-        if v > self.p.params.version {
+        if v > self.stamp() {
             // A robot runs a newer set than ours: our state was lost. Move past it.
             tracing::warn!(
                 robot = id,
-                version = v,
-                ours = self.p.params.version,
-                "a robot runs a newer version: renumbering"
+                seen = %v,
+                ours = %self.stamp(),
+                "a robot runs a newer set: starting a new epoch"
             );
-            self.p.params.version = v + 1;
+            self.ccl.state.params.move_past(v);
             self.persist();
         }
         if let Some((pv, at)) = self.mon.propagating {
@@ -421,11 +446,11 @@ impl Operator {
             if done {
                 let ms = now.saturating_duration_since(at).as_secs_f64() * 1000.0;
                 tracing::info!(
-                    version = pv,
+                    stamp = %pv,
                     robots = following.len(),
-                    "every robot runs v{pv} after {ms:.0} ms"
+                    "every robot runs {pv} after {ms:.0} ms"
                 );
-                self.mon.last_propagation = Some((pv, ms));
+                self.mon.last_propagation = Some((pv.version, ms));
                 self.mon.propagating = None;
             }
         }
@@ -450,116 +475,60 @@ impl Operator {
     fn housekeeping(&mut self) {
         for (id, status) in self.children.reap() {
             tracing::info!(robot = id, %status, "injected robot-node exited");
-            self.pending.remove(&id);
-        }
-        let timeout = Duration::from_secs_f64(self.scenario.ccl.deployment.join_timeout_s);
-        let late: Vec<u32> = self
-            .pending
-            .iter()
-            .filter(|(_, at)| at.elapsed() > timeout)
-            .map(|(id, _)| *id)
-            .collect();
-        for id in late {
-            tracing::warn!(
-                robot = id,
-                "injected robot not admitted after {timeout:?}: given up"
-            );
-            self.pending.remove(&id);
+            self.ccl.give_up(id);
         }
     }
 
-    /// One world snapshot: timed changes, then deployment.
-    async fn on_world(&mut self, w: WorldState) {
-        let mut changed = false;
-        while let Some(c) = self.scenario.ccl.at.get(self.p.timed_next) {
-            if c.t > w.time {
-                break;
-            }
-            let cmd = c.command.clone();
-            let t = c.t;
-            self.p.timed_next += 1;
-            let reply = self.execute(&cmd);
-            if crate::client::is_ok(&reply) {
-                tracing::info!(
-                    t,
-                    sim_time = w.time,
-                    cmd = cmd.name(),
-                    "timed change applied"
-                );
-            } else {
-                tracing::warn!(
-                    t,
-                    cmd = cmd.name(),
-                    "timed change refused: {}",
-                    reply["error"]
-                );
-            }
-            changed = true;
+    /// Carry out a decision: start its robots (and persist a changed state).
+    async fn carry_out(&mut self, d: &Decision) {
+        for a in &d.admit {
+            self.inject(a.id, a.spawn).await;
         }
-        for b in &w.robots {
-            self.pending.remove(&b.id);
-        }
-        if w.tick == 0 && w.robots.is_empty() {
-            // world-sim is still waiting for its first robots.
-            self.mon.world = Some(w);
-            if changed {
-                self.persist();
-            }
-            return;
-        }
-        let spec = self.scenario.ccl.deployment.clone();
-        let pending: Vec<u32> = self.pending.keys().copied().collect();
-        let rd = self.p.params.global.deployment_radius;
-        let spent = self.p.deploy.spent;
-        let stopped = self.p.deploy.stopped.is_some();
-        let injections = self.p.deploy.decide(&spec, rd, &w, &pending);
-        changed |= self.p.deploy.spent != spent || self.p.deploy.stopped.is_some() != stopped;
-        for inj in injections {
-            if let Some(force) = spec.injection_force {
-                let g = Guidance::Direct {
-                    force,
-                    reduction: spec.injection_reduction,
-                };
-                if let Err(e) = self.p.params.set_robot_guidance(inj.id, Some(g)) {
-                    tracing::warn!(robot = inj.id, "injection force refused: {e}");
-                }
-            }
-            self.inject(inj.id, inj.spawn).await;
-        }
-        // Injection forces that have died out, or whose robot never came: drop them.
-        let gone: Vec<u32> = self
-            .p
-            .deploy
-            .nodes
-            .iter()
-            .filter(|(id, n)| {
-                n.joined.is_none()
-                    && !self.pending.contains_key(id)
-                    && !self.children.procs.contains_key(id)
-            })
-            .map(|(id, _)| *id)
-            .collect();
-        for id in self.p.deploy.expired_forces(&spec, w.dt, w.time, &gone) {
-            if let Some(n) = self.p.deploy.nodes.get_mut(&id) {
-                n.forced = false;
-            }
-            let own = self
-                .p
-                .params
-                .robots
-                .get(&id)
-                .and_then(|r| r.guidance.clone());
-            if matches!(own, Some(Guidance::Direct { .. })) {
-                if let Err(e) = self.p.params.set_robot_guidance(id, None) {
-                    tracing::warn!(robot = id, "removing the injection force: {e}");
-                }
-            }
-            changed = true;
-        }
-        self.mon.world = Some(w);
-        if changed {
+        if d.changed || !d.admit.is_empty() {
             self.persist();
         }
+    }
+
+    /// world-sim's lockstep round: decide, publish the set in force, start the injected
+    /// robots, and answer with the decision.
+    async fn on_round(&mut self, q: &Query, publisher: &zenoh::pubsub::Publisher<'_>) {
+        let round = match q.payload().map(|b| decode::<CclRound>(&b.to_bytes())) {
+            Some(Ok(r)) => r,
+            Some(Err(e)) => return self.rejects.reject("round", e.kind(), &e),
+            None => {
+                return self
+                    .rejects
+                    .reject("round", "empty", &"round without payload")
+            }
+        };
+        let d = self.ccl.round(&round.state);
+        self.mon.world = Some(round.state);
+        // The set goes out before the answer: a robot that misses it asks `ccl/params`.
+        self.publish(publisher).await;
+        self.carry_out(&d).await;
+        let reply = CclDecision {
+            version: fluidswarm_protocol::PROTOCOL_VERSION,
+            tick: d.tick,
+            params: d.params,
+            admit: d.admit.clone(),
+            next_round: d.next_round,
+        };
+        if let Err(e) = q.reply(self.keys.ccl_round(), encode(&reply)).await {
+            tracing::warn!(tick = d.tick, "answering the round: {e}");
+        }
+    }
+
+    /// One world snapshot in real time: decide on it (in lockstep only for `status`).
+    async fn on_world(&mut self, w: WorldState) {
+        if self.lockstep || (w.tick == 0 && w.robots.is_empty()) {
+            // Lockstep decides in rounds; at tick 0 without bodies world-sim is still
+            // waiting for its first robots.
+            self.mon.world = Some(w);
+            return;
+        }
+        let d = self.ccl.round(&w);
+        self.mon.world = Some(w);
+        self.carry_out(&d).await;
     }
 
     /// Start robot-node `id` at `spawn`.
@@ -597,9 +566,11 @@ impl Operator {
                     "injected a robot-node"
                 );
                 self.children.procs.insert(id, child);
-                self.pending.insert(id, Instant::now());
             }
-            Err(e) => tracing::error!(robot = id, "injection failed: {e:#}"),
+            Err(e) => {
+                tracing::error!(robot = id, "injection failed: {e:#}");
+                self.ccl.give_up(id);
+            }
         }
     }
 
@@ -607,7 +578,7 @@ impl Operator {
         let reply = match q.payload() {
             None => refuse(
                 "empty query: send a JSON command as the payload".into(),
-                self.p.params.version,
+                self.ccl.state.params.version,
             ),
             Some(bytes) => match CclCommand::from_json(&bytes.to_bytes()) {
                 Ok(cmd) => {
@@ -617,7 +588,7 @@ impl Operator {
                     }
                     r
                 }
-                Err(e) => refuse(e, self.p.params.version),
+                Err(e) => refuse(e, self.ccl.state.params.version),
             },
         };
         let mut reply = reply;
@@ -633,55 +604,32 @@ impl Operator {
 
     /// Carry out one command; the reply JSON.
     fn execute(&mut self, cmd: &CclCommand) -> Value {
-        let v = self.p.params.version;
-        match cmd {
-            CclCommand::Status {} => self.status(),
-            CclCommand::Get {} => json!({
-                "ok": true,
-                "version": v,
-                "params": self.p.params.to_json(),
-                "default_force_magnitude": self.scenario.guidance.force_magnitude,
-            }),
-            CclCommand::Inject { on } => {
-                let d = &self.scenario.ccl.deployment;
-                if *on && d.entrances.is_empty() {
-                    return refuse(
-                        "no entrances: adaptive deployment needs `ccl.deployment.entrances` in the scenario".into(),
-                        v,
-                    );
-                }
-                self.p.deploy.switch(*on);
-                self.persist();
-                json!({"ok": true, "version": v, "injecting": on})
-            }
-            other => match self
-                .p
-                .params
-                .apply(other, self.scenario.guidance.force_magnitude)
-            {
-                Ok(changed) => {
-                    self.persist();
-                    json!({"ok": true, "version": self.p.params.version, "changed": changed})
-                }
-                Err(e) => refuse(e, v),
-            },
+        if matches!(cmd, CclCommand::Status {}) {
+            return self.status();
         }
+        let before = self.ccl.state.clone();
+        let reply = self.ccl.command(cmd);
+        if self.ccl.state != before {
+            self.persist();
+        }
+        reply
     }
 
     fn status(&self) -> Value {
         let now = Instant::now();
-        let v = self.p.params.version;
+        let stamp = self.stamp();
+        let v = stamp.version;
         let applied: serde_json::Map<String, Value> = self
             .mon
             .applied
             .iter()
-            .map(|(id, (pv, _))| (id.to_string(), json!(pv)))
+            .map(|(id, (pv, _))| (id.to_string(), json!(pv.version)))
             .collect();
         let lagging: Vec<u32> = self
             .mon
             .alive
             .iter()
-            .filter(|id| self.mon.applied.get(id).is_none_or(|(pv, _)| *pv < v))
+            .filter(|id| self.mon.applied.get(id).is_none_or(|(pv, _)| *pv < stamp))
             .copied()
             .collect();
         let silent: Vec<u32> = self
@@ -696,12 +644,21 @@ impl Operator {
             })
             .copied()
             .collect();
-        let d = &self.p.deploy;
-        let spec = &self.scenario.ccl.deployment;
+        let d = &self.ccl.state.deploy;
+        let spec = self.ccl.spec();
+        let pending: Vec<u32> = d
+            .nodes
+            .iter()
+            .filter(|(_, n)| n.joined.is_none() && !n.given_up)
+            .map(|(id, _)| *id)
+            .collect();
+        let (timed_applied, timed_total) = self.ccl.timed_progress();
         json!({
             "ok": true,
             "run": self.keys.run(),
             "version": v,
+            "epoch": stamp.epoch,
+            "lockstep": self.lockstep,
             "sim_time": self.mon.world.as_ref().map(|w| w.time),
             "tick": self.mon.world.as_ref().map(|w| w.tick),
             "robots_alive": self.mon.alive.len(),
@@ -712,28 +669,25 @@ impl Operator {
             "silent": silent,
             "last_propagation": self.mon.last_propagation.map(|(v, ms)| json!({"version": v, "ms": ms})),
             "metrics": self.mon.metrics,
-            "guidance": self.p.params.guidance,
-            "global": params_to_json(&self.p.params.global),
+            "guidance": self.ccl.state.params.guidance,
+            "global": params_to_json(&self.ccl.state.params.global),
             "deployment": {
                 "mode": match spec.mode { DeploymentMode::Adaptive => "adaptive", DeploymentMode::Invariant => "invariant" },
-                "injecting": d.on && d.stopped.is_none(),
+                "injecting": d.active(),
+                "rule": spec.rule,
                 "on": d.on,
                 "stopped": d.stopped,
                 "stopped_at": d.stopped_at,
                 "injected": d.spent,
                 "budget": spec.budget,
-                "pending": self.pending.keys().collect::<Vec<_>>(),
+                "pending": pending,
                 "children_running": self.children.running(),
                 "entrances": spec.entrances,
                 "lambda": spec.lambda,
             },
-            "timed_changes": {"applied": self.p.timed_next, "total": self.scenario.ccl.at.len()},
+            "timed_changes": {"applied": timed_applied, "total": timed_total},
         })
     }
-}
-
-fn refuse(error: String, version: u64) -> Value {
-    json!({"ok": false, "error": error, "version": version})
 }
 
 /// Ask world-sim for its snapshot every [`WORLD_POLL`]; hand on each newer one.

@@ -14,7 +14,9 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use fluidswarm_fdl::{FluidParams, Guidance};
-use fluidswarm_protocol::{CclCommand, Message, ParamSet, RobotOverride, MAX_OVERRIDES};
+use fluidswarm_protocol::{
+    CclCommand, Message, ParamSet, ParamStamp, RobotOverride, MAX_OVERRIDES,
+};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -51,6 +53,10 @@ impl RobotOv {
 /// The versioned parameter set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ParamState {
+    /// [`ParamSet::epoch`] of the current set: 1 for a fresh state, one more each time
+    /// robots turned out to run a set newer than this state knows (it was lost).
+    #[serde(default = "first_epoch")]
+    pub epoch: u32,
     /// [`ParamSet::param_version`] of the current set; every accepted change adds one.
     pub version: u64,
     #[serde(with = "params_serde")]
@@ -77,10 +83,33 @@ fn target<'a>(robots: &'a Option<Vec<u32>>, group: &'a Option<String>) -> Target
     }
 }
 
+fn first_epoch() -> u32 {
+    1
+}
+
 impl ParamState {
+    /// (epoch, version) of the current set.
+    pub fn stamp(&self) -> ParamStamp {
+        ParamStamp {
+            epoch: self.epoch,
+            version: self.version,
+        }
+    }
+
+    /// Robots run `seen`, newer than this state: start a new epoch after it, so every
+    /// later set is newer than anything issued before (no arithmetic on a number this
+    /// state did not issue beyond one checked step).
+    pub fn move_past(&mut self, seen: ParamStamp) {
+        if seen > self.stamp() {
+            self.epoch = seen.epoch.saturating_add(1);
+            self.version = 1;
+        }
+    }
+
     /// Version 1: the scenario's values.
     pub fn initial(global: FluidParams, guidance: Guidance) -> ParamState {
         ParamState {
+            epoch: 1,
             version: 1,
             global,
             guidance,
@@ -92,6 +121,7 @@ impl ParamState {
     /// The set the robots receive.
     pub fn param_set(&self) -> Result<ParamSet, String> {
         let mut set = ParamSet::new(self.version, self.global.clone(), self.guidance.clone());
+        set.epoch = self.epoch;
         // Groups in name order, then robots: a later override wins (`ParamSet::for_robot`).
         let mut member_of: BTreeMap<u32, Vec<&Group>> = BTreeMap::new();
         for (name, g) in &self.groups {
@@ -160,6 +190,14 @@ impl ParamState {
             fluidswarm_protocol::DecodeError::Invalid(s) => s,
             other => other.to_string(),
         })?;
+        // Every robot would refuse a set over the message limit: refuse it here instead.
+        let bytes = fluidswarm_protocol::encode(&set).len();
+        if bytes > fluidswarm_protocol::MAX_MESSAGE_BYTES {
+            return Err(format!(
+                "the set would encode to {bytes} bytes, over the message limit of {} (fewer per-robot overrides)",
+                fluidswarm_protocol::MAX_MESSAGE_BYTES
+            ));
+        }
         Ok(set)
     }
 
@@ -372,7 +410,7 @@ impl ParamState {
             *self = s;
             return Ok(false);
         }
-        s.version = self.version + 1;
+        s.version = self.version.saturating_add(1);
         *self = s;
         Ok(true)
     }
@@ -383,7 +421,7 @@ impl ParamState {
         s.robots.entry(id).or_default().guidance = g;
         s.robots.retain(|_, r| !r.is_empty());
         s.param_set()?;
-        s.version = self.version + 1;
+        s.version = self.version.saturating_add(1);
         *self = s;
         Ok(())
     }

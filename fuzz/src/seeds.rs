@@ -29,6 +29,7 @@ fn broadcast() -> Broadcast {
         smoothing_length: 0.8,
         comm_radius: 2.4,
         param_version: 3,
+        param_epoch: 1,
     }
 }
 
@@ -63,6 +64,7 @@ fn frames() -> Vec<Vec<u8>> {
         velocity: [0.0, 0.0],
         obstacles: Vec::new(),
         neighbors: Vec::new(),
+        params: None,
     };
     vec![
         encode(&base),
@@ -102,6 +104,7 @@ fn outputs() -> Vec<Vec<u8>> {
             [-3.5, 4.0],
             Broadcast {
                 param_version: u64::MAX,
+                param_epoch: 1,
                 flow: FlowVars::default(),
                 ..broadcast()
             },

@@ -1,27 +1,54 @@
-//! The test oracle: the same scenario with the same world model ([`Sim`]) and the same
-//! robot logic ([`Brain`]) in one process, without the bus. A lockstep bus run of the
-//! same scenario and seed must write the same `poses.csv` byte for byte.
+//! The test oracle: the same scenario with the same world model ([`Sim`]), the same robot
+//! logic ([`Brain`]) and the same CCL decisions ([`Ccl`]) in one process, without the
+//! bus. A lockstep bus run of the same scenario and seed — timed changes, per-robot
+//! overrides and adaptive deployment included — writes the same `poses.csv` byte for
+//! byte. What the oracle cannot do (process faults, a real-time clock) it refuses.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::anyhow;
-use fluidswarm_scenario::Scenario;
+use anyhow::{anyhow, bail};
+use ccl_operator::rounds::{Ccl, CclState};
+use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use robot_node::Brain;
-use world_sim::{Recorder, Summary};
+use world_sim::{Recorder, Summary, MAX_ROUND_GAP_TICKS};
+
+/// What the oracle cannot run, or `Ok`.
+pub fn supported(scenario: &Scenario) -> anyhow::Result<()> {
+    if !scenario.faults.is_empty() {
+        bail!(
+            "--in-process cannot run `[[faults]]` ({} in this scenario): they kill and freeze processes; run it on the bus",
+            scenario.faults.len()
+        );
+    }
+    if scenario.clock == ClockMode::Realtime {
+        bail!("--in-process runs lockstep only; this scenario has clock = \"realtime\" (use --set clock=lockstep)");
+    }
+    Ok(())
+}
 
 /// Run `scenario` in-process and write the run directory `dir`.
 pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Summary> {
+    supported(scenario)?;
     let mut sim = Sim::new(scenario).map_err(|e| anyhow!("{e}"))?;
-    let mut brains = Vec::new();
+    let brain = |id: u32| {
+        Brain::new(id, scenario.robot_params(id), scenario.guidance())
+            .map_err(|e| anyhow!("robot {id}: {e}"))
+    };
+    let mut brains = BTreeMap::new();
     for (id, spawn) in scenario.spawn_positions().into_iter().enumerate() {
         let id = id as u32;
         sim.add_robot(id, spawn).map_err(|e| anyhow!("{e}"))?;
-        let brain = Brain::new(id, scenario.robot_params(id), scenario.guidance())
-            .map_err(|e| anyhow!("robot {id}: {e}"))?;
-        brains.push(brain);
+        brains.insert(id, brain(id)?);
     }
+    // The CCL as swarm-launch starts it with every bus run: its rounds at the ticks its
+    // decisions name (and at least every MAX_ROUND_GAP_TICKS, as world-sim asks).
+    let mut ccl = Ccl::new(scenario, CclState::initial(scenario));
+    let mut set = ccl.param_set().map_err(|e| anyhow!("the CCL's set: {e}"))?;
+    let mut next_round: Option<u64> = None;
+    let mut last_round: Option<u64> = None;
     let mut recorder = Recorder::create(dir, scenario)?;
     let total_ticks = (scenario.duration / scenario.dt).round() as u64;
     let started = Instant::now();
@@ -31,17 +58,49 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
     let mut frames_sent = 0u64;
     let mut answers = 0u64;
     while sim.tick() < total_ticks {
+        let tick = sim.tick();
         // Scenario events first, exactly as world-sim applies them.
         let outcomes = sim.apply_due_events();
         if !outcomes.is_empty() {
             recorder.record_events(&sim, &outcomes)?;
+            for o in &outcomes {
+                for id in &o.destroyed {
+                    brains.remove(id);
+                }
+            }
         }
-        let frames = sim.frames();
+        let due = match last_round {
+            None => true,
+            Some(last) => {
+                next_round.is_some_and(|n| n <= tick) || tick >= last + MAX_ROUND_GAP_TICKS
+            }
+        };
+        if due {
+            let d = ccl.round(&sim.state());
+            last_round = Some(tick);
+            next_round = d.next_round;
+            set = ccl.param_set().map_err(|e| anyhow!("the CCL's set: {e}"))?;
+            for a in &d.admit {
+                sim.add_robot(a.id, a.spawn)
+                    .map_err(|e| anyhow!("injecting robot {}: {e}", a.id))?;
+                brains.insert(a.id, brain(a.id)?);
+            }
+        }
+        let stamp = set.stamp();
+        let mut frames = sim.frames();
         frames_sent += frames.len() as u64;
-        let outputs: Vec<_> = frames
-            .iter()
-            .filter_map(|f| brains.get_mut(f.id as usize)?.on_frame(f))
-            .collect();
+        let mut outputs = Vec::with_capacity(frames.len());
+        for f in &mut frames {
+            f.params = Some(stamp);
+            let Some(b) = brains.get_mut(&f.id) else {
+                continue;
+            };
+            if b.needs(f).is_some() {
+                b.apply_params(&set)
+                    .map_err(|e| anyhow!("robot {} refused the CCL's set {stamp}: {e}", f.id))?;
+            }
+            outputs.extend(b.on_frame(f));
+        }
         answers += outputs.len() as u64;
         sim.apply(&outputs);
         recorder.record(&sim)?;
@@ -73,6 +132,8 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
         end_reason: end_reason.into(),
         frames_sent,
         answers_on_time: answers,
+        reproducible: true,
+        irreproducible: Vec::new(),
         final_metrics: None,
     };
     recorder.finish(summary, &sim)

@@ -286,11 +286,13 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     }
     let mut children = Children::default();
     let world_log = logs.join("world-sim.log");
+    // The operator started below takes part in world-sim's lockstep rounds (`--ccl`).
     let world_args = common(&[
         "--out".into(),
         dir.display().to_string(),
         "--listen".into(),
         args.listen.clone(),
+        "--ccl".into(),
         "--log-file".into(),
         world_log.display().to_string(),
     ]);

@@ -3,7 +3,7 @@
 //! clock — the in-process oracle runs the very same code.
 
 use fluidswarm_fdl::{Controller, Diagnostics, FluidParams, Guidance, ParamError};
-use fluidswarm_protocol::{Broadcast, ParamSet, RobotOutput, SensorFrame};
+use fluidswarm_protocol::{Broadcast, ParamSet, ParamStamp, RobotOutput, SensorFrame};
 use nalgebra::Vector2;
 
 /// One robot's brain (Listing 1 for robot `id`).
@@ -11,9 +11,9 @@ use nalgebra::Vector2;
 pub struct Brain {
     id: u32,
     controller: Controller,
-    /// The applied [`ParamSet::param_version`]; 0 = the initial (scenario) parameters,
-    /// so any CCL set from version 1 on replaces them.
-    param_version: u64,
+    /// The applied set's (epoch, version); (0, 0) = the initial (scenario) parameters, so
+    /// any CCL set replaces them.
+    params: ParamStamp,
     /// Tick of the last frame handled; later frames must be newer.
     last_tick: Option<u64>,
     last_diagnostics: Diagnostics,
@@ -25,7 +25,7 @@ impl Brain {
         Ok(Brain {
             id,
             controller: Controller::new(params, guidance)?,
-            param_version: 0,
+            params: ParamStamp::default(),
             last_tick: None,
             last_diagnostics: Diagnostics::default(),
         })
@@ -37,7 +37,18 @@ impl Brain {
 
     /// The applied parameter set's version (0 until the CCL's first set).
     pub fn param_version(&self) -> u64 {
-        self.param_version
+        self.params.version
+    }
+
+    /// The applied parameter set's (epoch, version).
+    pub fn params(&self) -> ParamStamp {
+        self.params
+    }
+
+    /// Whether this frame names a parameter set newer than the one applied: the node must
+    /// apply it ([`Brain::apply_params`]) before [`Brain::on_frame`].
+    pub fn needs(&self, frame: &SensorFrame) -> Option<ParamStamp> {
+        frame.params.filter(|want| *want > self.params)
     }
 
     pub fn controller(&self) -> &Controller {
@@ -90,17 +101,18 @@ impl Brain {
                 viscosity: p.viscosity,
                 smoothing_length: p.smoothing_length(),
                 comm_radius: p.communication_radius,
-                param_version: self.param_version,
+                param_version: self.params.version,
+                param_epoch: self.params.epoch,
             },
         ))
     }
 
-    /// Apply the CCL's parameter set (Listing 1 step 14) if its version is strictly newer
-    /// than the applied one; returns whether it was applied. A set whose values for this
-    /// robot are invalid is refused as a whole and the old parameters, guidance and
-    /// version are kept.
+    /// Apply the CCL's parameter set (Listing 1 step 14) if its (epoch, version) is
+    /// strictly newer than the applied one; returns whether it was applied. A set whose
+    /// values for this robot are invalid is refused as a whole and the old parameters,
+    /// guidance and version are kept.
     pub fn apply_params(&mut self, set: &ParamSet) -> Result<bool, ParamError> {
-        if set.param_version <= self.param_version {
+        if set.stamp() <= self.params {
             return Ok(false);
         }
         let (params, guidance, force) = set.for_robot(self.id);
@@ -111,7 +123,7 @@ impl Brain {
         staged.set_guidance(guidance)?;
         staged.set_extra_force(Vector2::new(force[0], force[1]))?;
         self.controller = staged;
-        self.param_version = set.param_version;
+        self.params = set.stamp();
         Ok(true)
     }
 }
@@ -133,6 +145,7 @@ mod tests {
             velocity: [0.5, -0.25],
             obstacles: Vec::new(),
             neighbors,
+            params: None,
         }
     }
 

@@ -5,7 +5,9 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_bus::{open_session, RejectLog, Role, Shutdown};
-use fluidswarm_protocol::{decode, encode, Hello, Keys, ParamSet, RunEnd, SensorFrame, Stop};
+use fluidswarm_protocol::{
+    decode, encode, Hello, Keys, ParamSet, ParamStamp, RunEnd, SensorFrame, Stop,
+};
 use tokio::time::{Instant, MissedTickBehavior};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
@@ -17,7 +19,8 @@ use crate::{initial_setup, Brain, NodeArgs};
 pub const HELLO_PERIOD: Duration = Duration::from_millis(250);
 /// How long to wait for an existing liveliness token with our id before declaring ours.
 pub const ALIVE_CHECK_TIMEOUT: Duration = Duration::from_millis(300);
-/// How long to wait for the CCL's current parameter set at start.
+/// How long to wait for the CCL's current parameter set at start, or for the set a
+/// frame names that has not arrived.
 pub const PARAMS_QUERY_TIMEOUT: Duration = Duration::from_millis(500);
 /// Frames stopped for this long: warn once, we are holding still.
 const STALL_WARN_AFTER: Duration = Duration::from_secs(1);
@@ -68,7 +71,14 @@ async fn already_alive(session: &Session, key: &str) -> anyhow::Result<bool> {
 
 /// State of the node between frames.
 struct Node<'a> {
+    session: &'a Session,
+    keys: &'a Keys,
     brain: Brain,
+    /// Frames name the set in force (lockstep with the CCL): a set that arrives is held
+    /// until a frame names it, instead of being applied at once.
+    follow_frames: bool,
+    /// The newest set received and not applied yet.
+    held: Option<ParamSet>,
     rejects: Arc<RejectLog>,
     out: zenoh::pubsub::Publisher<'a>,
     last_frame: Option<Instant>,
@@ -93,6 +103,10 @@ impl Node<'_> {
         self.position = frame.position;
         self.announcing = false;
         self.stall_warned = false;
+        self.follow_frames = frame.params.is_some();
+        if let Some(want) = self.brain.needs(&frame) {
+            self.bring_in(want).await;
+        }
         let Some(out) = self.brain.on_frame(&frame) else {
             tracing::debug!(tick = frame.tick, "stale or duplicate frame ignored");
             return;
@@ -108,23 +122,70 @@ impl Node<'_> {
             Ok(s) => s,
             Err(e) => return self.rejects.reject("params", e.kind(), &e),
         };
-        let before = self.brain.param_version();
-        match self.brain.apply_params(&set) {
+        if set.stamp() <= self.brain.params() {
+            return tracing::debug!(
+                stamp = %set.stamp(),
+                running = %self.brain.params(),
+                "parameter set not newer: ignored"
+            );
+        }
+        if self.follow_frames {
+            // Applied when a frame names it, at the same tick in every robot.
+            if self.held.as_ref().is_none_or(|h| set.stamp() > h.stamp()) {
+                self.held = Some(set);
+            }
+        } else {
+            self.apply(&set, via);
+        }
+    }
+
+    fn apply(&mut self, set: &ParamSet, via: &str) {
+        let before = self.brain.params();
+        match self.brain.apply_params(set) {
             Ok(true) => tracing::info!(
-                from = before,
-                to = set.param_version,
+                from = %before,
+                to = %set.stamp(),
                 "applied parameter set ({via})"
             ),
-            Ok(false) => tracing::debug!(
-                version = set.param_version,
-                running = before,
-                "parameter set not newer: ignored"
-            ),
+            Ok(false) => {}
             Err(e) => {
-                let why = format!("parameter set v{} refused: {e}", set.param_version);
+                let why = format!("parameter set {} refused: {e}", set.stamp());
                 self.rejects.reject("params", "refused", &why);
             }
         }
+    }
+
+    /// Apply the set `want` a frame names: the held one, or else the CCL's current set
+    /// asked for on `ccl/params`. Without it the robot runs on with what it has.
+    async fn bring_in(&mut self, want: ParamStamp) {
+        if let Some(h) = self.held.take_if(|h| h.stamp() <= want) {
+            if h.stamp() == want {
+                return self.apply(&h, "held");
+            }
+        }
+        let replies = match self
+            .session
+            .get(self.keys.ccl_params())
+            .timeout(PARAMS_QUERY_TIMEOUT)
+            .await
+        {
+            Ok(r) => r,
+            Err(e) => return tracing::warn!(%want, "asking for the parameter set: {e}"),
+        };
+        while let Ok(reply) = replies.recv_async().await {
+            let Ok(sample) = reply.result() else { continue };
+            match decode::<ParamSet>(&sample.payload().to_bytes()) {
+                Ok(set) if set.stamp() == want => return self.apply(&set, "asked"),
+                Ok(set) if set.stamp() > want => {
+                    if self.held.as_ref().is_none_or(|h| set.stamp() > h.stamp()) {
+                        self.held = Some(set);
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => self.rejects.reject("params", e.kind(), &e),
+            }
+        }
+        tracing::warn!(%want, running = %self.brain.params(), "the frame's parameter set did not come: running on");
     }
 
     /// Periodic housekeeping: returns whether Hello should go out now.
@@ -223,7 +284,11 @@ async fn serve(
         .context("declaring the hello publisher")?;
 
     let mut node = Node {
+        session,
+        keys,
         brain,
+        follow_frames: false,
+        held: None,
         rejects,
         out,
         last_frame: None,

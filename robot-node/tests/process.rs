@@ -106,6 +106,7 @@ fn frame(id: u32, tick: u64) -> SensorFrame {
         velocity: [0.0, 0.0],
         obstacles: Vec::new(),
         neighbors: Vec::new(),
+        params: None,
     }
 }
 

@@ -22,6 +22,7 @@ fn broadcast() -> Broadcast {
         smoothing_length: 0.8,
         comm_radius: 2.0,
         param_version: 0,
+        param_epoch: 0,
     }
 }
 
@@ -36,6 +37,7 @@ fn frame(id: u32) -> SensorFrame {
         velocity: [0.0, 0.0],
         obstacles: Vec::new(),
         neighbors: Vec::new(),
+        params: None,
     }
 }
 

@@ -13,7 +13,12 @@
 //! ## Clocks
 //! - **lockstep**: tick k+1 starts when every live robot answered tick k. A robot that
 //!   does not answer within `lockstep_timeout_ms` is marked failed and no longer waited
-//!   for (it still gets frames, and an answer in time readmits it).
+//!   for (it still gets frames, and an answer in time readmits it). With `--ccl` the CCL
+//!   is part of the round: at the ticks its last decision named (and at least every
+//!   [`MAX_ROUND_GAP_TICKS`]) the world asks it on `ccl/round` before the frames, admits
+//!   the robots it injects at that tick, and every frame names the parameter set in
+//!   force. A CCL that misses its deadline is no longer asked until it announces itself
+//!   again; the run goes on, and `summary.json` says it is no longer reproducible.
 //! - **realtime**: ticks at a fixed rate 1/Δt; each robot's last command is held; a motor
 //!   watchdog stops a robot whose commands stop for [`WATCHDOG`].
 
@@ -27,8 +32,8 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, Context};
 use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
 use fluidswarm_protocol::{
-    decode, encode, BodyState, Hello, Keys, MetricsSample, RobotOutput, RunEnd, SensorFrame, Stop,
-    WorldState,
+    decode, encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, RobotOutput,
+    RunEnd, SensorFrame, Stop, WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -41,6 +46,13 @@ pub use recorder::{Recorder, Summary};
 
 /// In realtime, a robot whose last command is older than this holds still.
 pub const WATCHDOG: Duration = Duration::from_millis(500);
+
+/// In lockstep with a CCL, the world asks it at least this often (an operator's command
+/// then takes effect within this many ticks).
+pub const MAX_ROUND_GAP_TICKS: u64 = 20;
+
+/// At most this many reasons for irreproducibility are kept for the summary.
+const MAX_REASONS: usize = 16;
 
 /// Command line of `world-sim`.
 #[derive(Debug, Clone, clap::Parser)]
@@ -65,6 +77,10 @@ pub struct WorldArgs {
     /// at their last position and the gap is noted in `gaps.csv`.
     #[arg(long)]
     pub resume: bool,
+    /// A ccl-operator takes part in the run: in lockstep, wait for it before the first
+    /// tick and run its rounds (`ccl/round`).
+    #[arg(long)]
+    pub ccl: bool,
     #[command(flatten)]
     pub bus: BusArgs,
     /// Log to this file instead of stderr.
@@ -105,10 +121,14 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     };
     let session = open_session(&args.bus, Role::Hub).await?;
     let expect = args.expect.unwrap_or(scenario.robots.count);
-    let result = World::new(&session, keys, scenario, sim, expect, shutdown)
-        .await?
-        .run(recorder)
-        .await;
+    let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
+    if args.ccl && world.scenario.clock == ClockMode::Lockstep {
+        world.ccl = Some(CclLink::default());
+    }
+    if args.resume {
+        world.irreproducible("world-sim was restarted (--resume)".into());
+    }
+    let result = world.run(recorder).await;
     if let Err(e) = session.close().await {
         warn!("closing zenoh session: {e}");
     }
@@ -121,6 +141,36 @@ enum Event {
     Alive(u32),
     Gone(u32),
     Output(RobotOutput),
+    /// The CCL's liveliness token appeared (true) or went away.
+    Ccl(bool),
+}
+
+/// The CCL's part in the lockstep round.
+#[derive(Debug, Default)]
+struct CclLink {
+    /// Its liveliness token is up.
+    alive: bool,
+    /// It missed a round: not asked again until its token is announced anew.
+    lost: bool,
+    /// The tick its last decision named; `None` before the first round or when it has
+    /// nothing scheduled.
+    next_round: Option<u64>,
+    /// The tick of the last round.
+    last_round: Option<u64>,
+}
+
+impl CclLink {
+    fn due(&self, tick: u64) -> bool {
+        if !self.alive || self.lost {
+            return false;
+        }
+        match self.last_round {
+            None => true,
+            Some(last) => {
+                self.next_round.is_some_and(|n| n <= tick) || tick >= last + MAX_ROUND_GAP_TICKS
+            }
+        }
+    }
 }
 
 struct World<'s> {
@@ -134,6 +184,13 @@ struct World<'s> {
     out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     hello_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    ccl_alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    /// The CCL in the lockstep round (`--ccl`).
+    ccl: Option<CclLink>,
+    /// The parameter set in force, named in every frame (lockstep with the CCL).
+    in_force: Option<ParamStamp>,
+    /// Why the run is not reproducible, if it is not.
+    reasons: Vec<String>,
     frame_pubs: BTreeMap<u32, zenoh::pubsub::Publisher<'s>>,
     metrics_pub: zenoh::pubsub::Publisher<'s>,
     /// Robots whose liveliness token is up.
@@ -205,6 +262,13 @@ impl<'s> World<'s> {
             .await
             .map_err(zerr)
             .context("subscribing to liveliness")?;
+        let ccl_alive_sub = session
+            .liveliness()
+            .declare_subscriber(keys.ccl_alive())
+            .history(true)
+            .await
+            .map_err(zerr)
+            .context("subscribing to the CCL's liveliness")?;
         let metrics_pub = session
             .declare_publisher(keys.telemetry_metrics())
             .congestion_control(CongestionControl::Drop)
@@ -227,6 +291,10 @@ impl<'s> World<'s> {
             out_sub,
             hello_sub,
             alive_sub,
+            ccl_alive_sub,
+            ccl: None,
+            in_force: None,
+            reasons: Vec::new(),
             frame_pubs: BTreeMap::new(),
             metrics_pub,
             alive: BTreeSet::new(),
@@ -243,6 +311,9 @@ impl<'s> World<'s> {
 
     /// Decode one sample of a subscriber into an event, counting what is refused.
     fn event(&self, what: &str, sample: Sample) -> Option<Event> {
+        if what == "ccl" {
+            return Some(Event::Ccl(sample.kind() == SampleKind::Put));
+        }
         let key = sample.key_expr().as_str();
         let Some(key_id) = self.keys.robot_id(key) else {
             self.rejects
@@ -294,6 +365,7 @@ impl<'s> World<'s> {
                 s = self.out_sub.recv_async() => ("out", s),
                 s = self.alive_sub.recv_async() => ("alive", s),
                 s = self.hello_sub.recv_async() => ("hello", s),
+                s = self.ccl_alive_sub.recv_async() => ("ccl", s),
                 _ = tokio::time::sleep_until(deadline) => return None,
             };
             let Ok(sample) = sample else {
@@ -327,8 +399,125 @@ impl<'s> World<'s> {
                 self.hellos.insert(h.id, h.spawn);
             }
             Event::Output(o) => return Some(o),
+            Event::Ccl(up) => {
+                if let Some(link) = &mut self.ccl {
+                    info!(up, "the CCL's liveliness token changed");
+                    if up && link.lost {
+                        // Back after a restart: asked again from the next tick on.
+                        link.lost = false;
+                        link.last_round = None;
+                    }
+                    link.alive = up;
+                }
+            }
         }
         None
+    }
+
+    /// Note that this run can no longer be replayed bit for bit, and why.
+    fn irreproducible(&mut self, why: String) {
+        if self.reasons.len() < MAX_REASONS {
+            warn!("run no longer reproducible: {why}");
+            self.reasons.push(why);
+        }
+    }
+
+    /// The CCL's round at the current tick, if it is due: ask, take its decision, and
+    /// wait for the robots it injects (they are admitted at this tick).
+    async fn ccl_round(&mut self) {
+        let tick = self.sim.tick();
+        if !self.ccl.as_ref().is_some_and(|l| l.due(tick)) {
+            return;
+        }
+        let timeout = Duration::from_millis(self.scenario.lockstep_timeout_ms);
+        let decision = self.ask_ccl(tick, timeout).await;
+        let Some(link) = self.ccl.as_mut() else {
+            return;
+        };
+        let d = match decision {
+            Ok(d) => d,
+            Err(why) => {
+                link.lost = true;
+                self.irreproducible(format!("the CCL missed the round of tick {tick}: {why}"));
+                return;
+            }
+        };
+        link.last_round = Some(tick);
+        link.next_round = d.next_round;
+        self.in_force = Some(d.params);
+        if d.admit.is_empty() {
+            return;
+        }
+        for a in &d.admit {
+            // The decision's spawn point, whatever the robot's Hello says.
+            self.hellos.insert(a.id, a.spawn);
+        }
+        let want: Vec<u32> = d.admit.iter().map(|a| a.id).collect();
+        let deadline = tokio::time::Instant::now()
+            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
+        let mut early = Vec::new();
+        while !want.iter().all(|id| self.alive.contains(id)) {
+            match self.next_event(deadline).await {
+                Some(e) => {
+                    if let Some(o) = self.on_membership(e) {
+                        early.push(o);
+                    }
+                }
+                None => break,
+            }
+        }
+        for a in &d.admit {
+            self.hellos.insert(a.id, a.spawn);
+        }
+        let missing: Vec<u32> = want
+            .iter()
+            .copied()
+            .filter(|id| !self.alive.contains(id))
+            .collect();
+        if !missing.is_empty() && !self.shutdown.is_triggered() {
+            self.irreproducible(format!(
+                "injected robots {missing:?} did not join at tick {tick}"
+            ));
+        }
+        for o in early {
+            if o.tick < tick {
+                self.late_answer(&o);
+            }
+        }
+    }
+
+    /// One `ccl/round` query; the CCL's decision for `tick`.
+    async fn ask_ccl(&self, tick: u64, timeout: Duration) -> Result<CclDecision, String> {
+        let payload = encode(&CclRound::new(self.sim.state()));
+        let replies = self
+            .session
+            .get(self.keys.ccl_round())
+            .payload(payload)
+            .timeout(timeout)
+            .await
+            .map_err(|e| e.to_string())?;
+        let mut why = format!("no answer within {timeout:?}");
+        while let Ok(reply) = replies.recv_async().await {
+            let sample = match reply.result() {
+                Ok(s) => s,
+                Err(e) => {
+                    why = format!("error reply: {:?}", e.payload().to_bytes());
+                    continue;
+                }
+            };
+            match decode::<CclDecision>(&sample.payload().to_bytes()) {
+                Ok(d) if d.tick == tick => return Ok(d),
+                Ok(d) => {
+                    why = format!("a decision for tick {} instead of {tick}", d.tick);
+                    self.rejects.reject("round", "tick", &why);
+                }
+                Err(e) => {
+                    self.rejects.reject("round", e.kind(), &e);
+                    why = e.to_string();
+                }
+            }
+        }
+        Err(why)
     }
 
     /// Give a body to every robot that is alive and said hello, in id order.
@@ -393,8 +582,14 @@ impl<'s> World<'s> {
     async fn join(&mut self) {
         let deadline = tokio::time::Instant::now()
             + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
-        info!(expect = self.expect, "waiting for robots");
-        while (self.sim.robot_ids().len() as u32) < self.expect {
+        info!(
+            expect = self.expect,
+            ccl = self.ccl.is_some(),
+            "waiting for robots"
+        );
+        while (self.sim.robot_ids().len() as u32) < self.expect
+            || self.ccl.as_ref().is_some_and(|l| !l.alive)
+        {
             match self.next_event(deadline).await {
                 Some(e) => {
                     self.on_membership(e);
@@ -410,6 +605,10 @@ impl<'s> World<'s> {
                 expect = self.expect,
                 "join timeout: starting anyway"
             );
+            self.irreproducible(format!("{n} of {} robots joined", self.expect));
+        }
+        if self.ccl.as_ref().is_some_and(|l| !l.alive) && !self.shutdown.is_triggered() {
+            self.irreproducible("the CCL was not there at the first tick".into());
         }
     }
 
@@ -461,6 +660,8 @@ impl<'s> World<'s> {
             end_reason,
             frames_sent: self.frames_sent,
             answers_on_time: self.answers_on_time,
+            reproducible: self.scenario.clock == ClockMode::Lockstep && self.reasons.is_empty(),
+            irreproducible: self.reasons.clone(),
             final_metrics: None,
         };
         recorder.finish(summary, &self.sim)
@@ -482,21 +683,7 @@ impl<'s> World<'s> {
 
     /// Record the state after a tick, publishing the metrics sample when one is taken.
     async fn record(&self, recorder: &mut Recorder) -> anyhow::Result<()> {
-        let state = WorldState {
-            tick: self.sim.tick(),
-            time: self.sim.time(),
-            dt: self.scenario.dt,
-            robots: self
-                .sim
-                .poses()
-                .into_iter()
-                .map(|(id, position, velocity)| BodyState {
-                    id,
-                    position,
-                    velocity,
-                })
-                .collect(),
-        };
+        let state = self.sim.state();
         if let Ok(mut s) = self.snapshot.lock() {
             *s = state;
         }
@@ -563,8 +750,14 @@ impl<'s> World<'s> {
                 return Ok("shutdown".into());
             }
             self.events(recorder).await?;
+            self.ccl_round().await;
             self.drain(&mut early).await;
-            let frames = self.sim.frames();
+            let mut frames = self.sim.frames();
+            if let Some(stamp) = self.in_force {
+                for f in &mut frames {
+                    f.params = Some(stamp);
+                }
+            }
             let tick = self.sim.tick();
             let mut waiting: BTreeSet<u32> = frames
                 .iter()
@@ -609,6 +802,7 @@ impl<'s> World<'s> {
                 );
                 self.failed.insert(id);
                 self.ever_failed.insert(id);
+                self.irreproducible(format!("robot {id} missed the deadline of tick {tick}"));
             }
             // Outputs in id order: the world must not depend on arrival order.
             outputs.sort_by_key(|o| o.id);

@@ -44,6 +44,14 @@ pub struct Summary {
     /// realtime: before the next tick). `answers_on_time / frames_sent` is the on-time rate.
     #[serde(default)]
     pub answers_on_time: u64,
+    /// Whether the same scenario and seed replay this run bit for bit: false once a
+    /// robot or the CCL missed a lockstep deadline, an injected robot joined late, or the
+    /// clock is real time.
+    #[serde(default)]
+    pub reproducible: bool,
+    /// Why it is not (the first few reasons, in order).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub irreproducible: Vec<String>,
     pub final_metrics: Option<MetricsSample>,
 }
 

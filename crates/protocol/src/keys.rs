@@ -114,6 +114,16 @@ impl Keys {
     }
 
     /// `…/ccl/command`: the CCL's JSON command API (queryable; see [`crate::CclCommand`]).
+    /// Queryable of the CCL: world-sim's lockstep round ([`crate::CclRound`]).
+    pub fn ccl_round(&self) -> String {
+        format!("{}/ccl/round", self.prefix)
+    }
+
+    /// Liveliness token of the CCL service.
+    pub fn ccl_alive(&self) -> String {
+        format!("{}/ccl/alive", self.prefix)
+    }
+
     pub fn ccl_command(&self) -> String {
         format!("{}/ccl/command", self.prefix)
     }
@@ -169,6 +179,8 @@ mod tests {
         assert_eq!(k.ccl_params(), "fluidswarm/run_1-a/ccl/params");
         assert_eq!(k.world_end(), "fluidswarm/run_1-a/world/end");
         assert_eq!(k.ccl_command(), "fluidswarm/run_1-a/ccl/command");
+        assert_eq!(k.ccl_round(), "fluidswarm/run_1-a/ccl/round");
+        assert_eq!(k.ccl_alive(), "fluidswarm/run_1-a/ccl/alive");
         assert_eq!(k.world_state(), "fluidswarm/run_1-a/world/state");
         assert_eq!(
             k.telemetry_metrics(),

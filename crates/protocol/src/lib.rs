@@ -4,7 +4,7 @@
 //! environment and the radio) and to the CCL only over zenoh. This crate is what those
 //! processes agree on, and nothing else: key expressions ([`Keys`]), typed messages
 //! ([`Hello`], [`SensorFrame`], [`RobotOutput`], [`ParamSet`], [`RunEnd`],
-//! [`MetricsSample`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
+//! [`CclRound`], [`CclDecision`], [`MetricsSample`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
 //! is given. It is pure: no zenoh, no I/O, no clock — so it can be tested byte by byte.
 //!
 //! The messages carry the Fluid Dynamics Layer's own types ([`fluidswarm_fdl::Neighbor`],
@@ -23,6 +23,7 @@ mod guidance_wire;
 mod keys;
 mod messages;
 mod metrics;
+mod round;
 mod stop;
 
 pub use ccl::{
@@ -34,8 +35,11 @@ pub use codec::{
     MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
 };
 pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
-pub use messages::{Broadcast, Hello, ParamSet, RobotOutput, RobotOverride, RunEnd, SensorFrame};
+pub use messages::{
+    Broadcast, Hello, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame,
+};
 pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
+pub use round::{Admission, CclDecision, CclRound, MAX_ADMISSIONS};
 pub use stop::Stop;
 
 /// Version of the wire format; the first field of every control-path message.
@@ -43,4 +47,7 @@ pub use stop::Stop;
 /// A receiver rejects any other version ([`DecodeError::Version`]) instead of guessing at
 /// a layout it does not know: postcard is not self-describing, so a field added by a newer
 /// sender would silently shift every field after it.
-pub const PROTOCOL_VERSION: u16 = 1;
+///
+/// 2: `ParamSet::epoch`, `Broadcast::param_epoch`, `SensorFrame::params`, the `ccl/round`
+/// messages, and the isolated-robot rule in `FluidParams`.
+pub const PROTOCOL_VERSION: u16 = 2;

@@ -46,6 +46,25 @@ pub struct SensorFrame {
     pub obstacles: Vec<ObstaclePoint>,
     /// Neighbours heard this tick, sorted by id.
     pub neighbors: Vec<Neighbor>,
+    /// The CCL parameter set in force at this tick (lockstep with the CCL in the round):
+    /// the robot runs exactly this set for this frame. `None`: apply sets as they arrive.
+    pub params: Option<ParamStamp>,
+}
+
+/// Which parameter set: the CCL's epoch (a new one when its state was lost) and the
+/// version within it. Ordered epoch first, so any set of a newer epoch is newer.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
+)]
+pub struct ParamStamp {
+    pub epoch: u32,
+    pub version: u64,
+}
+
+impl std::fmt::Display for ParamStamp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "e{}.v{}", self.epoch, self.version)
+    }
 }
 
 /// What a robot broadcasts after its tick; its neighbours receive it (one or more ticks
@@ -68,6 +87,18 @@ pub struct Broadcast {
     /// Which [`ParamSet::param_version`] the sender was running, so the CCL can see when
     /// a new parameter set has reached every robot.
     pub param_version: u64,
+    /// The [`ParamSet::epoch`] of that set.
+    pub param_epoch: u32,
+}
+
+impl Broadcast {
+    /// The set the sender was running.
+    pub fn params(&self) -> ParamStamp {
+        ParamStamp {
+            epoch: self.param_epoch,
+            version: self.param_version,
+        }
+    }
 }
 
 /// robot-node → world-sim on `robot/<id>/out`, exactly one reply per frame: the motor
@@ -99,11 +130,14 @@ pub struct RobotOverride {
 
 /// The Collective Control Layer's parameter set (Ch. 4: the CCL tunes the flow by
 /// setting the FDL's parameters). Versioned: a robot applies a set only if its
-/// `param_version` is newer than the one it runs.
+/// (`epoch`, `param_version`) is newer than the one it runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ParamSet {
     pub version: u16,
-    /// Monotonic version of the set; newer wins.
+    /// The CCL's epoch: a CCL that finds robots running a set newer than its own state
+    /// starts a new epoch instead of counting on from a number it did not issue.
+    pub epoch: u32,
+    /// Monotonic version of the set within its epoch; newer wins.
     pub param_version: u64,
     /// Parameters of every robot without an override.
     pub global: FluidParams,
@@ -116,6 +150,14 @@ pub struct ParamSet {
 }
 
 impl ParamSet {
+    /// (epoch, version) of this set.
+    pub fn stamp(&self) -> ParamStamp {
+        ParamStamp {
+            epoch: self.epoch,
+            version: self.param_version,
+        }
+    }
+
     /// The parameters, guidance and extra body force of robot `id`: the global values,
     /// then every override naming `id` in order, each replacing the fields it sets.
     pub fn for_robot(&self, id: u32) -> (FluidParams, Guidance, [f64; 2]) {
@@ -314,6 +356,7 @@ impl ParamSet {
     pub fn new(param_version: u64, global: FluidParams, guidance: Guidance) -> ParamSet {
         ParamSet {
             version: crate::PROTOCOL_VERSION,
+            epoch: 1,
             param_version,
             global,
             guidance,

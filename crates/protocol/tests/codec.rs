@@ -23,6 +23,7 @@ fn broadcast() -> Broadcast {
         smoothing_length: 0.8,
         comm_radius: 2.4,
         param_version: 9,
+        param_epoch: 1,
     }
 }
 
@@ -58,6 +59,7 @@ fn frame(neighbors: usize) -> SensorFrame {
             },
         ],
         neighbors: (0..neighbors as u32).map(neighbor).collect(),
+        params: None,
     }
 }
 
@@ -169,7 +171,7 @@ fn for_robot_applies_overrides_in_order() {
 fn empty_and_garbage_are_malformed() {
     assert_eq!(decode::<Hello>(&[]).expect_err("empty").kind(), "malformed");
     assert_eq!(
-        decode::<SensorFrame>(&[1, 0xff, 0xff])
+        decode::<SensorFrame>(&[PROTOCOL_VERSION as u8, 0xff, 0xff])
             .expect_err("junk")
             .kind(),
         "malformed"
@@ -197,12 +199,12 @@ fn oversized_is_rejected_before_parsing() {
 #[test]
 fn wrong_version_is_named() {
     let mut h = Hello::new(1, [0.0, 0.0], 1);
-    h.version = 2;
+    h.version = PROTOCOL_VERSION + 1;
     let e = decode::<Hello>(&encode(&h)).expect_err("version");
     assert_eq!(
         e,
         DecodeError::Version {
-            got: 2,
+            got: PROTOCOL_VERSION + 1,
             expected: PROTOCOL_VERSION
         }
     );

@@ -92,9 +92,29 @@ pub struct DeploymentSpec {
     /// Injected nodes are placed up to this far from the entrance [m] (deterministic
     /// spiral), so two never share a point. ≥ 0. Default 0.1.
     pub spawn_jitter: f64,
-    /// An injected node that world-sim has not admitted after this many seconds of wall
-    /// time is given up (counted as a failed injection). > 0. Default 15.
+    /// An injected node that world-sim has not admitted after this many seconds is given
+    /// up (counted as a failed injection). > 0. Default 15.
     pub join_timeout_s: f64,
+    /// When injection ends (Listing 2 step 8 or App. B.2.4). Default `epsilon`.
+    pub rule: InjectionRule,
+    /// How often the CCL decides [s of sim time]; in lockstep it takes part in the world's
+    /// round only at those ticks. ≥ Δt. Default 0.05 (every tick at Δt = 0.05).
+    pub period: f64,
+}
+
+/// How adaptive deployment ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InjectionRule {
+    /// Listing 2 step 8: once fewer than ε new nodes per second arrived over
+    /// `epsilon_window`, injection stops for good (Sim 1.x).
+    #[default]
+    Epsilon,
+    /// App. B.2.4: hold the density level at the entrances for the whole run — a node is
+    /// injected whenever fewer than λ are within R_d of one, so injection pauses while the
+    /// entrance is full and resumes when nodes are lost (B.2.6–B.2.11). Only the budget
+    /// ends it.
+    Hold,
 }
 
 impl Default for DeploymentSpec {
@@ -111,6 +131,8 @@ impl Default for DeploymentSpec {
             injection_reduction: 0.94,
             spawn_jitter: 0.1,
             join_timeout_s: 15.0,
+            rule: InjectionRule::Epsilon,
+            period: 0.05,
         }
     }
 }
@@ -217,6 +239,10 @@ impl CclSpec {
         finite("join_timeout_s", d.join_timeout_s)?;
         if d.join_timeout_s <= 0.0 {
             return Err(invalid("ccl.deployment.join_timeout_s", "must be > 0"));
+        }
+        finite("period", d.period)?;
+        if d.period <= 0.0 {
+            return Err(invalid("ccl.deployment.period", "must be > 0"));
         }
         if d.mode == DeploymentMode::Adaptive && d.entrances.is_empty() {
             return Err(invalid(

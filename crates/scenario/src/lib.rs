@@ -119,7 +119,7 @@ use std::path::{Path, PathBuf};
 use fluidswarm_fdl::{FluidParams, Guidance};
 use serde::{Deserialize, Serialize};
 
-pub use ccl::{CclSpec, DeploymentMode, DeploymentSpec, TimedChange};
+pub use ccl::{CclSpec, DeploymentMode, DeploymentSpec, InjectionRule, TimedChange};
 pub use error::ScenarioError;
 pub use events::EventSpec;
 pub use faults::{FaultSpec, Service};

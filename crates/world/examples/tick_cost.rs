@@ -32,6 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         smoothing_length: 0.8,
         comm_radius: 2.4,
         param_version: 0,
+        param_epoch: 0,
     };
     let (mut tf, mut ta) = (Duration::ZERO, Duration::ZERO);
     let ticks = 10;

@@ -46,7 +46,9 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use fluidswarm_fdl::Neighbor;
-use fluidswarm_protocol::{Broadcast, MetricsSample, RobotOutput, SensorFrame, PROTOCOL_VERSION};
+use fluidswarm_protocol::{
+    BodyState, Broadcast, MetricsSample, RobotOutput, SensorFrame, WorldState, PROTOCOL_VERSION,
+};
 use fluidswarm_scenario::{EventSpec, Scenario};
 use nalgebra::Vector2;
 
@@ -435,6 +437,7 @@ impl Sim {
                         self.rays,
                     ),
                     neighbors,
+                    params: None,
                 }
             })
             .collect()
@@ -537,6 +540,24 @@ impl Sim {
             .iter()
             .map(|(&id, b)| (id, b.position, b.velocity))
             .collect()
+    }
+
+    /// The bodies now, as the CCL sees them (`world/state`, the lockstep round).
+    pub fn state(&self) -> WorldState {
+        WorldState {
+            tick: self.tick,
+            time: self.time(),
+            dt: self.dt,
+            robots: self
+                .bodies
+                .iter()
+                .map(|(&id, b)| BodyState {
+                    id,
+                    position: b.position,
+                    velocity: b.velocity,
+                })
+                .collect(),
+        }
     }
 
     /// Statistics of the current state ([`crate::metrics`]). A robot's R_c is the one of

@@ -75,6 +75,7 @@ pub fn broadcast(marker: f64, velocity: [f64; 2], comm_radius: f64) -> Broadcast
         smoothing_length: 0.8,
         comm_radius,
         param_version: 0,
+        param_epoch: 0,
     }
 }
 
