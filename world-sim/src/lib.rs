@@ -448,15 +448,13 @@ impl<'s> World<'s> {
         if d.admit.is_empty() {
             return;
         }
-        for a in &d.admit {
-            // The decision's spawn point, whatever the robot's Hello says.
-            self.hellos.insert(a.id, a.spawn);
-        }
         let want: Vec<u32> = d.admit.iter().map(|a| a.id).collect();
         let deadline = tokio::time::Instant::now()
             + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
         let mut early = Vec::new();
-        while !want.iter().all(|id| self.alive.contains(id)) {
+        // Its Hello, not only its token: a node says hello once it listens for frames.
+        let ready = |w: &Self, id: &u32| w.alive.contains(id) && w.hellos.contains_key(id);
+        while !want.iter().all(|id| ready(self, id)) {
             match self.next_event(deadline).await {
                 Some(e) => {
                     if let Some(o) = self.on_membership(e) {
@@ -466,14 +464,12 @@ impl<'s> World<'s> {
                 None => break,
             }
         }
-        for a in &d.admit {
+        let missing: Vec<u32> = want.iter().copied().filter(|id| !ready(self, id)).collect();
+        for a in d.admit.iter().filter(|a| !missing.contains(&a.id)) {
+            // The decision's spawn point, whatever the robot's Hello says (one that has
+            // not come yet is admitted where its own Hello says, when it does).
             self.hellos.insert(a.id, a.spawn);
         }
-        let missing: Vec<u32> = want
-            .iter()
-            .copied()
-            .filter(|id| !self.alive.contains(id))
-            .collect();
         if !missing.is_empty() && !self.shutdown.is_triggered() {
             self.irreproducible(format!(
                 "injected robots {missing:?} did not join at tick {tick}"
