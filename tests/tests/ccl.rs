@@ -197,8 +197,7 @@ fn waypoints_set_through_the_api_turn_the_swarm_within_one_second_and_a_refusal_
         "duration=9",
         "fluid.max_accel=8",
         "fluid.max_speed=2",
-        // A weak gas stays compact: a robot with nobody within R_d holds still (48), so a
-        // swarm spread beyond R_d would not follow any guidance.
+        // A weak gas stays compact, so the heading of the centroid is the swarm's.
         "fluid.gas_constant=0.2",
     ];
     let mut s = Swarm::start("ccl-heading", &spread(), 6, &sets);
@@ -284,6 +283,52 @@ fn waypoints_set_through_the_api_turn_the_swarm_within_one_second_and_a_refusal_
         "turned only after {:.2} s",
         turned - t_cmd
     );
+}
+
+#[test]
+fn a_settled_swarm_follows_a_waypoint_sent_through_the_api_in_real_time_as_one_component() {
+    let _serial = serial();
+    // The default run: 20 robots spread as a gas and settle at rest within ~3 s.
+    let sets = ["clock=realtime", "duration=22"];
+    let mut s = Swarm::start("ccl-steer", &spread(), 20, &sets);
+    let metrics = s.dir.join("run/metrics.csv");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while fluidswarm_tests::sim_time(&metrics) < 5.0 {
+        assert!(Instant::now() < deadline, "the run never reached t = 5 s");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let (ok, r) = s.send(r#"{"cmd":"waypoints","points":[[16,10]]}"#);
+    assert!(ok, "{r}");
+    let t_cmd = r["sim_time"].as_f64().expect("sim time in the reply");
+    s.finish();
+
+    let motion = swarm_motion(&s.dir.join("run/poses.csv"));
+    let before = motion
+        .iter()
+        .rfind(|(t, _, _)| *t <= t_cmd)
+        .expect("a pose before the command");
+    let speed = before.2[0].hypot(before.2[1]);
+    assert!(speed < 0.05, "the swarm was not at rest: {before:?}");
+    let end = motion.last().expect("poses");
+    eprintln!(
+        "centroid {:?} at {t_cmd:.2} s, {:?} at {:.2} s",
+        before.1, end.1, end.0
+    );
+    assert!(
+        end.1[0] - before.1[0] > 4.0,
+        "the centroid moved only from {:?} to {:?}",
+        before.1,
+        end.1
+    );
+    let m = Csv::read(&metrics);
+    let (t, c) = (m.col("t"), m.col("components"));
+    let split: Vec<(f64, f64)> = m
+        .rows
+        .iter()
+        .filter(|r| r[t] >= t_cmd && r[c] != 1.0)
+        .map(|r| (r[t], r[c]))
+        .collect();
+    assert!(split.is_empty(), "the swarm split on the way: {split:?}");
 }
 
 #[test]

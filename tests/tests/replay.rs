@@ -1,0 +1,165 @@
+//! Lockstep runs with the CCL in the round: steering a settled swarm with timed
+//! waypoints, and adaptive deployment, replay bit for bit on the bus and equal the
+//! in-process oracle, which refuses what it cannot run.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use fluidswarm_tests::{bin, free_port, run_oracle, scratch, serial, summary, workspace, Csv};
+
+/// `swarm-launch run` of `scenario` on the bus (world-sim, ccl-operator, robot-nodes).
+fn bus_run(scenario: &Path, out: &Path, sets: &[&str]) {
+    let mut args = vec![
+        "run".to_string(),
+        scenario.display().to_string(),
+        "--quiet".into(),
+        "--no-report".into(),
+        "--listen".into(),
+        format!("tcp/127.0.0.1:{}", free_port()),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    for s in sets {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    let o = Command::new(bin("swarm-launch"))
+        .args(&args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("running swarm-launch");
+    assert!(
+        o.status.success(),
+        "bus run failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    std::fs::read(a).expect("read a") == std::fs::read(b).expect("read b")
+}
+
+/// (t, centroid, mean speed) per recorded tick, and the components column of metrics.
+fn centroids(dir: &Path) -> Vec<(f64, [f64; 2])> {
+    let poses = Csv::read(&dir.join("poses.csv"));
+    let (t, x, y) = (poses.col("t"), poses.col("x"), poses.col("y"));
+    let mut out: Vec<(f64, [f64; 2], f64)> = Vec::new();
+    for r in &poses.rows {
+        if out.last().is_none_or(|l| l.0 != r[t]) {
+            out.push((r[t], [0.0, 0.0], 0.0));
+        }
+        if let Some(l) = out.last_mut() {
+            l.1[0] += r[x];
+            l.1[1] += r[y];
+            l.2 += 1.0;
+        }
+    }
+    out.into_iter()
+        .map(|(t, c, n)| (t, [c[0] / n, c[1] / n]))
+        .collect()
+}
+
+#[test]
+fn timed_waypoints_steer_a_settled_swarm_in_lockstep_and_the_bus_run_equals_the_oracle() {
+    let _serial = serial();
+    let dir = scratch("replay-steer");
+    // The default swarm settles within ~3 s (every robot's support domain then empty);
+    // at t = 5 the CCL sends it to (16, 10), 6 m east.
+    let base = std::fs::read_to_string(workspace().join("launch/scenarios/spread.toml"))
+        .expect("spread.toml");
+    let text =
+        format!("{base}\n[[ccl.at]]\nt = 5.0\ncmd = \"waypoints\"\npoints = [[16.0, 10.0]]\n");
+    let scenario = dir.join("steer.toml");
+    std::fs::write(&scenario, text).expect("write scenario");
+    let sets = ["duration=25"];
+    bus_run(&scenario, &dir.join("bus"), &sets);
+    run_oracle(&scenario, &dir.join("oracle"), &sets);
+    assert!(
+        same_file(&dir.join("bus/poses.csv"), &dir.join("oracle/poses.csv")),
+        "bus and oracle poses differ with a timed waypoint"
+    );
+    assert_eq!(summary(&dir.join("bus"))["reproducible"], true);
+
+    let c = centroids(&dir.join("bus"));
+    let at = |t: f64| {
+        c.iter()
+            .find(|(ct, _)| *ct >= t - 1e-9)
+            .map(|(_, p)| *p)
+            .expect("a tick at t")
+    };
+    let settled = at(4.9);
+    assert!(
+        (settled[0] - 10.0).abs() < 0.2,
+        "settled at the start point: {settled:?}"
+    );
+    let end = at(25.0);
+    eprintln!("centroid at 5 s {settled:?}, at 25 s {end:?}");
+    assert!(
+        end[0] > 14.5,
+        "the swarm did not go to the waypoint: {end:?}"
+    );
+    assert!(
+        (end[1] - 10.0).abs() < 1.0,
+        "it drifted off the line: {end:?}"
+    );
+    let metrics = Csv::read(&dir.join("bus/metrics.csv"));
+    let comps = metrics.column("components");
+    assert!(
+        comps.iter().all(|c| *c == 1.0),
+        "the swarm split on the way: {comps:?}"
+    );
+}
+
+#[test]
+fn adaptive_deployment_in_lockstep_replays_bit_for_bit_and_equals_the_oracle() {
+    let _serial = serial();
+    let dir = scratch("replay-adaptive");
+    let scenario = workspace().join("launch/scenarios/sim1.1-deployment.toml");
+    // 20 s: Listing 2 injects ~60 robot-node processes, one decision per tick.
+    let sets = ["duration=20"];
+    bus_run(&scenario, &dir.join("a"), &sets);
+    bus_run(&scenario, &dir.join("b"), &sets);
+    run_oracle(&scenario, &dir.join("oracle"), &sets);
+    let s = summary(&dir.join("a"));
+    let injected = s["robots_end"].as_u64().unwrap_or(0);
+    eprintln!("{injected} robots at the end: {s}");
+    assert!(injected > 30, "adaptive deployment injected robots: {s}");
+    assert_eq!(s["reproducible"], true, "{s}");
+    for f in ["poses.csv", "metrics.csv"] {
+        assert!(
+            same_file(&dir.join("a").join(f), &dir.join("b").join(f)),
+            "two lockstep bus runs wrote different {f}"
+        );
+    }
+    assert!(
+        same_file(&dir.join("a/poses.csv"), &dir.join("oracle/poses.csv")),
+        "the bus run and the oracle differ with adaptive deployment"
+    );
+}
+
+#[test]
+fn in_process_refuses_faults_and_a_realtime_clock_naming_them() {
+    let scenario = workspace().join("launch/scenarios/spread.toml");
+    let dir = scratch("replay-refuse");
+    for (set, needle) in [
+        ("clock=realtime", "realtime"),
+        (
+            "faults=[{t = 1.0, kind = \"kill\", robots = [0]}]",
+            "faults",
+        ),
+    ] {
+        let o = Command::new(bin("swarm-launch"))
+            .args(["run", "--in-process", "--quiet", "--no-report"])
+            .arg(&scenario)
+            .args(["--set", set, "--out"])
+            .arg(dir.join("run"))
+            .stdin(Stdio::null())
+            .output()
+            .expect("running swarm-launch");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{set} was run in-process");
+        assert!(
+            err.contains(needle),
+            "{set}: `{needle}` not named in: {err}"
+        );
+    }
+}
