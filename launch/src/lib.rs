@@ -7,12 +7,15 @@
 //! - `swarm-launch run --in-process SCENARIO` runs the same world model and robot logic in
 //!   one process without the bus: the test oracle ([`inprocess`]).
 //! - `swarm-launch check SCENARIO` only validates.
+//! - `swarm-launch experiments [--docs docs/experiments.md]` re-runs every thesis
+//!   experiment and checks it ([`experiments`]).
 //! - Every bus run also starts `ccl-operator serve` (after world-sim listens, before the
 //!   robots): the CCL, its command API and adaptive deployment.
 //!
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
 pub mod bench;
+pub mod experiments;
 pub mod faults;
 pub mod inprocess;
 pub mod report;
@@ -77,6 +80,9 @@ pub enum Command {
         /// Output image (.png or .bmp).
         out: PathBuf,
     },
+    /// Re-run every thesis experiment in-process, check it against its band, and
+    /// optionally rewrite docs/experiments.md's results table and figures.
+    Experiments(experiments::ExperimentsArgs),
     /// Measure how many robot processes this machine carries (docs/performance.md).
     Bench(bench::BenchArgs),
     /// A long realtime run under a seeded random fault schedule, with a report.

@@ -102,6 +102,21 @@ fn main() -> ExitCode {
                 Err(e) => fail(e),
             }
         }
+        Command::Experiments(args) => match swarm_launch::experiments::run(&args) {
+            Ok(o) => {
+                print!("{}", fluidswarm_experiments::table::render(&o.results));
+                let failed = o.failures();
+                if failed.is_empty() {
+                    ExitCode::SUCCESS
+                } else {
+                    for f in &failed {
+                        eprintln!("swarm-launch: outside its band: {f}");
+                    }
+                    ExitCode::FAILURE
+                }
+            }
+            Err(e) => fail(e),
+        },
         Command::Bench(args) => match block_on(2, |s| swarm_launch::bench::run(args, s)) {
             Ok(_) => ExitCode::SUCCESS,
             Err(e) => fail(e),

@@ -1,0 +1,133 @@
+//! `swarm-launch experiments`: re-run every thesis experiment in-process (the oracle a
+//! lockstep bus run equals), evaluate its checks ([`fluidswarm_experiments::catalog`]),
+//! and rewrite the results table and figures of docs/experiments.md, so the document
+//! cannot drift from the code.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context};
+use fluidswarm_experiments::{catalog, table, Check, Experiment, Run, Runs};
+use fluidswarm_scenario::Scenario;
+
+/// Command line of `swarm-launch experiments`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ExperimentsArgs {
+    /// Only these experiments (ids as in the table: fig20, sim1.1, …; repeatable).
+    #[arg(long = "only", value_name = "ID")]
+    pub only: Vec<String>,
+    /// Where the runs go (one directory per scenario).
+    #[arg(long, value_name = "DIR", default_value = "runs/experiments")]
+    pub out: PathBuf,
+    /// Directory of the scenario files.
+    #[arg(long, value_name = "DIR", default_value = "launch/scenarios")]
+    pub scenarios: PathBuf,
+    /// Rewrite this document's results table (between its markers) and copy the figures
+    /// next to it into `img/`.
+    #[arg(long, value_name = "FILE")]
+    pub docs: Option<PathBuf>,
+}
+
+/// What `experiments` found: every experiment with its checks.
+#[derive(Debug)]
+pub struct Outcome {
+    pub results: Vec<(Experiment, Vec<Check>)>,
+}
+
+impl Outcome {
+    /// The checks outside their band, as "experiment: statistic = value not in [lo, hi]".
+    pub fn failures(&self) -> Vec<String> {
+        self.results
+            .iter()
+            .flat_map(|(e, cs)| {
+                cs.iter().filter(|c| !c.holds()).map(move |c| {
+                    format!(
+                        "{}: {} = {} not in [{}, {}]",
+                        e.id, c.name, c.value, c.lo, c.hi
+                    )
+                })
+            })
+            .collect()
+    }
+}
+
+/// Run the selected experiments; see the module doc.
+pub fn run(args: &ExperimentsArgs) -> anyhow::Result<Outcome> {
+    let all = catalog();
+    for id in &args.only {
+        if !all.iter().any(|e| &e.id == id) {
+            let ids: Vec<&str> = all.iter().map(|e| e.id).collect();
+            bail!(
+                "no experiment `{id}`; the experiments are {}",
+                ids.join(", ")
+            );
+        }
+    }
+    let chosen: Vec<Experiment> = all
+        .into_iter()
+        .filter(|e| args.only.is_empty() || args.only.iter().any(|id| id == e.id))
+        .collect();
+    let mut done: BTreeSet<&str> = BTreeSet::new();
+    let mut runs = Runs::new();
+    for e in &chosen {
+        for s in e.scenarios {
+            if done.insert(s) {
+                let dir = args.out.join(s);
+                run_one(&args.scenarios.join(format!("{s}.toml")), &dir)?;
+                runs.insert(s.to_string(), Run::read(&dir)?);
+            }
+        }
+    }
+    let mut results = Vec::new();
+    for e in chosen {
+        let checks = (e.checks)(&runs).with_context(|| format!("experiment {}", e.id))?;
+        results.push((e, checks));
+    }
+    if let Some(doc) = &args.docs {
+        write_docs(args, doc, &results)?;
+    }
+    Ok(Outcome { results })
+}
+
+fn run_one(scenario: &Path, dir: &Path) -> anyhow::Result<()> {
+    let s = Scenario::load(scenario, &[]).map_err(|e| anyhow!("{e}"))?;
+    let name = dir
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("experiment")
+        .replace('.', "_");
+    crate::inprocess::run(&s, &name, dir)
+        .with_context(|| format!("running {}", scenario.display()))?;
+    Ok(())
+}
+
+fn write_docs(
+    args: &ExperimentsArgs,
+    doc: &Path,
+    results: &[(Experiment, Vec<Check>)],
+) -> anyhow::Result<()> {
+    let img = doc.parent().unwrap_or(Path::new(".")).join("img");
+    std::fs::create_dir_all(&img).with_context(|| format!("creating {}", img.display()))?;
+    for (e, _) in results {
+        if e.figures.is_empty() {
+            continue;
+        }
+        for s in e.scenarios {
+            let dir = args.out.join(s);
+            if e.figures.iter().any(|f| f.scenario == *s) {
+                crate::report::report(&dir, e.at)
+                    .with_context(|| format!("drawing the report of {s}"))?;
+            }
+        }
+        for f in e.figures {
+            let from = args.out.join(f.scenario).join("report").join(f.file);
+            let to = img.join(f.name);
+            std::fs::copy(&from, &to)
+                .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
+        }
+    }
+    let text =
+        std::fs::read_to_string(doc).with_context(|| format!("reading {}", doc.display()))?;
+    let out = table::splice(&text, &table::render(results));
+    std::fs::write(doc, out).with_context(|| format!("writing {}", doc.display()))
+}

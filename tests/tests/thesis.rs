@@ -1,0 +1,141 @@
+//! Every row of docs/experiments.md as a test: the experiment runs in-process (the
+//! oracle, equal byte for byte to a lockstep bus run — tests/tests/replay.rs) and each
+//! of its checks must lie in the band written beside it in
+//! `crates/experiments/src/catalog.rs`. All experiments run once per test binary, at full
+//! length (about 20 s with the release build), and each test asserts its own row.
+
+use std::sync::OnceLock;
+
+use fluidswarm_experiments::Check;
+use fluidswarm_tests::{scratch, workspace};
+use swarm_launch::experiments::{ExperimentsArgs, Outcome};
+
+fn outcome() -> &'static Outcome {
+    static OUT: OnceLock<Outcome> = OnceLock::new();
+    OUT.get_or_init(|| {
+        let args = ExperimentsArgs {
+            only: Vec::new(),
+            out: scratch("thesis"),
+            scenarios: workspace().join("launch/scenarios"),
+            docs: None,
+        };
+        swarm_launch::experiments::run(&args).expect("running the experiments")
+    })
+}
+
+fn assert_row(id: &str) {
+    let (e, checks) = outcome()
+        .results
+        .iter()
+        .find(|(e, _)| e.id == id)
+        .unwrap_or_else(|| panic!("no experiment {id}"));
+    assert!(!checks.is_empty(), "{id} has no checks");
+    let bad: Vec<&Check> = checks.iter().filter(|c| !c.holds()).collect();
+    for c in checks {
+        eprintln!(
+            "{id}: {} = {} in [{}, {}] (thesis: {})",
+            c.name, c.value, c.lo, c.hi, c.thesis
+        );
+    }
+    assert!(
+        bad.is_empty(),
+        "{} ({}): outside the band: {bad:#?}",
+        e.title,
+        e.claim
+    );
+}
+
+#[test]
+fn every_experiment_of_the_catalog_has_a_test() {
+    let ids: Vec<&str> = fluidswarm_experiments::catalog()
+        .iter()
+        .map(|e| e.id)
+        .collect();
+    let here = include_str!("thesis.rs");
+    for id in ids {
+        assert!(
+            here.contains(&format!("assert_row(\"{id}\")")),
+            "no test for {id}"
+        );
+    }
+}
+
+#[test]
+fn fig16_rd1_0_spreads_to_its_separation_and_stops() {
+    assert_row("fig16-rd1.0");
+}
+
+#[test]
+fn fig16_rd1_6_spreads_to_its_separation_and_stops() {
+    assert_row("fig16-rd1.6");
+}
+
+#[test]
+fn fig22_a_higher_gas_constant_spreads_faster_to_the_same_coverage() {
+    assert_row("fig22");
+}
+
+#[test]
+fn fig18_viscosity_forms_a_boundary_layer_while_the_flow_goes_on() {
+    assert_row("fig18");
+}
+
+#[test]
+fn fig20_the_gas_refills_the_wake_and_the_liquid_leaves_it_uncovered() {
+    assert_row("fig20");
+}
+
+#[test]
+fn fig21_the_liquid_is_dispatched_along_its_waypoints() {
+    assert_row("fig21");
+}
+
+#[test]
+fn fig24_the_leader_stays_linked_to_every_member() {
+    assert_row("fig24");
+}
+
+#[test]
+fn sim1_1_adaptive_deployment_covers_the_room() {
+    assert_row("sim1.1");
+}
+
+#[test]
+fn sim1_2_a_smaller_deployment_radius_adds_nodes_and_coverage() {
+    assert_row("sim1.2");
+}
+
+#[test]
+fn sim1_3_the_network_refills_the_destroyed_island() {
+    assert_row("sim1.3");
+}
+
+#[test]
+fn sim2_1_the_swarm_passes_the_hills_to_the_goal() {
+    assert_row("sim2.1");
+}
+
+#[test]
+fn sim2_2_the_swarm_follows_the_track() {
+    assert_row("sim2.2");
+}
+
+#[test]
+fn b1_5_the_circular_model_matches_coverage_and_neighbours() {
+    assert_row("b1.5");
+}
+
+#[test]
+fn b2_6_noise_costs_nodes_not_coverage() {
+    assert_row("b2.6");
+}
+
+#[test]
+fn b2_9_the_network_recovers_from_the_collapse() {
+    assert_row("b2.9");
+}
+
+#[test]
+fn b3_7_viscosity_slows_and_densifies_the_corridor_flow() {
+    assert_row("b3.7");
+}
