@@ -16,8 +16,9 @@ use std::sync::OnceLock;
 use serde::Serialize;
 
 use fluidswarm_protocol::{
-    decode, encode, CclCommand, DecodeError, Hello, Message, MetricsSample, ParamSet, RobotOutput,
-    RunEnd, SensorFrame, Stop, WorldState, MAX_COMMAND_BYTES, METRICS_CSV_HEADER, PROTOCOL_VERSION,
+    decode, encode, CclCommand, CclDecision, CclRound, DecodeError, Hello, Message, MetricsSample,
+    ParamSet, RobotOutput, RunEnd, SensorFrame, Stop, WorldState, MAX_ADMISSIONS,
+    MAX_COMMAND_BYTES, METRICS_CSV_HEADER, PROTOCOL_VERSION,
 };
 use fluidswarm_scenario::Scenario;
 
@@ -31,6 +32,8 @@ pub const TARGETS: &[&str] = &[
     "decode_params",
     "decode_run_end",
     "decode_stop",
+    "decode_round",
+    "decode_decision",
     "ccl_command",
     "world_state",
     "metrics_json",
@@ -47,6 +50,8 @@ pub fn check_fn(target: &str) -> Option<fn(&[u8])> {
         "decode_params" => decode_params,
         "decode_run_end" => decode_run_end,
         "decode_stop" => decode_stop,
+        "decode_round" => decode_round,
+        "decode_decision" => decode_decision,
         "ccl_command" => ccl_command,
         "world_state" => world_state,
         "metrics_json" => metrics_json,
@@ -170,6 +175,77 @@ pub fn decode_run_end(data: &[u8]) {
 pub fn decode_stop(data: &[u8]) {
     message::<Stop>(data, |s| {
         assert!(s.reason.chars().count() <= fluidswarm_protocol::MAX_REASON_CHARS);
+    });
+}
+
+/// `ccl/round` (world-sim → ccl-operator, the query payload): the bodies at the start of
+/// the tick. ccl-operator decides on the state and keeps it for `status`; the same bodies
+/// travel as `world/state` JSON, so that round trip must hold too.
+pub fn decode_round(data: &[u8]) {
+    message::<CclRound>(data, |r| {
+        let s = &r.state;
+        assert!(s.time.is_finite() && s.time >= 0.0 && s.dt.is_finite() && s.dt > 0.0);
+        assert!(
+            s.robots.windows(2).all(|w| w[0].id < w[1].id),
+            "CclRound accepted with bodies out of id order"
+        );
+        for b in &s.robots {
+            assert!(
+                b.position.iter().chain(&b.velocity).all(|x| x.is_finite()),
+                "CclRound accepted with a non-finite body: {b:?}"
+            );
+        }
+        let json = s.to_json();
+        match WorldState::from_json(json.as_bytes()) {
+            Ok(b) => assert_json_round_trip(&b, s, "round's world state", &json),
+            Err(e) => panic!("a round's state is refused as world/state JSON: {e}\n{json}"),
+        }
+    });
+}
+
+/// `ccl/round` reply (ccl-operator → world-sim): the decision world-sim acts on — the set
+/// every frame of the tick names, the robots it admits there, the next round.
+pub fn decode_decision(data: &[u8]) {
+    message::<CclDecision>(data, |d| {
+        assert!(
+            d.admit.len() <= MAX_ADMISSIONS,
+            "{} admissions",
+            d.admit.len()
+        );
+        assert!(
+            d.admit.windows(2).all(|w| w[0].id < w[1].id),
+            "CclDecision accepted with admissions out of id order"
+        );
+        for a in &d.admit {
+            assert!(
+                a.spawn.iter().all(|x| x.is_finite()),
+                "CclDecision accepted with a non-finite spawn: {a:?}"
+            );
+        }
+        if let Some(n) = d.next_round {
+            assert!(n > d.tick, "next_round {n} not after tick {}", d.tick);
+        }
+        // World-sim stamps the decision's set into every frame of the tick: a frame
+        // carrying it must still be accepted.
+        let frame = SensorFrame {
+            version: PROTOCOL_VERSION,
+            id: 0,
+            tick: d.tick,
+            time: 0.0,
+            position: [0.0, 0.0],
+            z: 0.0,
+            velocity: [0.0, 0.0],
+            obstacles: Vec::new(),
+            neighbors: Vec::new(),
+            params: Some(d.params),
+        };
+        match decode::<SensorFrame>(&encode(&frame)) {
+            Ok(f) => assert_eq!(f.params, Some(d.params), "frame lost the decision's stamp"),
+            Err(e) => panic!(
+                "a frame naming the decision's set {} is refused: {e}",
+                d.params
+            ),
+        }
     });
 }
 

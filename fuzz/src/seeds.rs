@@ -1,10 +1,13 @@
 //! Seed inputs built from valid messages: what `tests/corpus.rs` writes to
 //! `corpus/<target>/seed-*` (`FLUIDSWARM_WRITE_SEEDS=1 cargo test`) and mutates.
 
-use fluidswarm_fdl::{FlowVars, FluidParams, Guidance, Neighbor, ObstaclePoint, Strain};
+use fluidswarm_fdl::{
+    FlowVars, FluidParams, Guidance, IsolatedRule, Neighbor, ObstaclePoint, Strain,
+};
 use fluidswarm_protocol::{
-    encode, BodyState, Broadcast, Hello, MetricsSample, ParamSet, RobotOutput, RobotOverride,
-    RunEnd, SensorFrame, Stop, WorldState,
+    encode, Admission, BodyState, Broadcast, CclDecision, CclRound, Hello, MetricsSample, ParamSet,
+    ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame, Stop, WorldState, MAX_ADMISSIONS,
+    PROTOCOL_VERSION,
 };
 
 fn flow() -> FlowVars {
@@ -90,6 +93,33 @@ fn frames() -> Vec<Vec<u8>> {
             tick: u64::MAX,
             time: 1e9,
             neighbors: (0..20).map(neighbor).collect(),
+            ..base.clone()
+        }),
+        // Lockstep with the CCL: every frame names the set in force.
+        encode(&SensorFrame {
+            tick: 40,
+            time: 2.0,
+            neighbors: vec![neighbor(1)],
+            params: Some(ParamStamp {
+                epoch: 1,
+                version: 3,
+            }),
+            ..base.clone()
+        }),
+        encode(&SensorFrame {
+            tick: 41,
+            time: 2.05,
+            params: Some(ParamStamp {
+                epoch: 3,
+                version: 0,
+            }),
+            ..base.clone()
+        }),
+        encode(&SensorFrame {
+            params: Some(ParamStamp {
+                epoch: u32::MAX,
+                version: u64::MAX,
+            }),
             ..base
         }),
     ]
@@ -106,6 +136,26 @@ fn outputs() -> Vec<Vec<u8>> {
                 param_version: u64::MAX,
                 param_epoch: 1,
                 flow: FlowVars::default(),
+                ..broadcast()
+            },
+        )),
+        encode(&RobotOutput::new(
+            7,
+            41,
+            [0.25, 0.0],
+            Broadcast {
+                param_version: 0,
+                param_epoch: 2,
+                ..broadcast()
+            },
+        )),
+        encode(&RobotOutput::new(
+            u32::MAX,
+            u64::MAX,
+            [0.0, -1.0],
+            Broadcast {
+                param_version: 5,
+                param_epoch: u32::MAX,
                 ..broadcast()
             },
         )),
@@ -159,7 +209,141 @@ fn param_sets() -> Vec<Vec<u8>> {
             body_force: None,
         },
     ];
-    vec![encode(&plain), encode(&with_overrides)]
+    // A CCL that found robots running a newer set than its own started a new epoch;
+    // the isolated-robot rule (protocol 2) in the global and an override's parameters.
+    let mut new_epoch = ParamSet::new(
+        0,
+        FluidParams {
+            isolated: IsolatedRule::Stop,
+            isolated_force_min: 0.0,
+            ..FluidParams::default()
+        },
+        Guidance::Target {
+            point: [5.0, 5.0],
+            force_magnitude: 1.0,
+        },
+    );
+    new_epoch.epoch = 2;
+    new_epoch.overrides = vec![RobotOverride {
+        ids: vec![20, 21],
+        params: Some(FluidParams {
+            isolated: IsolatedRule::Guided,
+            isolated_force_min: 2.5,
+            ..FluidParams::default()
+        }),
+        guidance: Some(Guidance::Direct {
+            force: [10.0, -2.0],
+            reduction: 0.9,
+        }),
+        body_force: None,
+    }];
+    let mut last_epoch = ParamSet::new(u64::MAX, FluidParams::default(), Guidance::None);
+    last_epoch.epoch = u32::MAX;
+    vec![
+        encode(&plain),
+        encode(&with_overrides),
+        encode(&new_epoch),
+        encode(&last_epoch),
+    ]
+}
+
+fn body(id: u32, position: [f64; 2], velocity: [f64; 2]) -> BodyState {
+    BodyState {
+        id,
+        position,
+        velocity,
+    }
+}
+
+/// `ccl/round` query payloads: the bodies at the start of a tick.
+fn rounds() -> Vec<Vec<u8>> {
+    // The first round: tick 0, before any robot has a body.
+    let first = CclRound::new(WorldState {
+        dt: 0.05,
+        ..WorldState::default()
+    });
+    let some = CclRound::new(WorldState {
+        tick: 40,
+        time: 2.0,
+        dt: 0.05,
+        robots: vec![
+            body(0, [1.0, 2.0], [0.0, 0.5]),
+            body(1, [-4.5, 1e-7], [3.25, -0.125]),
+            body(20, [1.0, 5.0], [0.0, 0.0]),
+        ],
+    });
+    let edge = CclRound::new(WorldState {
+        tick: u64::MAX,
+        time: 1e300,
+        dt: 5e-324,
+        robots: vec![
+            body(0, [-1e300, 1e300], [-0.0, 5e-324]),
+            body(u32::MAX, [0.0, 0.0], [1e-300, -1e-300]),
+        ],
+    });
+    let crowd = CclRound::new(WorldState {
+        tick: 600,
+        time: 30.0,
+        dt: 0.05,
+        robots: (0..100)
+            .map(|i| body(i * 3, [f64::from(i) * 0.5, 10.0], [0.1, -0.1]))
+            .collect(),
+    });
+    vec![encode(&first), encode(&some), encode(&edge), encode(&crowd)]
+}
+
+/// `ccl/round` replies: the CCL's decision for the round's tick.
+fn decisions() -> Vec<Vec<u8>> {
+    let stamp = |epoch, version| ParamStamp { epoch, version };
+    let admit = |id, spawn| Admission { id, spawn };
+    let d = |tick, params, admit, next_round| CclDecision {
+        version: PROTOCOL_VERSION,
+        tick,
+        params,
+        admit,
+        next_round,
+    };
+    vec![
+        // Nothing to admit and nothing scheduled.
+        encode(&d(0, stamp(1, 0), Vec::new(), None)),
+        // Nothing to admit; the next timed change is due at tick 20.
+        encode(&d(0, stamp(1, 1), Vec::new(), Some(20))),
+        // A few injections at the entrance, deployment goes on.
+        encode(&d(
+            40,
+            stamp(1, 3),
+            vec![
+                admit(20, [1.0, 5.0]),
+                admit(21, [1.1, 5.0]),
+                admit(22, [1.0, 5.1]),
+            ],
+            Some(60),
+        )),
+        // A new epoch, one admission, the last deployment round.
+        encode(&d(
+            61,
+            stamp(2, 0),
+            vec![admit(u32::MAX, [-1e300, 5e-324])],
+            None,
+        )),
+        // Edge values: the last ticks, the largest stamp.
+        encode(&d(
+            u64::MAX - 1,
+            stamp(u32::MAX, u64::MAX),
+            Vec::new(),
+            Some(u64::MAX),
+        )),
+        encode(&d(u64::MAX, stamp(0, 0), Vec::new(), None)),
+        // As many admissions as one decision may carry.
+        encode(&d(
+            100,
+            stamp(1, 7),
+            (0..MAX_ADMISSIONS as u32)
+                .map(|i| admit(1000 + i, [f64::from(i) * 0.25, 2.0]))
+                .collect(),
+            Some(101),
+        )),
+    ]
 }
 
 fn run_ends() -> Vec<Vec<u8>> {
@@ -440,6 +624,8 @@ pub fn seeds(target: &str) -> Vec<Vec<u8>> {
         "decode_params" => param_sets(),
         "decode_run_end" => run_ends(),
         "decode_stop" => stops(),
+        "decode_round" => rounds(),
+        "decode_decision" => decisions(),
         "ccl_command" => ccl_commands(),
         "world_state" => world_states(),
         "metrics_json" => metrics(),

@@ -103,6 +103,8 @@ fn seeds_are_accepted_inputs() {
     all::<ParamSet>("decode_params");
     all::<RunEnd>("decode_run_end");
     all::<Stop>("decode_stop");
+    all::<CclRound>("decode_round");
+    all::<CclDecision>("decode_decision");
     for (i, s) in seeds("ccl_command").iter().enumerate() {
         if let Err(e) = CclCommand::from_json(s) {
             panic!("ccl_command seed {i} refused: {e}");
@@ -125,6 +127,28 @@ fn seeds_are_accepted_inputs() {
         if let Err(e) = fluidswarm_scenario::Scenario::from_toml_str(&text, &base, "seed", &ov) {
             panic!("scenario_toml seed {i} refused: {e}\n{text}");
         }
+    }
+}
+
+/// The committed `seed-*` files of the postcard targets are what `src/seeds.rs` writes
+/// now: a protocol change (a new field, a version bump) that was not followed by
+/// `FLUIDSWARM_WRITE_SEEDS=1` would leave seeds every decoder refuses at the version.
+#[test]
+fn committed_postcard_seeds_are_current() {
+    for t in TARGETS.iter().filter(|t| t.starts_with("decode_")) {
+        let committed: Vec<Vec<u8>> = files(&dir("corpus", t))
+            .into_iter()
+            .filter(|p| {
+                p.file_name()
+                    .is_some_and(|n| n.to_string_lossy().starts_with("seed-"))
+            })
+            .map(|p| std::fs::read(p).expect("read"))
+            .collect();
+        assert!(
+            committed == seeds(t),
+            "corpus/{t}/seed-* differ from src/seeds.rs: run \
+             FLUIDSWARM_WRITE_SEEDS=1 cargo test --test corpus write_seeds"
+        );
     }
 }
 
