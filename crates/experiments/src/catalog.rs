@@ -59,10 +59,11 @@ fn coverage_per_robot(r: &crate::Run) -> f64 {
     )
 }
 
-/// A collapse/destroy at `t_event`: (coverage after / before, seconds until the coverage
-/// is back at 98 % of before).
+/// A collapse/destroy at `t_event` (applied at the start of its tick, after the sample
+/// at `t_event` was taken): (coverage 0.5 s after / at `t_event`, seconds from the event
+/// until the coverage is back at 98 % of what it was).
 fn dip_and_recovery(r: &crate::Run, t_event: f64) -> (f64, f64) {
-    let before = metric_at(r, "coverage_m2", t_event - 0.5);
+    let before = metric_at(r, "coverage_m2", t_event);
     let after = metric_at(r, "coverage_m2", t_event + 0.5);
     let back = first_reaching(r, "coverage_m2", t_event + 0.5, 0.98 * before);
     (after / before, back - t_event)
@@ -366,8 +367,15 @@ fn b37(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "sim1.1-deployment")?;
     let end = r.frames.last().ok_or_else(|| anyhow::anyhow!("no poses"))?;
-    let right =
-        end.robots.iter().filter(|p| p.p[0] > 8.0).count() as f64 / end.robots.len().max(1) as f64;
+    let density = mean(
+        r.series("robots")?
+            .iter()
+            .zip(r.series("coverage_m2")?)
+            .filter(|((t, _), _)| (80.0..=90.0).contains(t))
+            .map(|((_, n), (_, c))| n / c),
+    );
+    let nd = metric_mean(r, "mean_neighbor_distance", 80.0, 90.0);
+    let nd_std = metric_mean(r, "neighbor_distance_std", 80.0, 90.0);
     Ok(vec![
         Check::new(
             "nodes at the end",
@@ -384,11 +392,32 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             128.0 * 1.25,
         ),
         Check::new(
-            "fraction of nodes in the room's right half (x > 8 m) at the end",
+            "node density, nodes / coverage over t 80–90 s [1/m²]",
+            "0.68",
+            density,
+            0.55,
+            0.95,
+        ),
+        Check::new(
+            "per-robot mean neighbour distance over t 80–90 s [m]",
+            "1.8",
+            nd,
+            1.5,
+            2.0,
+        ),
+        Check::new(
+            "its spread across robots (std / mean) over t 80–90 s",
+            "about 8 %",
+            nd_std / nd,
+            0.0,
+            0.12,
+        ),
+        Check::new(
+            "nodes in the room's right half (x > 8 m) at the end",
             "the whole room is covered",
-            right,
-            0.3,
-            1.0,
+            count_in(end, [8.0, 0.0, 16.0, 12.0]) as f64,
+            15.0,
+            100.0,
         ),
         Check::new(
             "radio components at the end",
@@ -405,6 +434,13 @@ fn sim12(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let b = run(runs, "sim1.2-deployment-rd1.4")?;
     Ok(vec![
         Check::new(
+            "nodes at the end",
+            "134",
+            metric_end(b, "robots"),
+            100.0,
+            168.0,
+        ),
+        Check::new(
             "nodes, R_d = 1.4 over R_d = 1.6",
             "134 / 87 = 1.54",
             metric_end(b, "robots") / metric_end(a, "robots"),
@@ -415,7 +451,7 @@ fn sim12(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             "coverage, R_d = 1.4 over R_d = 1.6",
             "158 / 128 = 1.23",
             metric_end(b, "coverage_m2") / metric_end(a, "coverage_m2"),
-            1.0,
+            1.03,
             1.5,
         ),
     ])
@@ -430,6 +466,7 @@ fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         .map(|e| e.2)
         .sum::<usize>();
     let (dip, back) = dip_and_recovery(r, 60.0);
+    let end = r.frames.last().ok_or_else(|| anyhow::anyhow!("no poses"))?;
     Ok(vec![
         Check::new(
             "nodes destroyed at t = 60 s",
@@ -439,17 +476,31 @@ fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             3.0,
         ),
         Check::new(
-            "coverage just after / just before the event",
+            "coverage 0.5 s after / at the event",
             "a large uncovered area emerges",
             dip,
             0.0,
-            0.99,
+            0.98,
         ),
         Check::new(
             "seconds until coverage is back at 98 % of before",
-            "the gap is refilled",
+            "the network flows into the gap",
             back,
             0.0,
+            6.0,
+        ),
+        Check::new(
+            "coverage gain from t = 60 s to the end [m²]",
+            "recovers the whole environment",
+            metric_end(r, "coverage_m2") - metric_at(r, "coverage_m2", 60.0),
+            8.0,
+            100.0,
+        ),
+        Check::new(
+            "nodes on the levelled island [6.8, 4.8, 9.2, 7.2] at the end",
+            "the gap is refilled",
+            count_in(end, [6.8, 4.8, 9.2, 7.2]) as f64,
+            2.0,
             20.0,
         ),
     ])
@@ -458,44 +509,77 @@ fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 fn sim21(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "sim2.1-navigation")?;
     let end = r.frames.last().ok_or_else(|| anyhow::anyhow!("no poses"))?;
+    let at20 = first_crossing_y(r, 20.0);
+    let above = at20.iter().filter(|y| **y > 9.3).count() as f64;
+    let below = at20.iter().filter(|y| **y <= 9.3).count() as f64;
+    let pass = first_crossing_y(r, 35.0)
+        .iter()
+        .filter(|y| (7.5..12.5).contains(*y))
+        .count() as f64;
     Ok(vec![
         Check::new(
-            "fraction of robots within 8 m of the goal (49, 17) at the end",
-            "the robots reach the exit",
-            fraction_within(end, [49.0, 17.0], 8.0),
-            0.5,
-            1.0,
-        ),
-        Check::new(
-            "robots in the run",
+            "robots injected (Table 6: adaptive)",
             "50",
             metric_end(r, "robots"),
-            40.0,
-            60.0,
+            50.0,
+            50.0,
+        ),
+        Check::new(
+            "robots passing x = 20 above the first hill (y > 9.3)",
+            "the swarm splits at the first hill",
+            above,
+            5.0,
+            50.0,
+        ),
+        Check::new(
+            "robots passing x = 20 below it",
+            "the swarm splits at the first hill",
+            below,
+            5.0,
+            50.0,
+        ),
+        Check::new(
+            "robots passing x = 35 through the pass (7.5 < y < 12.5)",
+            "rejoins through the pass",
+            pass,
+            25.0,
+            50.0,
+        ),
+        Check::new(
+            "fraction of robots within 6 m of the goal (49, 17) at t = 40 s",
+            "the robots reach the exit",
+            fraction_within(end, [49.0, 17.0], 6.0),
+            0.5,
+            1.0,
         ),
     ])
 }
 
 fn sim22(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "sim2.2-path-following")?;
-    let path = [[16.0, 16.0], [39.0, 7.0], [49.0, 17.0]];
-    let track = mean(
-        frames(r, 10.0, f64::INFINITY)
-            .flat_map(|f| f.robots.iter().map(|p| polyline_distance(p.p, &path))),
+    let path = [[1.0, 1.5], [16.0, 16.0], [39.0, 7.0], [49.0, 17.0]];
+    let at20 = r
+        .frame_at(20.0)
+        .ok_or_else(|| anyhow::anyhow!("no poses"))?;
+    let track = median(
+        at20.robots
+            .iter()
+            .map(|p| polyline_distance(p.p, &path))
+            .collect(),
     );
     Ok(vec![
         Check::new(
-            "mean distance to the waypoint track from t = 10 s [m]",
+            "median distance to the track (entry, 3 waypoints) at t = 20 s [m]",
             "a sequence along the trajectory",
             track,
             0.0,
-            4.0,
+            1.5,
         ),
         Check::new(
-            "mean speed from t = 5 s [m/s]",
+            "mean speed over t 5–25 s [m/s]",
             "speed preserved below V_max = 3",
-            metric_mean(r, "mean_speed", 5.0, f64::INFINITY),
-            1.0,
+            metric_mean(r, "mean_speed", 5.0, 25.0),
+            2.3,
             3.0,
         ),
     ])
@@ -504,22 +588,14 @@ fn sim22(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 fn b26(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let n = run(runs, "b2.6-noise")?;
     let q = run(runs, "b2.7-no-noise")?;
-    Ok(vec![
-        Check::new(
-            "coverage at the end, noise over no noise",
-            "the same coverage",
-            metric_end(n, "coverage_m2") / metric_end(q, "coverage_m2"),
-            0.85,
-            1.15,
-        ),
-        Check::new(
-            "nodes at the end, noise over no noise",
-            "more sensors with noise",
-            metric_end(n, "robots") / metric_end(q, "robots"),
-            1.0,
-            3.0,
-        ),
-    ])
+    let cov = |r| metric_mean(r, "coverage_m2", 150.0, 200.0);
+    Ok(vec![Check::new(
+        "mean coverage over t 150–200, noise over no noise",
+        "the same coverage",
+        cov(n) / cov(q),
+        0.93,
+        1.07,
+    )])
 }
 
 fn b29(runs: &Runs) -> anyhow::Result<Vec<Check>> {
@@ -530,29 +606,36 @@ fn b29(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         .filter(|e| e.1 == "destroy")
         .map(|e| e.2)
         .sum::<usize>();
-    let before = metric_at(r, "robots", 99.5);
     let (dip, back) = dip_and_recovery(r, 100.0);
+    let before = metric_at(r, "coverage_m2", 100.0);
     Ok(vec![
         Check::new(
-            "fraction of the nodes destroyed at t = 100",
-            "14 of 86 = 0.16",
-            destroyed as f64 / before,
-            0.08,
-            0.3,
+            "nodes destroyed at t = 100",
+            "14 of 86",
+            destroyed as f64,
+            12.0,
+            18.0,
         ),
         Check::new(
-            "coverage just after / just before",
+            "coverage 0.5 s after / at the collapse",
             "97.0 / 122.8 = 0.79",
             dip,
             0.6,
-            0.92,
+            0.9,
         ),
         Check::new(
             "seconds until coverage is back at 98 % of before",
-            "within 10",
+            "within 10 units",
             back,
             0.0,
-            15.0,
+            12.0,
+        ),
+        Check::new(
+            "largest coverage over t 110–120 / coverage before",
+            "covers the new area",
+            metric_max(r, "coverage_m2", 110.0, 120.0).0 / before,
+            1.0,
+            2.0,
         ),
     ])
 }

@@ -188,6 +188,39 @@ pub fn polyline_distance(p: [f64; 2], points: &[[f64; 2]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// For every robot that ever reaches x ≥ `x`, its y at the first frame it does.
+pub fn first_crossing_y(run: &Run, x: f64) -> Vec<f64> {
+    let mut seen = std::collections::BTreeMap::new();
+    for f in &run.frames {
+        for p in f.robots.iter().filter(|p| p.p[0] >= x) {
+            seen.entry(p.id).or_insert(p.p[1]);
+        }
+    }
+    seen.into_values().collect()
+}
+
+/// Median of `xs` (NaN when empty).
+pub fn median(mut xs: Vec<f64>) -> f64 {
+    if xs.is_empty() {
+        return f64::NAN;
+    }
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n % 2 == 1 {
+        xs[n / 2]
+    } else {
+        0.5 * (xs[n / 2 - 1] + xs[n / 2])
+    }
+}
+
+/// Number of robots of a frame inside the box `[x0, y0, x1, y1]`.
+pub fn count_in(f: &Frame, bx: [f64; 4]) -> usize {
+    f.robots
+        .iter()
+        .filter(|p| p.p[0] >= bx[0] && p.p[0] <= bx[2] && p.p[1] >= bx[1] && p.p[1] <= bx[3])
+        .count()
+}
+
 /// Largest distance from robot `id` to any other robot over all frames.
 pub fn max_distance_from(run: &Run, id: u32) -> f64 {
     let mut worst: f64 = 0.0;
@@ -212,6 +245,13 @@ mod tests {
         assert_eq!(polyline_distance([5.0, 2.0], &path), 2.0);
         assert_eq!(polyline_distance([12.0, 5.0], &path), 2.0);
         assert_eq!(polyline_distance([-3.0, 4.0], &path), 5.0);
+    }
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(Vec::new()).is_nan());
     }
 
     #[test]
