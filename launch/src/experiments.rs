@@ -7,7 +7,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_experiments::{catalog, table, Check, Experiment, Run, Runs};
+use fluidswarm_experiments::{catalog, table, Check, Experiment, Run, Runs, END_SNAPSHOT};
 use fluidswarm_scenario::Scenario;
 
 /// Command line of `swarm-launch experiments`.
@@ -55,7 +55,7 @@ impl Outcome {
 pub fn run(args: &ExperimentsArgs) -> anyhow::Result<Outcome> {
     let all = catalog();
     for id in &args.only {
-        if !all.iter().any(|e| &e.id == id) {
+        if !all.iter().any(|e| e.id == id) {
             let ids: Vec<&str> = all.iter().map(|e| e.id).collect();
             bail!(
                 "no experiment `{id}`; the experiments are {}",
@@ -120,7 +120,12 @@ fn write_docs(
             }
         }
         for f in e.figures {
-            let from = args.out.join(f.scenario).join("report").join(f.file);
+            let report = args.out.join(f.scenario).join("report");
+            let from = if f.file == END_SNAPSHOT {
+                last_snapshot(&report)?
+            } else {
+                report.join(f.file)
+            };
             let to = img.join(f.name);
             std::fs::copy(&from, &to)
                 .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
@@ -130,4 +135,27 @@ fn write_docs(
         std::fs::read_to_string(doc).with_context(|| format!("reading {}", doc.display()))?;
     let out = table::splice(&text, &table::render(results));
     std::fs::write(doc, out).with_context(|| format!("writing {}", doc.display()))
+}
+
+/// The snapshot of the latest sim time in a report directory (`snapshot-<t>.png`).
+fn last_snapshot(report: &Path) -> anyhow::Result<PathBuf> {
+    let mut best: Option<(f64, PathBuf)> = None;
+    for entry in
+        std::fs::read_dir(report).with_context(|| format!("reading {}", report.display()))?
+    {
+        let path = entry?.path();
+        let t = path.file_name().and_then(|n| n.to_str()).and_then(|n| {
+            n.strip_prefix("snapshot-")?
+                .strip_suffix(".png")?
+                .parse::<f64>()
+                .ok()
+        });
+        if let Some(t) = t {
+            if best.as_ref().is_none_or(|(b, _)| t > *b) {
+                best = Some((t, path));
+            }
+        }
+    }
+    best.map(|(_, p)| p)
+        .ok_or_else(|| anyhow!("no snapshot in {}", report.display()))
 }

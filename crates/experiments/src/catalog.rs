@@ -7,9 +7,12 @@ use crate::run::Pose;
 use crate::stats::*;
 use crate::{Check, Runs};
 
+/// The `file` of a [`Figure`] that is the run's last snapshot, whatever its duration.
+pub const END_SNAPSHOT: &str = "snapshot-end.png";
+
 /// A figure of docs/experiments.md drawn from one run: `swarm-launch report` writes
-/// `report/<file>` in the run directory (snapshots from `at`), copied to
-/// `docs/img/<name>`.
+/// `report/<file>` in the run directory (snapshots from `at`; [`END_SNAPSHOT`] for the
+/// last one), copied to `docs/img/<name>`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Figure {
     pub scenario: &'static str,
@@ -649,7 +652,7 @@ pub fn catalog() -> Vec<Experiment> {
             scenarios: &["fig16-spread-rd1.0"],
             claim: "mean separation 1.43 m, std < 3 %; the swarm stops",
             at: &[],
-            figures: &[Figure { scenario: "fig16-spread-rd1.0", file: "snapshot-20.0.png", name: "fig16-rd1.0.png" }],
+            figures: &[Figure { scenario: "fig16-spread-rd1.0", file: END_SNAPSHOT, name: "fig16-rd1.0.png" }],
             checks: fig16_rd10,
         },
         Experiment {
@@ -659,7 +662,7 @@ pub fn catalog() -> Vec<Experiment> {
             claim: "mean separation 1.75 m, std < 3 %; the swarm stops",
             at: &[],
             figures: &[
-                Figure { scenario: "fig16-spread-rd1.6", file: "snapshot-20.0.png", name: "fig16-rd1.6.png" },
+                Figure { scenario: "fig16-spread-rd1.6", file: END_SNAPSHOT, name: "fig16-rd1.6.png" },
                 Figure { scenario: "fig16-spread-rd1.6", file: "separation.png", name: "fig17-separation.png" },
             ],
             checks: fig16_rd16,
@@ -712,7 +715,7 @@ pub fn catalog() -> Vec<Experiment> {
             scenarios: &["fig24-leader"],
             claim: "the leader stays linked to all members",
             at: &[],
-            figures: &[Figure { scenario: "fig24-leader", file: "snapshot-20.0.png", name: "fig24-leader.png" }],
+            figures: &[Figure { scenario: "fig24-leader", file: END_SNAPSHOT, name: "fig24-leader.png" }],
             checks: fig24,
         },
         Experiment {
@@ -722,7 +725,7 @@ pub fn catalog() -> Vec<Experiment> {
             claim: "87 nodes, 128 m², λ 0.68 /m², mean speed → 0.24 m/s, separation 1.8 m ± 8 %",
             at: &[],
             figures: &[
-                Figure { scenario: "sim1.1-deployment", file: "snapshot-90.0.png", name: "sim1.1-end.png" },
+                Figure { scenario: "sim1.1-deployment", file: END_SNAPSHOT, name: "sim1.1-end.png" },
                 Figure { scenario: "sim1.1-deployment", file: "coverage_vs_robots.png", name: "sim1.1-coverage-vs-robots.png" },
             ],
             checks: sim11,
@@ -753,7 +756,7 @@ pub fn catalog() -> Vec<Experiment> {
             at: &[15.0],
             figures: &[
                 Figure { scenario: "sim2.1-navigation", file: "snapshot-15.0.png", name: "sim2.1-t15.png" },
-                Figure { scenario: "sim2.1-navigation", file: "snapshot-40.0.png", name: "sim2.1-end.png" },
+                Figure { scenario: "sim2.1-navigation", file: END_SNAPSHOT, name: "sim2.1-end.png" },
             ],
             checks: sim21,
         },
@@ -763,7 +766,7 @@ pub fn catalog() -> Vec<Experiment> {
             scenarios: &["sim2.2-path-following"],
             claim: "a sequence along the track; speed kept near V_max",
             at: &[20.0],
-            figures: &[Figure { scenario: "sim2.2-path-following", file: "snapshot-20.0.png", name: "sim2.2-t20.png" }],
+            figures: &[Figure { scenario: "sim2.2-path-following", file: END_SNAPSHOT, name: "sim2.2-t20.png" }],
             checks: sim22,
         },
         Experiment {
@@ -772,7 +775,7 @@ pub fn catalog() -> Vec<Experiment> {
             scenarios: &["b1.5-circular-D20", "b1.5-circular-D10"],
             claim: "coverage ~200 / ~175 units², 3.75 / 10.25 neighbours",
             at: &[],
-            figures: &[Figure { scenario: "b1.5-circular-D20", file: "snapshot-100.0.png", name: "b1.5-D20.png" }],
+            figures: &[Figure { scenario: "b1.5-circular-D20", file: END_SNAPSHOT, name: "b1.5-D20.png" }],
             checks: b15,
         },
         Experiment {

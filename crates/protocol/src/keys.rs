@@ -113,8 +113,7 @@ impl Keys {
         format!("{}/ccl/params", self.prefix)
     }
 
-    /// `…/ccl/command`: the CCL's JSON command API (queryable; see [`crate::CclCommand`]).
-    /// Queryable of the CCL: world-sim's lockstep round ([`crate::CclRound`]).
+    /// `…/ccl/round`: queryable of the CCL, world-sim's lockstep round ([`crate::CclRound`]).
     pub fn ccl_round(&self) -> String {
         format!("{}/ccl/round", self.prefix)
     }
@@ -124,6 +123,7 @@ impl Keys {
         format!("{}/ccl/alive", self.prefix)
     }
 
+    /// `…/ccl/command`: the CCL's JSON command API (queryable; see [`crate::CclCommand`]).
     pub fn ccl_command(&self) -> String {
         format!("{}/ccl/command", self.prefix)
     }
