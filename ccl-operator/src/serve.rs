@@ -68,15 +68,35 @@ pub struct ServeArgs {
     pub log_file: Option<PathBuf>,
 }
 
-/// What is written to the state file.
+/// What is written to the state file: the run and the [`CclState`]'s fields. (Not a
+/// `#[serde(flatten)]`: flattening buffers the numbers and then refuses the u32 epoch.)
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Persisted {
     pub run: String,
-    #[serde(flatten)]
-    pub state: CclState,
+    pub params: crate::state::ParamState,
+    pub deploy: crate::deploy::DeployState,
+    /// Index of the next `[[ccl.at]]` change to apply.
+    pub timed_next: usize,
 }
 
 impl Persisted {
+    fn new(run: &str, state: CclState) -> Persisted {
+        Persisted {
+            run: run.to_string(),
+            params: state.params,
+            deploy: state.deploy,
+            timed_next: state.timed_next,
+        }
+    }
+
+    fn into_state(self) -> CclState {
+        CclState {
+            params: self.params,
+            deploy: self.deploy,
+            timed_next: self.timed_next,
+        }
+    }
+
     /// Read a state file; `Ok(None)` when there is none.
     pub fn load(path: &Path) -> anyhow::Result<Option<Persisted>> {
         match std::fs::read_to_string(path) {
@@ -173,8 +193,8 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let p = match Persisted::load(&state_path)? {
         Some(p) => {
             tracing::info!(
-                version = p.state.params.version,
-                injected = p.state.deploy.spent,
+                version = p.params.version,
+                injected = p.deploy.spent,
                 "resuming from {}",
                 state_path.display()
             );
@@ -186,22 +206,18 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
                 );
             }
             // Rendering it checks it the way the robots will.
-            p.state
-                .params
+            p.params
                 .param_set()
                 .map_err(|e| anyhow!("the state file holds an invalid set: {e}"))?;
             p
         }
-        None => Persisted {
-            run: keys.run().to_string(),
-            state: CclState::initial(&scenario),
-        },
+        None => Persisted::new(keys.run(), CclState::initial(&scenario)),
     };
     let session = open_session(&args.bus, Role::Member).await?;
     let lockstep = scenario.clock == ClockMode::Lockstep;
     let mut op = Operator {
         keys,
-        ccl: Ccl::new(&scenario, p.state),
+        ccl: Ccl::new(&scenario, p.into_state()),
         scenario,
         scenario_path: args.scenario.clone(),
         sets: args.set.clone(),
@@ -228,10 +244,7 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
 
 impl Operator {
     fn persist(&self) {
-        let p = Persisted {
-            run: self.keys.run().to_string(),
-            state: self.ccl.state.clone(),
-        };
+        let p = Persisted::new(self.keys.run(), self.ccl.state.clone());
         if let Err(e) = p.save(&self.state_path) {
             tracing::error!("{e:#}");
         }
@@ -719,5 +732,46 @@ async fn poll_world(session: Session, key: String, tx: tokio::sync::mpsc::Sender
                 Err(e) => tracing::debug!("bad world state: {e}"),
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fluidswarm_fdl::Guidance;
+    use fluidswarm_protocol::ParamStamp;
+
+    #[test]
+    fn the_state_file_round_trips_with_epoch_and_injected_nodes() {
+        let dir = std::env::temp_dir().join(format!("ccl-state-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("ccl-state.json");
+        let mut state = CclState {
+            params: crate::state::ParamState::initial(Default::default(), Guidance::None),
+            deploy: Default::default(),
+            timed_next: 2,
+        };
+        state.params.move_past(ParamStamp {
+            epoch: 3,
+            version: 9,
+        });
+        state.deploy.nodes.insert(
+            7,
+            crate::deploy::Injected {
+                entrance: 0,
+                t: 1.5,
+                spawn: [0.8, 6.0],
+                joined: Some(1.55),
+                forced: true,
+                given_up: false,
+            },
+        );
+        let p = Persisted::new("run-a", state.clone());
+        p.save(&path).expect("save");
+        let back = Persisted::load(&path).expect("load").expect("present");
+        assert_eq!(back, p);
+        assert_eq!(back.into_state(), state);
+        assert_eq!(state.params.epoch, 4, "a new epoch past the one seen");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -341,3 +341,33 @@ pub fn run_oracle(scenario: &Path, out: &Path, sets: &[&str]) {
         .expect("running swarm-launch");
     assert!(status.success(), "the in-process oracle failed");
 }
+
+/// `swarm-launch run` of `scenario` on the bus (world-sim, ccl-operator, one robot-node
+/// per robot) on a free port into `out`, without the report; panics with its stderr if
+/// it fails.
+pub fn bus_run(scenario: &Path, out: &Path, sets: &[&str]) {
+    let mut args = vec![
+        "run".to_string(),
+        scenario.display().to_string(),
+        "--quiet".into(),
+        "--no-report".into(),
+        "--listen".into(),
+        format!("tcp/127.0.0.1:{}", free_port()),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    for s in sets {
+        args.extend(["--set".to_string(), s.to_string()]);
+    }
+    let o = Command::new(bin("swarm-launch"))
+        .args(&args)
+        .stdin(Stdio::null())
+        .output()
+        .expect("running swarm-launch");
+    assert!(
+        o.status.success(),
+        "bus run of {} failed: {}",
+        scenario.display(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

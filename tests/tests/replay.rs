@@ -5,34 +5,7 @@
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use fluidswarm_tests::{bin, free_port, run_oracle, scratch, serial, summary, workspace, Csv};
-
-/// `swarm-launch run` of `scenario` on the bus (world-sim, ccl-operator, robot-nodes).
-fn bus_run(scenario: &Path, out: &Path, sets: &[&str]) {
-    let mut args = vec![
-        "run".to_string(),
-        scenario.display().to_string(),
-        "--quiet".into(),
-        "--no-report".into(),
-        "--listen".into(),
-        format!("tcp/127.0.0.1:{}", free_port()),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    for s in sets {
-        args.extend(["--set".to_string(), s.to_string()]);
-    }
-    let o = Command::new(bin("swarm-launch"))
-        .args(&args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("running swarm-launch");
-    assert!(
-        o.status.success(),
-        "bus run failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
+use fluidswarm_tests::{bin, bus_run, run_oracle, scratch, serial, summary, workspace, Csv};
 
 fn same_file(a: &Path, b: &Path) -> bool {
     std::fs::read(a).expect("read a") == std::fs::read(b).expect("read b")
@@ -162,4 +135,28 @@ fn in_process_refuses_faults_and_a_realtime_clock_naming_them() {
             "{set}: `{needle}` not named in: {err}"
         );
     }
+}
+
+#[test]
+fn a_ccl_killed_in_lockstep_leaves_the_world_going_and_the_run_marked_irreproducible() {
+    let _serial = serial();
+    let dir = scratch("replay-ccl-kill");
+    let scenario = workspace().join("launch/scenarios/sim1.1-deployment.toml");
+    let out = dir.join("run");
+    bus_run(
+        &scenario,
+        &out,
+        &[
+            "duration=8",
+            "faults=[{t = 3.0, kind = \"restart\", process = \"ccl-operator\", seconds = 1.0}]",
+        ],
+    );
+    let s = summary(&out);
+    assert_eq!(s["end_reason"], "duration", "{s}");
+    assert_eq!(s["reproducible"], false, "{s}");
+    let reasons = s["irreproducible"].to_string();
+    assert!(
+        reasons.contains("CCL"),
+        "the reason names the CCL: {reasons}"
+    );
 }

@@ -6,8 +6,8 @@
 
 use std::sync::OnceLock;
 
-use fluidswarm_experiments::Check;
-use fluidswarm_tests::{scratch, workspace};
+use fluidswarm_experiments::{catalog, Check, Run, Runs};
+use fluidswarm_tests::{bus_run, scratch, serial, summary, workspace};
 use swarm_launch::experiments::{ExperimentsArgs, Outcome};
 
 fn outcome() -> &'static Outcome {
@@ -43,6 +43,39 @@ fn assert_row(id: &str) {
         e.title,
         e.claim
     );
+}
+
+/// The same row from a lockstep bus run: world-sim, ccl-operator injecting real
+/// robot-node processes, the robots on zenoh.
+#[test]
+fn sim1_1_on_the_bus_holds_the_same_bands() {
+    let _serial = serial();
+    let dir = scratch("thesis-bus");
+    let out = dir.join("sim1.1-deployment");
+    bus_run(
+        &workspace().join("launch/scenarios/sim1.1-deployment.toml"),
+        &out,
+        &[],
+    );
+    assert_eq!(summary(&out)["reproducible"], true, "{}", summary(&out));
+    let mut runs = Runs::new();
+    runs.insert(
+        "sim1.1-deployment".into(),
+        Run::read(&out).expect("bus run"),
+    );
+    let e = catalog()
+        .into_iter()
+        .find(|e| e.id == "sim1.1")
+        .expect("sim1.1");
+    let checks = (e.checks)(&runs).expect("checks");
+    for c in &checks {
+        eprintln!(
+            "bus sim1.1: {} = {} in [{}, {}]",
+            c.name, c.value, c.lo, c.hi
+        );
+    }
+    let bad: Vec<&Check> = checks.iter().filter(|c| !c.holds()).collect();
+    assert!(bad.is_empty(), "outside the band on the bus: {bad:#?}");
 }
 
 #[test]

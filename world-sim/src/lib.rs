@@ -159,17 +159,22 @@ struct CclLink {
     last_round: Option<u64>,
 }
 
+/// Whether the CCL's round is due at `tick`: before the first round, at the tick the last
+/// decision named, or [`MAX_ROUND_GAP_TICKS`] after the last round. The in-process oracle
+/// keeps the same schedule.
+pub fn round_due(last_round: Option<u64>, next_round: Option<u64>, tick: u64) -> bool {
+    match last_round {
+        None => true,
+        Some(last) => {
+            next_round.is_some_and(|n| n <= tick)
+                || tick >= last.saturating_add(MAX_ROUND_GAP_TICKS)
+        }
+    }
+}
+
 impl CclLink {
     fn due(&self, tick: u64) -> bool {
-        if !self.alive || self.lost {
-            return false;
-        }
-        match self.last_round {
-            None => true,
-            Some(last) => {
-                self.next_round.is_some_and(|n| n <= tick) || tick >= last + MAX_ROUND_GAP_TICKS
-            }
-        }
+        self.alive && !self.lost && round_due(self.last_round, self.next_round, tick)
     }
 }
 
@@ -400,14 +405,21 @@ impl<'s> World<'s> {
             }
             Event::Output(o) => return Some(o),
             Event::Ccl(up) => {
+                let tick = self.sim.tick();
+                let mut gone = false;
                 if let Some(link) = &mut self.ccl {
-                    info!(up, "the CCL's liveliness token changed");
-                    if up && link.lost {
+                    info!(up, tick, "the CCL's liveliness token changed");
+                    if up && (link.lost || link.last_round.is_some()) {
                         // Back after a restart: asked again from the next tick on.
                         link.lost = false;
                         link.last_round = None;
                     }
+                    // Once rounds ran, a CCL that goes away misses decisions.
+                    gone = !up && link.alive && link.last_round.is_some();
                     link.alive = up;
+                }
+                if gone {
+                    self.irreproducible(format!("the CCL went away at tick {tick}"));
                 }
             }
         }
