@@ -26,10 +26,6 @@ use serde_json::{json, Value};
 use crate::deploy::DeployState;
 use crate::state::ParamState;
 
-/// In lockstep the world asks at least this often, so an operator's command takes
-/// effect within a second of sim time at Δt = 0.05 even when nothing is scheduled.
-pub const MAX_ROUND_GAP_TICKS: u64 = 20;
-
 /// What the CCL keeps between rounds (and in its state file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CclState {
@@ -108,12 +104,6 @@ impl Ccl {
     /// The current parameter set (rendering it validates it).
     pub fn param_set(&self) -> Result<ParamSet, String> {
         self.state.params.param_set()
-    }
-
-    /// The first round: tick 0, so the scenario's changes at t = 0 and the first
-    /// injections happen before the first frame.
-    pub fn first_round(&self) -> u64 {
-        0
     }
 
     /// One decision at the world's tick (see the module doc).

@@ -13,7 +13,7 @@ use ccl_operator::rounds::{Ccl, CclState};
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use robot_node::Brain;
-use world_sim::{Recorder, Summary, MAX_ROUND_GAP_TICKS};
+use world_sim::{Recorder, Summary};
 
 /// What the oracle cannot run, or `Ok`.
 pub fn supported(scenario: &Scenario) -> anyhow::Result<()> {
@@ -44,7 +44,7 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
         brains.insert(id, brain(id)?);
     }
     // The CCL as swarm-launch starts it with every bus run: its rounds at the ticks its
-    // decisions name (and at least every MAX_ROUND_GAP_TICKS, as world-sim asks).
+    // decisions name, on world-sim's schedule (`world_sim::round_due`).
     let mut ccl = Ccl::new(scenario, CclState::initial(scenario));
     let mut set = ccl.param_set().map_err(|e| anyhow!("the CCL's set: {e}"))?;
     let mut next_round: Option<u64> = None;
@@ -69,13 +69,7 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
                 }
             }
         }
-        let due = match last_round {
-            None => true,
-            Some(last) => {
-                next_round.is_some_and(|n| n <= tick) || tick >= last + MAX_ROUND_GAP_TICKS
-            }
-        };
-        if due {
+        if world_sim::round_due(last_round, next_round, tick) {
             let d = ccl.round(&sim.state());
             last_round = Some(tick);
             next_round = d.next_round;
