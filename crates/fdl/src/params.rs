@@ -90,8 +90,9 @@ pub enum IsolatedRule {
     /// (48) as written: V = 0 whenever Ω_i = ∅, body force or not.
     Stop,
     /// V = 0 when Ω_i = ∅ unless a body force of at least `isolated_force_min` acts; then
-    /// V = F·(v + a·Δt) as for a robot with neighbours, with F over the neighbours heard
-    /// and F = 0 when none is heard.
+    /// the robot integrates v + a·Δt as one with neighbours would, and F over the
+    /// neighbours heard damps all of it but the component toward their centroid (F = 0
+    /// when none is heard).
     #[default]
     Guided,
 }

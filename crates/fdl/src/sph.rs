@@ -285,6 +285,10 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     diag.damping = f;
     if f == 0.0 {
         v = Vector2::zeros();
+    } else if support.is_empty() {
+        // Guided with an empty support domain: the brake acts on motion that weakens the
+        // links; moving toward the neighbours heard is not damped (docs/model.md §4.18).
+        v = damp_away(v, f, &heard);
     } else {
         v *= f;
     }
@@ -304,6 +308,24 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
         velocity: v,
         flow,
         diagnostics: diag,
+    }
+}
+
+/// `v` with F applied to all of it except its component toward the centroid of the
+/// neighbours heard (all of it when that centroid is the robot's own position).
+fn damp_away(v: Vector2<f64>, f: f64, heard: &[&Neighbor]) -> Vector2<f64> {
+    let c: Vector2<f64> =
+        heard.iter().map(|n| n.rel_pos).sum::<Vector2<f64>>() / heard.len().max(1) as f64;
+    let n = c.norm();
+    if !(n > 1e-9) {
+        return v * f;
+    }
+    let u = c / n;
+    let along = v.dot(&u);
+    if along > 0.0 {
+        u * along + (v - u * along) * f
+    } else {
+        v * f
     }
 }
 

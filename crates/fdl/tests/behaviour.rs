@@ -184,9 +184,10 @@ fn an_empty_support_domain_stops_the_robot_even_when_moving() {
 #[test]
 fn a_body_force_moves_a_robot_with_an_empty_support_domain() {
     let p = FluidParams::default(); // R_d = 1.6, R_c = 2.4, D = 14, a_max = 2, Δt = 0.05
+                                    // The one neighbour heard is behind: moving on weakens the link, F damps all of it.
     let far = [neighbor(
         1,
-        Vector2::new(2.0, 0.0),
+        Vector2::new(-2.0, 0.0),
         Vector2::zeros(),
         flow(0.2, 1.0),
     )];
@@ -204,6 +205,28 @@ fn a_body_force_moves_a_robot_with_an_empty_support_domain() {
     assert_eq!(out.velocity.y, 0.0);
     assert!((out.diagnostics.damping - f).abs() < 1e-12);
     assert_eq!(out.diagnostics.support_neighbors, 0);
+
+    // The neighbour ahead at 45°: the component toward it is not damped, the rest is.
+    let ahead = [neighbor(
+        1,
+        Vector2::new(1.5, 1.5),
+        Vector2::zeros(),
+        flow(0.2, 1.0),
+    )];
+    let mut j = input(&ahead, &[]);
+    j.velocity = Vector2::new(1.0, 0.0);
+    j.body_force = Vector2::new(3.0, 0.0);
+    let out = step(&p, &j);
+    let f45 = 1.0 - (1.5f64.hypot(1.5) / 2.4).powi(14);
+    let u = Vector2::new(1.0, 1.0) / 2f64.sqrt();
+    let v = Vector2::new(1.1, 0.0);
+    let along = v.dot(&u);
+    let want = u * along + (v - u * along) * f45;
+    assert!(
+        (out.velocity - want).norm() < 1e-12,
+        "{:?} vs {want:?}",
+        out.velocity
+    );
 
     // Below `isolated_force_min`: no body force, the robot stops as (48) says.
     i.body_force = Vector2::new(0.04, 0.0);
