@@ -46,51 +46,8 @@ fn font() -> anyhow::Result<()> {
     .map_err(|e| anyhow!(e))
 }
 
-/// A CSV of numbers with a header.
-#[derive(Debug, Clone, Default)]
-pub struct Table {
-    pub header: Vec<String>,
-    pub rows: Vec<Vec<f64>>,
-}
-
-impl Table {
-    /// Read `path`; cells that are not numbers become NaN (and are skipped when drawn).
-    pub fn read(path: &Path) -> anyhow::Result<Table> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let mut lines = text.lines();
-        let header: Vec<String> = lines
-            .next()
-            .ok_or_else(|| anyhow!("{} is empty", path.display()))?
-            .split(',')
-            .map(str::to_string)
-            .collect();
-        let rows = lines
-            .filter(|l| !l.trim().is_empty())
-            .map(|l| {
-                l.split(',')
-                    .map(|c| c.parse().unwrap_or(f64::NAN))
-                    .collect()
-            })
-            .collect();
-        Ok(Table { header, rows })
-    }
-
-    /// Values of column `name`, or an error naming the columns there are.
-    pub fn column(&self, name: &str) -> anyhow::Result<Vec<f64>> {
-        let i = self.header.iter().position(|h| h == name).ok_or_else(|| {
-            anyhow!(
-                "no column `{name}`; the columns are {}",
-                self.header.join(", ")
-            )
-        })?;
-        Ok(self
-            .rows
-            .iter()
-            .map(|r| r.get(i).copied().unwrap_or(f64::NAN))
-            .collect())
-    }
-}
+/// A CSV of numbers with a header (one reader for reports and experiments).
+pub use fluidswarm_experiments::run::Table;
 
 /// One line of a plot.
 struct Series<'a> {

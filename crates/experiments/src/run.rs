@@ -43,6 +43,16 @@ impl Table {
             )
         })
     }
+
+    /// Values of column `name` (NaN where a row is short).
+    pub fn column(&self, name: &str) -> anyhow::Result<Vec<f64>> {
+        let i = self.col(name)?;
+        Ok(self
+            .rows
+            .iter()
+            .map(|r| r.get(i).copied().unwrap_or(f64::NAN))
+            .collect())
+    }
 }
 
 /// One robot at one tick.

@@ -317,7 +317,7 @@ fn damp_away(v: Vector2<f64>, f: f64, heard: &[&Neighbor]) -> Vector2<f64> {
     let c: Vector2<f64> =
         heard.iter().map(|n| n.rel_pos).sum::<Vector2<f64>>() / heard.len().max(1) as f64;
     let n = c.norm();
-    if !(n > 1e-9) {
+    if !n.is_finite() || n <= 1e-9 {
         return v * f;
     }
     let u = c / n;
