@@ -65,32 +65,45 @@ async fn members_talk_through_the_hub() -> Result<()> {
         let got = got.ok_or_else(|| anyhow!("b's publication never reached a"))?;
         ensure!(&*got.payload().to_bytes() == b"hello");
 
-        // Liveliness: b sees a's token.
-        let replies = b
-            .liveliness()
-            .get("bustest/alive/*")
-            .timeout(Duration::from_secs(2))
-            .await
-            .map_err(z)?;
+        // Liveliness: b sees a's token (asked again while a's declaration may still be
+        // on its way through the hub).
         let mut tokens = Vec::new();
-        while let Ok(r) = timeout(WAIT, replies.recv_async()).await? {
-            if let Ok(s) = r.result() {
-                tokens.push(s.key_expr().to_string());
+        for _ in 0..50 {
+            let replies = b
+                .liveliness()
+                .get("bustest/alive/*")
+                .timeout(Duration::from_millis(500))
+                .await
+                .map_err(z)?;
+            while let Ok(r) = timeout(WAIT, replies.recv_async()).await? {
+                if let Ok(s) = r.result() {
+                    tokens.push(s.key_expr().to_string());
+                }
+            }
+            if !tokens.is_empty() {
+                break;
             }
         }
         ensure!(tokens == ["bustest/alive/a"], "{tokens:?}");
 
-        // Query: b's get answered by a's queryable.
-        let replies = b
-            .get("bustest/q")
-            .timeout(Duration::from_secs(2))
-            .await
-            .map_err(z)?;
+        // Query: b's get answered by a's queryable (again, until the queryable's
+        // declaration has reached b).
         let mut answers = Vec::new();
-        while let Ok(r) = timeout(WAIT, replies.recv_async()).await? {
-            if let Ok(s) = r.result() {
-                answers.push(s.payload().to_bytes().to_vec());
+        for _ in 0..50 {
+            let replies = b
+                .get("bustest/q")
+                .timeout(Duration::from_millis(500))
+                .await
+                .map_err(z)?;
+            while let Ok(r) = timeout(WAIT, replies.recv_async()).await? {
+                if let Ok(s) = r.result() {
+                    answers.push(s.payload().to_bytes().to_vec());
+                }
             }
+            if !answers.is_empty() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
         }
         ensure!(answers == [b"answer".to_vec()], "{answers:?}");
 
