@@ -321,49 +321,52 @@ pub fn sim_time(metrics: &Path) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// Run `scenario` with `sets` through `swarm-launch run --in-process` into `out` (the
-/// oracle a bus run is compared with) and wait for it.
-pub fn run_oracle(scenario: &Path, out: &Path, sets: &[&str]) {
+/// `swarm-launch run SCENARIO --quiet --out OUT` plus `flags` and `--set`s; its output.
+fn launch_run(
+    scenario: &Path,
+    out: &Path,
+    flags: &[String],
+    sets: &[&str],
+) -> std::process::Output {
     let mut args = vec![
         "run".to_string(),
         scenario.display().to_string(),
-        "--in-process".into(),
         "--quiet".into(),
         "--out".into(),
         out.display().to_string(),
     ];
+    args.extend_from_slice(flags);
     for s in sets {
         args.extend(["--set".to_string(), s.to_string()]);
     }
-    let status = Command::new(bin("swarm-launch"))
+    Command::new(bin("swarm-launch"))
         .args(&args)
-        .status()
-        .expect("running swarm-launch");
-    assert!(status.success(), "the in-process oracle failed");
+        .stdin(Stdio::null())
+        .output()
+        .expect("running swarm-launch")
+}
+
+/// Run `scenario` with `sets` through `swarm-launch run --in-process` into `out` (the
+/// oracle a bus run is compared with) and wait for it.
+pub fn run_oracle(scenario: &Path, out: &Path, sets: &[&str]) {
+    let o = launch_run(scenario, out, &["--in-process".into()], sets);
+    assert!(
+        o.status.success(),
+        "the in-process oracle failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 /// `swarm-launch run` of `scenario` on the bus (world-sim, ccl-operator, one robot-node
 /// per robot) on a free port into `out`, without the report; panics with its stderr if
 /// it fails.
 pub fn bus_run(scenario: &Path, out: &Path, sets: &[&str]) {
-    let mut args = vec![
-        "run".to_string(),
-        scenario.display().to_string(),
-        "--quiet".into(),
-        "--no-report".into(),
+    let flags = [
+        "--no-report".to_string(),
         "--listen".into(),
         format!("tcp/127.0.0.1:{}", free_port()),
-        "--out".into(),
-        out.display().to_string(),
     ];
-    for s in sets {
-        args.extend(["--set".to_string(), s.to_string()]);
-    }
-    let o = Command::new(bin("swarm-launch"))
-        .args(&args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("running swarm-launch");
+    let o = launch_run(scenario, out, &flags, sets);
     assert!(
         o.status.success(),
         "bus run of {} failed: {}",

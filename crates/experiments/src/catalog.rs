@@ -72,6 +72,17 @@ fn dip_and_recovery(r: &crate::Run, t_event: f64) -> (f64, f64) {
     (after / before, back - t_event)
 }
 
+/// The radio graph is one component at the end of the run.
+fn one_component(r: &crate::Run, thesis: &str) -> Check {
+    Check::new(
+        "radio components at the end",
+        thesis,
+        metric_end(r, "components"),
+        1.0,
+        1.0,
+    )
+}
+
 fn spread(
     runs: &Runs,
     name: &str,
@@ -103,13 +114,7 @@ fn spread(
             0.0,
             0.02,
         ),
-        Check::new(
-            "radio components at the end",
-            "1",
-            metric_end(r, "components"),
-            1.0,
-            1.0,
-        ),
+        one_component(r, "1"),
     ])
 }
 
@@ -272,13 +277,7 @@ fn fig21(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.0,
             2.0,
         ),
-        Check::new(
-            "radio components at the end",
-            "one body",
-            metric_end(r, "components"),
-            1.0,
-            1.0,
-        ),
+        one_component(r, "one body"),
     ])
 }
 
@@ -292,13 +291,7 @@ fn fig24(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.0,
             6.0,
         ),
-        Check::new(
-            "radio components at the end",
-            "1",
-            metric_end(r, "components"),
-            1.0,
-            1.0,
-        ),
+        one_component(r, "1"),
     ])
 }
 
@@ -422,13 +415,7 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             15.0,
             100.0,
         ),
-        Check::new(
-            "radio components at the end",
-            "1",
-            metric_end(r, "components"),
-            1.0,
-            1.0,
-        ),
+        one_component(r, "1"),
     ])
 }
 
