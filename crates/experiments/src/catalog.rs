@@ -72,6 +72,22 @@ fn dip_and_recovery(r: &crate::Run, t_event: f64) -> (f64, f64) {
     (after / before, back - t_event)
 }
 
+/// Robots destroyed by the run's `destroy` events.
+fn destroyed(r: &crate::Run) -> usize {
+    r.events
+        .iter()
+        .filter(|e| e.1 == "destroy")
+        .map(|e| e.2)
+        .sum()
+}
+
+/// The last recorded frame.
+fn last_frame(r: &crate::Run) -> anyhow::Result<&crate::run::Frame> {
+    r.frames
+        .last()
+        .ok_or_else(|| anyhow::anyhow!("the run has no poses"))
+}
+
 /// The radio graph is one component at the end of the run.
 fn one_component(r: &crate::Run, thesis: &str) -> Check {
     Check::new(
@@ -257,7 +273,7 @@ fn fig21(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         [35.3, 9.6],
         [48.0, 17.0],
     ];
-    let end = r.frames.last().ok_or_else(|| anyhow::anyhow!("no poses"))?;
+    let end = last_frame(r)?;
     let track = mean(
         frames(r, 10.0, f64::INFINITY)
             .flat_map(|f| f.robots.iter().map(|p| polyline_distance(p.p, &path))),
@@ -362,7 +378,7 @@ fn b37(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 
 fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "sim1.1-deployment")?;
-    let end = r.frames.last().ok_or_else(|| anyhow::anyhow!("no poses"))?;
+    let end = last_frame(r)?;
     let density = mean(
         r.series("robots")?
             .iter()
@@ -449,14 +465,9 @@ fn sim12(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 
 fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "sim1.3-destroyed-obstacle")?;
-    let destroyed = r
-        .events
-        .iter()
-        .filter(|e| e.1 == "destroy")
-        .map(|e| e.2)
-        .sum::<usize>();
+    let destroyed = destroyed(r);
     let (dip, back) = dip_and_recovery(r, 60.0);
-    let end = r.frames.last().ok_or_else(|| anyhow::anyhow!("no poses"))?;
+    let end = last_frame(r)?;
     Ok(vec![
         Check::new(
             "nodes destroyed at t = 60 s",
@@ -498,7 +509,7 @@ fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 
 fn sim21(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "sim2.1-navigation")?;
-    let end = r.frames.last().ok_or_else(|| anyhow::anyhow!("no poses"))?;
+    let end = last_frame(r)?;
     let at20 = first_crossing_y(r, 20.0);
     let above = at20.iter().filter(|y| **y > 9.3).count() as f64;
     let below = at20.iter().filter(|y| **y <= 9.3).count() as f64;
@@ -590,12 +601,7 @@ fn b26(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 
 fn b29(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "b2.9-collapse")?;
-    let destroyed = r
-        .events
-        .iter()
-        .filter(|e| e.1 == "destroy")
-        .map(|e| e.2)
-        .sum::<usize>();
+    let destroyed = destroyed(r);
     let (dip, back) = dip_and_recovery(r, 100.0);
     let before = metric_at(r, "coverage_m2", 100.0);
     Ok(vec![
