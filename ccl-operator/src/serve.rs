@@ -61,6 +61,10 @@ pub struct ServeArgs {
     /// robot-node binary for injection (default: next to this binary).
     #[arg(long, value_name = "FILE")]
     pub robot_node: Option<PathBuf>,
+    /// Directory of robots' own zenoh configurations (`robot-<id>.json5`, from an access
+    /// directory): an injected robot gets its own credentials, never the operator's.
+    #[arg(long, value_name = "DIR")]
+    pub robot_configs: Option<PathBuf>,
     #[command(flatten)]
     pub bus: BusArgs,
     /// Log to this file instead of stderr.
@@ -156,6 +160,7 @@ struct Operator {
     state_path: PathBuf,
     logs: PathBuf,
     node_bin: PathBuf,
+    robot_configs: Option<PathBuf>,
     ccl: Ccl,
     mon: Monitor,
     children: Children,
@@ -225,6 +230,7 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         state_path,
         logs,
         node_bin,
+        robot_configs: args.robot_configs.clone(),
         mon: Monitor::default(),
         children: Children::default(),
         spawner: Spawner::new()?,
@@ -565,8 +571,26 @@ impl Operator {
         for c in &self.bus.connect {
             args.extend(["--connect".to_string(), c.clone()]);
         }
-        if let Some(z) = &self.bus.zenoh_config {
-            args.extend(["--zenoh-config".to_string(), z.display().to_string()]);
+        match (&self.robot_configs, &self.bus.zenoh_config) {
+            (Some(dir), _) => {
+                let own = dir.join(format!("{}.json5", fluidswarm_protocol::Role::Robot(id)));
+                if !own.is_file() {
+                    tracing::error!(
+                        robot = id,
+                        "no credentials for robot {id} in {}: not injected",
+                        dir.display()
+                    );
+                    self.ccl.give_up(id);
+                    return;
+                }
+                args.extend(["--zenoh-config".to_string(), own.display().to_string()]);
+            }
+            // Without access control the operator's own configuration (endpoints, TLS)
+            // is all a robot needs.
+            (None, Some(z)) => {
+                args.extend(["--zenoh-config".to_string(), z.display().to_string()]);
+            }
+            (None, None) => {}
         }
         args.extend(["--log-file".to_string(), log.display().to_string()]);
         match self.spawner.spawn(&self.node_bin, args, &log).await {

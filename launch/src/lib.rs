@@ -14,6 +14,7 @@
 //!
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
+pub mod access;
 pub mod bench;
 pub mod experiments;
 pub mod faults;
@@ -90,6 +91,9 @@ pub enum Command {
     /// One echo client of `bench` (started by it).
     #[command(hide = true)]
     EchoClient(bench::EchoClientArgs),
+    /// Credentials and access control for runs started by hand or over several hosts.
+    #[command(subcommand)]
+    Access(access::AccessCommand),
     /// Validate a scenario (schema, ranges, terrain image) without starting anything.
     Check {
         scenario: PathBuf,
@@ -133,6 +137,8 @@ pub struct RunArgs {
     /// Snapshot times [s] for the report, besides the end (comma-separated).
     #[arg(long, value_delimiter = ',', value_name = "T,...")]
     pub at: Vec<f64>,
+    #[command(flatten)]
+    pub access: access::AccessArgs,
 }
 
 /// Draw the report of a finished run unless `--no-report`; a failure to draw is a
@@ -171,7 +177,7 @@ pub fn check(scenario: &Path, set: &[String]) -> anyhow::Result<Scenario> {
 }
 
 /// A run name from a directory name: the characters a key expression chunk allows.
-fn run_name_for(dir: &Path) -> String {
+pub(crate) fn run_name_for(dir: &Path) -> String {
     let raw = dir
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
@@ -206,11 +212,15 @@ fn default_out(scenario: &Scenario) -> PathBuf {
     PathBuf::from("runs").join(format!("{name}-{secs}"))
 }
 
-/// `host:port` of a `tcp/host:port` endpoint.
+/// `host:port` of a `tcp/host:port` or `tls/host:port` endpoint (TLS runs over TCP, so
+/// the same address tells when the hub listens).
 fn tcp_addr(endpoint: &str) -> anyhow::Result<String> {
-    let rest = endpoint.strip_prefix("tcp/").ok_or_else(|| {
-        anyhow!("--listen {endpoint}: only tcp/<host>:<port> endpoints are supported")
-    })?;
+    let rest = endpoint
+        .strip_prefix("tcp/")
+        .or_else(|| endpoint.strip_prefix("tls/"))
+        .ok_or_else(|| {
+            anyhow!("--listen {endpoint}: only tcp/<host>:<port> and tls/<host>:<port> endpoints are supported")
+        })?;
     let addr = rest.split('#').next().unwrap_or(rest);
     Ok(addr.to_string())
 }
@@ -258,7 +268,11 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     let sets = args.overrides();
     let scenario = check(&args.scenario, &sets)?;
     let dir = args.out.clone().unwrap_or_else(|| default_out(&scenario));
-    let run_name = args.run.clone().unwrap_or_else(|| run_name_for(&dir));
+    let run_name = match (&args.run, access::RunAccess::run_name_of(&args.access)?) {
+        (Some(r), _) => r.clone(),
+        (None, Some(r)) => r,
+        (None, None) => run_name_for(&dir),
+    };
     Keys::new(&run_name).map_err(|e| anyhow!("--run {run_name}: {e}"))?;
 
     if args.in_process {
@@ -290,6 +304,8 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             "something already listens on {addr} (another run?); pass --listen tcp/127.0.0.1:<free port>"
         );
     }
+    let access =
+        access::RunAccess::prepare(&args.access, &run_name, &args.listen, &scenario, &dir)?;
     let mut children = Children::default();
     let world_log = logs.join("world-sim.log");
     // The operator started below takes part in world-sim's lockstep rounds (`--ccl`).
@@ -302,6 +318,8 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         "--log-file".into(),
         world_log.display().to_string(),
     ]);
+    let mut world_args = world_args;
+    world_args.extend(access.world()?);
     children.push(spawn("world-sim", &world_bin, &world_args, &world_log)?);
     wait_for_port(&addr, &mut children, &world_log).await?;
 
@@ -319,6 +337,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         "--log-file".into(),
         ccl_log.display().to_string(),
     ]));
+    ccl_args.extend(access.ccl()?);
     children.push(spawn("ccl-operator", &ccl_bin, &ccl_args, &ccl_log)?);
     let ready = Instant::now() + Duration::from_secs(5);
     while !dir.join("ccl-state.json").is_file() && Instant::now() < ready {
@@ -337,7 +356,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     for id in 0..scenario.robots.count {
         robot_index.insert(id, children.procs.len());
         let log = logs.join(format!("robot-{id}.log"));
-        let node_args = common(&[
+        let mut node_args = common(&[
             "--id".into(),
             id.to_string(),
             "--connect".into(),
@@ -345,6 +364,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             "--log-file".into(),
             log.display().to_string(),
         ]);
+        node_args.extend(access.robot(id)?);
         children.push(spawn(
             &format!("robot-node {id}"),
             &node_bin,

@@ -72,6 +72,13 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Access(cmd) => match swarm_launch::access::command(cmd) {
+            Ok(msg) => {
+                println!("{msg}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        },
         Command::Check { scenario, set } => match swarm_launch::check(&scenario, &set) {
             Ok(s) => {
                 println!(

@@ -1,52 +1,55 @@
-//! Access control: with zenoh's user/password authentication on world-sim's endpoint, a
-//! robot-node without credentials cannot join; with them it can.
+//! Access control by hand, as docs/deployment.md describes it: `swarm-launch access init`
+//! writes the run's credentials, world-sim is the hub with `hub.json5`, and each
+//! robot-node joins with its own file. A node without credentials, or with a wrong
+//! password, is refused at the handshake; one holding another robot's credentials opens
+//! a session but cannot announce the id it claims; with its own it joins and the run
+//! completes.
 
+use std::path::Path;
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{bin, free_port, scratch, serial, summary, workspace, Procs};
 
+/// zenoh's words when the hub closes a handshake it will not accept (as opposed to
+/// nothing listening, "Connection refused").
+fn refused_at_handshake(log: &str) -> bool {
+    log.contains("Received a close message") && log.contains("in response to an")
+}
+
 #[test]
-fn only_robots_with_credentials_join_an_authenticated_bus() {
+fn robots_join_with_their_own_credentials_only() {
     let _serial = serial();
     let dir = scratch("access");
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let credentials = dir.join("credentials.txt");
-    std::fs::write(&credentials, "robot:s3cret-robot\nworld:s3cret-world\n").expect("dictionary");
-    let hub = dir.join("hub.json5");
-    std::fs::write(
-        &hub,
-        format!(
-            "{{ transport: {{ auth: {{ usrpwd: {{ user: \"world\", password: \"s3cret-world\", \
-             dictionary_file: \"{}\" }} }} }} }}",
-            credentials.display()
-        ),
-    )
-    .expect("hub config");
-    let good = dir.join("robot.json5");
-    std::fs::write(
-        &good,
-        "{ transport: { auth: { usrpwd: { user: \"robot\", password: \"s3cret-robot\" } } } }",
-    )
-    .expect("robot config");
-    let bad = dir.join("intruder.json5");
-    std::fs::write(
-        &bad,
-        "{ transport: { auth: { usrpwd: { user: \"robot\", password: \"guess\" } } } }",
-    )
-    .expect("intruder config");
-
+    let run = format!("access{}", std::process::id());
     let scenario = workspace().join("launch/scenarios/spread.toml");
     let scenario = scenario.display().to_string();
-    let run = format!("access{}", std::process::id());
     let sets = [
         "--set",
-        "robots.count=1",
+        "robots.count=2",
         "--set",
         "duration=2",
         "--set",
-        "join_timeout_s=30",
+        "join_timeout_s=60",
     ];
+    let access = dir.join("access");
+    let init = Command::new(bin("swarm-launch"))
+        .args([
+            "access", "init", &scenario, "--run", &run, "--listen", &endpoint,
+        ])
+        .args(["--out", &access.display().to_string()])
+        .args(sets)
+        .output()
+        .expect("swarm-launch access init");
+    assert!(
+        init.status.success(),
+        "{}",
+        String::from_utf8_lossy(&init.stderr)
+    );
+    let robot_config = |id: u32| access.join(format!("robots/robot-{id}.json5"));
+
     let mut procs = Procs::default();
     let mut args: Vec<String> = [
         "--scenario",
@@ -56,7 +59,7 @@ fn only_robots_with_credentials_join_an_authenticated_bus() {
         "--listen",
         &endpoint,
         "--zenoh-config",
-        &hub.display().to_string(),
+        &access.join("hub.json5").display().to_string(),
         "--out",
         &dir.join("run").display().to_string(),
     ]
@@ -76,11 +79,12 @@ fn only_robots_with_credentials_join_an_authenticated_bus() {
         std::thread::sleep(Duration::from_millis(20));
     }
 
-    let node_args = |config: Option<&std::path::Path>| {
-        let mut v: Vec<String> = ["--id", "0", "--scenario", &scenario, "--run", &run]
+    let node_args = |id: u32, config: Option<&Path>| {
+        let mut v: Vec<String> = ["--scenario", &scenario, "--run", &run]
             .iter()
             .map(|s| s.to_string())
             .collect();
+        v.extend(["--id".to_string(), id.to_string()]);
         v.extend(["--connect".to_string(), endpoint.clone()]);
         if let Some(c) = config {
             v.extend(["--zenoh-config".to_string(), c.display().to_string()]);
@@ -88,37 +92,76 @@ fn only_robots_with_credentials_join_an_authenticated_bus() {
         v.extend(sets.iter().map(|s| s.to_string()));
         v
     };
-    // Without credentials, and with a wrong password: refused at the transport.
-    for (name, config) in [("anonymous", None), ("intruder", Some(bad.as_path()))] {
-        procs.spawn(
-            name,
-            &bin("robot-node"),
-            &node_args(config),
-            &dir.join(format!("{name}.log")),
-        );
+
+    // Without credentials, and with a wrong password: the hub closes the handshake.
+    let wrong = dir.join("wrong.json5");
+    let text = std::fs::read_to_string(robot_config(0)).expect("robot 0's file");
+    let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
+    v["transport"]["auth"]["usrpwd"]["password"] = "guess".into();
+    std::fs::write(&wrong, v.to_string()).expect("wrong password file");
+    for (name, config) in [("anonymous", None), ("wrong", Some(wrong.as_path()))] {
+        let log = dir.join(format!("{name}.log"));
+        procs.spawn(name, &bin("robot-node"), &node_args(0, config), &log);
         let status = procs.wait(name, Duration::from_secs(30));
-        let log = std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap_or_default();
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
         assert!(
             status.is_some_and(|s| !s.success()),
-            "{name} must not join: {status:?}\n{log}"
+            "{name} must not join: {status:?}\n{text}"
+        );
+        assert!(
+            refused_at_handshake(&text),
+            "{name} was not refused by the hub's authentication:\n{text}"
         );
     }
-    assert!(
-        procs.running().contains(&"world-sim".to_string()),
-        "world-sim is still waiting for a robot"
-    );
 
-    // With them it joins and the run completes.
+    // Robot 1's credentials claiming id 0: the session opens, but its token and hellos
+    // for id 0 are dropped by the hub, so world-sim never admits a body 0.
+    let impostor_log = dir.join("impostor.log");
     procs.spawn(
-        "robot",
+        "impostor",
         &bin("robot-node"),
-        &node_args(Some(&good)),
-        &dir.join("robot.log"),
+        &node_args(0, Some(&robot_config(1))),
+        &impostor_log,
     );
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(
+        procs.running().contains(&"impostor".to_string()),
+        "the impostor's session should open (its credentials are valid)"
+    );
+    let world = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        !world
+            .lines()
+            .any(|l| l.contains("robot joined") && l.contains("robot=0 ")),
+        "world-sim admitted the impostor:\n{world}"
+    );
+    procs.kill("impostor");
+
+    // Each with its own credentials: they join and the run completes.
+    for id in 0..2 {
+        let name = format!("robot{id}");
+        procs.spawn(
+            &name,
+            &bin("robot-node"),
+            &node_args(id, Some(&robot_config(id))),
+            &dir.join(format!("{name}.log")),
+        );
+    }
     let status = procs.wait("world-sim", Duration::from_secs(60));
-    assert!(status.is_some_and(|s| s.success()), "world-sim: {status:?}");
+    let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "world-sim: {status:?}\n{log}"
+    );
     let s = summary(&dir.join("run"));
-    assert_eq!(s["robots_start"], 1, "{s}");
+    assert_eq!(s["robots_start"], 2, "{s}");
     assert_eq!(s["ticks"], 40);
-    assert!(procs.wait("robot", Duration::from_secs(10)).is_some());
+    for id in 0..2 {
+        assert!(
+            procs
+                .wait(&format!("robot{id}"), Duration::from_secs(10))
+                .is_some(),
+            "robot {id} did not leave at the end"
+        );
+    }
 }

@@ -173,6 +173,16 @@ pub fn session_config(args: &BusArgs, role: Role) -> anyhow::Result<zenoh::Confi
             insert(&mut config, key, "false")?;
         }
     }
+    // zenoh reassembles up to 1 GiB by default before any decoder sees a byte; nothing
+    // of ours is longer than the world snapshot.
+    let max = "transport/link/rx/max_message_size";
+    if is_default(&config, max) {
+        insert(
+            &mut config,
+            max,
+            &fluidswarm_protocol::MAX_BUS_MESSAGE_BYTES.to_string(),
+        )?;
+    }
     Ok(config)
 }
 
@@ -389,6 +399,10 @@ mod tests {
         assert_eq!(json(&c, "connect/endpoints"), "[]");
         assert_eq!(json(&c, "scouting/multicast/enabled"), "false");
         assert_eq!(json(&c, "scouting/gossip/enabled"), "false");
+        assert_eq!(
+            json(&c, "transport/link/rx/max_message_size"),
+            fluidswarm_protocol::MAX_BUS_MESSAGE_BYTES.to_string()
+        );
         Ok(())
     }
 

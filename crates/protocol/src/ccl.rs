@@ -302,7 +302,7 @@ pub struct WorldState {
 impl WorldState {
     /// Parse and check a snapshot: finite numbers, time ≥ 0, dt > 0.
     pub fn from_json(bytes: &[u8]) -> Result<WorldState, String> {
-        if bytes.len() > crate::MAX_MESSAGE_BYTES * 16 {
+        if bytes.len() > crate::MAX_WORLD_STATE_BYTES {
             return Err(format!("world state of {} bytes is too large", bytes.len()));
         }
         let s: WorldState =

@@ -15,6 +15,11 @@ use crate::PROTOCOL_VERSION;
 /// Largest frame [`decode`] parses [bytes]. A frame with the maximum 1024 neighbours is
 /// about 120 KiB; anything bigger is a bug or an attack.
 pub const MAX_MESSAGE_BYTES: usize = 256 * 1024;
+/// Longest `world/state` snapshot (JSON): the largest message of the protocol.
+pub const MAX_WORLD_STATE_BYTES: usize = 16 * MAX_MESSAGE_BYTES;
+/// The largest message any key of the protocol carries; zenoh is told to drop anything
+/// longer before reassembling it (its own default is 1 GiB).
+pub const MAX_BUS_MESSAGE_BYTES: usize = MAX_WORLD_STATE_BYTES;
 /// Most neighbours one [`crate::SensorFrame`] may carry.
 pub const MAX_NEIGHBORS: usize = 1024;
 /// Most obstacle points one [`crate::SensorFrame`] may carry.

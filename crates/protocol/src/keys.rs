@@ -103,6 +103,16 @@ impl Keys {
         format!("{}/robot/*/hello", self.prefix)
     }
 
+    /// `…/robot/*/frame`: every robot's sensor frame (world-sim's grant).
+    pub fn all_frame(&self) -> String {
+        format!("{}/robot/*/frame", self.prefix)
+    }
+
+    /// `…/robot/*/stop`: every robot's stop key (world-sim's grant).
+    pub fn all_stop(&self) -> String {
+        format!("{}/robot/*/stop", self.prefix)
+    }
+
     /// `…/robot/*/out`: every robot's output.
     pub fn all_out(&self) -> String {
         format!("{}/robot/*/out", self.prefix)

@@ -17,6 +17,7 @@
 //! docs/protocol.md lists each key expression with its publisher, subscribers, rate and
 //! zenoh QoS.
 
+mod access;
 mod ccl;
 mod codec;
 mod guidance_wire;
@@ -26,13 +27,15 @@ mod metrics;
 mod round;
 mod stop;
 
+pub use access::{Grant, Role};
 pub use ccl::{
     group_name_ok, BodyState, CclCommand, WorldState, MAX_COMMAND_BYTES, MAX_COMMAND_ROBOTS,
     MAX_GROUP_NAME,
 };
 pub use codec::{
-    decode, encode, DecodeError, Message, MAX_IDS_PER_OVERRIDE, MAX_MESSAGE_BYTES, MAX_NEIGHBORS,
-    MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
+    decode, encode, DecodeError, Message, MAX_BUS_MESSAGE_BYTES, MAX_IDS_PER_OVERRIDE,
+    MAX_MESSAGE_BYTES, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
+    MAX_WORLD_STATE_BYTES,
 };
 pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
 pub use messages::{

@@ -1,0 +1,179 @@
+//! The role table ([`Keys::grants`]) as zenoh's `access_control` configuration.
+//!
+//! Each grant becomes the zenoh messages it needs, on the flow where the hub (world-sim,
+//! or a router) sees them: a robot's `put` arrives *ingress* on its link, the frame the
+//! world sends it leaves *egress* on that link. Deny by default; a message no rule
+//! allows is dropped by the hub.
+
+use std::collections::BTreeMap;
+
+use fluidswarm_protocol::{Grant, Keys, Role};
+use serde_json::{json, Value};
+
+/// The zenoh messages a grant allows, as (flow, message) pairs.
+fn messages(grant: Grant) -> &'static [(&'static str, &'static str)] {
+    match grant {
+        Grant::Publish => &[("ingress", "put")],
+        Grant::Subscribe => &[("ingress", "declare_subscriber"), ("egress", "put")],
+        Grant::Query => &[("ingress", "query"), ("egress", "reply")],
+        Grant::Serve => &[
+            ("ingress", "declare_queryable"),
+            ("ingress", "reply"),
+            ("egress", "query"),
+        ],
+        Grant::Token => &[("ingress", "liveliness_token")],
+        Grant::Watch => &[
+            ("ingress", "declare_liveliness_subscriber"),
+            ("ingress", "liveliness_query"),
+            ("egress", "liveliness_token"),
+        ],
+    }
+}
+
+/// Declarations the hub forwards so that publishers and queriers know who listens.
+/// They name keys, never carry data, and stay inside the run.
+const METADATA: &[&str] = &["declare_subscriber", "declare_queryable"];
+
+/// zenoh's `access_control` section for `roles` on the run of `keys`.
+///
+/// One subject per role (its user name), and per role one rule per flow and key set,
+/// so a thousand robots give a few thousand rules, not one per message kind and key.
+pub fn access_control(keys: &Keys, roles: &[Role]) -> Value {
+    let mut rules = Vec::new();
+    let mut subjects = Vec::new();
+    let mut policies = Vec::new();
+    for &role in roles {
+        let user = role.user();
+        // (flow, sorted keys) → messages: grants on the same keys share one rule.
+        let mut per_flow: BTreeMap<(&str, String), Vec<&str>> = BTreeMap::new();
+        let mut by_message: BTreeMap<(&str, &str), Vec<String>> = BTreeMap::new();
+        for (grant, key) in keys.grants(role) {
+            for &(flow, message) in messages(grant) {
+                let list = by_message.entry((flow, message)).or_default();
+                if !list.contains(&key) {
+                    list.push(key.clone());
+                }
+            }
+        }
+        for message in METADATA {
+            by_message
+                .entry(("egress", message))
+                .or_default()
+                .push(format!("{}/**", keys.prefix()));
+        }
+        let mut key_sets: BTreeMap<(&str, String), Vec<String>> = BTreeMap::new();
+        for ((flow, message), mut list) in by_message {
+            list.sort();
+            let joined = list.join(" ");
+            per_flow
+                .entry((flow, joined.clone()))
+                .or_default()
+                .push(message);
+            key_sets.insert((flow, joined), list);
+        }
+        let mut ids = Vec::new();
+        for (i, ((flow, joined), msgs)) in per_flow.into_iter().enumerate() {
+            let id = format!("{user}/{i}");
+            rules.push(json!({
+                "id": id,
+                "messages": msgs,
+                "flows": [flow],
+                "permission": "allow",
+                "key_exprs": key_sets[&(flow, joined)],
+            }));
+            ids.push(id);
+        }
+        subjects.push(json!({ "id": user, "usernames": [user] }));
+        policies.push(json!({ "id": user, "rules": ids, "subjects": [user] }));
+    }
+    json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rule_keys(acl: &Value, user: &str, flow: &str, message: &str) -> Vec<String> {
+        let mut out = Vec::new();
+        for r in acl["rules"].as_array().into_iter().flatten() {
+            let id = r["id"].as_str().unwrap_or_default();
+            let ours = id.split('/').next() == Some(user);
+            let has = |field: &str, v: &str| {
+                r[field]
+                    .as_array()
+                    .is_some_and(|a| a.iter().any(|x| x.as_str() == Some(v)))
+            };
+            if ours && has("flows", flow) && has("messages", message) {
+                for k in r["key_exprs"].as_array().into_iter().flatten() {
+                    out.push(k.as_str().unwrap_or_default().to_owned());
+                }
+            }
+        }
+        out.sort();
+        out
+    }
+
+    #[test]
+    fn a_robot_may_put_only_its_own_keys_and_receive_only_its_own_frames() {
+        let k = Keys::new("r").expect("valid");
+        let acl = access_control(&k, &[Role::World, Role::Robot(2), Role::Robot(3)]);
+        assert_eq!(
+            rule_keys(&acl, "robot-3", "ingress", "put"),
+            vec![k.robot_hello(3), k.robot_out(3)]
+        );
+        let frames = rule_keys(&acl, "robot-3", "egress", "put");
+        assert!(frames.contains(&k.robot_frame(3)), "{frames:?}");
+        assert!(!frames.contains(&k.robot_frame(2)), "{frames:?}");
+        assert_eq!(
+            rule_keys(&acl, "robot-3", "ingress", "liveliness_token"),
+            vec![k.robot_alive(3)]
+        );
+        assert!(rule_keys(&acl, "robot-3", "ingress", "declare_queryable").is_empty());
+        assert_eq!(acl["default_permission"], "deny");
+    }
+
+    #[test]
+    fn every_policy_names_existing_rules_and_subjects() {
+        let k = Keys::new("r").expect("valid");
+        let roles = [
+            Role::World,
+            Role::Ccl,
+            Role::Robot(0),
+            Role::Console,
+            Role::Viewer,
+        ];
+        let acl = access_control(&k, &roles);
+        let rule_ids: Vec<&str> = acl["rules"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|r| r["id"].as_str())
+            .collect();
+        let mut unique = rule_ids.clone();
+        unique.sort();
+        unique.dedup();
+        assert_eq!(unique.len(), rule_ids.len(), "rule ids are unique");
+        for p in acl["policies"].as_array().into_iter().flatten() {
+            for r in p["rules"].as_array().into_iter().flatten() {
+                assert!(rule_ids.contains(&r.as_str().unwrap_or_default()), "{r}");
+            }
+        }
+        assert_eq!(acl["subjects"].as_array().map(Vec::len), Some(roles.len()));
+    }
+
+    #[test]
+    fn zenoh_accepts_the_generated_configuration() {
+        let k = Keys::new("r").expect("valid");
+        let acl = access_control(&k, &[Role::World, Role::Ccl, Role::Robot(0), Role::Viewer]);
+        let mut config = zenoh::Config::default();
+        config
+            .insert_json5("access_control", &acl.to_string())
+            .expect("zenoh takes the generated access_control section");
+    }
+}

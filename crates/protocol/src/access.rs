@@ -1,0 +1,219 @@
+//! Who may do what on the bus: the one table of roles and key expressions.
+//!
+//! Every key of a run ([`Keys`]) is granted here to the roles that use it, and nowhere
+//! else. `fluidswarm-access` turns the table into zenoh's access-control configuration
+//! (deny by default), so a key added to the protocol without a line here is refused to
+//! everybody, and the intruder test exercises the table as a whole.
+
+use std::fmt;
+
+use crate::Keys;
+
+/// The roles of a run. Each process of a run joins the bus as exactly one of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Role {
+    /// world-sim: bodies, sensing, the radio, the clock.
+    World,
+    /// ccl-operator's service: parameter sets, commands, the lockstep round.
+    Ccl,
+    /// One robot-node; every robot is its own subject.
+    Robot(u32),
+    /// An operator's tool: commands through the CCL, telemetry.
+    Console,
+    /// A read-only tool: telemetry only.
+    Viewer,
+}
+
+impl Role {
+    /// The zenoh user name of this role (`world`, `ccl`, `robot-7`, `console`, `viewer`).
+    pub fn user(self) -> String {
+        match self {
+            Role::World => "world".to_owned(),
+            Role::Ccl => "ccl".to_owned(),
+            Role::Robot(id) => format!("robot-{id}"),
+            Role::Console => "console".to_owned(),
+            Role::Viewer => "viewer".to_owned(),
+        }
+    }
+
+    /// The role of a user name written by [`Role::user`].
+    pub fn from_user(user: &str) -> Option<Role> {
+        match user {
+            "world" => Some(Role::World),
+            "ccl" => Some(Role::Ccl),
+            "console" => Some(Role::Console),
+            "viewer" => Some(Role::Viewer),
+            _ => {
+                let id = user.strip_prefix("robot-")?;
+                // Only the canonical spelling, so one robot has one user name.
+                let canonical = id.bytes().all(|b| b.is_ascii_digit())
+                    && !id.is_empty()
+                    && (id.len() == 1 || !id.starts_with('0'));
+                canonical.then(|| id.parse().ok().map(Role::Robot))?
+            }
+        }
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.user())
+    }
+}
+
+/// One thing a role may do with a key expression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Grant {
+    /// Put samples on the key.
+    Publish,
+    /// Declare a subscriber and receive samples.
+    Subscribe,
+    /// Send queries and receive their replies.
+    Query,
+    /// Declare a queryable: receive queries and reply.
+    Serve,
+    /// Hold a liveliness token.
+    Token,
+    /// Watch liveliness tokens (subscriber and query).
+    Watch,
+}
+
+impl Keys {
+    /// What `role` may do on this run, as (grant, key expression) pairs. Anything not
+    /// listed is refused.
+    pub fn grants(&self, role: Role) -> Vec<(Grant, String)> {
+        use Grant::*;
+        let telemetry = format!("{}/telemetry/**", self.prefix());
+        match role {
+            Role::World => vec![
+                (Publish, self.all_frame()),
+                (Publish, self.all_stop()),
+                (Publish, self.world_end()),
+                (Publish, telemetry),
+                (Subscribe, self.all_out()),
+                (Subscribe, self.all_hello()),
+                (Watch, self.all_alive()),
+                (Watch, self.ccl_alive()),
+                (Query, self.ccl_round()),
+                (Serve, self.world_state()),
+            ],
+            Role::Ccl => vec![
+                (Publish, self.ccl_params()),
+                (Serve, self.ccl_params()),
+                (Serve, self.ccl_command()),
+                (Serve, self.ccl_round()),
+                (Token, self.ccl_alive()),
+                (Subscribe, self.all_out()),
+                (Subscribe, self.world_end()),
+                (Subscribe, self.telemetry_metrics()),
+                (Watch, self.all_alive()),
+                (Query, self.world_state()),
+            ],
+            Role::Robot(id) => vec![
+                (Publish, self.robot_out(id)),
+                (Publish, self.robot_hello(id)),
+                (Token, self.robot_alive(id)),
+                // Whether another node already runs this id.
+                (Watch, self.robot_alive(id)),
+                (Subscribe, self.robot_frame(id)),
+                (Subscribe, self.robot_stop(id)),
+                (Subscribe, self.world_end()),
+                (Subscribe, self.ccl_params()),
+                (Query, self.ccl_params()),
+            ],
+            Role::Console => vec![(Query, self.ccl_command()), (Subscribe, telemetry)],
+            Role::Viewer => vec![(Subscribe, telemetry)],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn has(keys: &Keys, role: Role, grant: Grant, key: &str) -> bool {
+        keys.grants(role)
+            .iter()
+            .any(|(g, k)| *g == grant && k == key)
+    }
+
+    #[test]
+    fn user_names_round_trip_and_only_canonical_ids_parse() {
+        for role in [
+            Role::World,
+            Role::Ccl,
+            Role::Robot(0),
+            Role::Robot(42),
+            Role::Robot(u32::MAX),
+            Role::Console,
+            Role::Viewer,
+        ] {
+            assert_eq!(Role::from_user(&role.user()), Some(role), "{role}");
+        }
+        for bad in [
+            "robot-",
+            "robot-07",
+            "robot-+1",
+            "robot-x",
+            "robot-4294967296",
+            "root",
+        ] {
+            assert_eq!(Role::from_user(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_robot_publishes_only_its_own_keys_and_reads_only_what_it_needs() {
+        let k = Keys::new("r").expect("valid");
+        let r = Role::Robot(3);
+        assert!(has(&k, r, Grant::Publish, &k.robot_out(3)));
+        assert!(has(&k, r, Grant::Publish, &k.robot_hello(3)));
+        assert!(has(&k, r, Grant::Token, &k.robot_alive(3)));
+        assert!(has(&k, r, Grant::Subscribe, &k.robot_frame(3)));
+        assert!(!has(&k, r, Grant::Publish, &k.robot_out(4)));
+        assert!(!has(&k, r, Grant::Subscribe, &k.robot_frame(4)));
+        for (g, key) in k.grants(r) {
+            assert!(
+                !key.contains('*'),
+                "a robot's grants name no wildcard: {g:?} {key}"
+            );
+            let own = k.robot_id(&key).is_none_or(|id| id == 3);
+            assert!(own, "{g:?} {key}");
+            if g == Grant::Publish || g == Grant::Token {
+                assert_eq!(k.robot_id(&key), Some(3), "{g:?} {key}");
+            }
+        }
+        // Nothing that steers others: no parameter sets, no frames, no end of the run.
+        for key in [k.ccl_params(), k.world_end(), k.ccl_command()] {
+            assert!(!has(&k, r, Grant::Publish, &key) && !has(&k, r, Grant::Serve, &key));
+        }
+    }
+
+    #[test]
+    fn tools_read_telemetry_and_only_the_console_commands() {
+        let k = Keys::new("r").expect("valid");
+        assert!(has(&k, Role::Console, Grant::Query, &k.ccl_command()));
+        assert!(!has(&k, Role::Viewer, Grant::Query, &k.ccl_command()));
+        for role in [Role::Console, Role::Viewer] {
+            assert!(k.grants(role).iter().all(|(g, key)| *g == Grant::Subscribe
+                && key.ends_with("/telemetry/**")
+                || *g == Grant::Query && *key == k.ccl_command()));
+        }
+    }
+
+    #[test]
+    fn every_grant_lies_under_the_run() {
+        let k = Keys::new("r").expect("valid");
+        for role in [
+            Role::World,
+            Role::Ccl,
+            Role::Robot(1),
+            Role::Console,
+            Role::Viewer,
+        ] {
+            for (_, key) in k.grants(role) {
+                assert!(key.starts_with("fluidswarm/r/"), "{role}: {key}");
+            }
+        }
+    }
+}

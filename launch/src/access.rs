@@ -1,0 +1,244 @@
+//! Who a run's processes are on the bus: per-run credentials and access control
+//! (`fluidswarm-access`), or an explicit `--no-access`; and `swarm-launch access`, which
+//! writes the same files for runs started by hand or spread over hosts.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use fluidswarm_access::{parse_ids, AccessDir, Plan};
+use fluidswarm_protocol::Role;
+use fluidswarm_scenario::Scenario;
+
+/// The access flags of `swarm-launch run`.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct AccessArgs {
+    /// Use this access directory (from `swarm-launch access init`) instead of creating
+    /// DIR/access/ for the run; the run name defaults to the directory's.
+    #[arg(long, value_name = "DIR", conflicts_with = "no_access")]
+    pub access: Option<PathBuf>,
+    /// Run without authentication or access control: any client that reaches the
+    /// endpoint can steer the swarm.
+    #[arg(long)]
+    pub no_access: bool,
+    /// A zenoh configuration (json5) every process starts from (e.g. TLS settings); the
+    /// generated credentials are written on top of it.
+    #[arg(long = "zenoh-config", value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+/// Every robot id a run of `scenario` can have: its robots and the deployment budget
+/// (injection can be switched on by command, so the budget counts in every mode).
+pub fn run_ids(scenario: &Scenario) -> Vec<u32> {
+    let n = scenario
+        .robots
+        .count
+        .saturating_add(scenario.ccl.deployment.budget);
+    (0..n).collect()
+}
+
+/// What each process of a run is given to join the bus.
+#[derive(Debug, Clone)]
+pub enum RunAccess {
+    /// `--no-access`: the base configuration, if any, for everyone.
+    Off {
+        base: Option<PathBuf>,
+    },
+    On(AccessDir),
+}
+
+impl RunAccess {
+    /// The run name an `--access` directory was made for.
+    pub fn run_name_of(args: &AccessArgs) -> anyhow::Result<Option<String>> {
+        match &args.access {
+            Some(d) => Ok(Some(AccessDir::open(d)?.manifest().run.clone())),
+            None => Ok(None),
+        }
+    }
+
+    /// Open `--access`, or create `dir/access/` for this run. Either way the run's
+    /// `dir/access/console.json5` exists afterwards, for outside tools.
+    pub fn prepare(
+        args: &AccessArgs,
+        run: &str,
+        endpoint: &str,
+        scenario: &Scenario,
+        dir: &Path,
+    ) -> anyhow::Result<RunAccess> {
+        if args.no_access {
+            return Ok(RunAccess::Off {
+                base: args.zenoh_config.clone(),
+            });
+        }
+        let ids = run_ids(scenario);
+        let own = dir.join("access");
+        let access = match &args.access {
+            Some(d) => {
+                if args.zenoh_config.is_some() {
+                    bail!("--zenoh-config is baked into an access directory when it is made (swarm-launch access init --zenoh-config); it cannot be added with --access");
+                }
+                let a = AccessDir::open(d)?;
+                a.require(run, ids)?;
+                let endpoint_of = &a.manifest().endpoint;
+                if endpoint_of != endpoint {
+                    bail!(
+                        "{} was made for the endpoint {endpoint_of}, the run listens on {endpoint} (pass --listen {endpoint_of})",
+                        d.display()
+                    );
+                }
+                if std::fs::canonicalize(d).ok() != std::fs::canonicalize(&own).ok() {
+                    fluidswarm_access_copy(&a, &own)?;
+                }
+                a
+            }
+            None => AccessDir::create(
+                &own,
+                &Plan {
+                    run: run.to_owned(),
+                    endpoint: endpoint.to_owned(),
+                    robots: ids,
+                    base: args.zenoh_config.clone(),
+                },
+            )?,
+        };
+        Ok(RunAccess::On(access))
+    }
+
+    fn base(base: &Option<PathBuf>) -> Vec<String> {
+        base.iter()
+            .flat_map(|p| ["--zenoh-config".to_string(), p.display().to_string()])
+            .collect()
+    }
+
+    /// world-sim's extra arguments: it is the hub.
+    pub fn world(&self) -> anyhow::Result<Vec<String>> {
+        match self {
+            RunAccess::Off { base } => Ok(Self::base(base)),
+            RunAccess::On(a) => Ok(vec![
+                "--zenoh-config".into(),
+                a.hub()?.display().to_string(),
+            ]),
+        }
+    }
+
+    /// ccl-operator's: its own credentials, and where the robots' are for injection.
+    pub fn ccl(&self) -> anyhow::Result<Vec<String>> {
+        match self {
+            RunAccess::Off { base } => Ok(Self::base(base)),
+            RunAccess::On(a) => Ok(vec![
+                "--zenoh-config".into(),
+                a.config(Role::Ccl)?.display().to_string(),
+                "--robot-configs".into(),
+                a.robots_dir().display().to_string(),
+            ]),
+        }
+    }
+
+    /// robot-node `id`'s: its own credentials.
+    pub fn robot(&self, id: u32) -> anyhow::Result<Vec<String>> {
+        match self {
+            RunAccess::Off { base } => Ok(Self::base(base)),
+            RunAccess::On(a) => Ok(vec![
+                "--zenoh-config".into(),
+                a.config(Role::Robot(id))?.display().to_string(),
+            ]),
+        }
+    }
+}
+
+/// Put the console's configuration of a shared access directory into the run directory,
+/// where tools look for it.
+fn fluidswarm_access_copy(a: &AccessDir, own: &Path) -> anyhow::Result<()> {
+    let src = a.config(Role::Console)?;
+    let text =
+        std::fs::read_to_string(&src).with_context(|| format!("reading {}", src.display()))?;
+    fluidswarm_access::write_private_copy(own, "console.json5", &text)
+}
+
+/// `swarm-launch access …`.
+#[derive(Debug, clap::Subcommand)]
+pub enum AccessCommand {
+    /// Write an access directory for a scenario's run: credentials for every role and
+    /// robot id (robots.count plus the deployment budget), the hub's and a router's
+    /// access control.
+    Init {
+        scenario: PathBuf,
+        /// Where to write it (must not hold one already).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Run name (default: the scenario's name).
+        #[arg(long)]
+        run: Option<String>,
+        /// The hub's endpoint: world-sim or a router listens there, everyone connects.
+        #[arg(long, value_name = "ENDPOINT", default_value = crate::DEFAULT_LISTEN)]
+        listen: String,
+        /// Override a scenario value, `KEY=VALUE` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// A zenoh configuration (json5) every generated file starts from (e.g. TLS).
+        #[arg(long = "zenoh-config", value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
+    },
+    /// Write the credentials of some robots only, for the host that runs them.
+    Bundle {
+        /// The access directory.
+        dir: PathBuf,
+        /// Robot ids, e.g. `0-9,12`.
+        #[arg(long, value_name = "IDS")]
+        ids: String,
+        /// Where to write the bundle.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// The hub's or router's endpoint as that host reaches it.
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Option<String>,
+    },
+}
+
+/// Carry out `swarm-launch access …`; returns what to print.
+pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
+    match cmd {
+        AccessCommand::Init {
+            scenario,
+            out,
+            run,
+            listen,
+            set,
+            zenoh_config,
+        } => {
+            let s = crate::check(&scenario, &set)?;
+            let run = run.unwrap_or_else(|| crate::run_name_for(Path::new(&s.name)));
+            let ids = run_ids(&s);
+            let n = ids.len();
+            AccessDir::create(
+                &out,
+                &Plan {
+                    run: run.clone(),
+                    endpoint: listen.clone(),
+                    robots: ids,
+                    base: zenoh_config,
+                },
+            )?;
+            Ok(format!(
+                "{}: run `{run}`, hub {listen}, robots 0-{} ({n} ids), roles world, ccl, console, viewer",
+                out.display(),
+                n.saturating_sub(1)
+            ))
+        }
+        AccessCommand::Bundle {
+            dir,
+            ids,
+            out,
+            connect,
+        } => {
+            let ids = parse_ids(&ids)?;
+            let b = AccessDir::open(&dir)?.bundle(&ids, connect.as_deref(), &out)?;
+            Ok(format!(
+                "{}: {} robot credential file(s) for run `{}`, connecting to {}",
+                out.display(),
+                b.manifest().robots.len(),
+                b.manifest().run,
+                b.manifest().endpoint
+            ))
+        }
+    }
+}

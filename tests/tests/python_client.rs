@@ -1,0 +1,112 @@
+//! The console and viewer roles from a client nobody here wrote: the eclipse-zenoh
+//! Python package loads `DIR/access/console.json5` and `viewer.json5` with
+//! `zenoh.Config.from_file` (docs/operator.md), while a run goes on. The console's
+//! commands are answered; the viewer reads telemetry and its commands go unanswered.
+//!
+//! `.ci/run` installs the package (`pip install eclipse-zenoh`). Without it the test
+//! says so and passes, unless `CI` is set: CI must run it.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use fluidswarm_tests::{bin, free_port, scratch, serial, signal, workspace, Procs};
+
+fn python_has_zenoh() -> bool {
+    Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+#[test]
+fn python_console_commands_and_viewer_only_reads() {
+    if !python_has_zenoh() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have the eclipse-zenoh Python package (pip install eclipse-zenoh)"
+        );
+        eprintln!("skipped: no eclipse-zenoh for python3 (pip install eclipse-zenoh)");
+        return;
+    }
+    let _serial = serial();
+    let dir = scratch("python");
+    let out = dir.join("run");
+    let run = format!("py{}", std::process::id());
+    let scenario = workspace().join("launch/scenarios/spread.toml");
+    let args: Vec<String> = vec![
+        "run".into(),
+        scenario.display().to_string(),
+        "--quiet".into(),
+        "--no-report".into(),
+        "--out".into(),
+        out.display().to_string(),
+        "--listen".into(),
+        format!("tcp/127.0.0.1:{}", free_port()),
+        "--run".into(),
+        run.clone(),
+        "--set".into(),
+        "clock=\"realtime\"".into(),
+        "--set".into(),
+        "robots.count=6".into(),
+        "--set".into(),
+        "duration=30".into(),
+    ];
+    let mut procs = Procs::default();
+    procs.spawn(
+        "swarm-launch",
+        &bin("swarm-launch"),
+        &args,
+        &dir.join("launch.log"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !std::fs::read_to_string(out.join("metrics.csv")).is_ok_and(|s| s.lines().count() > 2) {
+        assert!(Instant::now() < deadline, "the run never got under way");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let script = workspace().join("tests/python/roles.py");
+    let mut child = Command::new("python3")
+        .arg(&script)
+        .arg(out.join("access"))
+        .arg(&run)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while child.try_wait().ok().flatten().is_none() {
+        if Instant::now() >= deadline {
+            let _ = child.kill();
+            panic!("the Python client did not finish in 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let o = child.wait_with_output().expect("python output");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "python: {}\n{}",
+        stdout,
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).expect("one JSON line");
+    assert_eq!(v["console"]["status"]["ok"], true, "{v}");
+    assert_eq!(v["console"]["set"]["ok"], true, "{v}");
+    assert!(v["console"]["telemetry"].as_u64() > Some(0), "{v}");
+    assert!(
+        v["viewer"]["status"].is_null(),
+        "the viewer's command was answered: {v}"
+    );
+    assert!(
+        v["viewer"]["set"].is_null(),
+        "the viewer's command was answered: {v}"
+    );
+    assert!(v["viewer"]["telemetry"].as_u64() > Some(0), "{v}");
+    // Stop the run as an operator would; the launcher stops every process it started.
+    signal(&procs, "swarm-launch", "-TERM");
+    assert!(
+        procs
+            .wait("swarm-launch", Duration::from_secs(30))
+            .is_some(),
+        "swarm-launch did not stop on SIGTERM"
+    );
+}
