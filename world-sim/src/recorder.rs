@@ -171,6 +171,8 @@ impl Recorder {
         for (id, p, v) in sim.poses() {
             writeln!(self.poses, "{t},{id},{},{},{},{}", p[0], p[1], v[0], v[1])?;
         }
+        // Per tick: a killed world-sim loses at most the tick it was writing.
+        self.poses.flush()?;
         if sim.tick() % self.metrics_every_ticks == 0 {
             let m = sim.metrics();
             writeln!(self.metrics, "{}", m.csv_row())?;
