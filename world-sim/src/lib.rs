@@ -42,7 +42,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
-pub use recorder::{Recorder, Summary};
+pub use recorder::{Recorder, Resumed, Summary};
 
 /// In realtime, a robot whose last command is older than this holds still.
 pub const WATCHDOG: Duration = Duration::from_millis(500);
@@ -107,7 +107,8 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
     let recorder = if args.resume {
-        let (recorder, tick) = Recorder::resume(&dir, &scenario)?;
+        let resumed = Recorder::resume(&dir, &scenario)?;
+        let tick = resumed.tick;
         info!(
             tick,
             t = tick as f64 * scenario.dt,
@@ -115,7 +116,7 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
             dir.display()
         );
         sim.skip_to(tick);
-        recorder
+        resumed.recorder
     } else {
         Recorder::create(&dir, &scenario)?
     };

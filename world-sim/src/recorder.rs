@@ -1,6 +1,11 @@
-//! The run directory: `metrics.csv`, `poses.csv`, `summary.json` and the resolved
-//! scenario. Shared by the bus run and the in-process oracle, so both write the same
-//! bytes for the same world.
+//! The run directory: `metrics.csv`, `poses.csv`, `events.csv`, `gaps.csv`,
+//! `summary.json` and the resolved scenario. Shared by the bus run and the in-process
+//! oracle, so both write the same bytes for the same world.
+//!
+//! Every CSV is flushed after each tick's rows, so a world-sim that is killed loses at
+//! most the tick it was writing; [`Recorder::resume`] takes the directory up again.
+
+mod cut;
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -55,13 +60,58 @@ pub struct Summary {
     pub final_metrics: Option<MetricsSample>,
 }
 
+const POSES_HEADER: &str = "t,id,x,y,vx,vy";
+
+fn poses_table(dt: f64) -> cut::Table<'static> {
+    cut::Table {
+        header: POSES_HEADER,
+        tick: cut::TickAt::Time { dt },
+        numeric: true,
+    }
+}
+
+const METRICS: cut::Table<'static> = cut::Table {
+    header: METRICS_CSV_HEADER,
+    tick: cut::TickAt::Column(1),
+    numeric: true,
+};
+
+/// `events.csv`: `destroyed` is the ids joined by `;`.
+const EVENTS: cut::Table<'static> = cut::Table {
+    header: "t,tick,action,destroyed,detail",
+    tick: cut::TickAt::Column(1),
+    numeric: false,
+};
+
+/// `gaps.csv`: one row per resume, the tick resumed at and the wall time it was down.
+const GAPS: cut::Table<'static> = cut::Table {
+    header: "tick,t,down_s",
+    tick: cut::TickAt::Column(0),
+    numeric: true,
+};
+
+/// Make the files created or cut in `dir` durable (their directory entries).
+fn sync_dir(dir: &Path) -> anyhow::Result<()> {
+    File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("syncing the run directory {}", dir.display()))
+}
+
+/// A run directory taken up again by [`Recorder::resume`].
+#[derive(Debug)]
+pub struct Resumed {
+    pub recorder: Recorder,
+    /// The tick to resume at: every row of the ticks before it is kept.
+    pub tick: u64,
+}
+
 /// Writes one run directory.
 #[derive(Debug)]
 pub struct Recorder {
     dir: PathBuf,
     metrics: BufWriter<File>,
     poses: BufWriter<File>,
-    /// `events.csv`, created with the first event.
+    /// `events.csv`, created with the first event (or taken up by a resume).
     events: Option<BufWriter<File>>,
     metrics_every_ticks: u64,
 }
@@ -81,7 +131,7 @@ impl Recorder {
         let mut metrics = create(&dir.join("metrics.csv"))?;
         writeln!(metrics, "{METRICS_CSV_HEADER}")?;
         let mut poses = create(&dir.join("poses.csv"))?;
-        writeln!(poses, "t,id,x,y,vx,vy")?;
+        writeln!(poses, "{POSES_HEADER}")?;
         let every = (scenario.metrics_every / scenario.dt).round().max(1.0) as u64;
         Ok(Recorder {
             dir: dir.to_path_buf(),
@@ -92,72 +142,55 @@ impl Recorder {
         })
     }
 
-    /// Continue the run directory `dir` of a world-sim that died: keep every complete
-    /// row before the last recorded tick (whose rows may be cut short), append from
-    /// there, and note the gap in `gaps.csv` (`tick,t,down_s`, the wall time since the
-    /// last write). Returns the recorder and the tick to resume at.
-    pub fn resume(dir: &Path, scenario: &Scenario) -> anyhow::Result<(Recorder, u64)> {
+    /// Continue the run directory `dir` of a world-sim that died (or was killed during
+    /// an earlier resume). The resume tick K is the last tick with a row in `poses.csv`
+    /// (its rows may be cut short, so they are dropped and written again), and never
+    /// before the tick of the last resume in `gaps.csv` (a world killed during a resume,
+    /// or before it wrote a row, has already dropped them). Every file is then cut in
+    /// place after its last complete row of a tick before K ([`cut`]) and appended to;
+    /// `gaps.csv` gets `K,t,down_s` (the wall time since the last write) before anything
+    /// is cut, so a resume that is killed half-way is taken up again at the same K.
+    pub fn resume(dir: &Path, scenario: &Scenario) -> anyhow::Result<Resumed> {
+        let dt = scenario.dt;
         let poses_path = dir.join("poses.csv");
+        if !poses_path.is_file() {
+            anyhow::bail!(
+                "resuming: {} is missing: not a run directory",
+                poses_path.display()
+            );
+        }
         let down = std::fs::metadata(&poses_path)
             .and_then(|m| m.modified())
             .ok()
             .and_then(|m| m.elapsed().ok())
             .map_or(0.0, |d| d.as_secs_f64());
-        let poses = std::fs::read_to_string(&poses_path)
-            .with_context(|| format!("resuming: reading {}", poses_path.display()))?;
-        let complete: Vec<&str> = poses
-            .lines()
-            .skip(1)
-            .filter(|l| l.split(',').count() == 6)
-            .collect();
-        let t_of = |l: &str| l.split(',').next().and_then(|t| t.parse::<f64>().ok());
-        let last_t = complete.iter().rev().find_map(|l| t_of(l)).unwrap_or(0.0);
-        let tick = (last_t / scenario.dt).round() as u64;
-        let resume_t = tick as f64 * scenario.dt;
-        // Rewrite both CSVs with the rows strictly before the resumed tick.
-        let keep = |text: &str, header: &str| -> String {
-            let mut out = format!("{header}\n");
-            for l in text.lines().skip(1) {
-                if let Some(t) = t_of(l) {
-                    if t < resume_t - 1e-9 && l.split(',').count() == header.split(',').count() {
-                        out.push_str(l);
-                        out.push('\n');
-                    }
-                }
-            }
-            out
-        };
-        std::fs::write(&poses_path, keep(&poses, "t,id,x,y,vx,vy"))?;
-        let metrics_path = dir.join("metrics.csv");
-        let metrics = std::fs::read_to_string(&metrics_path).unwrap_or_default();
-        std::fs::write(&metrics_path, keep(&metrics, METRICS_CSV_HEADER))?;
-        let append = |path: &Path| -> anyhow::Result<BufWriter<File>> {
-            let f = std::fs::OpenOptions::new()
-                .append(true)
-                .open(path)
-                .with_context(|| format!("resuming: opening {}", path.display()))?;
-            Ok(BufWriter::new(f))
-        };
         let gaps_path = dir.join("gaps.csv");
-        let new = !gaps_path.is_file();
-        let mut gaps = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&gaps_path)
+        let mut gaps = cut::cut_in_place(&gaps_path, &GAPS, u64::MAX)?;
+        let last_gap = cut::last_tick_of(&gaps_path, &GAPS)?;
+        let last_row = cut::last_tick_of(&poses_path, &poses_table(dt))?;
+        let tick = last_row.unwrap_or(0).max(last_gap.unwrap_or(0));
+        let resume_t = tick as f64 * dt;
+        writeln!(gaps, "{tick},{resume_t},{down:.3}")
+            .and_then(|()| gaps.sync_all())
             .with_context(|| format!("writing {}", gaps_path.display()))?;
-        if new {
-            writeln!(gaps, "tick,t,down_s")?;
-        }
-        writeln!(gaps, "{tick},{resume_t},{down:.3}")?;
-        let every = (scenario.metrics_every / scenario.dt).round().max(1.0) as u64;
+        let poses = cut::cut_in_place(&poses_path, &poses_table(dt), tick)?;
+        let metrics = cut::cut_in_place(&dir.join("metrics.csv"), &METRICS, tick)?;
+        let events_path = dir.join("events.csv");
+        let events = if events_path.is_file() {
+            Some(cut::cut_in_place(&events_path, &EVENTS, tick)?)
+        } else {
+            None
+        };
+        sync_dir(dir)?;
+        let every = (scenario.metrics_every / dt).round().max(1.0) as u64;
         let recorder = Recorder {
             dir: dir.to_path_buf(),
-            metrics: append(&metrics_path)?,
-            poses: append(&poses_path)?,
-            events: None,
+            metrics: BufWriter::new(metrics),
+            poses: BufWriter::new(poses),
+            events: events.map(BufWriter::new),
             metrics_every_ticks: every,
         };
-        Ok((recorder, tick))
+        Ok(Resumed { recorder, tick })
     }
 
     pub fn dir(&self) -> &Path {
@@ -184,11 +217,11 @@ impl Recorder {
     }
 
     /// Append applied scenario events to `events.csv` (`t,tick,action,destroyed,detail`;
-    /// `destroyed` is the ids joined by `;`).
+    /// `destroyed` is the ids joined by `;`), flushed at once.
     pub fn record_events(&mut self, sim: &Sim, outcomes: &[EventOutcome]) -> anyhow::Result<()> {
         if self.events.is_none() {
             let mut w = create(&self.dir.join("events.csv"))?;
-            writeln!(w, "t,tick,action,destroyed,detail")?;
+            writeln!(w, "{}", EVENTS.header)?;
             self.events = Some(w);
         }
         if let Some(w) = &mut self.events {
@@ -220,5 +253,178 @@ impl Recorder {
         let json = serde_json::to_string_pretty(&summary)?;
         std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
         Ok(summary)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 0.5;
+
+    fn scenario(dir: &Path) -> Scenario {
+        let text = "name = \"t\"\nduration = 100.0\ndt = 0.5\nmetrics_every = 1.0\n\
+                    [world]\nbounds = [0.0, 0.0, 20.0, 10.0]\n[robots]\ncount = 2\n\
+                    placement = { kind = \"block\", center = [5.0, 5.0], spacing = 0.5 }\n";
+        Scenario::from_toml_str(text, dir, "test", &[]).expect("scenario")
+    }
+
+    /// A run directory as a world killed after writing `ticks` ticks (two robots, metrics
+    /// every other tick) leaves it, plus `tail` after poses' last row.
+    fn run_dir(name: &str, ticks: u64, tail: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("recorder-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let mut poses = format!("{POSES_HEADER}\n");
+        let mut metrics = format!("{METRICS_CSV_HEADER}\n");
+        for k in 0..ticks {
+            let t = k as f64 * DT;
+            for id in 0..2 {
+                poses.push_str(&format!("{t},{id},{k}.5,1.25,0.1,-0.1\n"));
+            }
+            if k % 2 == 0 {
+                let m = MetricsSample {
+                    t,
+                    tick: k,
+                    ..Default::default()
+                };
+                metrics.push_str(&format!("{}\n", m.csv_row()));
+            }
+        }
+        poses.push_str(tail);
+        std::fs::write(dir.join("poses.csv"), poses).expect("poses");
+        std::fs::write(dir.join("metrics.csv"), metrics).expect("metrics");
+        dir
+    }
+
+    fn read(dir: &Path, name: &str) -> String {
+        std::fs::read_to_string(dir.join(name)).expect(name)
+    }
+
+    /// The lines of `text` whose tick (first column t, in DT) is before `tick`.
+    fn rows_before(text: &str, tick: u64) -> Vec<&str> {
+        text.lines()
+            .skip(1)
+            .filter(|l| {
+                l.split(',')
+                    .next()
+                    .and_then(|t| t.parse::<f64>().ok())
+                    .is_some_and(|t| ((t / DT).round() as u64) < tick)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_torn_last_line_drops_its_tick_and_keeps_every_row_before_byte_for_byte() {
+        let dir = run_dir("torn", 6, "3,0,2.5,1.");
+        let before = read(&dir, "poses.csv");
+        let r = Recorder::resume(&dir, &scenario(&dir)).expect("resume");
+        // Tick 5 is the last with a complete row: it may be incomplete, so it goes too.
+        assert_eq!(r.tick, 5);
+        let kept = read(&dir, "poses.csv");
+        let want: String = before
+            .lines()
+            .take(1 + 5 * 2)
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_eq!(kept, want);
+        // Metrics of ticks 0, 2, 4 stay; the file is appended to from there.
+        assert_eq!(read(&dir, "metrics.csv").lines().count(), 1 + 3);
+        assert!(read(&dir, "gaps.csv")
+            .lines()
+            .nth(1)
+            .is_some_and(|l| l.starts_with("5,2.5,")));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_cut_tick_in_the_middle_of_metrics_and_events_keeps_the_rows_before_it() {
+        let dir = run_dir("middle", 9, "");
+        // Events recorded at ticks 1, 4 and 8: the world resumes at 8 and applies the
+        // last one again.
+        let events = "t,tick,action,destroyed,detail\n0.5,1,destroy,0;1,destroyed 2 robots\n\
+                      2,4,radio,,radio: loss 0.5\n4,8,destroy,7,destroyed 1 robots\n";
+        std::fs::write(dir.join("events.csv"), events).expect("events");
+        let mut r = Recorder::resume(&dir, &scenario(&dir)).expect("resume");
+        assert_eq!(r.tick, 8);
+        assert_eq!(
+            read(&dir, "events.csv"),
+            "t,tick,action,destroyed,detail\n0.5,1,destroy,0;1,destroyed 2 robots\n\
+             2,4,radio,,radio: loss 0.5\n"
+        );
+        let metrics = read(&dir, "metrics.csv");
+        let ticks: Vec<&str> = metrics
+            .lines()
+            .skip(1)
+            .filter_map(|l| l.split(',').nth(1))
+            .collect();
+        assert_eq!(ticks, ["0", "2", "4", "6"]);
+        // The next event is appended after the kept ones, not over them.
+        let sim = Sim::new(&scenario(&dir)).expect("sim");
+        let o = EventOutcome {
+            tick: 8,
+            action: "destroy",
+            destroyed: vec![7],
+            detail: "again".into(),
+        };
+        r.recorder.record_events(&sim, &[o]).expect("record");
+        let events = read(&dir, "events.csv");
+        assert_eq!(events.lines().count(), 4, "{events}");
+        assert!(events.ends_with("0,8,destroy,7,again\n"), "{events}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn empty_files_of_a_world_killed_at_once_resume_at_tick_zero_with_their_headers() {
+        let dir = run_dir("empty", 0, "");
+        std::fs::write(dir.join("poses.csv"), "").expect("poses");
+        std::fs::write(dir.join("metrics.csv"), "t,tick,rob").expect("metrics");
+        let r = Recorder::resume(&dir, &scenario(&dir)).expect("resume");
+        assert_eq!(r.tick, 0);
+        assert_eq!(read(&dir, "poses.csv"), format!("{POSES_HEADER}\n"));
+        assert_eq!(read(&dir, "metrics.csv"), format!("{METRICS_CSV_HEADER}\n"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_resume_killed_half_way_is_taken_up_again_at_the_same_tick_losing_nothing() {
+        let dir = run_dir("twice", 7, "");
+        let before = read(&dir, "poses.csv");
+        let first = Recorder::resume(&dir, &scenario(&dir)).expect("first resume");
+        assert_eq!(first.tick, 6);
+        drop(first);
+        // Killed before it wrote a row: poses ends at tick 5 now, yet tick 5 is kept.
+        let second = Recorder::resume(&dir, &scenario(&dir)).expect("second resume");
+        assert_eq!(second.tick, 6);
+        drop(second);
+        // Killed after its gap row, before any cut: the same again.
+        let gaps = dir.join("gaps.csv");
+        let mut g = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&gaps)
+            .expect("gaps");
+        write!(g, "6,3,0.0").expect("torn gap row");
+        drop(g);
+        let third = Recorder::resume(&dir, &scenario(&dir)).expect("third resume");
+        assert_eq!(third.tick, 6);
+        let kept = read(&dir, "poses.csv");
+        assert_eq!(rows_before(&kept, 6), rows_before(&before, 6));
+        assert_eq!(kept.lines().count(), 1 + 6 * 2);
+        let gaps = read(&dir, "gaps.csv");
+        assert_eq!(
+            gaps.lines().count(),
+            1 + 3,
+            "the torn gap row is dropped: {gaps}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_directory_without_poses_is_refused_naming_the_file() {
+        let dir = run_dir("none", 0, "");
+        std::fs::remove_file(dir.join("poses.csv")).expect("rm");
+        let e = Recorder::resume(&dir, &scenario(&dir)).expect_err("refused");
+        assert!(e.to_string().contains("poses.csv"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
