@@ -106,16 +106,19 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
+    let mut destroyed = BTreeSet::new();
     let recorder = if args.resume {
         let resumed = Recorder::resume(&dir, &scenario)?;
         let tick = resumed.tick;
         info!(
             tick,
             t = tick as f64 * scenario.dt,
+            destroyed = ?resumed.destroyed,
             "resuming the run in {}",
             dir.display()
         );
         sim.skip_to(tick);
+        destroyed = resumed.destroyed;
         resumed.recorder
     } else {
         Recorder::create(&dir, &scenario)?
@@ -123,6 +126,8 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     let session = open_session(&args.bus, Role::Hub).await?;
     let expect = args.expect.unwrap_or(scenario.robots.count);
     let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
+    // Destroyed before a crash: refused after the resume as they were before it.
+    world.destroyed = destroyed;
     if args.ccl && world.scenario.clock == ClockMode::Lockstep {
         world.ccl = Some(CclLink::default());
     }

@@ -7,6 +7,7 @@
 
 mod cut;
 
+use std::collections::BTreeSet;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -90,6 +91,32 @@ const GAPS: cut::Table<'static> = cut::Table {
     numeric: true,
 };
 
+/// The robots destroyed by the events recorded in `events.csv` (none if it is missing).
+fn destroyed_in(path: &Path) -> anyhow::Result<BTreeSet<u32>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(BTreeSet::new()),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let mut ids = BTreeSet::new();
+    for (n, line) in text.lines().enumerate().skip(1) {
+        let Some(field) = line.split(',').nth(3) else {
+            continue;
+        };
+        for id in field.split(';').filter(|s| !s.is_empty()) {
+            let id = id.parse::<u32>().with_context(|| {
+                format!(
+                    "{} line {}: `{id}` is not a robot id in the destroyed column",
+                    path.display(),
+                    n + 1
+                )
+            })?;
+            ids.insert(id);
+        }
+    }
+    Ok(ids)
+}
+
 /// Make the files created or cut in `dir` durable (their directory entries).
 fn sync_dir(dir: &Path) -> anyhow::Result<()> {
     File::open(dir)
@@ -103,6 +130,8 @@ pub struct Resumed {
     pub recorder: Recorder,
     /// The tick to resume at: every row of the ticks before it is kept.
     pub tick: u64,
+    /// Robots destroyed by scenario events before `tick`: never admitted again.
+    pub destroyed: BTreeSet<u32>,
 }
 
 /// Writes one run directory.
@@ -182,6 +211,7 @@ impl Recorder {
             None
         };
         sync_dir(dir)?;
+        let destroyed = destroyed_in(&events_path)?;
         let every = (scenario.metrics_every / dt).round().max(1.0) as u64;
         let recorder = Recorder {
             dir: dir.to_path_buf(),
@@ -190,7 +220,11 @@ impl Recorder {
             events: events.map(BufWriter::new),
             metrics_every_ticks: every,
         };
-        Ok(Resumed { recorder, tick })
+        Ok(Resumed {
+            recorder,
+            tick,
+            destroyed,
+        })
     }
 
     pub fn dir(&self) -> &Path {
@@ -347,6 +381,7 @@ mod tests {
         std::fs::write(dir.join("events.csv"), events).expect("events");
         let mut r = Recorder::resume(&dir, &scenario(&dir)).expect("resume");
         assert_eq!(r.tick, 8);
+        assert_eq!(r.destroyed, BTreeSet::from([0, 1]));
         assert_eq!(
             read(&dir, "events.csv"),
             "t,tick,action,destroyed,detail\n0.5,1,destroy,0;1,destroyed 2 robots\n\
@@ -383,6 +418,7 @@ mod tests {
         assert_eq!(r.tick, 0);
         assert_eq!(read(&dir, "poses.csv"), format!("{POSES_HEADER}\n"));
         assert_eq!(read(&dir, "metrics.csv"), format!("{METRICS_CSV_HEADER}\n"));
+        assert!(r.destroyed.is_empty());
         let _ = std::fs::remove_dir_all(&dir);
     }
 
