@@ -8,7 +8,7 @@
 //!   explicit body forces — publishes it on `ccl/params`, answers queries for it, applies
 //!   the scenario's timed changes, runs adaptive deployment ([`deploy`], Listing 2) by
 //!   starting robot-node processes ([`children`]), follows the robots, and keeps its
-//!   state in the run directory; its decisions are the pure [`rounds`], which the
+//!   state in the run directory ([`persisted`]); its decisions are the pure [`rounds`], which the
 //!   in-process oracle runs too, and in lockstep they are part of world-sim's round;
 //! - its JSON command API on `ccl/command` ([`fluidswarm_protocol::CclCommand`]) is open
 //!   to any zenoh client ([`client`]; docs/operator.md);
@@ -18,6 +18,7 @@ pub mod children;
 pub mod client;
 pub mod console;
 pub mod deploy;
+pub mod persisted;
 pub mod rounds;
 pub mod serve;
 pub mod state;

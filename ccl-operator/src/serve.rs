@@ -10,10 +10,11 @@
 //!   starts the robot-node processes it injects;
 //! - follows every robot's `robot/<id>/out` (the applied `param_version`), the liveliness
 //!   tokens and `telemetry/metrics` for `status`;
-//! - persists its state (JSON, atomically) after every change and resumes from it.
+//! - persists its state ([`crate::persisted`]: JSON, atomically and durably) after every
+//!   change and resumes from it.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
@@ -23,7 +24,6 @@ use fluidswarm_protocol::{
     RobotOutput, RunEnd, WorldState,
 };
 use fluidswarm_scenario::{ClockMode, DeploymentMode, Scenario};
-use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 use zenoh::handlers::RingChannel;
 use zenoh::qos::{CongestionControl, Priority};
@@ -32,6 +32,7 @@ use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
 use crate::children::{Children, Spawner};
+use crate::persisted::Persisted;
 use crate::rounds::{refuse, Ccl, CclState, Decision};
 use crate::state::params_to_json;
 
@@ -66,55 +67,6 @@ pub struct ServeArgs {
     /// Log to this file instead of stderr.
     #[arg(long, value_name = "FILE")]
     pub log_file: Option<PathBuf>,
-}
-
-/// What is written to the state file: the run and the [`CclState`]'s fields. (Not a
-/// `#[serde(flatten)]`: flattening buffers the numbers and then refuses the u32 epoch.)
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Persisted {
-    pub run: String,
-    pub params: crate::state::ParamState,
-    pub deploy: crate::deploy::DeployState,
-    /// Index of the next `[[ccl.at]]` change to apply.
-    pub timed_next: usize,
-}
-
-impl Persisted {
-    fn new(run: &str, state: CclState) -> Persisted {
-        Persisted {
-            run: run.to_string(),
-            params: state.params,
-            deploy: state.deploy,
-            timed_next: state.timed_next,
-        }
-    }
-
-    fn into_state(self) -> CclState {
-        CclState {
-            params: self.params,
-            deploy: self.deploy,
-            timed_next: self.timed_next,
-        }
-    }
-
-    /// Read a state file; `Ok(None)` when there is none.
-    pub fn load(path: &Path) -> anyhow::Result<Option<Persisted>> {
-        match std::fs::read_to_string(path) {
-            Ok(text) => serde_json::from_str(&text)
-                .map(Some)
-                .with_context(|| format!("the state file {} is corrupt", path.display())),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-        }
-    }
-
-    /// Write atomically (temporary file, then rename).
-    pub fn save(&self, path: &Path) -> anyhow::Result<()> {
-        let text = serde_json::to_string_pretty(self).context("serialising the state")?;
-        let tmp = path.with_extension("json.tmp");
-        std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))
-    }
 }
 
 fn zerr(e: zenoh::Error) -> anyhow::Error {
@@ -190,7 +142,7 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
             .context("locating ccl-operator")?
             .with_file_name("robot-node"),
     };
-    let p = match Persisted::load(&state_path)? {
+    let p = match Persisted::load_or_set_aside(&state_path)? {
         Some(p) => {
             tracing::info!(
                 version = p.params.version,
@@ -205,10 +157,6 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
                     keys.run()
                 );
             }
-            // Rendering it checks it the way the robots will.
-            p.params
-                .param_set()
-                .map_err(|e| anyhow!("the state file holds an invalid set: {e}"))?;
             p
         }
         None => Persisted::new(keys.run(), CclState::initial(&scenario)),
@@ -732,46 +680,5 @@ async fn poll_world(session: Session, key: String, tx: tokio::sync::mpsc::Sender
                 Err(e) => tracing::debug!("bad world state: {e}"),
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use fluidswarm_fdl::Guidance;
-    use fluidswarm_protocol::ParamStamp;
-
-    #[test]
-    fn the_state_file_round_trips_with_epoch_and_injected_nodes() {
-        let dir = std::env::temp_dir().join(format!("ccl-state-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let path = dir.join("ccl-state.json");
-        let mut state = CclState {
-            params: crate::state::ParamState::initial(Default::default(), Guidance::None),
-            deploy: Default::default(),
-            timed_next: 2,
-        };
-        state.params.move_past(ParamStamp {
-            epoch: 3,
-            version: 9,
-        });
-        state.deploy.nodes.insert(
-            7,
-            crate::deploy::Injected {
-                entrance: 0,
-                t: 1.5,
-                spawn: [0.8, 6.0],
-                joined: Some(1.55),
-                forced: true,
-                given_up: false,
-            },
-        );
-        let p = Persisted::new("run-a", state.clone());
-        p.save(&path).expect("save");
-        let back = Persisted::load(&path).expect("load").expect("present");
-        assert_eq!(back, p);
-        assert_eq!(back.into_state(), state);
-        assert_eq!(state.params.epoch, 4, "a new epoch past the one seen");
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }
