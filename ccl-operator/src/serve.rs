@@ -180,10 +180,12 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         published: ParamStamp::default(),
         lockstep,
     };
-    op.persist();
+    // Logged if it fails: a state file that cannot be written leaves the operator
+    // running (commands then say so), it does not stop the run.
+    let _ = op.persist();
     let result = op.run(&session, shutdown).await;
     op.children.stop_all(Duration::from_secs(3)).await;
-    op.persist();
+    let _ = op.persist();
     if let Err(e) = session.close().await {
         tracing::debug!("closing the zenoh session: {e}");
     }
@@ -191,11 +193,14 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
 }
 
 impl Operator {
-    fn persist(&self) {
+    /// Save the state; a failure is logged (and returned for a command to report).
+    fn persist(&self) -> anyhow::Result<()> {
         let p = Persisted::new(self.keys.run(), self.ccl.state.clone());
-        if let Err(e) = p.save(&self.state_path) {
-            tracing::error!("{e:#}");
+        let saved = p.save(&self.state_path);
+        if let Err(e) = &saved {
+            tracing::error!("the state is not persisted: {e:#}");
         }
+        saved
     }
 
     fn stamp(&self) -> ParamStamp {
@@ -396,7 +401,8 @@ impl Operator {
                 "a robot runs a newer set: starting a new epoch"
             );
             self.ccl.state.params.move_past(v);
-            self.persist();
+            // Kept even if not saved: the robots already run past it.
+            let _ = self.persist();
         }
         if let Some((pv, at)) = self.mon.propagating {
             let following = self.mon.following(now);
@@ -446,7 +452,8 @@ impl Operator {
             self.inject(a.id, a.spawn).await;
         }
         if d.changed || !d.admit.is_empty() {
-            self.persist();
+            // The world already acts on it: kept in force even if not saved (logged).
+            let _ = self.persist();
         }
     }
 
@@ -564,16 +571,36 @@ impl Operator {
     }
 
     /// Carry out one command; the reply JSON.
+    ///
+    /// A change is answered `ok` only once it is in the state file. When the file cannot
+    /// be written the change is rolled back and refused, naming the file and the OS
+    /// error: an operator reads `ok: false` as "nothing changed" (as for any refusal), and
+    /// a change the operator would lose on its next restart must not reach the robots —
+    /// it has not been published yet, that happens after the reply.
     fn execute(&mut self, cmd: &CclCommand) -> Value {
         if matches!(cmd, CclCommand::Status {}) {
             return self.status();
         }
         let before = self.ccl.state.clone();
         let reply = self.ccl.command(cmd);
-        if self.ccl.state != before {
-            self.persist();
+        if self.ccl.state == before {
+            return reply;
         }
-        reply
+        match self.persist() {
+            Ok(()) => reply,
+            Err(e) => {
+                self.ccl.state = before;
+                // Best effort: a save that failed after its rename left the new state.
+                let _ = self.persist();
+                refuse(
+                    format!(
+                        "{} not carried out: the state could not be saved ({e:#}); nothing changed",
+                        cmd.name()
+                    ),
+                    self.ccl.state.params.version,
+                )
+            }
+        }
     }
 
     fn status(&self) -> Value {
