@@ -42,7 +42,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
-pub use recorder::{Recorder, Summary};
+pub use recorder::{Recorder, Resumed, Summary};
 
 /// In realtime, a robot whose last command is older than this holds still.
 pub const WATCHDOG: Duration = Duration::from_millis(500);
@@ -106,22 +106,28 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
+    let mut destroyed = BTreeSet::new();
     let recorder = if args.resume {
-        let (recorder, tick) = Recorder::resume(&dir, &scenario)?;
+        let resumed = Recorder::resume(&dir, &scenario)?;
+        let tick = resumed.tick;
         info!(
             tick,
             t = tick as f64 * scenario.dt,
+            destroyed = ?resumed.destroyed,
             "resuming the run in {}",
             dir.display()
         );
         sim.skip_to(tick);
-        recorder
+        destroyed = resumed.destroyed;
+        resumed.recorder
     } else {
         Recorder::create(&dir, &scenario)?
     };
     let session = open_session(&args.bus, Role::Hub).await?;
     let expect = args.expect.unwrap_or(scenario.robots.count);
     let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
+    // Destroyed before a crash: refused after the resume as they were before it.
+    world.destroyed = destroyed;
     if args.ccl && world.scenario.clock == ClockMode::Lockstep {
         world.ccl = Some(CclLink::default());
     }
