@@ -71,13 +71,21 @@ impl Brain {
         self.last_tick = None;
     }
 
+    /// Whether [`Brain::on_frame`] would answer this frame: it is this robot's and its
+    /// tick is newer than the last handled. Only such frames prove the world is talking
+    /// to us; a stale one (a forged frame at `u64::MAX` makes every later one stale) must
+    /// not keep the node from announcing itself again.
+    pub fn accepts(&self, frame: &SensorFrame) -> bool {
+        frame.id == self.id && self.last_tick.is_none_or(|t| frame.tick > t)
+    }
+
     /// One control tick (Listing 1 steps 2–13) for a frame of this robot.
     ///
     /// `None` — nothing to send — for a frame of another robot, or one whose tick is not
     /// newer than the last handled (a duplicate or a reordered late frame: answering it
     /// would advance guidance twice for one tick).
     pub fn on_frame(&mut self, frame: &SensorFrame) -> Option<RobotOutput> {
-        if frame.id != self.id || self.last_tick.is_some_and(|t| frame.tick <= t) {
+        if !self.accepts(frame) {
             return None;
         }
         self.last_tick = Some(frame.tick);
@@ -214,6 +222,21 @@ mod tests {
         // A restarted world counts from 0 again.
         b.reset_ticks();
         assert!(b.on_frame(&frame(1, 0, vec![])).is_some());
+        Ok(())
+    }
+
+    #[test]
+    fn a_frame_at_the_last_tick_wedges_only_until_reset() -> Result<(), ParamError> {
+        let mut b = brain(1)?;
+        assert!(b.on_frame(&frame(1, 3, vec![])).is_some());
+        assert!(b.on_frame(&frame(1, u64::MAX, vec![])).is_some());
+        // Every real frame is stale now, and says so before any work is done.
+        assert!(!b.accepts(&frame(1, 4, vec![])));
+        assert!(b.on_frame(&frame(1, 4, vec![])).is_none());
+        assert!(!b.accepts(&frame(1, u64::MAX, vec![])));
+        b.reset_ticks();
+        assert!(b.accepts(&frame(1, 5, vec![])));
+        assert!(b.on_frame(&frame(1, 5, vec![])).is_some());
         Ok(())
     }
 

@@ -7,10 +7,12 @@
 //!
 //! - [`Brain`] — the pure per-robot logic (also driven in-process by the oracle).
 //! - [`NodeArgs`] / [`run`] — the process around it: bus wiring, liveliness, hello,
-//!   watchdog and shutdown.
+//!   watchdog and shutdown; `presence` decides from the accepted frames when to
+//!   announce again.
 
 mod brain;
 mod node;
+mod presence;
 
 use std::path::PathBuf;
 

@@ -13,6 +13,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 use zenoh::Session;
 
+use crate::presence::{Heard, Presence, Quiet};
 use crate::{initial_setup, Brain, NodeArgs};
 
 /// How often Hello is repeated while no frame arrives.
@@ -22,11 +23,6 @@ pub const ALIVE_CHECK_TIMEOUT: Duration = Duration::from_millis(300);
 /// How long to wait for the CCL's current parameter set at start, or for the set a
 /// frame names that has not arrived.
 pub const PARAMS_QUERY_TIMEOUT: Duration = Duration::from_millis(500);
-/// Frames stopped for this long: warn once, we are holding still.
-const STALL_WARN_AFTER: Duration = Duration::from_secs(1);
-/// Frames stopped for this long: announce again (a restarted world-sim re-adds us) and
-/// accept its ticks from 0 again.
-const REANNOUNCE_AFTER: Duration = Duration::from_secs(2);
 /// Valid frames queued while we are busy; a full queue drops (and counts) the newest.
 const FRAME_QUEUE: usize = 8;
 
@@ -81,10 +77,8 @@ struct Node<'a> {
     held: Option<ParamSet>,
     rejects: Arc<RejectLog>,
     out: zenoh::pubsub::Publisher<'a>,
-    last_frame: Option<Instant>,
-    /// Sending Hello: no frame yet, or frames stopped for [`REANNOUNCE_AFTER`].
-    announcing: bool,
-    stall_warned: bool,
+    /// Whether accepted frames are coming (Hello and stall warnings).
+    presence: Presence,
     /// Where the robot is: its spawn point until the first frame, then its last GPS fix.
     /// A Hello carries it, so a restarted world-sim puts the body back where it was.
     position: [f64; 2],
@@ -93,16 +87,17 @@ struct Node<'a> {
 impl Node<'_> {
     /// A frame that already passed decode-and-validate and names this robot.
     async fn on_frame(&mut self, frame: SensorFrame) {
-        let now = Instant::now();
-        if self.announcing {
-            tracing::info!(tick = frame.tick, "first sensor frame: running");
-        } else if self.stall_warned {
-            tracing::info!(tick = frame.tick, "sensor frames resumed");
+        // A stale frame is no sign of life (see `presence`), names no set to bring in
+        // and moves nothing.
+        if !self.brain.accepts(&frame) {
+            return tracing::debug!(tick = frame.tick, "stale or duplicate frame ignored");
         }
-        self.last_frame = Some(now);
+        match self.presence.heard(Instant::now()) {
+            Heard::First => tracing::info!(tick = frame.tick, "first sensor frame: running"),
+            Heard::Resumed => tracing::info!(tick = frame.tick, "sensor frames resumed"),
+            Heard::Running => {}
+        }
         self.position = frame.position;
-        self.announcing = false;
-        self.stall_warned = false;
         self.follow_frames = frame.params.is_some();
         if let Some(want) = self.brain.needs(&frame) {
             self.bring_in(want).await;
@@ -190,19 +185,17 @@ impl Node<'_> {
 
     /// Periodic housekeeping: returns whether Hello should go out now.
     fn on_timer(&mut self, now: Instant) -> bool {
-        if let Some(last) = self.last_frame {
-            let quiet = now.saturating_duration_since(last);
-            if quiet > STALL_WARN_AFTER && !self.stall_warned {
+        match self.presence.on_timer(now) {
+            Quiet::Nothing => {}
+            Quiet::Stalled(quiet) => {
                 tracing::warn!("no sensor frames for {quiet:.1?}: holding still");
-                self.stall_warned = true;
             }
-            if quiet > REANNOUNCE_AFTER && !self.announcing {
+            Quiet::Reannounce(quiet) => {
                 tracing::info!("no sensor frames for {quiet:.1?}: announcing again");
-                self.announcing = true;
                 self.brain.reset_ticks();
             }
         }
-        self.announcing
+        self.presence.announcing()
     }
 }
 
@@ -291,9 +284,7 @@ async fn serve(
         held: None,
         rejects,
         out,
-        last_frame: None,
-        announcing: true,
-        stall_warned: false,
+        presence: Presence::default(),
         position: spawn,
     };
 
