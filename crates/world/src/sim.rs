@@ -35,7 +35,9 @@
 //! other variables of them"), hence current and noisy; the rest is what j said, hence as
 //! old as the latency. A neighbour whose broadcast was lost, or that sent none (no
 //! output), is absent from that frame: each frame lists exactly the broadcasts delivered
-//! in it, sorted by sender id. Broadcasts from or to a removed robot are discarded.
+//! in it, sorted by sender id. Broadcasts from or to a removed robot are discarded. A
+//! frame carries at most [`MAX_NEIGHBORS`] of them (the wire limit every robot enforces):
+//! in a denser crowd the nearest by measured distance, ties by id ([`keep_nearest`]).
 //!
 //! ## Determinism
 //!
@@ -47,7 +49,8 @@ use std::collections::{BTreeMap, VecDeque};
 
 use fluidswarm_fdl::Neighbor;
 use fluidswarm_protocol::{
-    BodyState, Broadcast, MetricsSample, RobotOutput, SensorFrame, WorldState, PROTOCOL_VERSION,
+    BodyState, Broadcast, MetricsSample, RobotOutput, SensorFrame, WorldState, MAX_NEIGHBORS,
+    PROTOCOL_VERSION,
 };
 use fluidswarm_scenario::{EventSpec, Scenario};
 use nalgebra::Vector2;
@@ -101,6 +104,8 @@ pub struct Sim {
     delivered: u64,
     dropped: u64,
     late_frames: u64,
+    /// Most neighbours in one frame ([`MAX_NEIGHBORS`]; lower only in tests).
+    max_neighbors: usize,
     max_inclination_deg: f64,
     /// Scenario events not applied yet, (tick, event) in the order they apply.
     pending: VecDeque<(u64, EventSpec)>,
@@ -121,6 +126,24 @@ pub struct EventOutcome {
 
 fn finite2(v: [f64; 2]) -> bool {
     v[0].is_finite() && v[1].is_finite()
+}
+
+/// Keep the `cap` neighbours nearest by measured distance (ties: lower id), in id order.
+/// A frame over the wire limit would be refused by its robot, so the crowd's farthest
+/// go; what a robot hears then depends on positions only, the same on the bus and in the
+/// in-process oracle.
+pub fn keep_nearest(neighbors: &mut Vec<Neighbor>, cap: usize) {
+    if neighbors.len() <= cap {
+        return;
+    }
+    neighbors.sort_by(|a, b| {
+        a.rel_pos
+            .norm_squared()
+            .total_cmp(&b.rel_pos.norm_squared())
+            .then(a.id.cmp(&b.id))
+    });
+    neighbors.truncate(cap);
+    neighbors.sort_by_key(|n| n.id);
 }
 
 impl Sim {
@@ -183,6 +206,7 @@ impl Sim {
             delivered: 0,
             dropped: 0,
             late_frames: 0,
+            max_neighbors: MAX_NEIGHBORS,
             max_inclination_deg: w.max_inclination_deg,
             pending: {
                 let mut ev: Vec<(u64, EventSpec)> = scenario
@@ -396,7 +420,7 @@ impl Sim {
                     let hi = s.deliveries.partition_point(|d| d.0 <= id);
                     &s.deliveries[lo..hi]
                 });
-                let neighbors = heard
+                let mut neighbors: Vec<Neighbor> = heard
                     .iter()
                     .filter_map(|&(_, sender, k)| {
                         let b = &slot?.broadcasts[k].1;
@@ -419,6 +443,7 @@ impl Sim {
                         })
                     })
                     .collect();
+                keep_nearest(&mut neighbors, self.max_neighbors);
                 SensorFrame {
                     version: PROTOCOL_VERSION,
                     id,
@@ -486,7 +511,10 @@ impl Sim {
             .fold(0.0, f64::max);
         let index = SpatialIndex::new(&positions, max_rc.max(1e-6));
         let mut slot = Slot {
-            tick: self.tick + 1 + self.latency_ticks,
+            tick: self
+                .tick
+                .saturating_add(1)
+                .saturating_add(self.latency_ticks),
             ..Slot::default()
         };
         for (&sender, out) in &by_id {
@@ -529,9 +557,21 @@ impl Sim {
         self.tick += 1;
     }
 
-    /// Count one robot output that arrived too late for its tick.
-    pub fn note_late_frame(&mut self) {
-        self.late_frames += 1;
+    /// Count one output of robot `id` that arrived too late for its tick; returns whether
+    /// it counted. Only a robot with a body can be late: an output for an unknown id is
+    /// no frame of this world (world-sim rejects it), so `late_frames` stays what the
+    /// in-process oracle counts.
+    pub fn note_late_frame(&mut self, id: u32) -> bool {
+        if !self.bodies.contains_key(&id) {
+            return false;
+        }
+        self.late_frames = self.late_frames.saturating_add(1);
+        true
+    }
+
+    /// Lower the neighbours per frame below [`MAX_NEIGHBORS`] (tests of the cut).
+    pub fn set_max_neighbors(&mut self, cap: usize) {
+        self.max_neighbors = cap.min(MAX_NEIGHBORS);
     }
 
     /// `(id, position, velocity)` of every live robot, sorted by id.

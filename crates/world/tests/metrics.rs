@@ -93,7 +93,8 @@ fn sim_metrics_sample() {
         output(0, 0, [1.0, 0.0], broadcast(0.5, [1.0, 0.0], 2.4)),
         output(1, 0, [0.0, 0.0], broadcast(1.5, [0.0, 0.0], 2.4)),
     ]);
-    sim.note_late_frame();
+    assert!(sim.note_late_frame(2));
+    assert!(!sim.note_late_frame(9_999), "no body, no late frame");
     let m = sim.metrics();
     assert_eq!(m.tick, 1);
     assert!((m.t - 0.05).abs() < 1e-12);

@@ -175,6 +175,51 @@ fn frames_carry_the_neighbours_heard() {
 }
 
 #[test]
+fn a_frame_keeps_only_the_nearest_neighbours_under_the_cap() {
+    // Robot 1 in the middle hears 0 and 2 at 1 m; robot 0 hears 1 at 1 m and 2 at 2 m.
+    let mut sim = row("");
+    sim.set_max_neighbors(1);
+    step(&mut sim, 10.0);
+    let frames = sim.frames();
+    let ids = |k: usize| frames[k].neighbors.iter().map(|n| n.id).collect::<Vec<_>>();
+    assert_eq!(ids(0), vec![1], "the nearer one stays");
+    assert_eq!(ids(1), vec![0], "equally near: the lower id");
+    assert_eq!(ids(2), vec![1]);
+    sim.set_max_neighbors(2);
+    assert_eq!(
+        sim.frames()[0].neighbors.len(),
+        2,
+        "under the cap nothing is cut"
+    );
+}
+
+#[test]
+fn keep_nearest_sorts_by_distance_then_id_and_returns_id_order() {
+    use fluidswarm_fdl::{FlowVars, Neighbor};
+    use nalgebra::Vector2;
+    let n = |id: u32, x: f64, y: f64| Neighbor {
+        id,
+        rel_pos: Vector2::new(x, y),
+        rel_vel: Vector2::zeros(),
+        flow: FlowVars::default(),
+        mass: 1.0,
+        viscosity: 0.0,
+        smoothing_length: 0.8,
+    };
+    let mut v = vec![
+        n(1, 3.0, 0.0),
+        n(4, 0.0, -1.0),
+        n(7, 0.5, 0.5),
+        n(9, -1.0, 0.0),
+        n(2, 2.0, 2.0),
+    ];
+    fluidswarm_world::sim::keep_nearest(&mut v, 3);
+    assert_eq!(v.iter().map(|n| n.id).collect::<Vec<_>>(), vec![4, 7, 9]);
+    fluidswarm_world::sim::keep_nearest(&mut v, 5);
+    assert_eq!(v.len(), 3);
+}
+
+#[test]
 fn loss_one_drops_everything_in_the_sim() {
     let mut sim = row("[radio]\nloss = 1.0\n");
     step(&mut sim, 0.0);
