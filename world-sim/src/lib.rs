@@ -9,6 +9,14 @@
 //!   `Hello`s, the tick loop, telemetry, the run directory.
 //! - [`recorder`] — the run directory (`metrics.csv`, `poses.csv`, `summary.json`),
 //!   shared with the in-process oracle.
+//! - [`answer`] — on time, late, or for a tick not sent yet (refused); the realtime
+//!   command each body holds.
+//!
+//! ## Distrust
+//! Every robot id from the bus is checked against [`Scenario::id_bound`] before it keys
+//! anything, so no map grows past the run's robots; outputs for robots without a body
+//! or for ticks not sent yet are refused and counted. The lockstep deadline is checked
+//! before every message, so no input rate can hold a tick open.
 //!
 //! ## Clocks
 //! - **lockstep**: tick k+1 starts when every live robot answered tick k. A robot that
@@ -22,6 +30,7 @@
 //! - **realtime**: ticks at a fixed rate 1/Δt; each robot's last command is held; a motor
 //!   watchdog stops a robot whose commands stop for [`WATCHDOG`].
 
+pub mod answer;
 pub mod recorder;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -37,6 +46,8 @@ use fluidswarm_protocol::{
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
+
+use crate::answer::{classify, Answer, Held};
 use tracing::{info, warn};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
@@ -53,6 +64,10 @@ pub const MAX_ROUND_GAP_TICKS: u64 = 20;
 
 /// At most this many reasons for irreproducibility are kept for the summary.
 const MAX_REASONS: usize = 16;
+
+/// At most this many queued messages are taken in one drain between ticks: a flood
+/// must not keep the clock from ticking.
+const DRAIN_BUDGET: usize = 4096;
 
 /// Command line of `world-sim`.
 #[derive(Debug, Clone, clap::Parser)]
@@ -184,6 +199,8 @@ struct World<'s> {
     scenario: Scenario,
     sim: Sim,
     expect: u32,
+    /// Robot ids at or above this are refused ([`Scenario::id_bound`]).
+    id_bound: u32,
     shutdown: Shutdown,
     rejects: RejectLog,
     out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
@@ -285,12 +302,16 @@ impl<'s> World<'s> {
             ..Default::default()
         }));
         serve_state(session, &keys, snapshot.clone()).await?;
+        let id_bound = scenario
+            .id_bound()
+            .max(expect.saturating_add(fluidswarm_scenario::ID_MARGIN));
         Ok(World {
             session,
             keys,
             scenario,
             sim,
             expect,
+            id_bound,
             shutdown,
             rejects: RejectLog::new(),
             out_sub,
@@ -325,6 +346,14 @@ impl<'s> World<'s> {
                 .reject(what, "key", &format!("unexpected key {key}"));
             return None;
         };
+        if key_id >= self.id_bound {
+            let why = format!(
+                "robot {key_id} on {key}: ids of this run are below {}",
+                self.id_bound
+            );
+            self.rejects.reject(what, "id_bound", &why);
+            return None;
+        }
         match what {
             "alive" => Some(match sample.kind() {
                 SampleKind::Put => Event::Alive(key_id),
@@ -333,10 +362,26 @@ impl<'s> World<'s> {
             "hello" => self
                 .decode_for::<Hello>(what, key_id, &sample, |h| h.id)
                 .map(Event::Hello),
-            _ => self
-                .decode_for::<RobotOutput>(what, key_id, &sample, |o| o.id)
-                .map(Event::Output),
+            _ => {
+                let o = self.decode_for::<RobotOutput>(what, key_id, &sample, |o| o.id)?;
+                if !self.sim.contains(o.id) {
+                    // No frame of this world asked for it (not late either).
+                    let why = format!("output of robot {}, which has no body", o.id);
+                    self.rejects.reject(what, "unknown", &why);
+                    return None;
+                }
+                Some(Event::Output(o))
+            }
         }
+    }
+
+    /// Count an output for a tick whose frames were not sent yet.
+    fn refuse_future(&self, o: &RobotOutput, tick: u64) {
+        let why = format!(
+            "output of robot {} for tick {}, world at {tick}",
+            o.id, o.tick
+        );
+        self.rejects.reject("out", "future_tick", &why);
     }
 
     /// Decode a robot's message and check it is the robot its key names.
@@ -362,16 +407,27 @@ impl<'s> World<'s> {
     }
 
     /// Wait for the next event from the bus, or None at `deadline` / shutdown.
+    ///
+    /// The deadline is checked before every message, first: under a flood the
+    /// subscribers are always ready, and a deadline polled after them never fires.
     async fn next_event(&self, deadline: tokio::time::Instant) -> Option<Event> {
         loop {
+            if self.shutdown.is_triggered() || tokio::time::Instant::now() >= deadline {
+                return None;
+            }
             let (what, sample) = tokio::select! {
                 biased;
                 _ = self.shutdown.recv() => return None,
-                s = self.out_sub.recv_async() => ("out", s),
-                s = self.alive_sub.recv_async() => ("alive", s),
-                s = self.hello_sub.recv_async() => ("hello", s),
-                s = self.ccl_alive_sub.recv_async() => ("ccl", s),
                 _ = tokio::time::sleep_until(deadline) => return None,
+                // Unbiased among the subscribers: a flood on one starves no other.
+                s = async {
+                    tokio::select! {
+                        s = self.out_sub.recv_async() => ("out", s),
+                        s = self.alive_sub.recv_async() => ("alive", s),
+                        s = self.hello_sub.recv_async() => ("hello", s),
+                        s = self.ccl_alive_sub.recv_async() => ("ccl", s),
+                    }
+                } => s,
             };
             let Ok(sample) = sample else {
                 // A subscriber closed: the session is going away.
@@ -381,6 +437,23 @@ impl<'s> World<'s> {
                 return Some(e);
             }
         }
+    }
+
+    /// A message already queued on any subscriber, without waiting; the subscriber tried
+    /// first rotates with `turn`, so none is starved.
+    fn ready_sample(&self, turn: usize) -> Option<(&'static str, Sample)> {
+        for k in 0..4 {
+            let (what, sub) = match (turn + k) % 4 {
+                0 => ("out", &self.out_sub),
+                1 => ("alive", &self.alive_sub),
+                2 => ("hello", &self.hello_sub),
+                _ => ("ccl", &self.ccl_alive_sub),
+            };
+            if let Ok(Some(s)) = sub.try_recv() {
+                return Some((what, s));
+            }
+        }
+        None
     }
 
     /// Apply a membership event; outputs are returned to the caller.
@@ -400,6 +473,7 @@ impl<'s> World<'s> {
                     self.departed.push(id);
                 }
             }
+            // Ids are below `id_bound` (checked in `event`), so neither map outgrows it.
             Event::Hello(h) => {
                 self.hellos.insert(h.id, h.spawn);
             }
@@ -488,8 +562,10 @@ impl<'s> World<'s> {
             ));
         }
         for o in early {
-            if o.tick < tick {
-                self.late_answer(&o);
+            match classify(o.tick, tick) {
+                Answer::Late => self.late_answer(&o),
+                // No frame of this tick has gone out yet: an answer for it is not real.
+                Answer::OnTime | Answer::Future => self.refuse_future(&o, tick),
             }
         }
     }
@@ -620,11 +696,13 @@ impl<'s> World<'s> {
         }
     }
 
-    /// Drain whatever membership events are already queued, without waiting.
+    /// Take what is already queued (at most [`DRAIN_BUDGET`] messages), without waiting.
     async fn drain(&mut self, outputs: &mut Vec<RobotOutput>) {
-        let now = tokio::time::Instant::now();
-        while let Some(e) = self.next_event(now).await {
-            if let Some(o) = self.on_membership(e) {
+        for turn in 0..DRAIN_BUDGET {
+            let Some((what, sample)) = self.ready_sample(turn) else {
+                break;
+            };
+            if let Some(o) = self.event(what, sample).and_then(|e| self.on_membership(e)) {
                 outputs.push(o);
             }
         }
@@ -739,7 +817,9 @@ impl<'s> World<'s> {
     /// An answer for an older frame: counted late; from a robot marked failed it also
     /// proves the robot is back, so from the next tick on it is waited for again.
     fn late_answer(&mut self, o: &RobotOutput) {
-        self.sim.note_late_frame();
+        if !self.sim.note_late_frame(o.id) {
+            return;
+        }
         if self.failed.remove(&o.id) {
             info!(robot = o.id, "failed robot answered again");
         }
@@ -774,11 +854,15 @@ impl<'s> World<'s> {
                 .collect();
             self.publish_frames(&frames).await;
             let mut outputs: Vec<RobotOutput> = Vec::with_capacity(frames.len());
+            // Drained before this tick's frames went out: none can answer them.
             for o in early.drain(..) {
-                if o.tick < tick {
-                    self.late_answer(&o);
+                match classify(o.tick, tick) {
+                    Answer::Late => self.late_answer(&o),
+                    Answer::OnTime | Answer::Future => self.refuse_future(&o, tick),
                 }
             }
+            // One answer per robot and tick: a second one is counted, not applied.
+            let mut answered: BTreeSet<u32> = BTreeSet::new();
             let deadline = tokio::time::Instant::now() + timeout;
             while !waiting.is_empty() {
                 let Some(event) = self.next_event(deadline).await else {
@@ -787,17 +871,24 @@ impl<'s> World<'s> {
                 if let Event::Gone(id) = event {
                     waiting.remove(&id);
                 }
-                if let Some(o) = self.on_membership(event) {
-                    if o.tick == tick {
+                let Some(o) = self.on_membership(event) else {
+                    continue;
+                };
+                match classify(o.tick, tick) {
+                    Answer::OnTime if answered.insert(o.id) => {
                         self.answers_on_time += 1;
                         waiting.remove(&o.id);
                         if self.failed.remove(&o.id) {
                             info!(robot = o.id, "failed robot answered again");
                         }
                         outputs.push(o);
-                    } else if o.tick < tick {
-                        self.late_answer(&o);
                     }
+                    Answer::OnTime => {
+                        let why = format!("a second output of robot {} for tick {tick}", o.id);
+                        self.rejects.reject("out", "duplicate", &why);
+                    }
+                    Answer::Late => self.late_answer(&o),
+                    Answer::Future => self.refuse_future(&o, tick),
                 }
             }
             if self.shutdown.is_triggered() {
@@ -832,7 +923,7 @@ impl<'s> World<'s> {
         let mut interval = tokio::time::interval(period);
         interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         // Last command of each robot and when it arrived.
-        let mut held: BTreeMap<u32, (RobotOutput, Instant)> = BTreeMap::new();
+        let mut held = Held::default();
         self.record(recorder).await?;
         while self.sim.tick() < total_ticks {
             tokio::select! {
@@ -846,24 +937,21 @@ impl<'s> World<'s> {
             for o in fresh {
                 // The frames of this tick went out at the end of the last one: an answer
                 // for them is on time, an answer for an older frame is late.
-                if o.tick == tick {
-                    self.answers_on_time += 1;
-                } else if o.tick < tick {
-                    self.sim.note_late_frame();
-                }
-                let newer = held.get(&o.id).is_none_or(|(h, _)| o.tick >= h.tick);
-                if newer {
-                    held.insert(o.id, (o, Instant::now()));
+                let (id, out_tick) = (o.id, o.tick);
+                match held.offer(o, tick, Instant::now()) {
+                    Answer::OnTime => self.answers_on_time += 1,
+                    Answer::Late => {
+                        self.sim.note_late_frame(id);
+                    }
+                    Answer::Future => {
+                        let why =
+                            format!("output of robot {id} for tick {out_tick}, world at {tick}");
+                        self.rejects.reject("out", "future_tick", &why);
+                    }
                 }
             }
-            let ids = self.sim.robot_ids();
-            held.retain(|id, _| ids.binary_search(id).is_ok());
-            let now = Instant::now();
-            let outputs: Vec<RobotOutput> = held
-                .values()
-                .filter(|(_, at)| now.duration_since(*at) <= WATCHDOG)
-                .map(|(o, _)| RobotOutput { tick, ..*o })
-                .collect();
+            held.retain(&self.sim.robot_ids());
+            let outputs = held.in_force(tick, Instant::now(), WATCHDOG);
             self.sim.apply(&outputs);
             self.record(recorder).await?;
             // After the last tick there is no next one to answer for.

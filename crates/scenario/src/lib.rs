@@ -152,6 +152,10 @@ fn default_join_timeout_s() -> f64 {
     30.0
 }
 
+/// Ids beyond the scenario's robots and deployment budget a run still accepts
+/// ([`Scenario::id_bound`]).
+pub const ID_MARGIN: u32 = 64;
+
 /// One run, as described by a scenario file. Build it with [`Scenario::load`] or
 /// [`Scenario::from_toml_str`]: they apply overrides, fill defaults, resolve paths and
 /// bounds, and [`validate`](Scenario::validate).
@@ -706,6 +710,17 @@ impl Scenario {
                 )
             }),
         }
+    }
+
+    /// Robot ids at or above this are no robot of this run: `robots.count` start robots,
+    /// the CCL injects at most `ccl.deployment.budget` more (ids counted on from
+    /// `robots.count`), plus [`ID_MARGIN`] for robots an operator starts by hand.
+    /// Everything keyed by a robot id from the bus is bounded by it.
+    pub fn id_bound(&self) -> u32 {
+        self.robots
+            .count
+            .saturating_add(self.ccl.deployment.budget)
+            .saturating_add(ID_MARGIN)
     }
 
     /// `robots.count` start positions; robot id i starts at element i. Deterministic for a
