@@ -1,7 +1,7 @@
 //! The robot-node processes the operator injects.
 //!
 //! They are forked from one dedicated thread that lives as long as the operator, with a
-//! parent-death signal (SIGTERM) and their own process group — as swarm-launch's
+//! parent-death signal (SIGKILL, so a stopped one dies too) and their own process group — as swarm-launch's
 //! supervisor does — so no injected robot outlives the operator, even a SIGKILLed one,
 //! and a Ctrl-C in a terminal reaches only the operator. On a clean shutdown
 //! [`Children::stop_all`] SIGTERMs them and SIGKILLs what is left after a grace period.

@@ -10,6 +10,8 @@
 //!   starting robot-node processes ([`children`]), follows the robots, and keeps its
 //!   state in the run directory; its decisions are the pure [`rounds`], which the
 //!   in-process oracle runs too, and in lockstep they are part of world-sim's round;
+//!   what it believes of the bus is decided by [`world_clock`] (world snapshots) and
+//!   [`quorum`] (robots that run a newer set than its state);
 //! - its JSON command API on `ccl/command` ([`fluidswarm_protocol::CclCommand`]) is open
 //!   to any zenoh client ([`client`]; docs/operator.md);
 //! - `ccl-operator console` ([`console`]) and `ccl-operator send '<json>'` use it.
@@ -18,9 +20,11 @@ pub mod children;
 pub mod client;
 pub mod console;
 pub mod deploy;
+pub mod quorum;
 pub mod rounds;
 pub mod serve;
 pub mod state;
+pub mod world_clock;
 
 use std::process::ExitCode;
 

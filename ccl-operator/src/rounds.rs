@@ -68,6 +68,8 @@ pub struct Ccl {
     spec: DeploymentSpec,
     force_magnitude: f64,
     dt: f64,
+    /// Robot ids at or above this are no robot of the run ([`Scenario::id_bound`]).
+    id_bound: u32,
 }
 
 /// First tick at or after sim time `t` (a change at t = 1.0 with Δt = 0.05 is due at
@@ -89,6 +91,7 @@ impl Ccl {
             spec: scenario.ccl.deployment.clone(),
             force_magnitude: scenario.guidance.force_magnitude,
             dt: scenario.dt,
+            id_bound: scenario.id_bound(),
         }
     }
 
@@ -194,18 +197,18 @@ impl Ccl {
         let timed = self
             .at
             .get(self.state.timed_next)
-            .map(|c| tick_at(c.t, self.dt).max(tick + 1));
+            .map(|c| tick_at(c.t, self.dt).max(tick.saturating_add(1)));
         let d = &self.state.deploy;
         let period = ((self.spec.period / self.dt).round() as u64).max(1);
         let start = tick_at(self.spec.start, self.dt);
         let deploying = if d.active() {
-            Some(start.max(tick + period))
+            Some(start.max(tick.saturating_add(period)))
         } else if d
             .nodes
             .values()
             .any(|n| n.forced || (n.joined.is_none() && !n.given_up))
         {
-            Some(tick + period)
+            Some(tick.saturating_add(period))
         } else {
             None
         };
@@ -219,6 +222,20 @@ impl Ccl {
     /// reply JSON.
     pub fn command(&mut self, cmd: &CclCommand) -> Value {
         let v = self.state.params.version;
+        // Ids beyond the run's robots would only grow the state (and its file).
+        if let Some(id) = cmd
+            .target()
+            .0
+            .and_then(|r| r.iter().find(|&&id| id >= self.id_bound))
+        {
+            return refuse(
+                format!(
+                    "robot {id} is not a robot of this run (ids are below {})",
+                    self.id_bound
+                ),
+                v,
+            );
+        }
         match cmd {
             CclCommand::Status {} => refuse("status is answered by the service".into(), v),
             CclCommand::Get {} => json!({
@@ -358,6 +375,97 @@ mod tests {
             // The node at the entrance is lost.
             let d = c.round(&world(40, &[(1, [5.0, 5.0])]));
             assert_eq!(!d.admit.is_empty(), again, "{rule}");
+        }
+    }
+
+    #[test]
+    fn a_set_over_the_message_limit_is_refused_in_the_reply_and_never_published() {
+        let s = scenario("");
+        let mut c = Ccl::new(&s, CclState::initial(&s));
+        // A 3 KB route, given to 100 robots one by one: 100 copies of it in the set.
+        let points: Vec<String> = (0..256)
+            .map(|k| format!("[{}.5,{}.5]", k % 10, k / 10 % 10))
+            .collect();
+        let robots: Vec<String> = (0..100).map(|id| id.to_string()).collect();
+        let json = format!(
+            r#"{{"cmd":"waypoints","points":[{}],"robots":[{}]}}"#,
+            points.join(","),
+            robots.join(",")
+        );
+        assert!(
+            (2_800..3_200).contains(&json.len()),
+            "about 3 KB: {}",
+            json.len()
+        );
+        let cmd = match CclCommand::from_json(json.as_bytes()) {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        };
+        let reply = c.command(&cmd);
+        assert_eq!(reply["ok"], false, "{reply}");
+        let error = reply["error"].as_str().unwrap_or_default();
+        assert!(error.contains("bytes over the message limit"), "{error}");
+        let over: usize = error
+            .split(", ")
+            .nth(1)
+            .and_then(|t| t.split(' ').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or(0);
+        assert!(over > 140_000, "about 410 KB against 256 KiB: {error}");
+        assert_eq!(reply["version"], 1);
+        // Nothing of it stays behind: the next change is version 2 without it.
+        assert!(c.state.params.robots.is_empty());
+        let next = c.command(&cmd_of(
+            r#"{"cmd":"set","param":"gas_constant","value":0.5}"#,
+        ));
+        assert_eq!(
+            (next["ok"].clone(), next["version"].clone()),
+            (json!(true), json!(2))
+        );
+        let set = c.param_set().expect("the next set renders");
+        assert!(set.overrides.is_empty(), "{:?}", set.overrides.len());
+        assert!(fluidswarm_protocol::encode(&set).len() < 1_000);
+    }
+
+    #[test]
+    fn commands_for_ids_beyond_the_run_and_too_many_groups_are_refused() {
+        let s = scenario("");
+        assert_eq!(s.id_bound(), 2 + 100 + 64);
+        let mut c = Ccl::new(&s, CclState::initial(&s));
+        let r = c.command(&cmd_of(
+            r#"{"cmd":"set","param":"mass","value":2,"robots":[3,166]}"#,
+        ));
+        assert_eq!(r["ok"], false, "{r}");
+        assert!(
+            r["error"]
+                .as_str()
+                .unwrap_or_default()
+                .contains("robot 166"),
+            "{r}"
+        );
+        let r = c.command(&cmd_of(
+            r#"{"cmd":"group","name":"g","robots":[4000000000]}"#,
+        ));
+        assert_eq!(r["ok"], false, "{r}");
+        assert!(c.state.params.robots.is_empty() && c.state.params.groups.is_empty());
+        for k in 0..crate::state::MAX_GROUPS {
+            let r = c.command(&cmd_of(&format!(
+                r#"{{"cmd":"group","name":"g{k}","robots":[1]}}"#
+            )));
+            assert_eq!(r["ok"], true, "{r}");
+        }
+        let r = c.command(&cmd_of(r#"{"cmd":"group","name":"one-more","robots":[1]}"#));
+        assert_eq!(r["ok"], false, "{r}");
+        assert_eq!(c.state.params.groups.len(), crate::state::MAX_GROUPS);
+        // Redefining an existing group is still fine.
+        let r = c.command(&cmd_of(r#"{"cmd":"group","name":"g0","robots":[0,1]}"#));
+        assert_eq!(r["ok"], true, "{r}");
+    }
+
+    fn cmd_of(json: &str) -> CclCommand {
+        match CclCommand::from_json(json.as_bytes()) {
+            Ok(c) => c,
+            Err(e) => panic!("{json}: {e}"),
         }
     }
 

@@ -14,6 +14,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
@@ -32,8 +33,10 @@ use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
 use crate::children::{Children, Spawner};
+use crate::quorum::majority_past;
 use crate::rounds::{refuse, Ccl, CclState, Decision};
 use crate::state::params_to_json;
+use crate::world_clock::WorldClock;
 
 /// The current set is published again this often, whether it changed or not.
 pub const REPUBLISH: Duration = Duration::from_secs(1);
@@ -121,7 +124,8 @@ fn zerr(e: zenoh::Error) -> anyhow::Error {
     anyhow!("{e}")
 }
 
-/// What the operator knows of the robots.
+/// What the operator knows of the robots. Keyed by ids below the scenario's
+/// [`Scenario::id_bound`] only, so no map outgrows the run's robots.
 #[derive(Debug, Default)]
 struct Monitor {
     alive: BTreeSet<u32>,
@@ -160,7 +164,10 @@ struct Operator {
     mon: Monitor,
     children: Children,
     spawner: Spawner,
-    rejects: RejectLog,
+    /// Shared with the `world/state` poller.
+    rejects: Arc<RejectLog>,
+    /// Robot ids at or above this are refused.
+    id_bound: u32,
     /// The set last put on the bus.
     published: ParamStamp,
     /// Lockstep: decisions only in world-sim's rounds on `ccl/round`.
@@ -215,6 +222,7 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     };
     let session = open_session(&args.bus, Role::Member).await?;
     let lockstep = scenario.clock == ClockMode::Lockstep;
+    let id_bound = scenario.id_bound();
     let mut op = Operator {
         keys,
         ccl: Ccl::new(&scenario, p.into_state()),
@@ -228,7 +236,8 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         mon: Monitor::default(),
         children: Children::default(),
         spawner: Spawner::new()?,
-        rejects: RejectLog::new(),
+        rejects: Arc::new(RejectLog::new()),
+        id_bound,
         published: ParamStamp::default(),
         lockstep,
     };
@@ -336,7 +345,18 @@ impl Operator {
             .map_err(zerr)
             .context("subscribing to the run end")?;
         let (world_tx, mut world_rx) = tokio::sync::mpsc::channel::<WorldState>(1);
-        let poller = tokio::spawn(poll_world(session.clone(), keys.world_state(), world_tx));
+        let clock = WorldClock::new(
+            self.scenario.dt,
+            self.scenario.duration,
+            self.scenario.clock == ClockMode::Realtime,
+        );
+        let poller = tokio::spawn(poll_world(
+            session.clone(),
+            keys.world_state(),
+            world_tx,
+            clock,
+            self.rejects.clone(),
+        ));
 
         tracing::info!(
             run = keys.run(),
@@ -423,10 +443,24 @@ impl Operator {
         result
     }
 
+    /// The robot id a key names, if it is one of this run's; counted otherwise.
+    fn robot_of(&self, what: &str, key: &str) -> Option<u32> {
+        let Some(id) = self.keys.robot_id(key) else {
+            self.rejects.reject(what, "key", &key);
+            return None;
+        };
+        if id >= self.id_bound {
+            let why = format!("robot {id}: ids of this run are below {}", self.id_bound);
+            self.rejects.reject(what, "id_bound", &why);
+            return None;
+        }
+        Some(id)
+    }
+
     fn on_output(&mut self, sample: &Sample) {
         let key = sample.key_expr().as_str();
-        let Some(id) = self.keys.robot_id(key) else {
-            return self.rejects.reject("out", "key", &key);
+        let Some(id) = self.robot_of("out", key) else {
+            return;
         };
         let o = match decode::<RobotOutput>(&sample.payload().to_bytes()) {
             Ok(o) if o.id == id => o,
@@ -440,15 +474,7 @@ impl Operator {
         let v = o.broadcast.params();
         self.mon.applied.insert(id, (v, now));
         if v > self.stamp() {
-            // A robot runs a newer set than ours: our state was lost. Move past it.
-            tracing::warn!(
-                robot = id,
-                seen = %v,
-                ours = %self.stamp(),
-                "a robot runs a newer set: starting a new epoch"
-            );
-            self.ccl.state.params.move_past(v);
-            self.persist();
+            self.maybe_move_past(id, v, now);
         }
         if let Some((pv, at)) = self.mon.propagating {
             let following = self.mon.following(now);
@@ -469,10 +495,33 @@ impl Operator {
         }
     }
 
+    /// Robot `id` runs `seen`, newer than our set: our state was lost if most live
+    /// robots agree ([`crate::quorum`]); then start a new epoch past what they run.
+    fn maybe_move_past(&mut self, id: u32, seen: ParamStamp, now: Instant) {
+        let heard: Vec<ParamStamp> = self
+            .mon
+            .following(now)
+            .iter()
+            .filter_map(|r| self.mon.applied.get(r).map(|(s, _)| *s))
+            .collect();
+        let ours = self.stamp();
+        let Some(past) = majority_past(&heard, self.mon.alive.len(), ours) else {
+            return tracing::debug!(robot = id, %seen, %ours, "a robot runs a newer set; not the majority");
+        };
+        tracing::warn!(
+            robot = id,
+            seen = %past,
+            %ours,
+            "most robots run a newer set: starting a new epoch"
+        );
+        self.ccl.state.params.move_past(past);
+        self.persist();
+    }
+
     fn on_alive(&mut self, sample: &Sample) {
         let key = sample.key_expr().as_str();
-        let Some(id) = self.keys.robot_id(key) else {
-            return self.rejects.reject("alive", "key", &key);
+        let Some(id) = self.robot_of("alive", key) else {
+            return;
         };
         match sample.kind() {
             SampleKind::Put => {
@@ -703,8 +752,15 @@ impl Operator {
     }
 }
 
-/// Ask world-sim for its snapshot every [`WORLD_POLL`]; hand on each newer one.
-async fn poll_world(session: Session, key: String, tx: tokio::sync::mpsc::Sender<WorldState>) {
+/// Ask world-sim for its snapshot every [`WORLD_POLL`]; hand on each newer one that
+/// `clock` believes (the others are counted in `rejects`).
+async fn poll_world(
+    session: Session,
+    key: String,
+    tx: tokio::sync::mpsc::Sender<WorldState>,
+    mut clock: WorldClock,
+    rejects: Arc<RejectLog>,
+) {
     let mut last_tick = None;
     let mut interval = tokio::time::interval(WORLD_POLL);
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -719,17 +775,23 @@ async fn poll_world(session: Session, key: String, tx: tokio::sync::mpsc::Sender
         };
         while let Ok(reply) = replies.recv_async().await {
             let Ok(sample) = reply.result() else { continue };
-            match WorldState::from_json(&sample.payload().to_bytes()) {
-                Ok(w) => {
-                    let seen = (w.tick, w.robots.len());
-                    if last_tick != Some(seen) {
-                        last_tick = Some(seen);
-                        if tx.send(w).await.is_err() {
-                            return;
-                        }
-                    }
+            let w = match WorldState::from_json(&sample.payload().to_bytes()) {
+                Ok(w) => w,
+                Err(e) => {
+                    rejects.reject("world_state", "malformed", &e);
+                    continue;
                 }
-                Err(e) => tracing::debug!("bad world state: {e}"),
+            };
+            if let Err(why) = clock.check(&w, Instant::now()) {
+                rejects.reject("world_state", "implausible", &why);
+                continue;
+            }
+            let seen = (w.tick, w.robots.len());
+            if last_tick != Some(seen) {
+                last_tick = Some(seen);
+                if tx.send(w).await.is_err() {
+                    return;
+                }
             }
         }
     }

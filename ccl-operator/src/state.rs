@@ -20,6 +20,10 @@ use fluidswarm_protocol::{
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+/// Most named groups the state holds: a group without overrides renders into nothing,
+/// so [`MAX_OVERRIDES`] does not bound them, and each is kept (and saved) for good.
+pub const MAX_GROUPS: usize = 256;
+
 /// Parameter values that differ from the global ones, by `fluid.*` key.
 pub type Delta = BTreeMap<String, Value>;
 
@@ -192,10 +196,11 @@ impl ParamState {
         })?;
         // Every robot would refuse a set over the message limit: refuse it here instead.
         let bytes = fluidswarm_protocol::encode(&set).len();
-        if bytes > fluidswarm_protocol::MAX_MESSAGE_BYTES {
+        let max = fluidswarm_protocol::MAX_MESSAGE_BYTES;
+        if bytes > max {
             return Err(format!(
-                "the set would encode to {bytes} bytes, over the message limit of {} (fewer per-robot overrides)",
-                fluidswarm_protocol::MAX_MESSAGE_BYTES
+                "the set would encode to {bytes} bytes, {} bytes over the message limit of {max} (fewer per-robot overrides, or one group for them)",
+                bytes - max
             ));
         }
         Ok(set)
@@ -399,6 +404,11 @@ impl ParamState {
                     cmd.name()
                 ))
             }
+        }
+        if s.groups.len() > MAX_GROUPS {
+            return Err(format!(
+                "at most {MAX_GROUPS} groups; delete one first ({{\"cmd\":\"group\",\"name\":…,\"robots\":[]}})"
+            ));
         }
         let after = s.param_set()?;
         if after.global == before.global
