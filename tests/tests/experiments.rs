@@ -8,7 +8,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, finish, free_port, pids_with, scratch, serial, start_swarm, summary, workspace, Csv,
+    bin, finish, free_port, output_within, pids_with, scratch, serial, start_swarm, summary,
+    workspace, Csv, RUN_TIMEOUT,
 };
 
 fn scenarios() -> Vec<PathBuf> {
@@ -27,11 +28,12 @@ fn scenario(name: &str) -> PathBuf {
 }
 
 fn launch(args: &[&str]) -> std::process::Output {
-    Command::new(bin("swarm-launch"))
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("running swarm-launch")
+    output_within(
+        Command::new(bin("swarm-launch"))
+            .args(args)
+            .stdin(Stdio::null()),
+        RUN_TIMEOUT,
+    )
 }
 
 /// Decode a PNG and check it is a picture, not an empty canvas.
@@ -367,9 +369,19 @@ fn a_sigkilled_launcher_leaves_no_world_sim_or_robot_node() {
     let needle = out.display().to_string();
     let before = pids_with(&needle);
     assert!(before.len() >= 7, "world-sim and 6 nodes: {before:?}");
+    // Frozen children too: a stopped process ignores SIGTERM until it is continued.
+    let robot = pids_with("robot-node")
+        .into_iter()
+        .find(|p| before.contains(p))
+        .expect("a robot-node of this run");
+    let stopped = Command::new("kill")
+        .args(["-STOP", &robot.to_string()])
+        .status()
+        .expect("kill");
+    assert!(stopped.success());
     child.kill().expect("SIGKILL swarm-launch");
     let _ = child.wait();
-    // Parent-death signal: every child gets SIGTERM when the launcher dies.
+    // Parent-death signal: every child gets SIGKILL when the launcher dies.
     let left = wait_no_process(&needle, Duration::from_secs(15));
     assert!(left.is_empty(), "processes outlived the launcher: {left:?}");
 }

@@ -3,7 +3,7 @@
 //! swarm-launch and ccl-operator both start robot processes that must never outlive
 //! them. The unsafe calls that takes live here, once:
 //!
-//! - [`die_with_parent`] — the child gets SIGTERM when the thread that forked it dies.
+//! - [`die_with_parent`] — the child gets SIGKILL when the thread that forked it dies.
 //! - [`signal`] — SIGTERM / SIGSTOP / SIGCONT a child (SIGKILL is `Child::kill`).
 //! - [`proc_usage`], [`clock_ticks_per_second`] — CPU time and RSS from /proc.
 #![allow(unsafe_code)]
@@ -19,15 +19,23 @@ pub enum Signal {
     Cont,
 }
 
-/// Ask the kernel to SIGTERM the child when the thread that forks it dies, so a parent
+/// Ask the kernel to SIGKILL the child when the thread that forks it dies, so a parent
 /// that is SIGKILLed leaves no child behind. Fork from a thread that lives as long as the
 /// parent (its main thread, or a dedicated spawner thread).
+///
+/// SIGKILL, not SIGTERM: a stopped child (SIGSTOP, a fault test's frozen robot) does not
+/// act on SIGTERM until it is continued, and nobody is left to continue it. No graceful
+/// exit is lost by it: a parent that stops normally stops its children itself first
+/// (swarm-launch's supervisor, ccl-operator's `stop_all`: SIGTERM, a grace period, then
+/// SIGKILL); this signal only fires when the parent died without doing so, and what the
+/// children write is kept as they go (world-sim's CSV rows, the operator's state file),
+/// for `--resume`.
 pub fn die_with_parent(cmd: &mut Command) {
     // SAFETY: prctl, getppid and _exit are async-signal-safe and touch no memory of the
     // parent; this runs in the forked child before exec.
     unsafe {
         cmd.pre_exec(|| {
-            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) == -1 {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) == -1 {
                 return Err(std::io::Error::last_os_error());
             }
             // The parent may have died between fork and prctl.
