@@ -1,13 +1,76 @@
 //! Harness for the end-to-end tests in `tests/tests/`: builds the binaries, picks free
 //! loopback ports and unique run names, starts real processes and kills every one of
-//! them when the test ends — also when it fails.
+//! them when the test ends — also when it fails. Every wait for a child is bounded: a
+//! hung process fails the test with the tail of its output instead of hanging CI.
 
 use std::collections::BTreeMap;
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
+
+/// Longest a `swarm-launch run` (or another short-lived command of a test) may take.
+pub const RUN_TIMEOUT: Duration = Duration::from_secs(15 * 60);
+/// Longest a one-shot client command (`ccl-operator send`, `swarm-launch check`) may take.
+pub const COMMAND_TIMEOUT: Duration = Duration::from_secs(60);
+/// Longest the binaries' build may take.
+const BUILD_TIMEOUT: Duration = Duration::from_secs(60 * 60);
+
+/// The last `n` lines of `text`.
+pub fn tail(text: &str, n: usize) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].join("\n")
+}
+
+/// Run `cmd` to the end within `timeout` and return what it wrote. A command that is
+/// still running then is SIGKILLed and fails the test with the tail of its output.
+/// (Output goes through files, so a chatty child never blocks on a full pipe.)
+pub fn output_within(cmd: &mut Command, timeout: Duration) -> Output {
+    static N: AtomicUsize = AtomicUsize::new(0);
+    let base = std::env::temp_dir().join(format!(
+        "fluidswarm-cmd-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    let (out_path, err_path) = (base.with_extension("out"), base.with_extension("err"));
+    let out = std::fs::File::create(&out_path).expect("stdout file");
+    let err = std::fs::File::create(&err_path).expect("stderr file");
+    let mut child = cmd
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {cmd:?}: {e}"));
+    let deadline = Instant::now() + timeout;
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(s)) => break s,
+            Ok(None) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(20)),
+            Ok(None) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                let text = |p: &Path| {
+                    String::from_utf8_lossy(&std::fs::read(p).unwrap_or_default()).into_owned()
+                };
+                panic!(
+                    "{cmd:?} still running after {timeout:?}: killed\n--- stdout (tail)\n{}\n--- stderr (tail)\n{}",
+                    tail(&text(&out_path), 30),
+                    tail(&text(&err_path), 30)
+                );
+            }
+            Err(e) => panic!("waiting for {cmd:?}: {e}"),
+        }
+    };
+    let output = Output {
+        status,
+        stdout: std::fs::read(&out_path).unwrap_or_default(),
+        stderr: std::fs::read(&err_path).unwrap_or_default(),
+    };
+    let _ = std::fs::remove_file(&out_path);
+    let _ = std::fs::remove_file(&err_path);
+    output
+}
 
 /// The workspace root.
 pub fn workspace() -> PathBuf {
@@ -47,8 +110,12 @@ pub fn bin_dir() -> &'static Path {
         if profile == "release" {
             cmd.arg("--release");
         }
-        let status = cmd.status().expect("running cargo build");
-        assert!(status.success(), "building the binaries failed");
+        let o = output_within(&mut cmd, BUILD_TIMEOUT);
+        assert!(
+            o.status.success(),
+            "building the binaries failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         dir
     })
 }
@@ -291,7 +358,8 @@ pub fn finish(procs: &mut Procs, dir: &Path) {
     let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
     assert!(
         status.is_some_and(|s| s.success()),
-        "world-sim: {status:?}\n{log}"
+        "world-sim: {status:?} (None: still running after 240 s)\n{}",
+        tail(&log, 60)
     );
     let deadline = Instant::now() + Duration::from_secs(10);
     while !procs.running().is_empty() && Instant::now() < deadline {
@@ -339,11 +407,12 @@ fn launch_run(
     for s in sets {
         args.extend(["--set".to_string(), s.to_string()]);
     }
-    Command::new(bin("swarm-launch"))
-        .args(&args)
-        .stdin(Stdio::null())
-        .output()
-        .expect("running swarm-launch")
+    output_within(
+        Command::new(bin("swarm-launch"))
+            .args(&args)
+            .stdin(Stdio::null()),
+        RUN_TIMEOUT,
+    )
 }
 
 /// Run `scenario` with `sets` through `swarm-launch run --in-process` into `out` (the

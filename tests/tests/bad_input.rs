@@ -139,6 +139,8 @@ fn garbage_on_every_key_is_counted_and_changes_nothing() {
                         encode(&nan_out),
                         encode(&old_out),
                         encode(&RobotOutput::new(6, 0, [0.0, 0.0], broadcast())),
+                        // For a tick not sent yet: refused, never held.
+                        encode(&RobotOutput::new(5, u64::MAX, [1.0, 0.0], broadcast())),
                     ],
                 ),
             ),
@@ -150,6 +152,16 @@ fn garbage_on_every_key_is_counted_and_changes_nothing() {
             (
                 format!("{}/robot/abc/out", keys.prefix()),
                 vec![encode(&RobotOutput::new(1, 0, [1.0, 0.0], broadcast()))],
+            ),
+            (
+                // Beyond every id this run can have: refused before it keys anything.
+                keys.robot_out(4_000_000),
+                vec![encode(&RobotOutput::new(
+                    4_000_000,
+                    0,
+                    [1.0, 0.0],
+                    broadcast(),
+                ))],
             ),
             (
                 keys.robot_hello(5),
@@ -214,6 +226,9 @@ fn garbage_on_every_key_is_counted_and_changes_nothing() {
         "out/version",
         "out/invalid",
         "out/id",
+        "out/unknown",
+        "out/future_tick",
+        "out/id_bound",
         "hello/malformed",
         "hello/invalid",
         "hello/id",
@@ -236,12 +251,20 @@ fn garbage_on_every_key_is_counted_and_changes_nothing() {
         }
     }
 
-    // Nothing valid was injected, so the run is the oracle's, bit for bit.
+    // Nothing valid was injected, so the run is the oracle's, bit for bit — its bodies
+    // and its statistics (`late_frames` counts no output of a robot without a body).
     let oracle = dir.join("oracle");
     run_oracle(&corridor(), &oracle, &sets);
     assert!(
         std::fs::read(run_dir.join("poses.csv")).expect("poses")
             == std::fs::read(oracle.join("poses.csv")).expect("oracle poses"),
         "garbage changed the run"
+    );
+    let metrics = std::fs::read_to_string(run_dir.join("metrics.csv")).expect("metrics");
+    let expected = std::fs::read_to_string(oracle.join("metrics.csv")).expect("oracle metrics");
+    let differ = metrics.lines().zip(expected.lines()).find(|(a, b)| a != b);
+    assert!(
+        metrics == expected,
+        "garbage changed metrics.csv; first difference (bus, oracle): {differ:?}"
     );
 }

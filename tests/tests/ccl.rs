@@ -6,7 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use fluidswarm_tests::{bin, free_port, pids_with, scratch, serial, workspace, Csv, Procs};
+use fluidswarm_tests::{
+    bin, free_port, output_within, pids_with, scratch, serial, workspace, Csv, Procs,
+    COMMAND_TIMEOUT, RUN_TIMEOUT,
+};
 use serde_json::Value;
 
 struct Swarm {
@@ -106,17 +109,17 @@ impl Swarm {
 
     /// `ccl-operator send JSON`: (exit status 0, reply).
     fn send(&self, json: &str) -> (bool, Value) {
-        let out = Command::new(bin("ccl-operator"))
-            .args([
+        let out = output_within(
+            Command::new(bin("ccl-operator")).args([
                 "send",
                 json,
                 "--run",
                 &self.run,
                 "--connect",
                 &self.endpoint,
-            ])
-            .output()
-            .expect("running ccl-operator send");
+            ]),
+            COMMAND_TIMEOUT,
+        );
         let reply = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
         (out.status.success(), reply)
     }
@@ -261,12 +264,19 @@ fn waypoints_set_through_the_api_turn_the_swarm_within_one_second_and_a_refusal_
         let speed = v[0].hypot(v[1]);
         speed > 0.1 && (v[0] * d[0] + v[1] * d[1]) / (speed * d[0].hypot(d[1])) > 0.7
     };
-    let west_before = motion
+    let before: Vec<_> = motion
         .iter()
         .filter(|(t, _, _)| *t < t_cmd && *t > t_cmd - 0.5)
-        .all(|(_, c, v)| heading_ok(*c, *v, [2.0, 10.0]));
+        .collect();
+    // An empty window would pass `all` without showing anything.
     assert!(
-        west_before,
+        !before.is_empty(),
+        "no poses in the 0.5 s before t = {t_cmd}"
+    );
+    assert!(
+        before
+            .iter()
+            .all(|(_, c, v)| heading_ok(*c, *v, [2.0, 10.0])),
         "the swarm was not heading west before the change"
     );
     let turned = motion
@@ -384,14 +394,15 @@ fn adaptive_deployment_from_swarm_launch_fills_a_closed_room_with_real_processes
     let port = free_port();
     let run_dir = dir.join("run");
     let started = Instant::now();
-    let out = Command::new(bin("swarm-launch"))
-        .args(["run", "--quiet", "--listen"])
-        .arg(format!("tcp/127.0.0.1:{port}"))
-        .arg("--out")
-        .arg(&run_dir)
-        .arg(workspace().join("tests/scenarios/room.toml"))
-        .output()
-        .expect("running swarm-launch");
+    let out = output_within(
+        Command::new(bin("swarm-launch"))
+            .args(["run", "--quiet", "--listen"])
+            .arg(format!("tcp/127.0.0.1:{port}"))
+            .arg("--out")
+            .arg(&run_dir)
+            .arg(workspace().join("tests/scenarios/room.toml")),
+        RUN_TIMEOUT,
+    );
     let wall = started.elapsed().as_secs_f64();
     let log =
         |name: &str| std::fs::read_to_string(run_dir.join("logs").join(name)).unwrap_or_default();

@@ -4,8 +4,8 @@
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, corridor, finish, free_port, pids_with, run_oracle, scratch, serial, signal, sim_time,
-    start_swarm, summary, workspace, Csv,
+    bin, corridor, finish, free_port, output_within, pids_with, run_oracle, scratch, serial,
+    signal, sim_time, start_swarm, summary, workspace, Csv, COMMAND_TIMEOUT, RUN_TIMEOUT,
 };
 
 #[test]
@@ -161,8 +161,8 @@ fn swarm_launch_runs_a_scenario_and_leaves_no_process() {
     let dir = scratch("launch");
     let out = dir.join("run");
     let port = free_port();
-    let status = std::process::Command::new(bin("swarm-launch"))
-        .args([
+    let run = output_within(
+        std::process::Command::new(bin("swarm-launch")).args([
             "run",
             &workspace()
                 .join("launch/scenarios/spread.toml")
@@ -177,10 +177,14 @@ fn swarm_launch_runs_a_scenario_and_leaves_no_process() {
             &format!("tcp/127.0.0.1:{port}"),
             "--out",
             &out.display().to_string(),
-        ])
-        .status()
-        .expect("running swarm-launch");
-    assert!(status.success());
+        ]),
+        RUN_TIMEOUT,
+    );
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     for f in ["metrics.csv", "poses.csv", "summary.json", "scenario.toml"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
@@ -226,25 +230,26 @@ fn a_bad_scenario_is_refused_naming_the_problem() {
     for (i, (text, needle)) in cases.iter().enumerate() {
         let path = dir.join(format!("bad-{i}.toml"));
         std::fs::write(&path, text).expect("write scenario");
-        let out = std::process::Command::new(bin("swarm-launch"))
-            .args(["check", &path.display().to_string()])
-            .output()
-            .expect("running swarm-launch check");
+        let out = output_within(
+            std::process::Command::new(bin("swarm-launch"))
+                .args(["check", &path.display().to_string()]),
+            COMMAND_TIMEOUT,
+        );
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "accepted: {text}");
         assert!(stderr.contains(needle), "`{needle}` not named in: {stderr}");
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
-    let ok = std::process::Command::new(bin("swarm-launch"))
-        .args([
+    let ok = output_within(
+        std::process::Command::new(bin("swarm-launch")).args([
             "check",
             &workspace()
                 .join("launch/scenarios/spread.toml")
                 .display()
                 .to_string(),
-        ])
-        .output()
-        .expect("running swarm-launch check");
+        ]),
+        COMMAND_TIMEOUT,
+    );
     assert!(ok.status.success());
 }
 

@@ -5,7 +5,10 @@
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use fluidswarm_tests::{bin, bus_run, run_oracle, scratch, serial, summary, workspace, Csv};
+use fluidswarm_tests::{
+    bin, bus_run, output_within, run_oracle, scratch, serial, summary, workspace, Csv,
+    COMMAND_TIMEOUT,
+};
 
 fn same_file(a: &Path, b: &Path) -> bool {
     std::fs::read(a).expect("read a") == std::fs::read(b).expect("read b")
@@ -120,14 +123,13 @@ fn in_process_refuses_faults_and_a_realtime_clock_naming_them() {
             "faults",
         ),
     ] {
-        let o = Command::new(bin("swarm-launch"))
-            .args(["run", "--in-process", "--quiet", "--no-report"])
+        let mut cmd = Command::new(bin("swarm-launch"));
+        cmd.args(["run", "--in-process", "--quiet", "--no-report"])
             .arg(&scenario)
             .args(["--set", set, "--out"])
             .arg(dir.join("run"))
-            .stdin(Stdio::null())
-            .output()
-            .expect("running swarm-launch");
+            .stdin(Stdio::null());
+        let o = output_within(&mut cmd, COMMAND_TIMEOUT);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{set} was run in-process");
         assert!(
