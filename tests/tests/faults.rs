@@ -11,6 +11,7 @@ use fluidswarm_protocol::{encode, Broadcast, Hello, Keys, RobotOutput};
 use fluidswarm_tests::{
     corridor, finish, scratch, serial, signal, sim_time, start_swarm, summary, Csv,
 };
+use zenoh::qos::CongestionControl;
 
 #[test]
 fn a_frozen_robot_is_marked_failed_and_readmitted_when_it_answers_again() {
@@ -83,6 +84,9 @@ fn a_frozen_robot_is_marked_failed_and_readmitted_when_it_answers_again() {
     assert!(log.contains("answered again"), "{log}");
 }
 
+/// Flooding clients, each with its own session and thread.
+const FLOODERS: usize = 3;
+
 /// Sets `stop` when dropped, so a failing test never leaves the flood running.
 struct StopOnDrop(Arc<AtomicBool>);
 
@@ -132,10 +136,20 @@ fn flood(endpoint: &str, run: &str, stop: Arc<AtomicBool>) -> std::thread::JoinH
                     messages.push((keys.robot_out(id), encode(&out)));
                 }
             }
+            let mut publishers = Vec::new();
+            for (key, body) in messages {
+                // Block, not drop: the link stays full whatever the world takes.
+                let p = session
+                    .declare_publisher(key)
+                    .congestion_control(CongestionControl::Block)
+                    .await
+                    .expect("publisher");
+                publishers.push((p, body));
+            }
             let mut sent = 0u64;
             while !stop.load(Ordering::Relaxed) {
-                for (key, body) in &messages {
-                    if session.put(key, body.clone()).await.is_ok() {
+                for (p, body) in &publishers {
+                    if p.put(body.clone()).await.is_ok() {
                         sent += 1;
                     }
                 }
@@ -164,7 +178,10 @@ fn a_flood_of_hellos_and_outputs_does_not_hold_the_lockstep_deadline_open() {
     }
     let stop = Arc::new(AtomicBool::new(false));
     let _guard = StopOnDrop(stop.clone());
-    let flooder = flood(&endpoint, &run, stop.clone());
+    // Several clients: together they put faster than one world-sim task takes.
+    let flooders: Vec<_> = (0..FLOODERS)
+        .map(|_| flood(&endpoint, &run, stop.clone()))
+        .collect();
     // Let the flood fill the queues, then freeze a robot under it.
     std::thread::sleep(Duration::from_millis(500));
     signal(&procs, "robot-2", "-STOP");
@@ -187,7 +204,10 @@ fn a_flood_of_hellos_and_outputs_does_not_hold_the_lockstep_deadline_open() {
     // The world keeps ticking to its end while the flood goes on.
     let status = procs.wait("world-sim", Duration::from_secs(120));
     stop.store(true, Ordering::Relaxed);
-    let sent = flooder.join().expect("flood thread");
+    let sent: u64 = flooders
+        .into_iter()
+        .map(|f| f.join().expect("flood thread"))
+        .sum();
     eprintln!("flood: {sent} messages");
     assert!(sent > 1_000, "a flood: {sent}");
     assert!(status.is_some_and(|s| s.success()), "world-sim: {status:?}");
