@@ -145,9 +145,10 @@ fn garbage_on_every_key_is_counted_and_changes_nothing() {
                 ),
             ),
             (
-                // An unknown robot, well formed: its output has no body to move.
-                keys.robot_out(9_999),
-                vec![encode(&RobotOutput::new(9_999, 0, [1.0, 0.0], broadcast()))],
+                // An unknown robot within the run's id bound, well formed: its output
+                // has no body to move (and is no late frame).
+                keys.robot_out(150),
+                vec![encode(&RobotOutput::new(150, 0, [1.0, 0.0], broadcast()))],
             ),
             (
                 format!("{}/robot/abc/out", keys.prefix()),
