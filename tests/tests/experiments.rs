@@ -370,9 +370,13 @@ fn a_sigkilled_launcher_leaves_no_world_sim_or_robot_node() {
     let before = pids_with(&needle);
     assert!(before.len() >= 7, "world-sim and 6 nodes: {before:?}");
     // Frozen children too: a stopped process ignores SIGTERM until it is continued.
-    let robot = pids_with("robot-node")
-        .into_iter()
-        .find(|p| before.contains(p))
+    // By process name: ccl-operator's command line names robot-node too.
+    let is_robot = |pid: &u32| {
+        std::fs::read_to_string(format!("/proc/{pid}/comm")).is_ok_and(|c| c.trim() == "robot-node")
+    };
+    let robot = *before
+        .iter()
+        .find(|p| is_robot(p))
         .expect("a robot-node of this run");
     let stopped = Command::new("kill")
         .args(["-STOP", &robot.to_string()])
