@@ -46,12 +46,12 @@ use fluidswarm_protocol::{
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
-
-use crate::answer::{classify, Answer, Held};
 use tracing::{info, warn};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
+
+use crate::answer::{classify, Answer, Held};
 
 pub use recorder::{Recorder, Summary};
 
