@@ -19,10 +19,12 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
-use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
+use fluidswarm_bus::{
+    decode_payload, open_session, payload_within, BusArgs, RejectLog, Role, Shutdown,
+};
 use fluidswarm_protocol::{
-    decode, encode, CclCommand, CclDecision, CclRound, Keys, MetricsSample, ParamSet, ParamStamp,
-    RobotOutput, RunEnd, WorldState,
+    encode, CclCommand, CclDecision, CclRound, Keys, MetricsSample, ParamSet, ParamStamp,
+    RobotOutput, RunEnd, WorldState, MAX_COMMAND_BYTES, MAX_MESSAGE_BYTES, MAX_WORLD_STATE_BYTES,
 };
 use fluidswarm_scenario::{ClockMode, DeploymentMode, Scenario};
 use serde_json::{json, Value};
@@ -364,9 +366,10 @@ impl Operator {
                     Err(e) => break Err(anyhow!("liveliness subscription closed: {e}")),
                 },
                 s = metrics.recv_async() => match s {
-                    Ok(s) => match std::str::from_utf8(&s.payload().to_bytes())
+                    Ok(s) => match payload_within(s.payload(), MAX_MESSAGE_BYTES)
                         .map_err(|e| e.to_string())
-                        .and_then(|t| MetricsSample::from_json(t).map_err(|e| e.to_string()))
+                        .and_then(|b| String::from_utf8(b.into_owned()).map_err(|e| e.to_string()))
+                        .and_then(|t| MetricsSample::from_json(&t).map_err(|e| e.to_string()))
                     {
                         Ok(m) => self.mon.metrics = Some(m),
                         Err(e) => self.rejects.reject("metrics", "malformed", &e),
@@ -374,7 +377,7 @@ impl Operator {
                     Err(e) => break Err(anyhow!("metrics subscription closed: {e}")),
                 },
                 s = end.recv_async() => match s {
-                    Ok(s) => match decode::<RunEnd>(&s.payload().to_bytes()) {
+                    Ok(s) => match decode_payload::<RunEnd>(s.payload()) {
                         Ok(end) => {
                             tracing::info!(reason = %end.reason, "run ended: stopping");
                             break Ok(());
@@ -421,7 +424,7 @@ impl Operator {
         let Some(id) = self.robot_of("out", key) else {
             return;
         };
-        let o = match decode::<RobotOutput>(&sample.payload().to_bytes()) {
+        let o = match decode_payload::<RobotOutput>(sample.payload()) {
             Ok(o) if o.id == id => o,
             Ok(o) => {
                 let why = format!("output of {} on the key of {id}", o.id);
@@ -515,7 +518,7 @@ impl Operator {
     /// world-sim's lockstep round: decide, publish the set in force, start the injected
     /// robots, and answer with the decision.
     async fn on_round(&mut self, q: &Query, publisher: &zenoh::pubsub::Publisher<'_>) {
-        let round = match q.payload().map(|b| decode::<CclRound>(&b.to_bytes())) {
+        let round = match q.payload().map(decode_payload::<CclRound>) {
             Some(Ok(r)) => r,
             Some(Err(e)) => return self.rejects.reject("round", e.kind(), &e),
             None => {
@@ -621,7 +624,10 @@ impl Operator {
                 "empty query: send a JSON command as the payload".into(),
                 self.ccl.state.params.version,
             ),
-            Some(bytes) => match CclCommand::from_json(&bytes.to_bytes()) {
+            Some(bytes) => match payload_within(bytes, MAX_COMMAND_BYTES)
+                .map_err(|e| format!("command refused: {e}"))
+                .and_then(|b| CclCommand::from_json(&b))
+            {
                 Ok(cmd) => {
                     let r = self.execute(&cmd);
                     if !cmd.is_query() {
@@ -774,7 +780,10 @@ async fn poll_world(
         };
         while let Ok(reply) = replies.recv_async().await {
             let Ok(sample) = reply.result() else { continue };
-            let w = match WorldState::from_json(&sample.payload().to_bytes()) {
+            let w = match payload_within(sample.payload(), MAX_WORLD_STATE_BYTES)
+                .map_err(|e| e.to_string())
+                .and_then(|b| WorldState::from_json(&b))
+            {
                 Ok(w) => w,
                 Err(e) => {
                     rejects.reject("world_state", "malformed", &e);

@@ -4,10 +4,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_bus::{open_session, RejectLog, Role, Shutdown};
-use fluidswarm_protocol::{
-    decode, encode, Hello, Keys, ParamSet, ParamStamp, RunEnd, SensorFrame, Stop,
-};
+use fluidswarm_bus::{decode_payload, open_session, RejectLog, Role, Shutdown};
+use fluidswarm_protocol::{encode, Hello, Keys, ParamSet, ParamStamp, RunEnd, SensorFrame, Stop};
 use tokio::time::{Instant, MissedTickBehavior};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
@@ -39,6 +37,7 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let setup = initial_setup(&args)?;
     let brain = Brain::new(args.id, setup.params, setup.guidance)
         .context("the initial parameters or guidance are invalid")?;
+    check_credentials(&args)?;
     let session = open_session(&args.bus, Role::Member).await?;
     let result = serve(&session, &keys, brain, setup.spawn, shutdown).await;
     // Close explicitly so our liveliness token disappears now, not at a transport timeout.
@@ -46,6 +45,23 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         tracing::debug!("closing the zenoh session: {e}");
     }
     result
+}
+
+/// A configuration holding another role's credentials would open a session whose every
+/// message the hub drops: say so at once instead of announcing into the void.
+fn check_credentials(args: &NodeArgs) -> anyhow::Result<()> {
+    let config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
+    let user = config
+        .get_json("transport/auth/usrpwd/user")
+        .ok()
+        .and_then(|j| Some(j.strip_prefix('"')?.strip_suffix('"')?.to_owned()));
+    match user {
+        Some(u) if fluidswarm_protocol::Role::from_user(&u) != Some(fluidswarm_protocol::Role::Robot(args.id)) => bail!(
+            "the zenoh configuration holds the credentials of `{u}`, not of robot {id} (use robots/robot-{id}.json5 of the run's access directory)",
+            id = args.id
+        ),
+        _ => Ok(()),
+    }
 }
 
 /// Whether a node with `id` already holds its liveliness token on this run.
@@ -112,8 +128,7 @@ impl Node<'_> {
     }
 
     fn on_params(&mut self, sample: &Sample, via: &str) {
-        let bytes = sample.payload().to_bytes();
-        let set = match decode::<ParamSet>(&bytes) {
+        let set = match decode_payload::<ParamSet>(sample.payload()) {
             Ok(s) => s,
             Err(e) => return self.rejects.reject("params", e.kind(), &e),
         };
@@ -169,7 +184,7 @@ impl Node<'_> {
         };
         while let Ok(reply) = replies.recv_async().await {
             let Ok(sample) = reply.result() else { continue };
-            match decode::<ParamSet>(&sample.payload().to_bytes()) {
+            match decode_payload::<ParamSet>(sample.payload()) {
                 Ok(set) if set.stamp() == want => return self.apply(&set, "asked"),
                 Ok(set) if set.stamp() > want => {
                     if self.held.as_ref().is_none_or(|h| set.stamp() > h.stamp()) {
@@ -230,7 +245,7 @@ async fn serve(
     let _frames_sub = session
         .declare_subscriber(keys.robot_frame(id))
         .callback(move |sample| {
-            match decode::<SensorFrame>(&sample.payload().to_bytes()) {
+            match decode_payload::<SensorFrame>(sample.payload()) {
                 Ok(f) if f.id == id => {
                     if frame_tx.try_send(f).is_err() {
                         // Only a node that cannot keep up fills it; the world notices.
@@ -329,7 +344,7 @@ async fn serve(
                 Err(e) => bail!("parameter subscription closed: {e}"),
             },
             s = stop_sub.recv_async() => match s {
-                Ok(s) => match decode::<Stop>(&s.payload().to_bytes()) {
+                Ok(s) => match decode_payload::<Stop>(s.payload()) {
                     Ok(stop) if stop.id == id => {
                         tracing::info!(reason = %stop.reason, "told to stop: leaving");
                         break;
@@ -343,7 +358,7 @@ async fn serve(
                 Err(e) => bail!("stop subscription closed: {e}"),
             },
             s = end.recv_async() => match s {
-                Ok(s) => match decode::<RunEnd>(&s.payload().to_bytes()) {
+                Ok(s) => match decode_payload::<RunEnd>(s.payload()) {
                     Ok(end) => {
                         tracing::info!(reason = %end.reason, "run ended: leaving");
                         break;

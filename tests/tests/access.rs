@@ -1,9 +1,8 @@
 //! Access control by hand, as docs/deployment.md describes it: `swarm-launch access init`
 //! writes the run's credentials, world-sim is the hub with `hub.json5`, and each
 //! robot-node joins with its own file. A node without credentials, or with a wrong
-//! password, is refused at the handshake; one holding another robot's credentials opens
-//! a session but cannot announce the id it claims; with its own it joins and the run
-//! completes.
+//! password, is refused at the handshake; one given another robot's credentials refuses
+//! to start, naming the mismatch; with its own it joins and the run completes.
 
 use std::path::Path;
 use std::process::Command;
@@ -114,8 +113,8 @@ fn robots_join_with_their_own_credentials_only() {
         );
     }
 
-    // Robot 1's credentials claiming id 0: the session opens, but its token and hellos
-    // for id 0 are dropped by the hub, so world-sim never admits a body 0.
+    // Robot 1's credentials claiming id 0: robot-node refuses to start with them (the
+    // hub would drop its every message; tests/tests/intruder.rs tries that directly).
     let impostor_log = dir.join("impostor.log");
     procs.spawn(
         "impostor",
@@ -123,19 +122,16 @@ fn robots_join_with_their_own_credentials_only() {
         &node_args(0, Some(&robot_config(1))),
         &impostor_log,
     );
-    std::thread::sleep(Duration::from_secs(2));
+    let status = procs.wait("impostor", Duration::from_secs(30));
+    let text = std::fs::read_to_string(&impostor_log).unwrap_or_default();
     assert!(
-        procs.running().contains(&"impostor".to_string()),
-        "the impostor's session should open (its credentials are valid)"
+        status.is_some_and(|s| !s.success()),
+        "impostor: {status:?}\n{text}"
     );
-    let world = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
     assert!(
-        !world
-            .lines()
-            .any(|l| l.contains("robot joined") && l.contains("robot=0 ")),
-        "world-sim admitted the impostor:\n{world}"
+        text.contains("credentials of `robot-1`, not of robot 0"),
+        "the impostor's error does not name the mismatch:\n{text}"
     );
-    procs.kill("impostor");
 
     // Each with its own credentials: they join and the run completes.
     for id in 0..2 {

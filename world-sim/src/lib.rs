@@ -39,10 +39,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
-use fluidswarm_bus::{open_session, BusArgs, RejectLog, Role, Shutdown};
+use fluidswarm_bus::{decode_payload, open_session, BusArgs, RejectLog, Role, Shutdown};
 use fluidswarm_protocol::{
-    decode, encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, RobotOutput,
-    RunEnd, SensorFrame, Stop, WorldState,
+    encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, RobotOutput, RunEnd,
+    SensorFrame, Stop, WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -148,6 +148,8 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     }
     if args.resume {
         world.irreproducible("world-sim was restarted (--resume)".into());
+        // The CCL's earlier admissions are not on record: its robots may come back.
+        world.open_admission = true;
     }
     let result = world.run(recorder).await;
     if let Err(e) = session.close().await {
@@ -230,6 +232,11 @@ struct World<'s> {
     ever_failed: BTreeSet<u32>,
     /// Robots destroyed by a scenario event: never admitted again.
     destroyed: BTreeSet<u32>,
+    /// Ids beyond the scenario's robots that a CCL decision admitted (lockstep with the
+    /// CCL): only these may join late, so a spare id's credentials cannot add a body.
+    deployed: BTreeSet<u32>,
+    /// Any id may join (realtime, no CCL, or after a resume).
+    open_admission: bool,
     /// The bodies after the last tick, answered on the `world/state` queryable.
     snapshot: Arc<Mutex<WorldState>>,
     /// Frames published, and answers that came for the frame of their tick in time (in
@@ -337,6 +344,8 @@ impl<'s> World<'s> {
             frames_sent: 0,
             answers_on_time: 0,
             destroyed: BTreeSet::new(),
+            deployed: BTreeSet::new(),
+            open_admission: false,
             snapshot,
         })
     }
@@ -398,7 +407,7 @@ impl<'s> World<'s> {
         sample: &Sample,
         id_of: impl Fn(&M) -> u32,
     ) -> Option<M> {
-        match decode::<M>(&sample.payload().to_bytes()) {
+        match decode_payload::<M>(sample.payload()) {
             Ok(m) if id_of(&m) == key_id => Some(m),
             Ok(m) => {
                 let detail = format!("{what} of robot {} on the key of {key_id}", id_of(&m));
@@ -541,6 +550,7 @@ impl<'s> World<'s> {
             return;
         }
         let want: Vec<u32> = d.admit.iter().map(|a| a.id).collect();
+        self.deployed.extend(want.iter().copied());
         let deadline = tokio::time::Instant::now()
             + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
         let mut early = Vec::new();
@@ -595,7 +605,7 @@ impl<'s> World<'s> {
                     continue;
                 }
             };
-            match decode::<CclDecision>(&sample.payload().to_bytes()) {
+            match decode_payload::<CclDecision>(sample.payload()) {
                 Ok(d) if d.tick == tick => return Ok(d),
                 Ok(d) => {
                     why = format!("a decision for tick {} instead of {tick}", d.tick);
@@ -622,6 +632,13 @@ impl<'s> World<'s> {
             })
             .map(|(&id, &p)| (id, p))
             .collect();
+        let (ready, refused): (Vec<_>, Vec<_>) =
+            ready.into_iter().partition(|(id, _)| self.may_join(*id));
+        for (id, _) in refused {
+            let why =
+                format!("robot {id} is beyond the scenario's robots and no CCL round admitted it");
+            self.rejects.reject("hello", "not_deployed", &why);
+        }
         for (id, spawn) in ready {
             if let Err(e) = self.sim.add_robot(id, spawn) {
                 warn!(robot = id, "refusing to admit robot: {e}");
@@ -666,6 +683,15 @@ impl<'s> World<'s> {
         if let Err(e) = self.metrics_pub.put(m.to_json()).await {
             warn!("publishing metrics: {e}");
         }
+    }
+
+    /// Whether robot `id` may get a body now. In lockstep with the CCL, joins are part of
+    /// the replayable run: the scenario's own ids, and those a CCL round admitted.
+    fn may_join(&self, id: u32) -> bool {
+        self.open_admission
+            || self.ccl.is_none()
+            || id < self.expect.max(self.scenario.robots.count)
+            || self.deployed.contains(&id)
     }
 
     /// Wait until `expect` robots are admitted, or the join timeout passes.

@@ -212,6 +212,30 @@ pub async fn open_session(args: &BusArgs, role: Role) -> anyhow::Result<zenoh::S
         .with_context(|| format!("opening zenoh session ({what}{file})"))
 }
 
+/// A payload's bytes if it is at most `max` long. The length is checked first: a
+/// fragmented payload is only copied into one buffer once it is known to fit.
+pub fn payload_within(
+    payload: &zenoh::bytes::ZBytes,
+    max: usize,
+) -> Result<std::borrow::Cow<'_, [u8]>, fluidswarm_protocol::DecodeError> {
+    let len = payload.len();
+    if len > max {
+        return Err(fluidswarm_protocol::DecodeError::TooLarge { len, max });
+    }
+    Ok(payload.to_bytes())
+}
+
+/// Decode-and-validate a message straight from a zenoh payload, refusing an oversized
+/// one before copying it.
+pub fn decode_payload<M: fluidswarm_protocol::Message>(
+    payload: &zenoh::bytes::ZBytes,
+) -> Result<M, fluidswarm_protocol::DecodeError> {
+    fluidswarm_protocol::decode(&payload_within(
+        payload,
+        fluidswarm_protocol::MAX_MESSAGE_BYTES,
+    )?)
+}
+
 /// Counts of rejected messages of one (key kind, error kind).
 #[derive(Debug, Default)]
 struct RejectEntry {
@@ -530,6 +554,19 @@ mod tests {
         assert_eq!(cli.bus.mode, Some(Mode::Peer));
         let cli = Cli::parse_from(["x"]);
         assert_eq!(cli.bus, BusArgs::default());
+    }
+
+    #[test]
+    fn oversized_payloads_are_refused_before_decoding() {
+        use fluidswarm_protocol::{encode, DecodeError, RunEnd, MAX_MESSAGE_BYTES};
+        let big = zenoh::bytes::ZBytes::from(vec![0u8; MAX_MESSAGE_BYTES + 1]);
+        assert!(matches!(
+            decode_payload::<RunEnd>(&big),
+            Err(DecodeError::TooLarge { len, .. }) if len == MAX_MESSAGE_BYTES + 1
+        ));
+        assert!(payload_within(&big, MAX_MESSAGE_BYTES + 1).is_ok());
+        let ok = zenoh::bytes::ZBytes::from(encode(&RunEnd::new("done")));
+        assert_eq!(decode_payload::<RunEnd>(&ok), Ok(RunEnd::new("done")));
     }
 
     #[test]
