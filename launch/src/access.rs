@@ -86,7 +86,7 @@ impl RunAccess {
                     );
                 }
                 if std::fs::canonicalize(d).ok() != std::fs::canonicalize(&own).ok() {
-                    fluidswarm_access_copy(&a, &own)?;
+                    copy_console(&a, &own)?;
                 }
                 a
             }
@@ -147,7 +147,7 @@ impl RunAccess {
 
 /// Put the console's configuration of a shared access directory into the run directory,
 /// where tools look for it.
-fn fluidswarm_access_copy(a: &AccessDir, own: &Path) -> anyhow::Result<()> {
+fn copy_console(a: &AccessDir, own: &Path) -> anyhow::Result<()> {
     let src = a.config(Role::Console)?;
     let text =
         std::fs::read_to_string(&src).with_context(|| format!("reading {}", src.display()))?;

@@ -389,13 +389,9 @@ pub fn sim_time(metrics: &Path) -> f64 {
         .unwrap_or(0.0)
 }
 
-/// `swarm-launch run SCENARIO --quiet --out OUT` plus `flags` and `--set`s; its output.
-fn launch_run(
-    scenario: &Path,
-    out: &Path,
-    flags: &[String],
-    sets: &[&str],
-) -> std::process::Output {
+/// The arguments of `swarm-launch run SCENARIO --quiet --out OUT` plus `flags` and
+/// `--set`s, for tests that start the launcher themselves.
+pub fn launch_args(scenario: &Path, out: &Path, flags: &[&str], sets: &[&str]) -> Vec<String> {
     let mut args = vec![
         "run".to_string(),
         scenario.display().to_string(),
@@ -403,10 +399,22 @@ fn launch_run(
         "--out".into(),
         out.display().to_string(),
     ];
-    args.extend_from_slice(flags);
+    args.extend(flags.iter().map(|f| f.to_string()));
     for s in sets {
         args.extend(["--set".to_string(), s.to_string()]);
     }
+    args
+}
+
+/// `swarm-launch run SCENARIO --quiet --out OUT` plus `flags` and `--set`s; its output.
+fn launch_run(
+    scenario: &Path,
+    out: &Path,
+    flags: &[String],
+    sets: &[&str],
+) -> std::process::Output {
+    let flags: Vec<&str> = flags.iter().map(String::as_str).collect();
+    let args = launch_args(scenario, out, &flags, sets);
     output_within(
         Command::new(bin("swarm-launch"))
             .args(&args)

@@ -18,7 +18,9 @@ use fluidswarm_protocol::{
     encode, Broadcast, Hello, Keys, ParamSet, RobotOutput, RunEnd, SensorFrame, Stop,
     PROTOCOL_VERSION,
 };
-use fluidswarm_tests::{bin, free_port, run_oracle, scratch, serial, summary, workspace, Procs};
+use fluidswarm_tests::{
+    bin, free_port, launch_args, run_oracle, scratch, serial, summary, workspace, Procs,
+};
 use zenoh::sample::Locality;
 use zenoh::Wait;
 
@@ -185,21 +187,12 @@ fn an_intruder_cannot_steer_stop_deafen_or_impersonate_anything() {
     let run = format!("intruder{}", std::process::id());
     let scenario = workspace().join("launch/scenarios/spread.toml");
     let sets = ["duration=60"];
-    let mut args: Vec<String> = vec![
-        "run".into(),
-        scenario.display().to_string(),
-        "--quiet".into(),
-        "--no-report".into(),
-        "--out".into(),
-        out.display().to_string(),
-        "--listen".into(),
-        endpoint.clone(),
-        "--run".into(),
-        run.clone(),
-    ];
-    for s in sets {
-        args.extend(["--set".to_string(), s.to_string()]);
-    }
+    let args = launch_args(
+        &scenario,
+        &out,
+        &["--no-report", "--listen", &endpoint, "--run", &run],
+        &sets,
+    );
     let mut procs = Procs::default();
     // The hub logs every refusal of its access control.
     std::env::set_var(

@@ -9,7 +9,7 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use fluidswarm_tests::{bin, free_port, scratch, serial, signal, workspace, Procs};
+use fluidswarm_tests::{bin, free_port, launch_args, scratch, serial, signal, workspace, Procs};
 
 fn python_has_zenoh() -> bool {
     Command::new("python3")
@@ -33,24 +33,13 @@ fn python_console_commands_and_viewer_only_reads() {
     let out = dir.join("run");
     let run = format!("py{}", std::process::id());
     let scenario = workspace().join("launch/scenarios/spread.toml");
-    let args: Vec<String> = vec![
-        "run".into(),
-        scenario.display().to_string(),
-        "--quiet".into(),
-        "--no-report".into(),
-        "--out".into(),
-        out.display().to_string(),
-        "--listen".into(),
-        format!("tcp/127.0.0.1:{}", free_port()),
-        "--run".into(),
-        run.clone(),
-        "--set".into(),
-        "clock=\"realtime\"".into(),
-        "--set".into(),
-        "robots.count=6".into(),
-        "--set".into(),
-        "duration=30".into(),
-    ];
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let args = launch_args(
+        &scenario,
+        &out,
+        &["--no-report", "--listen", &endpoint, "--run", &run],
+        &["clock=\"realtime\"", "robots.count=6", "duration=30"],
+    );
     let mut procs = Procs::default();
     procs.spawn(
         "swarm-launch",

@@ -7,7 +7,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use fluidswarm_tests::{bin, free_port, scratch, serial, summary, workspace, Procs};
+use fluidswarm_tests::{bin, free_port, launch_args, scratch, serial, summary, workspace, Procs};
 use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, KeyPair};
 use zenoh::Wait;
 
@@ -71,21 +71,19 @@ fn a_run_over_mutual_tls_carries_the_swarm_and_strangers_are_refused() {
     let scenario = workspace().join("launch/scenarios/spread.toml");
     // Real time, so the run is still there while this test knocks on its door.
     let sets = ["robots.count=6", "duration=8", "clock=\"realtime\""];
-    let mut args: Vec<String> = vec![
-        "run".into(),
-        scenario.display().to_string(),
-        "--quiet".into(),
-        "--no-report".into(),
-        "--out".into(),
-        out.display().to_string(),
-        "--listen".into(),
-        endpoint.clone(),
-        "--zenoh-config".into(),
-        base.display().to_string(),
-    ];
-    for s in sets {
-        args.extend(["--set".to_string(), s.to_string()]);
-    }
+    let base_arg = base.display().to_string();
+    let args = launch_args(
+        &scenario,
+        &out,
+        &[
+            "--no-report",
+            "--listen",
+            &endpoint,
+            "--zenoh-config",
+            &base_arg,
+        ],
+        &sets,
+    );
     let mut procs = Procs::default();
     procs.spawn(
         "swarm-launch",

@@ -56,6 +56,11 @@ pub struct AccessDir {
 }
 
 const MANIFEST: &str = "manifest.json";
+/// Sessions the hub accepts beyond one per role: consoles, viewers, a restarted process
+/// whose old session has not timed out yet.
+const SPARE_SESSIONS: usize = 64;
+/// zenoh's own default for `transport/unicast/max_sessions`; a small run keeps it.
+const ZENOH_MAX_SESSIONS: usize = 1000;
 const PASSWORDS: &str = "passwords.txt";
 
 /// 128 random bits from the OS-seeded generator, as hex.
@@ -141,6 +146,8 @@ impl AccessDir {
         let dict_abs = std::fs::canonicalize(&dict_path)
             .with_context(|| format!("resolving {}", dict_path.display()))?;
         let acl = access_control(&keys, &roles);
+        // Every id of the run may be connected at once, plus the tools.
+        let max_sessions = (roles.len() + SPARE_SESSIONS).max(ZENOH_MAX_SESSIONS);
         let endpoint = plan.endpoint.as_str();
         let write = |name: &Path, v: Value| -> anyhow::Result<()> {
             let mut full = base.clone();
@@ -155,10 +162,13 @@ impl AccessDir {
                 "listen": { "endpoints": [endpoint] },
                 "connect": { "endpoints": [] },
                 "scouting": no_scouting(),
-                "transport": { "auth": { "usrpwd": {
-                    "user": "world", "password": world_pw,
-                    "dictionary_file": dict_abs.display().to_string(),
-                } } },
+                "transport": {
+                    "auth": { "usrpwd": {
+                        "user": "world", "password": world_pw,
+                        "dictionary_file": dict_abs.display().to_string(),
+                    } },
+                    "unicast": { "max_sessions": max_sessions },
+                },
                 "access_control": acl.clone(),
             }),
         )?;
@@ -169,9 +179,12 @@ impl AccessDir {
                 "listen": { "endpoints": [endpoint] },
                 "connect": { "endpoints": [] },
                 "scouting": no_scouting(),
-                "transport": { "auth": { "usrpwd": {
-                    "dictionary_file": dict_abs.display().to_string(),
-                } } },
+                "transport": {
+                    "auth": { "usrpwd": {
+                        "dictionary_file": dict_abs.display().to_string(),
+                    } },
+                    "unicast": { "max_sessions": max_sessions },
+                },
                 "access_control": acl,
             }),
         )?;
@@ -415,6 +428,10 @@ mod tests {
                 .map_err(|e| anyhow!("{e}"))?,
             "true"
         );
+        let sessions = hub
+            .get_json("transport/unicast/max_sessions")
+            .map_err(|e| anyhow!("{e}"))?;
+        assert_eq!(sessions, "1000", "a small run keeps zenoh's default");
         zenoh::Config::from_file(dir.router()?).map_err(|e| anyhow!("{e}"))?;
         let dict = std::fs::read_to_string(root.join(PASSWORDS))?;
         assert_eq!(dict.lines().count(), 4 + 3);
@@ -499,6 +516,26 @@ mod tests {
             c.get_json("mode").map_err(|e| anyhow!("{e}"))?,
             "\"client\""
         );
+        std::fs::remove_dir_all(&top)?;
+        Ok(())
+    }
+
+    #[test]
+    fn the_hub_takes_a_session_for_every_id_and_the_tools() -> anyhow::Result<()> {
+        let top = scratch("sessions");
+        let dir = AccessDir::create(&top.join("access"), &plan((0..1100).collect()))?;
+        for path in [dir.hub()?, dir.router()?] {
+            let c = zenoh::Config::from_file(&path).map_err(|e| anyhow!("{e}"))?;
+            let n = c
+                .get_json("transport/unicast/max_sessions")
+                .map_err(|e| anyhow!("{e}"))?;
+            assert_eq!(
+                n,
+                (1100 + 4 + SPARE_SESSIONS).to_string(),
+                "{}",
+                path.display()
+            );
+        }
         std::fs::remove_dir_all(&top)?;
         Ok(())
     }

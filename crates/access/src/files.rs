@@ -27,7 +27,8 @@ pub fn private_dir(dir: &Path) -> anyhow::Result<()> {
 }
 
 /// Write `contents` to a new file `path`, mode 0600. An existing file is an error: a
-/// secret is never overwritten in place (a reader could see half of it).
+/// secret is never overwritten in place (a reader could see half of it). Not fsynced:
+/// a directory cut short by a crash belongs to a run that never started.
 pub fn write_secret(path: &Path, contents: &str) -> anyhow::Result<()> {
     let mut f = OpenOptions::new()
         .write(true)
@@ -36,7 +37,6 @@ pub fn write_secret(path: &Path, contents: &str) -> anyhow::Result<()> {
         .open(path)
         .with_context(|| format!("creating {}", path.display()))?;
     f.write_all(contents.as_bytes())
-        .and_then(|()| f.sync_all())
         .with_context(|| format!("writing {}", path.display()))
 }
 
