@@ -44,15 +44,13 @@ pub fn access_control(keys: &Keys, roles: &[Role]) -> Value {
     let mut policies = Vec::new();
     for &role in roles {
         let user = role.user();
-        // (flow, sorted keys) → messages: grants on the same keys share one rule.
-        let mut per_flow: BTreeMap<(&str, String), Vec<&str>> = BTreeMap::new();
         let mut by_message: BTreeMap<(&str, &str), Vec<String>> = BTreeMap::new();
         for (grant, key) in keys.grants(role) {
             for &(flow, message) in messages(grant) {
-                let list = by_message.entry((flow, message)).or_default();
-                if !list.contains(&key) {
-                    list.push(key.clone());
-                }
+                by_message
+                    .entry((flow, message))
+                    .or_default()
+                    .push(key.clone());
             }
         }
         for message in METADATA {
@@ -61,25 +59,22 @@ pub fn access_control(keys: &Keys, roles: &[Role]) -> Value {
                 .or_default()
                 .push(format!("{}/**", keys.prefix()));
         }
-        let mut key_sets: BTreeMap<(&str, String), Vec<String>> = BTreeMap::new();
+        // (flow, sorted keys) → messages: grants on the same keys share one rule.
+        let mut per_rule: BTreeMap<(&str, Vec<String>), Vec<&str>> = BTreeMap::new();
         for ((flow, message), mut list) in by_message {
             list.sort();
-            let joined = list.join(" ");
-            per_flow
-                .entry((flow, joined.clone()))
-                .or_default()
-                .push(message);
-            key_sets.insert((flow, joined), list);
+            list.dedup();
+            per_rule.entry((flow, list)).or_default().push(message);
         }
         let mut ids = Vec::new();
-        for (i, ((flow, joined), msgs)) in per_flow.into_iter().enumerate() {
+        for (i, ((flow, key_exprs), msgs)) in per_rule.into_iter().enumerate() {
             let id = format!("{user}/{i}");
             rules.push(json!({
                 "id": id,
                 "messages": msgs,
                 "flows": [flow],
                 "permission": "allow",
-                "key_exprs": key_sets[&(flow, joined)],
+                "key_exprs": key_exprs,
             }));
             ids.push(id);
         }
