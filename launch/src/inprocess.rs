@@ -129,6 +129,7 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
         reproducible: true,
         irreproducible: Vec::new(),
         final_metrics: None,
+        tick_time: None,
     };
     recorder.finish(summary, &sim)
 }

@@ -392,10 +392,28 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     let mut next_rss = Instant::now();
     // world-sim killed on purpose by a restart fault, and due back.
     let mut world_down = false;
+    // Until the first tick, a robot process that exits is one the run will miss: the
+    // run fails at once, naming it, instead of starting smaller after the join timeout.
+    let mut started_ticking = false;
     let world_status = loop {
         if let Some(status) = children.procs[0].poll() {
             if !world_down {
                 break Some(status);
+            }
+        }
+        if !started_ticking {
+            started_ticking = progress(&dir).is_some();
+            if let Some((id, status)) = robot_index
+                .iter()
+                .find_map(|(&id, &i)| children.procs[i].poll().map(|s| (id, s)))
+            {
+                let log = &robot_args[&id].1;
+                let why = format!(
+                    "robot-node {id} exited ({status}) before the run started; last lines of its log:\n{}",
+                    tail(log, 10)
+                );
+                children.stop_all(Duration::from_secs(3)).await;
+                bail!("{why}");
             }
         }
         if Instant::now() >= next_rss && !world_down {
@@ -517,6 +535,15 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             summary.ticks_per_second,
             summary.robots_end
         );
+        if let Some(t) = summary.tick_time {
+            eprintln!(
+                "per tick: world {:.2} ms, publishing frames {:.2} ms, waiting for robots {:.2} ms, CCL {:.2} ms",
+                t.frames_ms + t.apply_ms,
+                t.publish_ms,
+                t.wait_ms,
+                t.ccl_ms
+            );
+        }
     }
     end_report(&args, &dir);
     Ok((dir, summary))

@@ -32,14 +32,17 @@
 
 pub mod answer;
 pub mod recorder;
+pub mod timing;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, Context};
-use fluidswarm_bus::{decode_payload, open_session, BusArgs, RejectLog, Role, Shutdown};
+use anyhow::{anyhow, bail, Context};
+use fluidswarm_bus::{
+    decode_payload, open_configured, session_config, size_hub, BusArgs, RejectLog, Role, Shutdown,
+};
 use fluidswarm_protocol::{
     encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, RobotOutput, RunEnd,
     SensorFrame, Stop, WorldState,
@@ -53,7 +56,8 @@ use zenoh::Session;
 
 use crate::answer::{classify, Answer, Held};
 
-pub use recorder::{Recorder, Resumed, Summary};
+pub use recorder::{Recorder, Resumed, Summary, TickTime};
+use timing::{Part, TickClock};
 
 /// In realtime, a robot whose last command is older than this holds still.
 pub const WATCHDOG: Duration = Duration::from_millis(500);
@@ -138,14 +142,20 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     } else {
         Recorder::create(&dir, &scenario)?
     };
-    let session = open_session(&args.bus, Role::Hub).await?;
     let expect = args.expect.unwrap_or(scenario.robots.count);
+    // Every id the run can have (a robot restarted by hand may still hold its old
+    // session for a lease), the CCL and the tools.
+    let mut config = session_config(&args.bus, Role::Hub)?;
+    let ids = scenario.id_bound().max(expect) as usize;
+    size_hub(&mut config, ids + fluidswarm_scenario::ID_MARGIN as usize)?;
+    let session = open_configured(&args.bus, config).await?;
     let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
     // Destroyed before a crash: refused after the resume as they were before it.
     world.destroyed = destroyed;
     if args.ccl && world.scenario.clock == ClockMode::Lockstep {
         world.ccl = Some(CclLink::default());
     }
+    world.strict_join = !args.resume && world.scenario.clock == ClockMode::Lockstep;
     if args.resume {
         world.irreproducible("world-sim was restarted (--resume)".into());
         // The CCL's earlier admissions are not on record: its robots may come back.
@@ -243,6 +253,10 @@ struct World<'s> {
     /// lockstep before the timeout, in realtime before the next tick).
     frames_sent: u64,
     answers_on_time: u64,
+    /// Where the loop's time goes (`summary.json` `tick_time`).
+    clock: TickClock,
+    /// Fewer than `expect` robots at the first tick fails the run (fresh lockstep runs).
+    strict_join: bool,
 }
 
 /// Answer `world/state` queries with the latest snapshot until the session closes.
@@ -347,6 +361,8 @@ impl<'s> World<'s> {
             deployed: BTreeSet::new(),
             open_admission: false,
             snapshot,
+            clock: TickClock::default(),
+            strict_join: false,
         })
     }
 
@@ -719,13 +735,31 @@ impl<'s> World<'s> {
             warn!(
                 joined = n,
                 expect = self.expect,
-                "join timeout: starting anyway"
+                "join timeout: {}",
+                self.missing()
             );
             self.irreproducible(format!("{n} of {} robots joined", self.expect));
         }
         if self.ccl.as_ref().is_some_and(|l| !l.alive) && !self.shutdown.is_triggered() {
             self.irreproducible("the CCL was not there at the first tick".into());
         }
+    }
+
+    /// Which of the expected robots have no body, for the join-timeout message.
+    fn missing(&self) -> String {
+        let have: BTreeSet<u32> = self.sim.robot_ids().into_iter().collect();
+        let missing: Vec<u32> = (0..self.expect).filter(|id| !have.contains(id)).collect();
+        let mut list: Vec<String> = missing.iter().take(20).map(u32::to_string).collect();
+        if missing.len() > list.len() {
+            list.push(format!("… ({} in all)", missing.len()));
+        }
+        format!(
+            "{} of {} robots joined within join_timeout_s = {} s; missing ids {}",
+            have.len(),
+            self.expect,
+            self.scenario.join_timeout_s,
+            list.join(", ")
+        )
     }
 
     /// Take what is already queued (at most [`DRAIN_BUDGET`] messages), without waiting.
@@ -744,6 +778,14 @@ impl<'s> World<'s> {
     async fn run(mut self, mut recorder: Recorder) -> anyhow::Result<Summary> {
         self.join().await;
         let robots_start = self.sim.robot_ids().len() as u32;
+        // A lockstep run is a reproducible experiment of `expect` robots: one that did
+        // not come (its session refused, its process dead) fails the run rather than
+        // shrinking it. A resume, or real time, goes on and admits late robots.
+        if self.strict_join && robots_start < self.expect && !self.shutdown.is_triggered() {
+            let why = self.missing();
+            self.end(&format!("join failed: {why}")).await;
+            bail!("{why}");
+        }
         let total_ticks = (self.scenario.duration / self.scenario.dt).round() as u64;
         let started = Instant::now();
         let end_reason = match self.scenario.clock {
@@ -781,6 +823,7 @@ impl<'s> World<'s> {
             reproducible: self.scenario.clock == ClockMode::Lockstep && self.reasons.is_empty(),
             irreproducible: self.reasons.clone(),
             final_metrics: None,
+            tick_time: Some(self.clock.mean()),
         };
         recorder.finish(summary, &self.sim)
     }
@@ -865,12 +908,15 @@ impl<'s> World<'s> {
         let timeout = Duration::from_millis(self.scenario.lockstep_timeout_ms);
         self.record(recorder).await?;
         let mut early = Vec::new();
+        self.clock.start();
         while self.sim.tick() < total_ticks {
             if self.shutdown.is_triggered() {
                 return Ok("shutdown".into());
             }
             self.events(recorder).await?;
+            self.clock.lap(Part::Frames);
             self.ccl_round().await;
+            self.clock.lap(Part::Ccl);
             self.drain(&mut early).await;
             let mut frames = self.sim.frames();
             if let Some(stamp) = self.in_force {
@@ -884,7 +930,9 @@ impl<'s> World<'s> {
                 .map(|f| f.id)
                 .filter(|id| !self.failed.contains(id))
                 .collect();
+            self.clock.lap(Part::Frames);
             self.publish_frames(&frames).await;
+            self.clock.lap(Part::Publish);
             let mut outputs: Vec<RobotOutput> = Vec::with_capacity(frames.len());
             // Drained before this tick's frames went out: none can answer them.
             for o in early.drain(..) {
@@ -935,10 +983,13 @@ impl<'s> World<'s> {
                 self.ever_failed.insert(id);
                 self.irreproducible(format!("robot {id} missed the deadline of tick {tick}"));
             }
+            self.clock.lap(Part::Wait);
             // Outputs in id order: the world must not depend on arrival order.
             outputs.sort_by_key(|o| o.id);
             self.sim.apply(&outputs);
             self.record(recorder).await?;
+            self.clock.lap(Part::Apply);
+            self.clock.tick();
             if self.sim.robot_ids().is_empty() {
                 return Ok("no robots".into());
             }
@@ -957,11 +1008,13 @@ impl<'s> World<'s> {
         // Last command of each robot and when it arrived.
         let mut held = Held::default();
         self.record(recorder).await?;
+        self.clock.start();
         while self.sim.tick() < total_ticks {
             tokio::select! {
                 _ = self.shutdown.recv() => return Ok("shutdown".into()),
                 _ = interval.tick() => {}
             }
+            self.clock.lap(Part::Wait);
             self.events(recorder).await?;
             let mut fresh = Vec::new();
             self.drain(&mut fresh).await;
@@ -986,11 +1039,15 @@ impl<'s> World<'s> {
             let outputs = held.in_force(tick, Instant::now(), WATCHDOG);
             self.sim.apply(&outputs);
             self.record(recorder).await?;
+            self.clock.lap(Part::Apply);
             // After the last tick there is no next one to answer for.
             if self.sim.tick() < total_ticks {
                 let frames = self.sim.frames();
+                self.clock.lap(Part::Frames);
                 self.publish_frames(&frames).await;
+                self.clock.lap(Part::Publish);
             }
+            self.clock.tick();
         }
         Ok("duration".into())
     }

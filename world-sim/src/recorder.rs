@@ -59,6 +59,26 @@ pub struct Summary {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub irreproducible: Vec<String>,
     pub final_metrics: Option<MetricsSample>,
+    /// Where the tick loop's wall time went (bus runs; absent in-process).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tick_time: Option<TickTime>,
+}
+
+/// Mean wall time per tick of each part of the loop [ms]. `wait` is the time the world
+/// spends waiting for and decoding answers (lockstep) or idle until the next tick
+/// (realtime); the rest is its own work.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TickTime {
+    /// Scenario events, sensing and the radio (building the frames).
+    pub frames_ms: f64,
+    /// Encoding and publishing the frames.
+    pub publish_ms: f64,
+    /// Waiting for the robots' answers (lockstep) or for the next tick (realtime).
+    pub wait_ms: f64,
+    /// Kinematics, statistics and recording.
+    pub apply_ms: f64,
+    /// The CCL's part of the round (lockstep with a CCL).
+    pub ccl_ms: f64,
 }
 
 const POSES_HEADER: &str = "t,id,x,y,vx,vy";

@@ -197,9 +197,71 @@ fn describe(config: &zenoh::Config) -> String {
     )
 }
 
+/// zenoh's defaults for the sessions a listener takes: every client of the run holds
+/// one, and a handshake in progress takes a pending slot.
+const ZENOH_MAX_SESSIONS: usize = 1000;
+const ZENOH_ACCEPT_PENDING: usize = 100;
+
+/// Size a hub for `sessions` clients (robots, the CCL, tools), where the config file
+/// left zenoh's defaults: `max_sessions` at least that many, and `accept_pending` high
+/// enough that a launcher starting every robot at once is not turned away while earlier
+/// handshakes are still in progress.
+pub fn size_hub(config: &mut zenoh::Config, sessions: usize) -> anyhow::Result<()> {
+    for (key, value) in [
+        (
+            "transport/unicast/max_sessions",
+            sessions.max(ZENOH_MAX_SESSIONS),
+        ),
+        (
+            "transport/unicast/accept_pending",
+            sessions.max(ZENOH_ACCEPT_PENDING),
+        ),
+    ] {
+        if is_default(config, key) {
+            config
+                .insert_json5(key, &value.to_string())
+                .map_err(|e| anyhow!("setting zenoh config `{key}` to {value}: {e}"))?;
+        }
+    }
+    Ok(())
+}
+
+/// Batch size and receive buffer of a lean client [bytes]: a robot's messages are a
+/// frame (about 1 KB with ten neighbours) and a 120-byte answer a tick; a larger message
+/// is fragmented. zenoh's 64 KB default costs every send and receive a 64 KB batch.
+pub const LEAN_BATCH_BYTES: u16 = 8192;
+
+/// Tune a client that sends a few small messages a tick (robot-node): small batches
+/// and one batch per priority queue, where the config file left zenoh's defaults.
+/// Measured in docs/performance.md.
+pub fn lean_client(config: &mut zenoh::Config) -> anyhow::Result<()> {
+    let queue = "{ control: 1, real_time: 1, interactive_high: 1, interactive_low: 1, \
+                 data_high: 1, data: 1, data_low: 1, background: 1 }";
+    let batch = LEAN_BATCH_BYTES.to_string();
+    for (key, value) in [
+        ("transport/link/tx/batch_size", batch.as_str()),
+        ("transport/link/rx/buffer_size", batch.as_str()),
+        ("transport/link/tx/queue/size", queue),
+    ] {
+        if is_default(config, key) {
+            config
+                .insert_json5(key, value)
+                .map_err(|e| anyhow!("setting zenoh config `{key}` to {value}: {e}"))?;
+        }
+    }
+    Ok(())
+}
+
 /// Open the zenoh session for `role` (see [`session_config`]).
 pub async fn open_session(args: &BusArgs, role: Role) -> anyhow::Result<zenoh::Session> {
-    let config = session_config(args, role)?;
+    open_configured(args, session_config(args, role)?).await
+}
+
+/// Open a session from a configuration built with [`session_config`] and adjusted.
+pub async fn open_configured(
+    args: &BusArgs,
+    config: zenoh::Config,
+) -> anyhow::Result<zenoh::Session> {
     let what = describe(&config);
     let file = args
         .zenoh_config
@@ -468,6 +530,78 @@ mod tests {
             "[\"tcp/127.0.0.1:9000\",\"tcp/127.0.0.1:9001\"]"
         );
         assert_eq!(json(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:9100\"]");
+        Ok(())
+    }
+
+    #[test]
+    fn a_hub_is_sized_for_its_run_unless_the_file_says_otherwise() -> anyhow::Result<()> {
+        let mut c = session_config(&BusArgs::default(), Role::Hub)?;
+        size_hub(&mut c, 1064)?;
+        assert_eq!(
+            c.get_json("transport/unicast/max_sessions")
+                .map_err(|e| anyhow!("{e}"))?,
+            "1064"
+        );
+        assert_eq!(
+            c.get_json("transport/unicast/accept_pending")
+                .map_err(|e| anyhow!("{e}"))?,
+            "1064"
+        );
+        // A small run keeps zenoh's defaults, never less.
+        let mut small = session_config(&BusArgs::default(), Role::Hub)?;
+        size_hub(&mut small, 10)?;
+        assert_eq!(
+            small
+                .get_json("transport/unicast/max_sessions")
+                .map_err(|e| anyhow!("{e}"))?,
+            "1000"
+        );
+        assert_eq!(
+            small
+                .get_json("transport/unicast/accept_pending")
+                .map_err(|e| anyhow!("{e}"))?,
+            "100"
+        );
+        let mut file = zenoh::Config::default();
+        file.insert_json5("transport/unicast/max_sessions", "5")
+            .map_err(|e| anyhow!("{e}"))?;
+        size_hub(&mut file, 1064)?;
+        assert_eq!(
+            file.get_json("transport/unicast/max_sessions")
+                .map_err(|e| anyhow!("{e}"))?,
+            "5"
+        );
+        Ok(())
+    }
+
+    #[test]
+    fn a_lean_client_has_small_batches_unless_the_file_says_otherwise() -> anyhow::Result<()> {
+        let mut c = session_config(&BusArgs::default(), Role::Member)?;
+        lean_client(&mut c)?;
+        assert_eq!(
+            c.get_json("transport/link/tx/batch_size")
+                .map_err(|e| anyhow!("{e}"))?,
+            "8192"
+        );
+        assert_eq!(
+            c.get_json("transport/link/rx/buffer_size")
+                .map_err(|e| anyhow!("{e}"))?,
+            "8192"
+        );
+        assert_eq!(
+            c.get_json("transport/link/tx/queue/size/real_time")
+                .map_err(|e| anyhow!("{e}"))?,
+            "1"
+        );
+        let mut file = zenoh::Config::default();
+        file.insert_json5("transport/link/tx/batch_size", "4096")
+            .map_err(|e| anyhow!("{e}"))?;
+        lean_client(&mut file)?;
+        assert_eq!(
+            file.get_json("transport/link/tx/batch_size")
+                .map_err(|e| anyhow!("{e}"))?,
+            "4096"
+        );
         Ok(())
     }
 
