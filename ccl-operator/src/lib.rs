@@ -20,6 +20,7 @@ pub mod children;
 pub mod client;
 pub mod console;
 pub mod deploy;
+pub mod heard;
 pub mod persisted;
 pub mod quorum;
 pub mod rounds;

@@ -23,8 +23,8 @@ use fluidswarm_bus::{
     decode_payload, open_session, payload_within, BusArgs, RejectLog, Role, Shutdown,
 };
 use fluidswarm_protocol::{
-    encode, CclCommand, CclDecision, CclRound, Keys, MetricsSample, ParamSet, ParamStamp,
-    RobotOutput, RunEnd, WorldState, MAX_COMMAND_BYTES, MAX_MESSAGE_BYTES, MAX_WORLD_STATE_BYTES,
+    encode, Applied, CclCommand, CclDecision, CclRound, Keys, MetricsSample, ParamSet, ParamStamp,
+    RunEnd, WorldState, MAX_COMMAND_BYTES, MAX_MESSAGE_BYTES, MAX_WORLD_STATE_BYTES,
 };
 use fluidswarm_scenario::{ClockMode, DeploymentMode, Scenario};
 use serde_json::{json, Value};
@@ -35,6 +35,7 @@ use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
 use crate::children::{Children, Spawner};
+use crate::heard::Heard;
 use crate::persisted::Persisted;
 use crate::quorum::majority_past;
 use crate::rounds::{refuse, Ccl, CclState, Decision};
@@ -121,6 +122,8 @@ struct Operator {
     robot_configs: Option<PathBuf>,
     ccl: Ccl,
     mon: Monitor,
+    /// Outputs folded in by the output subscriber's callback.
+    heard: Arc<Heard>,
     children: Children,
     spawner: Spawner,
     /// Shared with the `world/state` poller.
@@ -190,6 +193,7 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         node_bin,
         robot_configs: args.robot_configs.clone(),
         mon: Monitor::default(),
+        heard: Arc::default(),
         children: Children::default(),
         spawner: Spawner::new()?,
         rejects: Arc::new(RejectLog::new()),
@@ -280,13 +284,22 @@ impl Operator {
             .await
             .map_err(zerr)
             .context("declaring the ccl liveliness token")?;
-        // A ring: a slow operator drops old outputs instead of pushing back on the bus.
-        let outs = session
-            .declare_subscriber(keys.all_out())
-            .with(RingChannel::new(4096))
+        // The set each robot runs ([`Applied`], when it changes and once a second), not
+        // every output of every tick: the operator stays off the control loop's path.
+        // Decoded and folded in on zenoh's thread ([`Heard`]); only a change wakes the loop.
+        let (out_keys, out_rejects, heard) =
+            (keys.clone(), self.rejects.clone(), self.heard.clone());
+        let id_bound = self.id_bound;
+        let _applied = session
+            .declare_subscriber(keys.all_applied())
+            .callback(move |s| {
+                if let Some((id, stamp)) = applied_of(&out_keys, id_bound, &out_rejects, &s) {
+                    heard.note(id, stamp, Instant::now());
+                }
+            })
             .await
             .map_err(zerr)
-            .context("subscribing to robot outputs")?;
+            .context("subscribing to the robots' applied sets")?;
         let alive = session
             .liveliness()
             .declare_subscriber(keys.all_alive())
@@ -357,10 +370,7 @@ impl Operator {
                     }
                     Err(e) => break Err(anyhow!("params queryable closed: {e}")),
                 },
-                s = outs.recv_async() => match s {
-                    Ok(s) => self.on_output(&s),
-                    Err(e) => break Err(anyhow!("output subscription closed: {e}")),
-                },
+                _ = self.heard.changed.notified() => self.take_heard(),
                 s = alive.recv_async() => match s {
                     Ok(s) => self.on_alive(&s),
                     Err(e) => break Err(anyhow!("liveliness subscription closed: {e}")),
@@ -391,7 +401,10 @@ impl Operator {
                         self.on_world(w).await;
                     }
                 }
-                _ = timer.tick() => self.housekeeping(),
+                _ = timer.tick() => {
+                    self.take_heard();
+                    self.housekeeping();
+                }
             }
             if self.stamp() != before || last_publish.elapsed() >= REPUBLISH {
                 self.publish(&publisher).await;
@@ -419,23 +432,22 @@ impl Operator {
         Some(id)
     }
 
-    fn on_output(&mut self, sample: &Sample) {
-        let key = sample.key_expr().as_str();
-        let Some(id) = self.robot_of("out", key) else {
+    /// Fold in what the robots' outputs said since the last look: a robot past our set
+    /// may mean our state was lost, and a propagating set may now have reached everyone.
+    fn take_heard(&mut self) {
+        let fresh = self.heard.take();
+        if fresh.is_empty() {
             return;
-        };
-        let o = match decode_payload::<RobotOutput>(sample.payload()) {
-            Ok(o) if o.id == id => o,
-            Ok(o) => {
-                let why = format!("output of {} on the key of {id}", o.id);
-                return self.rejects.reject("out", "id", &why);
-            }
-            Err(e) => return self.rejects.reject("out", e.kind(), &e),
-        };
+        }
         let now = Instant::now();
-        let v = o.broadcast.params();
-        self.mon.applied.insert(id, (v, now));
-        if v > self.stamp() {
+        let mut newest: Option<(u32, ParamStamp)> = None;
+        for (id, (v, at)) in fresh {
+            self.mon.applied.insert(id, (v, at));
+            if v > self.stamp() && newest.is_none_or(|(_, n)| v > n) {
+                newest = Some((id, v));
+            }
+        }
+        if let Some((id, v)) = newest {
             self.maybe_move_past(id, v, now);
         }
         if let Some((pv, at)) = self.mon.propagating {
@@ -445,7 +457,13 @@ impl Operator {
                     .iter()
                     .all(|id| self.mon.applied.get(id).is_some_and(|(v, _)| *v >= pv));
             if done {
-                let ms = now.saturating_duration_since(at).as_secs_f64() * 1000.0;
+                // When the last of them was heard running it, not when we looked.
+                let reached = following
+                    .iter()
+                    .filter_map(|id| self.mon.applied.get(id).map(|(_, t)| *t))
+                    .max()
+                    .unwrap_or(now);
+                let ms = reached.saturating_duration_since(at).as_secs_f64() * 1000.0;
                 tracing::info!(
                     stamp = %pv,
                     robots = following.len(),
@@ -493,6 +511,7 @@ impl Operator {
             SampleKind::Delete => {
                 self.mon.alive.remove(&id);
                 self.mon.applied.remove(&id);
+                self.heard.forget(id);
             }
         }
     }
@@ -754,6 +773,38 @@ impl Operator {
             },
             "timed_changes": {"applied": timed_applied, "total": timed_total},
         })
+    }
+}
+
+/// The robot and set of one [`Applied`] report, if it passes decode-and-validate (the
+/// key names one of this run's robots, and the report is that robot's).
+fn applied_of(
+    keys: &Keys,
+    id_bound: u32,
+    rejects: &RejectLog,
+    sample: &Sample,
+) -> Option<(u32, ParamStamp)> {
+    let key = sample.key_expr().as_str();
+    let Some(id) = keys.robot_id(key) else {
+        rejects.reject("applied", "key", &key);
+        return None;
+    };
+    if id >= id_bound {
+        let why = format!("robot {id}: ids of this run are below {id_bound}");
+        rejects.reject("applied", "id_bound", &why);
+        return None;
+    }
+    match decode_payload::<Applied>(sample.payload()) {
+        Ok(a) if a.id == id => Some((id, a.params)),
+        Ok(a) => {
+            let why = format!("applied set of {} on the key of {id}", a.id);
+            rejects.reject("applied", "id", &why);
+            None
+        }
+        Err(e) => {
+            rejects.reject("applied", e.kind(), &e);
+            None
+        }
     }
 }
 

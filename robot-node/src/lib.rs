@@ -99,6 +99,13 @@ pub fn initial_setup(args: &NodeArgs) -> anyhow::Result<InitialSetup> {
 /// The whole process after argument parsing: a small multi-thread runtime (zenoh needs
 /// one; one worker is plenty for a robot), Ctrl-C/SIGTERM wired to [`Shutdown`], then
 /// [`run`].
+/// The node's zenoh runtime (`ZENOH_RUNTIME`, RON): one receive worker, on which a
+/// frame is decoded and answered, and one worker for everything else. The sender runs
+/// apart from the receiver on purpose: an answer put while the send queue is full
+/// waits for the sender, which must then be free to drain it.
+pub const ZENOH_RUNTIME: &str = "(rx: (worker_threads: 1), app: (worker_threads: 1), \
+     tx: (handover: app), acc: (handover: app), net: (handover: app))";
+
 pub fn run_blocking(args: NodeArgs) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)

@@ -11,11 +11,12 @@ fn main() -> ExitCode {
         eprintln!("robot-node: {e:#}");
         return ExitCode::from(2);
     }
-    // zenoh's receive runtime defaults to 2 workers; hundreds of nodes share a small
-    // machine, so one is enough here unless the operator says otherwise. Set before any
-    // thread exists (zenoh reads it once, at first use).
+    // zenoh runs five thread pools by default (rx with 2 workers). A node has one link
+    // and a few messages a tick, and hundreds of nodes share a small machine: two
+    // workers are enough (robot_node::ZENOH_RUNTIME). The operator's ZENOH_RUNTIME wins.
+    // Set before any thread exists (zenoh reads it once, at first use).
     if std::env::var_os("ZENOH_RUNTIME").is_none() {
-        std::env::set_var("ZENOH_RUNTIME", "(rx: (worker_threads: 1))");
+        std::env::set_var("ZENOH_RUNTIME", robot_node::ZENOH_RUNTIME);
     }
     let to_file = args.log_file.is_some();
     match robot_node::run_blocking(args) {

@@ -1,15 +1,17 @@
 //! The robot-node process around a [`Brain`]: everything that touches the bus or the clock.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_bus::{decode_payload, open_session, RejectLog, Role, Shutdown};
-use fluidswarm_protocol::{encode, Hello, Keys, ParamSet, ParamStamp, RunEnd, SensorFrame, Stop};
+use fluidswarm_bus::{decode_payload, RejectLog, Role, Shutdown};
+use fluidswarm_protocol::{
+    encode, Applied, Hello, Keys, ParamSet, ParamStamp, RunEnd, SensorFrame, Stop,
+};
 use tokio::time::{Instant, MissedTickBehavior};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
-use zenoh::Session;
+use zenoh::{Session, Wait};
 
 use crate::presence::{Heard, Presence, Quiet};
 use crate::{initial_setup, Brain, NodeArgs};
@@ -21,6 +23,9 @@ pub const ALIVE_CHECK_TIMEOUT: Duration = Duration::from_millis(300);
 /// How long to wait for the CCL's current parameter set at start, or for the set a
 /// frame names that has not arrived.
 pub const PARAMS_QUERY_TIMEOUT: Duration = Duration::from_millis(500);
+/// How often the applied set is repeated on `robot/<id>/applied` while it does not
+/// change (the operator counts a robot silent after 2 s).
+pub const APPLIED_PERIOD: Duration = Duration::from_secs(1);
 /// Valid frames queued while we are busy; a full queue drops (and counts) the newest.
 const FRAME_QUEUE: usize = 8;
 
@@ -38,7 +43,9 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let brain = Brain::new(args.id, setup.params, setup.guidance)
         .context("the initial parameters or guidance are invalid")?;
     check_credentials(&args)?;
-    let session = open_session(&args.bus, Role::Member).await?;
+    let mut config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
+    fluidswarm_bus::lean_client(&mut config)?;
+    let session = fluidswarm_bus::open_configured(&args.bus, config).await?;
     let result = serve(&session, &keys, brain, setup.spawn, shutdown).await;
     // Close explicitly so our liveliness token disappears now, not at a transport timeout.
     if let Err(e) = session.close().await {
@@ -81,49 +88,108 @@ async fn already_alive(session: &Session, key: &str) -> anyhow::Result<bool> {
     Ok(alive)
 }
 
-/// State of the node between frames.
-struct Node<'a> {
-    session: &'a Session,
-    keys: &'a Keys,
+/// What a frame needs, shared by the frame subscriber's callback and the node's loop.
+///
+/// A frame is answered on zenoh's receive thread, in the callback that decoded it: no
+/// hand-over to another thread between the frame arriving and the answer leaving, which
+/// in lockstep is most of a round's cost. Only a frame that names a parameter set the
+/// robot has not got goes to the loop, which asks the CCL for it.
+struct Core {
     brain: Brain,
     /// Frames name the set in force (lockstep with the CCL): a set that arrives is held
     /// until a frame names it, instead of being applied at once.
     follow_frames: bool,
     /// The newest set received and not applied yet.
     held: Option<ParamSet>,
-    rejects: Arc<RejectLog>,
-    out: zenoh::pubsub::Publisher<'a>,
     /// Whether accepted frames are coming (Hello and stall warnings).
     presence: Presence,
     /// Where the robot is: its spawn point until the first frame, then its last GPS fix.
     /// A Hello carries it, so a restarted world-sim puts the body back where it was.
     position: [f64; 2],
+    rejects: Arc<RejectLog>,
+    /// The set last reported on `robot/<id>/applied`, and when.
+    reported: Option<(ParamStamp, Instant)>,
 }
 
-impl Node<'_> {
-    /// A frame that already passed decode-and-validate and names this robot.
-    async fn on_frame(&mut self, frame: SensorFrame) {
+/// Where a frame's answer goes: the output to world-sim, and the applied set to the CCL.
+struct Outputs {
+    out: zenoh::pubsub::Publisher<'static>,
+    applied: zenoh::pubsub::Publisher<'static>,
+}
+
+/// What to do with a frame that passed decode-and-validate.
+enum Admit {
+    /// Stale or duplicate: no sign of life, nothing to answer.
+    Ignore,
+    /// Answer it now.
+    Ready,
+    /// It names a set this robot has not got: ask for it first.
+    Needs(ParamStamp),
+}
+
+impl Core {
+    fn lock(core: &Mutex<Core>) -> MutexGuard<'_, Core> {
+        // A panic while holding the lock leaves plain data behind; go on with it.
+        core.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn admit(&mut self, frame: &SensorFrame, now: Instant) -> Admit {
         // A stale frame is no sign of life (see `presence`), names no set to bring in
         // and moves nothing.
-        if !self.brain.accepts(&frame) {
-            return tracing::debug!(tick = frame.tick, "stale or duplicate frame ignored");
+        if !self.brain.accepts(frame) {
+            tracing::debug!(tick = frame.tick, "stale or duplicate frame ignored");
+            return Admit::Ignore;
         }
-        match self.presence.heard(Instant::now()) {
+        match self.presence.heard(now) {
             Heard::First => tracing::info!(tick = frame.tick, "first sensor frame: running"),
             Heard::Resumed => tracing::info!(tick = frame.tick, "sensor frames resumed"),
             Heard::Running => {}
         }
         self.position = frame.position;
         self.follow_frames = frame.params.is_some();
-        if let Some(want) = self.brain.needs(&frame) {
-            self.bring_in(want).await;
+        match self.brain.needs(frame) {
+            Some(want) if !self.apply_held(want) => Admit::Needs(want),
+            _ => Admit::Ready,
         }
-        let Some(out) = self.brain.on_frame(&frame) else {
-            tracing::debug!(tick = frame.tick, "stale or duplicate frame ignored");
-            return;
+    }
+
+    /// Apply the held set if it is `want`; sets older than `want` are dropped.
+    fn apply_held(&mut self, want: ParamStamp) -> bool {
+        if let Some(h) = self.held.take_if(|h| h.stamp() <= want) {
+            if h.stamp() == want {
+                self.apply(&h, "held");
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The answer to an admitted frame, published; the applied set too when it changed
+    /// or [`APPLIED_PERIOD`] passed.
+    fn answer(&mut self, frame: &SensorFrame, to: &Outputs) {
+        let Some(o) = self.brain.on_frame(frame) else {
+            return tracing::debug!(tick = frame.tick, "stale or duplicate frame ignored");
         };
-        if let Err(e) = self.out.put(encode(&out)).await {
+        if let Err(e) = to.out.put(encode(&o)).wait() {
             self.rejects.reject("out", "publish", &e);
+        }
+        let (stamp, now) = (self.brain.params(), Instant::now());
+        let due = self
+            .reported
+            .is_none_or(|(s, at)| s != stamp || now.duration_since(at) >= APPLIED_PERIOD);
+        if due {
+            self.reported = Some((stamp, now));
+            let msg = Applied::new(self.brain.id(), stamp);
+            if let Err(e) = to.applied.put(encode(&msg)).wait() {
+                self.rejects.reject("applied", "publish", &e);
+            }
+        }
+    }
+
+    /// A newer set than the held one is kept (lockstep with the CCL).
+    fn hold(&mut self, set: ParamSet) {
+        if self.held.as_ref().is_none_or(|h| set.stamp() > h.stamp()) {
+            self.held = Some(set);
         }
     }
 
@@ -141,9 +207,7 @@ impl Node<'_> {
         }
         if self.follow_frames {
             // Applied when a frame names it, at the same tick in every robot.
-            if self.held.as_ref().is_none_or(|h| set.stamp() > h.stamp()) {
-                self.held = Some(set);
-            }
+            self.hold(set);
         } else {
             self.apply(&set, via);
         }
@@ -165,39 +229,6 @@ impl Node<'_> {
         }
     }
 
-    /// Apply the set `want` a frame names: the held one, or else the CCL's current set
-    /// asked for on `ccl/params`. Without it the robot runs on with what it has.
-    async fn bring_in(&mut self, want: ParamStamp) {
-        if let Some(h) = self.held.take_if(|h| h.stamp() <= want) {
-            if h.stamp() == want {
-                return self.apply(&h, "held");
-            }
-        }
-        let replies = match self
-            .session
-            .get(self.keys.ccl_params())
-            .timeout(PARAMS_QUERY_TIMEOUT)
-            .await
-        {
-            Ok(r) => r,
-            Err(e) => return tracing::warn!(%want, "asking for the parameter set: {e}"),
-        };
-        while let Ok(reply) = replies.recv_async().await {
-            let Ok(sample) = reply.result() else { continue };
-            match decode_payload::<ParamSet>(sample.payload()) {
-                Ok(set) if set.stamp() == want => return self.apply(&set, "asked"),
-                Ok(set) if set.stamp() > want => {
-                    if self.held.as_ref().is_none_or(|h| set.stamp() > h.stamp()) {
-                        self.held = Some(set);
-                    }
-                }
-                Ok(_) => {}
-                Err(e) => self.rejects.reject("params", e.kind(), &e),
-            }
-        }
-        tracing::warn!(%want, running = %self.brain.params(), "the frame's parameter set did not come: running on");
-    }
-
     /// Periodic housekeeping: returns whether Hello should go out now.
     fn on_timer(&mut self, now: Instant) -> bool {
         match self.presence.on_timer(now) {
@@ -212,6 +243,54 @@ impl Node<'_> {
         }
         self.presence.announcing()
     }
+}
+
+/// Answer a frame that names a set this robot has not got: the CCL's current set is
+/// asked for on `ccl/params` (without holding the core, so other messages go on), then
+/// the frame is answered. Without the set the robot runs on with what it has.
+async fn bring_in(
+    session: &Session,
+    keys: &Keys,
+    core: &Mutex<Core>,
+    out: &Outputs,
+    frame: SensorFrame,
+    want: ParamStamp,
+) {
+    let found = ask_for(session, keys, core, want).await;
+    let mut c = Core::lock(core);
+    if !found && !c.apply_held(want) {
+        tracing::warn!(%want, running = %c.brain.params(), "the frame's parameter set did not come: running on");
+    }
+    c.answer(&frame, out);
+}
+
+/// Ask the CCL for set `want`; newer sets that come are held. Whether it was applied.
+async fn ask_for(session: &Session, keys: &Keys, core: &Mutex<Core>, want: ParamStamp) -> bool {
+    let replies = match session
+        .get(keys.ccl_params())
+        .timeout(PARAMS_QUERY_TIMEOUT)
+        .await
+    {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!(%want, "asking for the parameter set: {e}");
+            return false;
+        }
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        let Ok(sample) = reply.result() else { continue };
+        let mut c = Core::lock(core);
+        match decode_payload::<ParamSet>(sample.payload()) {
+            Ok(set) if set.stamp() == want => {
+                c.apply(&set, "asked");
+                return true;
+            }
+            Ok(set) if set.stamp() > want => c.hold(set),
+            Ok(_) => {}
+            Err(e) => c.rejects.reject("params", e.kind(), &e),
+        }
+    }
+    false
 }
 
 async fn serve(
@@ -234,29 +313,71 @@ async fn serve(
         .map_err(zerr)
         .with_context(|| format!("declaring liveliness token {alive_key}"))?;
 
+    // Block, not drop: the world waits for every robot's output each tick. The applied
+    // set is news for the operator only: dropped rather than waited for.
+    let out = Arc::new(Outputs {
+        out: session
+            .declare_publisher(keys.robot_out(id))
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::RealTime)
+            .await
+            .map_err(zerr)
+            .context("declaring the output publisher")?,
+        applied: session
+            .declare_publisher(keys.robot_applied(id))
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::DataLow)
+            .await
+            .map_err(zerr)
+            .context("declaring the applied-set publisher")?,
+    });
+    let hello_pub = session
+        .declare_publisher(keys.robot_hello(id))
+        .await
+        .map_err(zerr)
+        .context("declaring the hello publisher")?;
+    let rejects = Arc::new(RejectLog::new());
+    let core = Arc::new(Mutex::new(Core {
+        brain,
+        follow_frames: false,
+        held: None,
+        presence: Presence::default(),
+        position: spawn,
+        rejects: rejects.clone(),
+        reported: None,
+    }));
+
     // Subscribe before asking for the current parameters, so a set published in between
     // is not missed.
-    // Frames are decoded and checked as they arrive, and only valid ones of this robot
-    // are queued: a flood of garbage on our key can then never push a real frame out of
-    // the queue (in lockstep a lost frame stalls the whole world for its timeout).
-    let rejects = Arc::new(RejectLog::new());
-    let (frame_tx, mut frames) = tokio::sync::mpsc::channel::<SensorFrame>(FRAME_QUEUE);
-    let edge_rejects = rejects.clone();
+    // Frames are decoded and checked as they arrive and answered in the callback; only
+    // those that need a set asked for are queued for the loop, so a flood of garbage on
+    // our key can never push a real frame out of the queue (in lockstep a lost frame
+    // stalls the whole world for its timeout).
+    let (slow_tx, mut slow) = tokio::sync::mpsc::channel::<(SensorFrame, ParamStamp)>(FRAME_QUEUE);
+    let (edge_core, edge_out) = (core.clone(), out.clone());
     let _frames_sub = session
         .declare_subscriber(keys.robot_frame(id))
         .callback(move |sample| {
-            match decode_payload::<SensorFrame>(sample.payload()) {
-                Ok(f) if f.id == id => {
-                    if frame_tx.try_send(f).is_err() {
-                        // Only a node that cannot keep up fills it; the world notices.
-                        edge_rejects.reject("frame", "queue_full", &"frame queue full");
-                    }
-                }
+            let f = match decode_payload::<SensorFrame>(sample.payload()) {
+                Ok(f) if f.id == id => f,
                 Ok(f) => {
                     let why = format!("frame for robot {} on robot {id}'s key", f.id);
-                    edge_rejects.reject("frame", "wrong_id", &why);
+                    return Core::lock(&edge_core)
+                        .rejects
+                        .reject("frame", "wrong_id", &why);
                 }
-                Err(e) => edge_rejects.reject("frame", e.kind(), &e),
+                Err(e) => return Core::lock(&edge_core).rejects.reject("frame", e.kind(), &e),
+            };
+            let mut c = Core::lock(&edge_core);
+            match c.admit(&f, Instant::now()) {
+                Admit::Ignore => {}
+                Admit::Ready => c.answer(&f, &edge_out),
+                Admit::Needs(want) => {
+                    if slow_tx.try_send((f, want)).is_err() {
+                        // Only a node that cannot keep up fills it; the world notices.
+                        c.rejects.reject("frame", "queue_full", &"frame queue full");
+                    }
+                }
             }
         })
         .await
@@ -277,31 +398,6 @@ async fn serve(
         .await
         .map_err(zerr)
         .context("subscribing to the run end")?;
-    // Block, not drop: the world waits for every robot's output each tick.
-    let out = session
-        .declare_publisher(keys.robot_out(id))
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::RealTime)
-        .await
-        .map_err(zerr)
-        .context("declaring the output publisher")?;
-    let hello_pub = session
-        .declare_publisher(keys.robot_hello(id))
-        .await
-        .map_err(zerr)
-        .context("declaring the hello publisher")?;
-
-    let mut node = Node {
-        session,
-        keys,
-        brain,
-        follow_frames: false,
-        held: None,
-        rejects,
-        out,
-        presence: Presence::default(),
-        position: spawn,
-    };
 
     // The CCL's current set, if a CCL is up; no answer keeps the scenario's parameters.
     match session
@@ -312,7 +408,7 @@ async fn serve(
         Ok(replies) => {
             while let Ok(reply) = replies.recv_async().await {
                 if let Ok(sample) = reply.result() {
-                    node.on_params(sample, "query");
+                    Core::lock(&core).on_params(sample, "query");
                 }
             }
         }
@@ -321,7 +417,7 @@ async fn serve(
     tracing::info!(
         id,
         run,
-        param_version = node.brain.param_version(),
+        param_version = Core::lock(&core).brain.param_version(),
         "robot joined; waiting for sensor frames"
     );
 
@@ -335,12 +431,12 @@ async fn serve(
                 tracing::info!("shutdown requested: leaving");
                 break;
             }
-            f = frames.recv() => match f {
-                Some(f) => node.on_frame(f).await,
+            f = slow.recv() => match f {
+                Some((f, want)) => bring_in(session, keys, &core, &out, f, want).await,
                 None => bail!("frame subscription closed"),
             },
             s = params.recv_async() => match s {
-                Ok(s) => node.on_params(&s, "published"),
+                Ok(s) => Core::lock(&core).on_params(&s, "published"),
                 Err(e) => bail!("parameter subscription closed: {e}"),
             },
             s = stop_sub.recv_async() => match s {
@@ -351,9 +447,9 @@ async fn serve(
                     }
                     Ok(stop) => {
                         let why = format!("stop for robot {} on robot {id}'s key", stop.id);
-                        node.rejects.reject("stop", "wrong_id", &why);
+                        rejects.reject("stop", "wrong_id", &why);
                     }
-                    Err(e) => node.rejects.reject("stop", e.kind(), &e),
+                    Err(e) => rejects.reject("stop", e.kind(), &e),
                 },
                 Err(e) => bail!("stop subscription closed: {e}"),
             },
@@ -363,22 +459,26 @@ async fn serve(
                         tracing::info!(reason = %end.reason, "run ended: leaving");
                         break;
                     }
-                    Err(e) => node.rejects.reject("end", e.kind(), &e),
+                    Err(e) => rejects.reject("end", e.kind(), &e),
                 },
                 Err(e) => bail!("run-end subscription closed: {e}"),
             },
             now = timer.tick() => {
-                if node.on_timer(now) {
-                    let hello = Hello::new(id, node.position, std::process::id());
+                let (announce, position) = {
+                    let mut c = Core::lock(&core);
+                    (c.on_timer(now), c.position)
+                };
+                if announce {
+                    let hello = Hello::new(id, position, std::process::id());
                     if let Err(e) = hello_pub.put(encode(&hello)).await {
-                        node.rejects.reject("hello", "publish", &e);
+                        rejects.reject("hello", "publish", &e);
                     }
                 }
             }
         }
     }
-    if node.rejects.total() > 0 {
-        tracing::info!(rejected = ?node.rejects.snapshot(), "rejected messages");
+    if rejects.total() > 0 {
+        tracing::info!(rejected = ?rejects.snapshot(), "rejected messages");
     }
     Ok(())
 }

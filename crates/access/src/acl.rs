@@ -120,7 +120,7 @@ mod tests {
         let acl = access_control(&k, &[Role::World, Role::Robot(2), Role::Robot(3)]);
         assert_eq!(
             rule_keys(&acl, "robot-3", "ingress", "put"),
-            vec![k.robot_hello(3), k.robot_out(3)]
+            vec![k.robot_applied(3), k.robot_hello(3), k.robot_out(3)]
         );
         let frames = rule_keys(&acl, "robot-3", "egress", "put");
         assert!(frames.contains(&k.robot_frame(3)), "{frames:?}");

@@ -103,7 +103,7 @@ impl Keys {
                 (Serve, self.ccl_command()),
                 (Serve, self.ccl_round()),
                 (Token, self.ccl_alive()),
-                (Subscribe, self.all_out()),
+                (Subscribe, self.all_applied()),
                 (Subscribe, self.world_end()),
                 (Subscribe, self.telemetry_metrics()),
                 (Watch, self.all_alive()),
@@ -111,6 +111,7 @@ impl Keys {
             ],
             Role::Robot(id) => vec![
                 (Publish, self.robot_out(id)),
+                (Publish, self.robot_applied(id)),
                 (Publish, self.robot_hello(id)),
                 (Token, self.robot_alive(id)),
                 // Whether another node already runs this id.

@@ -87,6 +87,17 @@ impl Keys {
         self.robot(id, "out")
     }
 
+    /// `…/robot/<id>/applied`: robot-node → ccl-operator, [`crate::Applied`]: the set it
+    /// runs, when that changes and once a second.
+    pub fn robot_applied(&self, id: u32) -> String {
+        self.robot(id, "applied")
+    }
+
+    /// `…/robot/*/applied`: every robot's applied set (the CCL's grant).
+    pub fn all_applied(&self) -> String {
+        format!("{}/robot/*/applied", self.prefix)
+    }
+
     /// `…/robot/<id>/stop`: world-sim → robot-node, [`crate::Stop`]: the body was destroyed,
     /// the process must exit.
     pub fn robot_stop(&self, id: u32) -> String {

@@ -39,7 +39,8 @@ pub use codec::{
 };
 pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
 pub use messages::{
-    Broadcast, Hello, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame,
+    Applied, Broadcast, Hello, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd,
+    SensorFrame,
 };
 pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
 pub use round::{Admission, CclDecision, CclRound, MAX_ADMISSIONS};
@@ -53,4 +54,5 @@ pub use stop::Stop;
 ///
 /// 2: `ParamSet::epoch`, `Broadcast::param_epoch`, `SensorFrame::params`, the `ccl/round`
 /// messages, and the isolated-robot rule in `FluidParams`.
-pub const PROTOCOL_VERSION: u16 = 2;
+/// 3: `Applied` on `robot/<id>/applied` (the CCL no longer subscribes to every output).
+pub const PROTOCOL_VERSION: u16 = 3;

@@ -24,6 +24,18 @@ pub struct Hello {
     pub pid: u32,
 }
 
+/// robot-node → ccl-operator on `robot/<id>/applied`: the parameter set the robot runs,
+/// sent when it changes and once a second, so the operator knows who lags without being
+/// sent every robot's output every tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Applied {
+    pub version: u16,
+    /// The robot's id; must match the id in the key it was published on.
+    pub id: u32,
+    /// The set it runs.
+    pub params: ParamStamp,
+}
+
 /// world-sim → robot-node on `robot/<id>/frame`, once per tick: everything the robot's
 /// sensors and radio give it (Ch. 4.3.1 c): its own GPS/odometry, the obstacle points
 /// within R_s, and the neighbours whose broadcast the radio delivered.
@@ -310,6 +322,27 @@ impl Message for ParamSet {
             }
         }
         Ok(())
+    }
+}
+
+impl Message for Applied {
+    const NAME: &'static str = "Applied";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), DecodeError> {
+        Ok(())
+    }
+}
+
+impl Applied {
+    /// An applied-set report of the current [`crate::PROTOCOL_VERSION`].
+    pub fn new(id: u32, params: ParamStamp) -> Applied {
+        Applied {
+            version: crate::PROTOCOL_VERSION,
+            id,
+            params,
+        }
     }
 }
 
