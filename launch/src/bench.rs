@@ -1,43 +1,61 @@
 //! `swarm-launch bench`: how many robot processes one machine carries.
 //!
-//! Three measurements in one run, so they read as ratios to each other:
-//! - **echo** — the bare bus's ceiling: a hub in this process publishes one frame-sized
-//!   message per client process at 20 Hz, and each client (`swarm-launch echo-client`)
-//!   only replies. No world, no controller.
-//! - **realtime** — world-sim at 20 Hz with N robot-node processes: the share of frames
-//!   answered before the next tick, CPU, and RSS per node.
-//! - **lockstep** — ticks per second with 20 and 100 robot processes.
+//! Four measurements in one run, so they read as ratios to each other:
+//! - **echo** — the bare bus's real-time ceiling: a hub in this process publishes one
+//!   frame-sized message per client process at 20 Hz, and each client
+//!   (`swarm-launch echo-client`) only replies with an answer-sized message.
+//! - **realtime** — `swarm-launch run` at 20 Hz with N robot-node processes, everything a
+//!   real run has on (access control, the CCL, recording): the share of frames answered
+//!   before the next tick, CPU, and memory per node.
+//! - **echo-lockstep** — the bare bus's lockstep floor: the hub sends one frame to every
+//!   client and waits for every reply, round after round.
+//! - **lockstep** — ticks per second of `swarm-launch run` in lockstep, and where
+//!   world-sim's time goes per tick.
+//!
+//! Ping and pong are sized from the bench scenario itself: the mean `encode()` length of
+//! its first frames, and of the robots' answers to them.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_bus::{open_session, BusArgs, Role, Shutdown};
+use fluidswarm_bus::{BusArgs, Role, Shutdown};
+use fluidswarm_protocol::encode;
+use fluidswarm_world::Sim;
+use robot_node::Brain;
 use serde::Serialize;
+use tokio::sync::Notify;
 use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
 
 use crate::supervisor::{clock_ticks_per_second, proc_usage, spawn, Children};
-use world_sim::Summary;
+use world_sim::{Summary, TickTime};
 
-/// Bytes of an echo frame: about a sensor frame with six neighbours and a few obstacle
-/// points, so the bus carries what it carries in a real run.
-pub const ECHO_FRAME_BYTES: usize = 600;
+/// Every part of the bench, in the order it runs.
+pub const PARTS: [&str; 4] = ["echo", "realtime", "echo-lockstep", "lockstep"];
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
-    /// Robot counts for the realtime and echo scale tests.
-    #[arg(long, value_delimiter = ',', default_value = "50,100,200,300")]
+    /// Robot counts for the realtime and echo scale series (steps of 25 near the limit).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "50,100,200,250,275,300,325,350,375,400,425,450,475,500"
+    )]
     pub sizes: Vec<u32>,
-    /// Seconds of measurement per size.
+    /// Seconds of measurement per size (real time: the same window for echo and robots).
     #[arg(long, default_value_t = 10.0)]
     pub seconds: f64,
-    /// Robot counts for the lockstep throughput test.
-    #[arg(long, value_delimiter = ',', default_value = "20,100")]
+    /// Robot counts for the lockstep series (robots and bare bus).
+    #[arg(long, value_delimiter = ',', default_value = "20,100,300,1000")]
     pub lockstep: Vec<u32>,
-    /// Only these parts (echo, realtime, lockstep); default all.
+    /// Ticks of each lockstep measurement.
+    #[arg(long, default_value_t = 600)]
+    pub lockstep_ticks: u64,
+    /// Only these parts (echo, realtime, echo-lockstep, lockstep); default all.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Stop a scale series at the first size whose on-time share falls below this.
@@ -46,72 +64,124 @@ pub struct BenchArgs {
     /// Where to write bench.json, scenarios and logs.
     #[arg(long, value_name = "DIR", default_value = "runs/bench")]
     pub out: PathBuf,
-    /// Directory holding the world-sim and robot-node binaries (default: next to this one).
+    /// Directory holding the world-sim, robot-node and ccl-operator binaries (default:
+    /// next to this one).
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
 }
 
-/// One echo-client process: reply to every ping on its key (hidden subcommand).
+/// One echo-client process: answer every ping on its key (hidden subcommand).
 #[derive(Debug, Clone, clap::Args)]
 pub struct EchoClientArgs {
     #[arg(long)]
     pub id: u32,
+    /// Bytes of each answer (at least 8: the ping's sequence number comes back first).
+    #[arg(long, default_value_t = 120)]
+    pub pong_bytes: usize,
     #[command(flatten)]
     pub bus: BusArgs,
 }
 
-/// One row of a scale series.
+/// Memory of one process [kB]: resident (shared text pages included), proportional
+/// (shared pages divided among the processes mapping them) and private.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Memory {
+    pub rss_kb: u64,
+    pub pss_kb: u64,
+    pub private_kb: u64,
+}
+
+/// Mean memory of a set of processes [MB].
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct MemoryMb {
+    pub rss: f64,
+    pub pss: f64,
+    pub private: f64,
+}
+
+impl MemoryMb {
+    fn mean(m: &[Memory]) -> MemoryMb {
+        if m.is_empty() {
+            return MemoryMb::default();
+        }
+        let n = m.len() as f64 * 1024.0;
+        MemoryMb {
+            rss: m.iter().map(|x| x.rss_kb).sum::<u64>() as f64 / n,
+            pss: m.iter().map(|x| x.pss_kb).sum::<u64>() as f64 / n,
+            private: m.iter().map(|x| x.private_kb).sum::<u64>() as f64 / n,
+        }
+    }
+}
+
+/// `/proc/PID/smaps_rollup`; None if the process is gone.
+pub fn memory(pid: u32) -> Option<Memory> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+    let field = |name: &str| -> u64 {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.split_whitespace().next()?.parse().ok())
+            .unwrap_or(0)
+    };
+    Some(Memory {
+        rss_kb: field("Rss:"),
+        pss_kb: field("Pss:"),
+        private_kb: field("Private_Clean:") + field("Private_Dirty:"),
+    })
+}
+
+/// One row of a real-time scale series.
 #[derive(Debug, Clone, Serialize)]
 pub struct ScaleRow {
     pub part: String,
     pub clients: u32,
-    /// Clients that were connected when the measurement started.
+    /// Clients connected (echo) or robots at the first tick (realtime).
     pub connected: u32,
     pub frames_sent: u64,
     pub answered_on_time: u64,
     pub on_time_pct: f64,
     /// CPU of all processes of the measurement, % of one core.
     pub cpu_pct: f64,
-    /// Mean resident set size of one client/robot process [MB].
-    pub rss_mb_per_client: f64,
-    /// Resident set size of the hub (world-sim, or this process for echo) [MB].
-    pub rss_mb_hub: f64,
+    /// Mean memory of one client/robot process.
+    pub client: MemoryMb,
+    /// The hub (this process for echo, world-sim for realtime).
+    pub hub: MemoryMb,
 }
 
+/// One row of a lockstep series.
 #[derive(Debug, Clone, Serialize)]
 pub struct LockstepRow {
-    pub robots: u32,
+    pub part: String,
+    pub clients: u32,
+    /// Clients that answered every round (echo) or robots at the end (robots).
+    pub answering: u32,
     pub ticks: u64,
     pub wall_s: f64,
     pub ticks_per_second: f64,
+    /// world-sim's breakdown of a tick (robots only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tick_time: Option<TickTime>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct BenchReport {
     pub machine: String,
+    /// Mean `encode()` length of a frame of the bench scenario, and of a robot's answer
+    /// to it: the sizes of the echo series' ping and pong.
+    pub frame_bytes: usize,
+    pub answer_bytes: usize,
     pub echo: Vec<ScaleRow>,
     pub realtime: Vec<ScaleRow>,
+    pub echo_lockstep: Vec<LockstepRow>,
     pub lockstep: Vec<LockstepRow>,
 }
 
-/// CPU ticks of a set of processes and their RSS.
-fn sample(pids: &[u32]) -> (u64, Vec<u64>) {
-    let mut ticks = 0;
-    let mut rss = Vec::new();
-    for &pid in pids {
-        if let Some((t, r)) = proc_usage(pid) {
-            ticks += t;
-            rss.push(r);
-        }
-    }
-    (ticks, rss)
-}
-
-fn mean_mb(kb: &[u64]) -> f64 {
-    if kb.is_empty() {
-        0.0
-    } else {
-        kb.iter().sum::<u64>() as f64 / kb.len() as f64 / 1024.0
+impl BenchReport {
+    /// Largest size of a series at or above the on-time floor.
+    pub fn ceiling(rows: &[ScaleRow], floor: f64) -> Option<u32> {
+        rows.iter()
+            .filter(|r| r.on_time_pct >= floor && r.connected == r.clients)
+            .map(|r| r.clients)
+            .max()
     }
 }
 
@@ -143,246 +213,408 @@ fn bin_path(dir: &Option<PathBuf>, name: &str) -> anyhow::Result<PathBuf> {
     Ok(p)
 }
 
-/// The echo client: reply to each ping with the same payload.
+/// The echo client: answer each ping with `pong_bytes` bytes starting with its sequence
+/// number, from the subscriber's callback as a robot-node answers a frame.
 pub async fn echo_client(args: EchoClientArgs, shutdown: Shutdown) -> anyhow::Result<()> {
-    let session = open_session(&args.bus, Role::Member).await?;
+    let mut config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
+    fluidswarm_bus::lean_client(&mut config)?;
+    let session = fluidswarm_bus::open_configured(&args.bus, config).await?;
     let prefix = format!("fluidswarm/{}/echo/{}", args.bus.run, args.id);
-    let _token = session
-        .liveliness()
-        .declare_token(format!("{prefix}/alive"))
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
     let pong = session
         .declare_publisher(format!("{prefix}/pong"))
         .congestion_control(CongestionControl::Block)
         .priority(Priority::RealTime)
         .await
         .map_err(|e| anyhow!("{e}"))?;
-    let ping = session
+    let size = args.pong_bytes.max(8);
+    let _ping = session
         .declare_subscriber(format!("{prefix}/ping"))
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    loop {
-        tokio::select! {
-            _ = shutdown.recv() => break,
-            s = ping.recv_async() => {
-                let Ok(s) = s else { break };
-                if let Err(e) = pong.put(s.payload().clone()).await {
-                    tracing::warn!("pong: {e}");
-                }
-            }
-        }
-    }
-    let _ = session.close().await;
-    Ok(())
-}
-
-/// Echo series for one size: hub here, `n` client processes.
-async fn echo_size(args: &BenchArgs, n: u32, dir: &Path) -> anyhow::Result<ScaleRow> {
-    let me = std::env::current_exe()?;
-    let port = free_port()?;
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let run = format!("echo{n}");
-    let hub_args = BusArgs {
-        run: run.clone(),
-        listen: vec![endpoint.clone()],
-        ..BusArgs::default()
-    };
-    let session = open_session(&hub_args, Role::Hub).await?;
-    let alive = session
-        .liveliness()
-        .declare_subscriber(format!("fluidswarm/{run}/echo/*/alive"))
-        .history(true)
-        .await
-        .map_err(|e| anyhow!("{e}"))?;
-    let tick = Arc::new(AtomicU64::new(0));
-    let on_time = Arc::new(AtomicU64::new(0));
-    let (t2, o2) = (tick.clone(), on_time.clone());
-    let _pongs = session
-        .declare_subscriber(format!("fluidswarm/{run}/echo/*/pong"))
         .callback(move |s| {
-            let bytes = s.payload().to_bytes();
-            if bytes.len() >= 8 {
-                let mut seq = [0u8; 8];
-                seq.copy_from_slice(&bytes[..8]);
-                if u64::from_le_bytes(seq) == t2.load(Ordering::Acquire) {
-                    o2.fetch_add(1, Ordering::Relaxed);
-                }
+            let ping = s.payload().to_bytes();
+            let mut answer = vec![0u8; size];
+            let n = ping.len().min(8);
+            answer[..n].copy_from_slice(&ping[..n]);
+            if let Err(e) = pong.put(answer).wait() {
+                tracing::warn!("pong: {e}");
             }
         })
         .await
         .map_err(|e| anyhow!("{e}"))?;
-    let logs = dir.join(format!("echo-{n}"));
-    std::fs::create_dir_all(&logs)?;
-    let mut children = Children::default();
-    for id in 0..n {
-        let a = vec![
-            "echo-client".to_string(),
-            "--id".into(),
-            id.to_string(),
-            "--run".into(),
-            run.clone(),
-            "--connect".into(),
-            endpoint.clone(),
-        ];
-        children.push(spawn(
-            &format!("echo {id}"),
-            &me,
-            &a,
-            &logs.join(format!("{id}.log")),
-        )?);
-    }
-    // Wait for the clients (each declares a token once connected), at most 60 s.
-    let mut connected = std::collections::BTreeSet::new();
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
-    while connected.len() < n as usize {
-        tokio::select! {
-            s = alive.recv_async() => {
-                if let Ok(s) = s {
-                    connected.insert(s.key_expr().as_str().to_string());
+    // Alive only once it listens: the hub's first ping must find the subscriber.
+    let _token = session
+        .liveliness()
+        .declare_token(format!("{prefix}/alive"))
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    shutdown.recv().await;
+    let _ = session.close().await;
+    Ok(())
+}
+
+/// Answers of the current round, counted by the pong subscriber.
+#[derive(Default)]
+struct Round {
+    seq: AtomicU64,
+    on_time: AtomicU64,
+    this_round: AtomicU64,
+    want: AtomicU64,
+    complete: Notify,
+}
+
+/// The echo hub: this process, `n` echo-client processes connected to it.
+struct EchoHub {
+    session: zenoh::Session,
+    children: Children,
+    pubs: Vec<zenoh::pubsub::Publisher<'static>>,
+    connected: u32,
+    round: Arc<Round>,
+    _pongs: zenoh::pubsub::Subscriber<()>,
+}
+
+impl EchoHub {
+    /// `block`: pings wait for a full queue (lockstep) instead of being dropped (real
+    /// time), as world-sim's frames do.
+    async fn start(
+        n: u32,
+        pong_bytes: usize,
+        logs: &Path,
+        run: &str,
+        block: bool,
+    ) -> anyhow::Result<EchoHub> {
+        let me = std::env::current_exe()?;
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+        let hub_args = BusArgs {
+            run: run.to_string(),
+            listen: vec![endpoint.clone()],
+            ..BusArgs::default()
+        };
+        let mut config = fluidswarm_bus::session_config(&hub_args, Role::Hub)?;
+        fluidswarm_bus::size_hub(&mut config, n as usize + 64)?;
+        let session = fluidswarm_bus::open_configured(&hub_args, config).await?;
+        let alive = session
+            .liveliness()
+            .declare_subscriber(format!("fluidswarm/{run}/echo/*/alive"))
+            .history(true)
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        let round = Arc::new(Round::default());
+        let r = round.clone();
+        let pongs = session
+            .declare_subscriber(format!("fluidswarm/{run}/echo/*/pong"))
+            .callback(move |s| {
+                let bytes = s.payload().to_bytes();
+                if bytes.len() >= 8 {
+                    let mut seq = [0u8; 8];
+                    seq.copy_from_slice(&bytes[..8]);
+                    if u64::from_le_bytes(seq) == r.seq.load(Ordering::Acquire) {
+                        r.on_time.fetch_add(1, Ordering::Relaxed);
+                        let got = r.this_round.fetch_add(1, Ordering::AcqRel) + 1;
+                        if got == r.want.load(Ordering::Acquire) {
+                            r.complete.notify_one();
+                        }
+                    }
                 }
+            })
+            .await
+            .map_err(|e| anyhow!("{e}"))?;
+        std::fs::create_dir_all(logs)?;
+        let mut children = Children::default();
+        for id in 0..n {
+            let a = vec![
+                "echo-client".to_string(),
+                "--id".into(),
+                id.to_string(),
+                "--pong-bytes".into(),
+                pong_bytes.to_string(),
+                "--run".into(),
+                run.to_string(),
+                "--connect".into(),
+                endpoint.clone(),
+            ];
+            children.push(spawn(
+                &format!("echo {id}"),
+                &me,
+                &a,
+                &logs.join(format!("{id}.log")),
+            )?);
+        }
+        // Each client declares a token once connected; at most 120 s for all of them.
+        let mut connected = BTreeSet::new();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
+        while connected.len() < n as usize {
+            tokio::select! {
+                s = alive.recv_async() => {
+                    if let Ok(s) = s {
+                        connected.insert(s.key_expr().as_str().to_string());
+                    }
+                }
+                _ = tokio::time::sleep_until(deadline) => break,
             }
-            _ = tokio::time::sleep_until(deadline) => break,
+            if connected.len() + children.running() < n as usize {
+                // Clients that gave up (could not open a session) will never connect.
+                break;
+            }
         }
-        if children.running() < n as usize && connected.len() + children.running() < n as usize {
-            // Clients that gave up (could not open a session) will never connect.
-            break;
+        let mut pubs = Vec::new();
+        for id in 0..n {
+            pubs.push(
+                session
+                    .declare_publisher(format!("fluidswarm/{run}/echo/{id}/ping"))
+                    .congestion_control(if block {
+                        CongestionControl::Block
+                    } else {
+                        CongestionControl::Drop
+                    })
+                    .priority(Priority::RealTime)
+                    .await
+                    .map_err(|e| anyhow!("{e}"))?,
+            );
         }
+        Ok(EchoHub {
+            session,
+            children,
+            pubs,
+            connected: connected.len() as u32,
+            round,
+            _pongs: pongs,
+        })
     }
-    let connected = connected.len() as u32;
-    let mut pubs = Vec::new();
-    for id in 0..n {
-        pubs.push(
-            session
-                .declare_publisher(format!("fluidswarm/{run}/echo/{id}/ping"))
-                .congestion_control(CongestionControl::Drop)
-                .priority(Priority::RealTime)
-                .await
-                .map_err(|e| anyhow!("{e}"))?,
-        );
+
+    fn pids(&self) -> Vec<u32> {
+        let mut pids: Vec<u32> = self.children.procs.iter().map(|p| p.pid()).collect();
+        pids.push(std::process::id());
+        pids
     }
-    let mut pids: Vec<u32> = children.procs.iter().map(|p| p.pid()).collect();
-    pids.push(std::process::id());
-    let (cpu0, _) = sample(&pids);
+
+    /// Send round `k` to every client; how many pings went out.
+    async fn send(&self, k: u64, payload: &mut [u8]) -> u64 {
+        self.round.this_round.store(0, Ordering::Release);
+        self.round.seq.store(k, Ordering::Release);
+        payload[..8].copy_from_slice(&k.to_le_bytes());
+        let mut sent = 0;
+        for p in &self.pubs {
+            if p.put(payload.to_vec()).await.is_ok() {
+                sent += 1;
+            }
+        }
+        sent
+    }
+
+    async fn stop(mut self) {
+        self.round.seq.store(u64::MAX, Ordering::Release);
+        self.children.stop_all(Duration::from_secs(3)).await;
+        let _ = self.session.close().await;
+    }
+}
+
+/// CPU ticks of a set of processes.
+fn cpu_ticks(pids: &[u32]) -> u64 {
+    pids.iter()
+        .filter_map(|&p| proc_usage(p))
+        .map(|u| u.0)
+        .sum()
+}
+
+/// Echo series for one size: 20 Hz for `seconds`, on time = the answer to ping k came
+/// before ping k+1 went out.
+async fn echo_size(args: &BenchArgs, n: u32, sizes: (usize, usize)) -> anyhow::Result<ScaleRow> {
+    let logs = args.out.join(format!("echo-{n}"));
+    let hub = EchoHub::start(n, sizes.1, &logs, &format!("echo{n}"), false).await?;
+    let pids = hub.pids();
+    let cpu0 = cpu_ticks(&pids);
     let t0 = Instant::now();
     let mut interval = tokio::time::interval(Duration::from_millis(50));
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let ticks = (args.seconds * 20.0).round() as u64;
     let mut sent = 0u64;
-    let mut payload = vec![0u8; ECHO_FRAME_BYTES];
+    let mut payload = vec![0u8; sizes.0.max(8)];
+    let mut mem = Vec::new();
     for k in 1..=ticks {
         interval.tick().await;
-        tick.store(k, Ordering::Release);
-        payload[..8].copy_from_slice(&k.to_le_bytes());
-        for p in &pubs {
-            if p.put(payload.clone()).await.is_ok() {
-                sent += 1;
-            }
+        if k == ticks / 2 {
+            mem = hub.pids().iter().filter_map(|&p| memory(p)).collect();
         }
+        sent += hub.send(k, &mut payload).await;
     }
-    // Answers to the last frame get their 50 ms too.
+    // Answers to the last ping get their 50 ms too.
     tokio::time::sleep(Duration::from_millis(50)).await;
-    tick.store(u64::MAX, Ordering::Release);
+    let answered = hub.round.on_time.load(Ordering::Relaxed);
     let wall = t0.elapsed();
-    let (cpu1, rss) = sample(&pids);
-    let hub_rss = proc_usage(std::process::id()).map_or(0, |(_, r)| r);
-    children.stop_all(Duration::from_secs(3)).await;
-    let _ = session.close().await;
-    let answered = on_time.load(Ordering::Relaxed);
-    let client_rss: Vec<u64> = rss[..rss.len().saturating_sub(1)].to_vec();
+    let cpu1 = cpu_ticks(&pids);
+    let connected = hub.connected;
+    hub.stop().await;
+    let hub_mem = mem.pop().unwrap_or_default();
     Ok(ScaleRow {
         part: "echo".into(),
         clients: n,
         connected,
         frames_sent: sent,
         answered_on_time: answered,
-        on_time_pct: if sent > 0 {
-            100.0 * answered as f64 / sent as f64
-        } else {
-            0.0
-        },
+        on_time_pct: pct(answered, sent),
         cpu_pct: cpu_pct(cpu1.saturating_sub(cpu0), wall),
-        rss_mb_per_client: mean_mb(&client_rss),
-        rss_mb_hub: hub_rss as f64 / 1024.0,
+        client: MemoryMb::mean(&mem),
+        hub: MemoryMb::mean(&[hub_mem]),
     })
 }
 
-/// A scenario for `n` robots in an open arena, about six neighbours each.
+/// The bare bus in lockstep: a round = one ping to every client and every answer back.
+async fn echo_lockstep_size(
+    args: &BenchArgs,
+    n: u32,
+    sizes: (usize, usize),
+) -> anyhow::Result<LockstepRow> {
+    let logs = args.out.join(format!("echo-lockstep-{n}"));
+    let hub = EchoHub::start(n, sizes.1, &logs, &format!("echols{n}"), true).await?;
+    let want = u64::from(hub.connected);
+    hub.round.want.store(want, Ordering::Release);
+    let mut payload = vec![0u8; sizes.0.max(8)];
+    let t0 = Instant::now();
+    let mut rounds = 0;
+    for k in 1..=args.lockstep_ticks {
+        let notified = hub.round.complete.notified();
+        tokio::pin!(notified);
+        // Registered before the pings go out, so a round completed while sending counts.
+        notified.as_mut().enable();
+        hub.send(k, &mut payload).await;
+        if hub.round.this_round.load(Ordering::Acquire) < want
+            && tokio::time::timeout(Duration::from_secs(5), notified)
+                .await
+                .is_err()
+        {
+            break;
+        }
+        rounds += 1;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let answering = hub.connected;
+    hub.stop().await;
+    if rounds < args.lockstep_ticks {
+        bail!(
+            "round {} was not answered by every client within 5 s",
+            rounds + 1
+        );
+    }
+    Ok(LockstepRow {
+        part: "echo-lockstep".into(),
+        clients: n,
+        answering,
+        ticks: rounds,
+        wall_s: wall,
+        ticks_per_second: rounds as f64 / wall.max(1e-9),
+        tick_time: None,
+    })
+}
+
+fn pct(part: u64, whole: u64) -> f64 {
+    if whole > 0 {
+        100.0 * part as f64 / whole as f64
+    } else {
+        0.0
+    }
+}
+
+/// The bench scenario for `n` robots: a gas in an open arena, R_c = 2.4 m, spacing 1.2 m
+/// (8–12 neighbours at the start, fewer as it spreads).
 fn bench_scenario(dir: &Path, n: u32, clock: &str, duration: f64) -> anyhow::Result<PathBuf> {
     let side = ((n as f64).sqrt().ceil() * 1.2 + 10.0).max(20.0);
     let text = format!(
         "name = \"bench-{clock}-{n}\"\nduration = {duration}\ndt = 0.05\nseed = 1\n\
          clock = \"{clock}\"\nmetrics_every = 1.0\nlockstep_timeout_ms = 30000\n\
-         join_timeout_s = 180.0\n\n[world]\nbounds = [0.0, 0.0, {side}, {side}]\n\n\
+         join_timeout_s = 300.0\n\n[world]\nbounds = [0.0, 0.0, {side}, {side}]\n\n\
          [robots]\ncount = {n}\nplacement = {{ kind = \"block\", center = [{c}, {c}], spacing = 1.2 }}\n\n\
          [fluid]\ncommunication_radius = 2.4\ndeployment_radius = 1.6\ngas_constant = 0.5\n",
         c = side / 2.0
     );
+    std::fs::create_dir_all(dir)?;
     let path = dir.join(format!("bench-{clock}-{n}.toml"));
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
 }
 
-/// Start world-sim and `n` robot-nodes on `scenario`; returns the children (world-sim
-/// first), the run directory and the world log.
-async fn start_world(
-    args: &BenchArgs,
-    scenario: &Path,
-    n: u32,
-    dir: &Path,
-    tag: &str,
-) -> anyhow::Result<(Children, PathBuf)> {
-    let world = bin_path(&args.bin_dir, "world-sim")?;
-    let node = bin_path(&args.bin_dir, "robot-node")?;
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
-    let run_dir = dir.join(tag);
-    let logs = run_dir.join("logs");
-    std::fs::create_dir_all(&logs)?;
-    let scenario_s = scenario.display().to_string();
-    let mut children = Children::default();
-    let w_args = vec![
-        "--scenario".to_string(),
-        scenario_s.clone(),
-        "--run".into(),
-        tag.into(),
-        "--listen".into(),
-        endpoint.clone(),
-        "--out".into(),
-        run_dir.display().to_string(),
-    ];
-    children.push(spawn(
-        "world-sim",
-        &world,
-        &w_args,
-        &logs.join("world-sim.log"),
-    )?);
-    let addr = endpoint.trim_start_matches("tcp/").to_string();
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(&addr).is_err() {
-        if Instant::now() > deadline || children.procs[0].poll().is_some() {
-            bail!("world-sim did not start listening on {addr}");
+/// Ticks the probe runs before measuring: the first frames carry no neighbours (nothing
+/// was broadcast yet).
+const PROBE_TICKS: u64 = 3;
+
+/// Mean encoded size of a bench scenario's frames once the radio carries every
+/// neighbour's broadcast, and of the robots' answers to them.
+pub fn wire_sizes(dir: &Path, n: u32) -> anyhow::Result<(usize, usize)> {
+    let path = bench_scenario(dir, n, "lockstep", 1.0)?;
+    let scenario = crate::check(&path, &[])?;
+    let mut sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
+    for (id, spawn) in scenario.spawn_positions().into_iter().enumerate() {
+        sim.add_robot(id as u32, spawn)
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    let mut brains = BTreeMap::new();
+    for id in sim.robot_ids() {
+        let brain = Brain::new(id, scenario.robot_params(id), scenario.guidance())
+            .map_err(|e| anyhow!("{e}"))?;
+        brains.insert(id, brain);
+    }
+    let (mut frame_bytes, mut answer_bytes, mut count) = (0, 0, 0);
+    for tick in 0..=PROBE_TICKS {
+        let frames = sim.frames();
+        if frames.is_empty() {
+            bail!("the bench scenario has no robots");
         }
-        tokio::time::sleep(Duration::from_millis(20)).await;
+        let mut outputs = Vec::new();
+        for f in &frames {
+            let Some(brain) = brains.get_mut(&f.id) else {
+                continue;
+            };
+            let out = brain
+                .on_frame(f)
+                .ok_or_else(|| anyhow!("robot {} did not answer frame {}", f.id, f.tick))?;
+            if tick == PROBE_TICKS {
+                frame_bytes += encode(f).len();
+                answer_bytes += encode(&out).len();
+                count += 1;
+            }
+            outputs.push(out);
+        }
+        sim.apply(&outputs);
     }
-    for id in 0..n {
-        let a = vec![
-            "--id".to_string(),
-            id.to_string(),
-            "--scenario".into(),
-            scenario_s.clone(),
-            "--run".into(),
-            tag.into(),
-            "--connect".into(),
-            endpoint.clone(),
-        ];
-        children.push(spawn(
-            &format!("robot {id}"),
-            &node,
-            &a,
-            &logs.join(format!("robot-{id}.log")),
-        )?);
+    Ok((frame_bytes / count.max(1), answer_bytes / count.max(1)))
+}
+
+/// Every process below `root` (children, grandchildren, …), from /proc.
+fn descendants(root: u32) -> Vec<u32> {
+    let mut parent: BTreeMap<u32, u32> = BTreeMap::new();
+    if let Ok(dir) = std::fs::read_dir("/proc") {
+        for e in dir.flatten() {
+            let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+                continue;
+            };
+            let ppid = std::fs::read_to_string(format!("/proc/{pid}/stat"))
+                .ok()
+                .and_then(|s| {
+                    s.rsplit_once(')')?
+                        .1
+                        .split_whitespace()
+                        .nth(1)?
+                        .parse()
+                        .ok()
+                });
+            if let Some(ppid) = ppid {
+                parent.insert(pid, ppid);
+            }
+        }
     }
-    Ok((children, run_dir))
+    let mut out = Vec::new();
+    let mut frontier = vec![root];
+    while let Some(p) = frontier.pop() {
+        for (&c, _) in parent.iter().filter(|(_, &pp)| pp == p) {
+            out.push(c);
+            frontier.push(c);
+        }
+    }
+    out
+}
+
+fn comm(pid: u32) -> String {
+    std::fs::read_to_string(format!("/proc/{pid}/comm"))
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
 }
 
 fn read_summary(run_dir: &Path) -> anyhow::Result<Summary> {
@@ -400,65 +632,130 @@ fn sim_time(run_dir: &Path) -> f64 {
         .unwrap_or(-1.0)
 }
 
-async fn realtime_size(args: &BenchArgs, n: u32, dir: &Path) -> anyhow::Result<ScaleRow> {
-    let duration = args.seconds + 2.0;
-    let scenario = bench_scenario(dir, n, "realtime", duration)?;
-    let tag = format!("realtime-{n}");
-    let (mut children, run_dir) = start_world(args, &scenario, n, dir, &tag).await?;
-    // Measure CPU over the steady part: from sim time 1 s to duration − 1 s.
-    let deadline = Instant::now() + Duration::from_secs(240);
-    while sim_time(&run_dir) < 1.0 {
-        if Instant::now() > deadline || children.procs[0].poll().is_some() {
-            bail!("realtime run with {n} robots never got going");
+/// A whole `swarm-launch run` of a bench scenario, as an operator starts it.
+struct SwarmRun {
+    children: Children,
+    dir: PathBuf,
+}
+
+impl SwarmRun {
+    fn start(args: &BenchArgs, scenario: &Path, tag: &str) -> anyhow::Result<SwarmRun> {
+        let me = std::env::current_exe()?;
+        let dir = args.out.join(tag);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
         }
-        tokio::time::sleep(Duration::from_millis(20)).await;
+        let mut a = vec![
+            "run".to_string(),
+            scenario.display().to_string(),
+            "--out".into(),
+            dir.display().to_string(),
+            "--listen".into(),
+            format!("tcp/127.0.0.1:{}", free_port()?),
+            "--quiet".into(),
+            "--no-report".into(),
+        ];
+        if let Some(b) = &args.bin_dir {
+            a.extend(["--bin-dir".to_string(), b.display().to_string()]);
+        }
+        let mut children = Children::default();
+        std::fs::create_dir_all(&args.out)?;
+        children.push(spawn(
+            &format!("swarm-launch {tag}"),
+            &me,
+            &a,
+            &args.out.join(format!("{tag}.log")),
+        )?);
+        Ok(SwarmRun { children, dir })
     }
-    let pids: Vec<u32> = children.procs.iter().map(|p| p.pid()).collect();
-    let (cpu0, _) = sample(&pids);
+
+    fn exited(&mut self) -> bool {
+        self.children.procs[0].poll().is_some()
+    }
+
+    /// Wait until sim time `t` is recorded; false if the run ended first or `limit` passed.
+    async fn reach(&mut self, t: f64, limit: Duration) -> bool {
+        let deadline = Instant::now() + limit;
+        while sim_time(&self.dir) < t {
+            if self.exited() || Instant::now() > deadline {
+                return false;
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        true
+    }
+
+    /// The run's summary once the launcher exits (at most `limit`).
+    async fn finish(mut self, limit: Duration) -> anyhow::Result<Summary> {
+        if !self.children.wait_one(0, limit).await {
+            self.children.stop_all(Duration::from_secs(5)).await;
+            bail!(
+                "the run in {} did not finish in {limit:?}",
+                self.dir.display()
+            );
+        }
+        read_summary(&self.dir)
+    }
+}
+
+async fn realtime_size(args: &BenchArgs, n: u32) -> anyhow::Result<ScaleRow> {
+    let duration = args.seconds;
+    let scenario = bench_scenario(&args.out, n, "realtime", duration)?;
+    let tag = format!("realtime-{n}");
+    let mut run = SwarmRun::start(args, &scenario, &tag)?;
+    if !run.reach(0.5, Duration::from_secs(400)).await {
+        bail!(
+            "realtime run with {n} robots never got going (see {})",
+            run.dir.display()
+        );
+    }
+    // CPU over the steady part, memory half-way.
+    let launcher = run.children.procs[0].pid();
+    let mut pids = descendants(launcher);
+    pids.push(launcher);
+    let cpu0 = cpu_ticks(&pids);
     let t0 = Instant::now();
-    while sim_time(&run_dir) < duration - 1.0 && children.procs[0].poll().is_none() {
-        tokio::time::sleep(Duration::from_millis(20)).await;
+    run.reach(duration / 2.0, Duration::from_secs(60)).await;
+    let mut nodes = Vec::new();
+    let mut world = Memory::default();
+    for &p in &pids {
+        match (comm(p).as_str(), memory(p)) {
+            ("robot-node", Some(m)) => nodes.push(m),
+            ("world-sim", Some(m)) => world = m,
+            _ => {}
+        }
     }
+    run.reach(duration - 0.5, Duration::from_secs(60)).await;
     let wall = t0.elapsed();
-    let (cpu1, rss) = sample(&pids);
-    children.wait_one(0, Duration::from_secs(30)).await;
-    if !children.wait_all(Duration::from_secs(5)).await {
-        children.stop_all(Duration::from_secs(2)).await;
-    }
-    let s = read_summary(&run_dir)?;
+    let cpu1 = cpu_ticks(&pids);
+    let s = run.finish(Duration::from_secs(120)).await?;
     Ok(ScaleRow {
         part: "realtime".into(),
         clients: n,
         connected: s.robots_start,
         frames_sent: s.frames_sent,
         answered_on_time: s.answers_on_time,
-        on_time_pct: if s.frames_sent > 0 {
-            100.0 * s.answers_on_time as f64 / s.frames_sent as f64
-        } else {
-            0.0
-        },
+        on_time_pct: pct(s.answers_on_time, s.frames_sent),
         cpu_pct: cpu_pct(cpu1.saturating_sub(cpu0), wall),
-        rss_mb_per_client: mean_mb(rss.get(1..).unwrap_or(&[])),
-        rss_mb_hub: rss.first().map_or(0.0, |&r| r as f64 / 1024.0),
+        client: MemoryMb::mean(&nodes),
+        hub: MemoryMb::mean(&[world]),
     })
 }
 
-async fn lockstep_size(args: &BenchArgs, n: u32, dir: &Path) -> anyhow::Result<LockstepRow> {
-    let scenario = bench_scenario(dir, n, "lockstep", 30.0)?;
+async fn lockstep_size(args: &BenchArgs, n: u32) -> anyhow::Result<LockstepRow> {
+    let duration = args.lockstep_ticks as f64 * 0.05;
+    let scenario = bench_scenario(&args.out, n, "lockstep", duration)?;
     let tag = format!("lockstep-{n}");
-    let (mut children, run_dir) = start_world(args, &scenario, n, dir, &tag).await?;
-    if !children.wait_one(0, Duration::from_secs(600)).await {
-        bail!("lockstep run with {n} robots did not finish in 10 minutes");
-    }
-    if !children.wait_all(Duration::from_secs(5)).await {
-        children.stop_all(Duration::from_secs(2)).await;
-    }
-    let s = read_summary(&run_dir)?;
+    let run = SwarmRun::start(args, &scenario, &tag)?;
+    let s = run.finish(Duration::from_secs(1800)).await?;
     Ok(LockstepRow {
-        robots: n,
+        part: "lockstep".into(),
+        clients: n,
+        answering: s.robots_end,
         ticks: s.ticks,
         wall_s: s.wall_time,
         ticks_per_second: s.ticks_per_second,
+        tick_time: s.tick_time,
     })
 }
 
@@ -475,34 +772,54 @@ fn machine() -> String {
     format!("{cpus} cores, {model}")
 }
 
-/// Run the benchmark and write `bench.json`; prints a Markdown table.
+/// Run the benchmark and write `bench.json`; prints Markdown tables.
 pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchReport> {
+    for part in &args.only {
+        if !PARTS.contains(&part.as_str()) {
+            bail!("--only {part}: the parts are {}", PARTS.join(", "));
+        }
+    }
+    // The runs need these next to swarm-launch (or in --bin-dir): say so before starting.
+    for bin in ["world-sim", "robot-node", "ccl-operator"] {
+        bin_path(&args.bin_dir, bin)?;
+    }
     std::fs::create_dir_all(&args.out)?;
     let want = |part: &str| args.only.is_empty() || args.only.iter().any(|p| p == part);
+    // Interior robots of every block start with the same 8–12 neighbours.
+    let probe = args
+        .sizes
+        .iter()
+        .chain(&args.lockstep)
+        .copied()
+        .max()
+        .unwrap_or(100);
+    let sizes = wire_sizes(&args.out.join("wire"), probe)?;
     let mut report = BenchReport {
         machine: machine(),
+        frame_bytes: sizes.0,
+        answer_bytes: sizes.1,
         ..Default::default()
     };
-    let mut series: BTreeMap<&str, bool> = BTreeMap::new();
+    eprintln!("frame {} bytes, answer {} bytes", sizes.0, sizes.1);
+    let mut ended: BTreeSet<&str> = BTreeSet::new();
     for &n in &args.sizes {
         for part in ["echo", "realtime"] {
-            if !want(part) || series.get(part).copied().unwrap_or(false) || shutdown.is_triggered()
-            {
+            if !want(part) || ended.contains(part) || shutdown.is_triggered() {
                 continue;
             }
             let row = match part {
-                "echo" => echo_size(&args, n, &args.out).await,
-                _ => realtime_size(&args, n, &args.out).await,
+                "echo" => echo_size(&args, n, sizes).await,
+                _ => realtime_size(&args, n).await,
             };
             match row {
                 Ok(row) => {
                     eprintln!(
-                        "{part:>8} {n:>4}: {:.2} % on time ({} connected), CPU {:.0} %, {:.1} MB/process",
-                        row.on_time_pct, row.connected, row.cpu_pct, row.rss_mb_per_client
+                        "{part:>13} {n:>4}: {:.2} % on time ({} connected), CPU {:.0} %, RSS {:.1} MB, private {:.1} MB",
+                        row.on_time_pct, row.connected, row.cpu_pct, row.client.rss, row.client.private
                     );
                     // The series ends at the first size that no longer keeps up.
                     if row.on_time_pct < args.on_time_floor || row.connected < n {
-                        series.insert(part, true);
+                        ended.insert(part);
                     }
                     if part == "echo" {
                         report.echo.push(row);
@@ -511,55 +828,104 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
                     }
                 }
                 Err(e) => {
-                    eprintln!("{part:>8} {n:>4}: failed: {e:#}");
-                    series.insert(part, true);
+                    eprintln!("{part:>13} {n:>4}: failed: {e:#}");
+                    ended.insert(part);
                 }
             }
         }
     }
-    if want("lockstep") {
-        for &n in &args.lockstep {
-            if shutdown.is_triggered() {
-                break;
+    for &n in &args.lockstep {
+        for part in ["echo-lockstep", "lockstep"] {
+            if !want(part) || shutdown.is_triggered() {
+                continue;
             }
-            match lockstep_size(&args, n, &args.out).await {
+            let row = match part {
+                "echo-lockstep" => echo_lockstep_size(&args, n, sizes).await,
+                _ => lockstep_size(&args, n).await,
+            };
+            match row {
                 Ok(row) => {
-                    eprintln!("lockstep {n:>4}: {:.1} ticks/s", row.ticks_per_second);
-                    report.lockstep.push(row);
+                    eprintln!("{part:>13} {n:>4}: {:.1} ticks/s", row.ticks_per_second);
+                    if part == "lockstep" {
+                        report.lockstep.push(row);
+                    } else {
+                        report.echo_lockstep.push(row);
+                    }
                 }
-                Err(e) => eprintln!("lockstep {n:>4}: failed: {e:#}"),
+                Err(e) => eprintln!("{part:>13} {n:>4}: failed: {e:#}"),
             }
         }
     }
     let path = args.out.join("bench.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", path.display()))?;
-    println!("{}", markdown(&report));
+    println!("{}", markdown(&report, args.on_time_floor));
     Ok(report)
 }
 
 /// The report as Markdown tables (docs/performance.md).
-pub fn markdown(r: &BenchReport) -> String {
-    let mut s = format!("Machine: {}\n\n", r.machine);
-    s.push_str("| part | processes | connected | on time | CPU (% of one core) | RSS per process | hub RSS |\n");
+pub fn markdown(r: &BenchReport, floor: f64) -> String {
+    let mut s = format!(
+        "Machine: {}; frame {} bytes, answer {} bytes\n\n",
+        r.machine, r.frame_bytes, r.answer_bytes
+    );
+    s.push_str("| part | processes | connected | on time | CPU (% of one core) | RSS / PSS / private per process | hub RSS |\n");
     s.push_str("| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     for row in r.echo.iter().chain(&r.realtime) {
         s.push_str(&format!(
-            "| {} | {} | {} | {:.2} % | {:.0} | {:.1} MB | {:.1} MB |\n",
+            "| {} | {} | {} | {:.2} % | {:.0} | {:.1} / {:.1} / {:.1} MB | {:.1} MB |\n",
             row.part,
             row.clients,
             row.connected,
             row.on_time_pct,
             row.cpu_pct,
-            row.rss_mb_per_client,
-            row.rss_mb_hub
+            row.client.rss,
+            row.client.pss,
+            row.client.private,
+            row.hub.rss
         ));
     }
-    s.push_str("\n| lockstep robots | ticks | wall | ticks/s |\n| ---: | ---: | ---: | ---: |\n");
-    for row in &r.lockstep {
+    let echo = BenchReport::ceiling(&r.echo, floor);
+    let robots = BenchReport::ceiling(&r.realtime, floor);
+    if let (Some(e), Some(rt)) = (echo, robots) {
         s.push_str(&format!(
-            "| {} | {} | {:.2} s | {:.1} |\n",
-            row.robots, row.ticks, row.wall_s, row.ticks_per_second
+            "\nReal-time ceiling at {floor} % on time: bare bus {e}, robots {rt} (ratio {:.2})\n",
+            rt as f64 / e as f64
+        ));
+    }
+    s.push_str("\n| lockstep processes | bare bus ticks/s | robots ticks/s | ratio | world work / publish / wait / CCL [ms per tick] |\n");
+    s.push_str("| ---: | ---: | ---: | ---: | ---: |\n");
+    let sizes: BTreeSet<u32> = r
+        .lockstep
+        .iter()
+        .chain(&r.echo_lockstep)
+        .map(|x| x.clients)
+        .collect();
+    for n in sizes {
+        let bare = r.echo_lockstep.iter().find(|x| x.clients == n);
+        let robots = r.lockstep.iter().find(|x| x.clients == n);
+        let f = |x: Option<&LockstepRow>| {
+            x.map_or("—".to_string(), |x| format!("{:.1}", x.ticks_per_second))
+        };
+        let ratio = match (bare, robots) {
+            (Some(b), Some(x)) => format!("{:.2}", x.ticks_per_second / b.ticks_per_second),
+            _ => "—".into(),
+        };
+        let breakdown = robots
+            .and_then(|x| x.tick_time)
+            .map_or("—".to_string(), |t| {
+                format!(
+                    "{:.2} / {:.2} / {:.2} / {:.2}",
+                    t.frames_ms + t.apply_ms,
+                    t.publish_ms,
+                    t.wait_ms,
+                    t.ccl_ms
+                )
+            });
+        s.push_str(&format!(
+            "| {n} | {} | {} | {ratio} | {breakdown} |\n",
+            f(bare),
+            f(robots)
         ));
     }
     s

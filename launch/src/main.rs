@@ -144,9 +144,9 @@ fn main() -> ExitCode {
             Err(e) => fail(e),
         },
         Command::EchoClient(args) => {
-            // As lean as a robot-node: one worker, one zenoh rx thread.
+            // As lean as a robot-node: the same zenoh runtime, one worker.
             if std::env::var_os("ZENOH_RUNTIME").is_none() {
-                std::env::set_var("ZENOH_RUNTIME", "(rx: (worker_threads: 1))");
+                std::env::set_var("ZENOH_RUNTIME", robot_node::ZENOH_RUNTIME);
             }
             match block_on(1, |s| swarm_launch::bench::echo_client(args, s)) {
                 Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,91 @@
+//! `swarm-launch bench` at a small size: every series is measured and written to
+//! bench.json with the fields docs/performance.md is built from. Speeds are not
+//! asserted here (benchmarks measure them; a shared CI machine would make any bound
+//! flaky), only that each part really ran and counted what it says.
+
+use std::process::Command;
+use std::time::Duration;
+
+use fluidswarm_tests::{bin, output_within, scratch, serial, tail};
+
+#[test]
+fn bench_writes_every_series_with_sized_messages() {
+    let _serial = serial();
+    let dir = scratch("bench");
+    let mut cmd = Command::new(bin("swarm-launch"));
+    cmd.args(["bench", "--sizes", "4", "--seconds", "2", "--lockstep", "4"])
+        .args(["--lockstep-ticks", "40", "--out"])
+        .arg(&dir);
+    let o = output_within(&mut cmd, Duration::from_secs(240));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "bench failed:\n{}", tail(&stderr, 30));
+    let text = std::fs::read_to_string(dir.join("bench.json")).expect("bench.json");
+    let r: serde_json::Value = serde_json::from_str(&text).expect("bench.json is JSON");
+
+    // Ping and pong sized from the scenario's real messages: a frame with neighbours is
+    // far larger than an answer.
+    let frame = r["frame_bytes"].as_u64().unwrap_or(0);
+    let answer = r["answer_bytes"].as_u64().unwrap_or(0);
+    assert!(
+        frame > 2 * answer && answer >= 50,
+        "frame {frame}, answer {answer}"
+    );
+
+    for part in ["echo", "realtime"] {
+        let rows = r[part]
+            .as_array()
+            .unwrap_or_else(|| panic!("{part} in {text}"));
+        assert_eq!(rows.len(), 1, "{part}: {text}");
+        let row = &rows[0];
+        assert_eq!(row["clients"], 4, "{part}");
+        assert_eq!(row["connected"], 4, "{part}: every process connected");
+        let sent = row["frames_sent"].as_u64().unwrap_or(0);
+        let on_time = row["answered_on_time"].as_u64().unwrap_or(u64::MAX);
+        // 2 s at 20 Hz to 4 processes.
+        assert!((120..=170).contains(&sent), "{part}: {sent} frames sent");
+        assert!(
+            on_time <= sent && on_time > sent / 2,
+            "{part}: {on_time} of {sent}"
+        );
+        let mem = &row["client"];
+        let (rss, private) = (
+            mem["rss"].as_f64().unwrap_or(0.0),
+            mem["private"].as_f64().unwrap_or(0.0),
+        );
+        assert!(rss > private && private > 0.0, "{part}: memory {mem}");
+        assert!(row["cpu_pct"].as_f64().unwrap_or(0.0) > 0.0, "{part}: CPU");
+    }
+    for part in ["echo_lockstep", "lockstep"] {
+        let rows = r[part]
+            .as_array()
+            .unwrap_or_else(|| panic!("{part} in {text}"));
+        assert_eq!(rows.len(), 1, "{part}: {text}");
+        let row = &rows[0];
+        assert_eq!(row["clients"], 4, "{part}");
+        assert_eq!(row["ticks"], 40, "{part}: every round completed");
+        assert!(
+            row["ticks_per_second"].as_f64().unwrap_or(0.0) > 0.0,
+            "{part}"
+        );
+    }
+    // The robots' lockstep row says where world-sim's time went.
+    let t = &r["lockstep"][0]["tick_time"];
+    for k in ["frames_ms", "publish_ms", "wait_ms", "apply_ms", "ccl_ms"] {
+        assert!(t[k].as_f64().is_some_and(|v| v >= 0.0), "{k} in {t}");
+    }
+    assert!(t["wait_ms"].as_f64().unwrap_or(0.0) > 0.0, "{t}");
+    // A real run: access control and the CCL were on.
+    let run = dir.join("lockstep-4");
+    assert!(
+        run.join("access/hub.json5").is_file(),
+        "the bench run had no access control"
+    );
+    assert!(
+        run.join("ccl-state.json").is_file(),
+        "the bench run had no CCL"
+    );
+    assert!(
+        run.join("poses.csv").is_file(),
+        "the bench run recorded nothing"
+    );
+}
