@@ -55,12 +55,15 @@ impl RunAccess {
         }
     }
 
-    /// Open `--access`, or create `dir/access/` for this run. Either way the run's
-    /// `dir/access/console.json5` exists afterwards, for outside tools.
+    /// Open `--access`, or create `dir/access/` for this run (its hub on `endpoint`).
+    /// Either way the run's `dir/access/console.json5` exists afterwards, for outside
+    /// tools. `check`: the endpoint an `--access` directory must have been made for
+    /// (None behind a router, where each host reaches it by its own address).
     pub fn prepare(
         args: &AccessArgs,
         run: &str,
         endpoint: &str,
+        check: Option<&str>,
         scenario: &Scenario,
         dir: &Path,
     ) -> anyhow::Result<RunAccess> {
@@ -79,7 +82,7 @@ impl RunAccess {
                 let a = AccessDir::open(d)?;
                 a.require(run, ids)?;
                 let endpoint_of = &a.manifest().endpoint;
-                if endpoint_of != endpoint {
+                if let Some(endpoint) = check.filter(|e| e != endpoint_of) {
                     bail!(
                         "{} was made for the endpoint {endpoint_of}, the run listens on {endpoint} (pass --listen {endpoint_of})",
                         d.display()
@@ -116,6 +119,21 @@ impl RunAccess {
             RunAccess::On(a) => Ok(vec![
                 "--zenoh-config".into(),
                 a.hub()?.display().to_string(),
+            ]),
+        }
+    }
+
+    /// world-sim's as a client of a router (the router checks every user).
+    pub fn world_behind_router(&self) -> anyhow::Result<Vec<String>> {
+        match self {
+            RunAccess::Off { base } => {
+                let mut v = Self::base(base);
+                v.extend(["--mode".to_string(), "client".into()]);
+                Ok(v)
+            }
+            RunAccess::On(a) => Ok(vec![
+                "--zenoh-config".into(),
+                a.config(Role::World)?.display().to_string(),
             ]),
         }
     }

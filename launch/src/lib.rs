@@ -20,20 +20,25 @@ pub mod experiments;
 pub mod faults;
 pub mod inprocess;
 pub mod report;
+pub mod robots;
+pub mod router;
+pub mod setup;
 pub mod soak;
 pub mod supervisor;
 pub mod terrain_gen;
+pub mod world_side;
 
-use std::net::{TcpStream, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Context};
+use anyhow::{anyhow, bail};
 use fluidswarm_bus::Shutdown;
-use fluidswarm_protocol::Keys;
 use fluidswarm_scenario::{Scenario, Service};
 use fluidswarm_world::Sim;
+pub(crate) use setup::run_name_for;
+use setup::Setup;
 use supervisor::{spawn, Children};
+use world_side::Hub;
 use world_sim::Summary;
 
 /// Where world-sim listens unless `--listen` says otherwise.
@@ -53,6 +58,14 @@ pub struct Cli {
 pub enum Command {
     /// Run a scenario: world-sim plus one robot-node process per robot.
     Run(RunArgs),
+    /// A zenoh router for a run over several hosts (zenoh's router mode, with the run's
+    /// access control from `--access DIR`).
+    Router(router::RouterArgs),
+    /// Only the world side of a run: world-sim and the ccl-operator, for robots on
+    /// other hosts.
+    World(world_side::WorldArgs),
+    /// This host's share of a run's robots, against a router on another host.
+    Robots(robots::RobotsArgs),
     /// Draw the PNG plots of a run directory into DIR/report/.
     Report {
         /// Run directory (holds metrics.csv, poses.csv, scenario.toml).
@@ -141,14 +154,11 @@ pub struct RunArgs {
     pub access: access::AccessArgs,
 }
 
-/// Draw the report of a finished run unless `--no-report`; a failure to draw is a
-/// warning, the run itself stands.
-fn end_report(args: &RunArgs, dir: &Path) {
-    if args.no_report {
-        return;
-    }
-    match report::report(dir, &args.at) {
-        Ok(w) if !args.quiet => eprintln!(
+/// Draw the report of a finished run; a failure to draw is a warning, the run itself
+/// stands.
+pub(crate) fn end_report(dir: &Path, at: &[f64], quiet: bool) {
+    match report::report(dir, at) {
+        Ok(w) if !quiet => eprintln!(
             "report: {} plots in {}",
             w.files.len(),
             dir.join("report").display()
@@ -176,81 +186,6 @@ pub fn check(scenario: &Path, set: &[String]) -> anyhow::Result<Scenario> {
     Ok(s)
 }
 
-/// A run name from a directory name: the characters a key expression chunk allows.
-pub(crate) fn run_name_for(dir: &Path) -> String {
-    let raw = dir
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "run".into());
-    let mut name: String = raw
-        .chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .take(64)
-        .collect();
-    if name.is_empty() {
-        name.push_str("run");
-    }
-    name
-}
-
-fn default_out(scenario: &Scenario) -> PathBuf {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let name = if scenario.name.is_empty() {
-        "run"
-    } else {
-        &scenario.name
-    };
-    PathBuf::from("runs").join(format!("{name}-{secs}"))
-}
-
-/// `host:port` of a `tcp/host:port` or `tls/host:port` endpoint (TLS runs over TCP, so
-/// the same address tells when the hub listens).
-fn tcp_addr(endpoint: &str) -> anyhow::Result<String> {
-    let rest = endpoint
-        .strip_prefix("tcp/")
-        .or_else(|| endpoint.strip_prefix("tls/"))
-        .ok_or_else(|| {
-            anyhow!("--listen {endpoint}: only tcp/<host>:<port> and tls/<host>:<port> endpoints are supported")
-        })?;
-    let addr = rest.split('#').next().unwrap_or(rest);
-    Ok(addr.to_string())
-}
-
-fn find_binary(dir: &Option<PathBuf>, name: &str) -> anyhow::Result<PathBuf> {
-    let dir = match dir {
-        Some(d) => d.clone(),
-        None => std::env::current_exe()
-            .context("locating swarm-launch")?
-            .parent()
-            .map(Path::to_path_buf)
-            .ok_or_else(|| anyhow!("swarm-launch has no parent directory"))?,
-    };
-    let path = dir.join(name);
-    if !path.is_file() {
-        bail!(
-            "{name} not found at {} (build the workspace with `cargo build`, or pass --bin-dir)",
-            path.display()
-        );
-    }
-    Ok(path)
-}
-
-/// The last `n` lines of a file, for error messages.
-fn tail(path: &Path, n: usize) -> String {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    let lines: Vec<&str> = text.lines().collect();
-    lines[lines.len().saturating_sub(n)..].join("\n")
-}
-
 /// Sim time and robot count from the last row of `metrics.csv`.
 fn progress(dir: &Path) -> Option<(f64, u32, f64)> {
     let text = std::fs::read_to_string(dir.join("metrics.csv")).ok()?;
@@ -265,105 +200,54 @@ fn progress(dir: &Path) -> Option<(f64, u32, f64)> {
 
 /// Run a scenario as the command line says; returns the run's summary.
 pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, Summary)> {
-    let sets = args.overrides();
-    let scenario = check(&args.scenario, &sets)?;
-    let dir = args.out.clone().unwrap_or_else(|| default_out(&scenario));
-    let run_name = match (&args.run, access::RunAccess::run_name_of(&args.access)?) {
-        (Some(r), _) => r.clone(),
-        (None, Some(r)) => r,
-        (None, None) => run_name_for(&dir),
+    let setup = Setup::new(
+        &args.scenario,
+        args.overrides(),
+        args.out.clone(),
+        args.run.clone(),
+        access::RunAccess::run_name_of(&args.access)?,
+    )?;
+    let (scenario, dir) = (&setup.scenario, setup.dir.clone());
+    let end_report = |dir: &Path| {
+        if !args.no_report {
+            end_report(dir, &args.at, args.quiet);
+        }
     };
-    Keys::new(&run_name).map_err(|e| anyhow!("--run {run_name}: {e}"))?;
 
     if args.in_process {
-        let summary = inprocess::run(&scenario, &run_name, &dir)?;
-        end_report(&args, &dir);
+        let summary = inprocess::run(scenario, &setup.run, &dir)?;
+        end_report(&dir);
         return Ok((dir, summary));
     }
 
-    let world_bin = find_binary(&args.bin_dir, "world-sim")?;
-    let node_bin = find_binary(&args.bin_dir, "robot-node")?;
-    let ccl_bin = find_binary(&args.bin_dir, "ccl-operator")?;
-    let addr = tcp_addr(&args.listen)?;
-    let logs = dir.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
-    let scenario_path = args.scenario.display().to_string();
-    let common = |extra: &[String]| {
-        let mut v = vec!["--scenario".to_string(), scenario_path.clone()];
-        for s in &sets {
-            v.push("--set".into());
-            v.push(s.clone());
-        }
-        v.extend(["--run".to_string(), run_name.clone()]);
-        v.extend_from_slice(extra);
-        v
-    };
-
-    if accepting(&addr) {
+    let node_bin = setup::find_binary(&args.bin_dir, "robot-node")?;
+    setup.create_logs()?;
+    let hub = Hub::Listen(args.listen.clone());
+    if setup::accepting(&setup::tcp_addr(&args.listen)?) {
         bail!(
-            "something already listens on {addr} (another run?); pass --listen tcp/127.0.0.1:<free port>"
+            "something already listens on {} (another run?); pass --listen tcp/127.0.0.1:<free port>",
+            args.listen
         );
     }
-    let access =
-        access::RunAccess::prepare(&args.access, &run_name, &args.listen, &scenario, &dir)?;
+    let access = access::RunAccess::prepare(
+        &args.access,
+        &setup.run,
+        &args.listen,
+        Some(&args.listen),
+        scenario,
+        &dir,
+    )?;
     let mut children = Children::default();
-    let world_log = logs.join("world-sim.log");
-    // The operator started below takes part in world-sim's lockstep rounds (`--ccl`).
-    let world_args = common(&[
-        "--out".into(),
-        dir.display().to_string(),
-        "--listen".into(),
-        args.listen.clone(),
-        "--ccl".into(),
-        "--log-file".into(),
-        world_log.display().to_string(),
-    ]);
-    let mut world_args = world_args;
-    world_args.extend(access.world()?);
-    children.push(spawn("world-sim", &world_bin, &world_args, &world_log)?);
-    wait_for_port(&addr, &mut children, &world_log).await?;
-
-    // The CCL before the robots, so they find its parameter set when they start. Its
-    // injected robot-nodes die with it (parent-death signal), so stopping it stops them.
-    let ccl_log = logs.join("ccl-operator.log");
-    let mut ccl_args = vec!["serve".to_string()];
-    ccl_args.extend(common(&[
-        "--out".into(),
-        dir.display().to_string(),
-        "--connect".into(),
-        args.listen.clone(),
-        "--robot-node".into(),
-        node_bin.display().to_string(),
-        "--log-file".into(),
-        ccl_log.display().to_string(),
-    ]));
-    ccl_args.extend(access.ccl()?);
-    children.push(spawn("ccl-operator", &ccl_bin, &ccl_args, &ccl_log)?);
-    let ready = Instant::now() + Duration::from_secs(5);
-    while !dir.join("ccl-state.json").is_file() && Instant::now() < ready {
-        if children.procs[1].poll().is_some() {
-            bail!(
-                "ccl-operator exited at start; last lines of its log:\n{}",
-                tail(&ccl_log, 15)
-            );
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let side = world_side::start(&setup, &hub, &access, &args.bin_dir, &[], &mut children).await?;
 
     // Which child runs which robot, and how it was started, for the fault injector.
     let mut robot_index = std::collections::BTreeMap::new();
     let mut robot_args = std::collections::BTreeMap::new();
+    let connect = [args.listen.clone()];
     for id in 0..scenario.robots.count {
         robot_index.insert(id, children.procs.len());
-        let log = logs.join(format!("robot-{id}.log"));
-        let mut node_args = common(&[
-            "--id".into(),
-            id.to_string(),
-            "--connect".into(),
-            args.listen.clone(),
-            "--log-file".into(),
-            log.display().to_string(),
-        ]);
+        let log = setup.robot_log(id);
+        let mut node_args = setup.robot_args(id, &connect);
         node_args.extend(access.robot(id)?);
         children.push(spawn(
             &format!("robot-node {id}"),
@@ -393,7 +277,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     // world-sim killed on purpose by a restart fault, and due back.
     let mut world_down = false;
     let world_status = loop {
-        if let Some(status) = children.procs[0].poll() {
+        if let Some(status) = children.procs[world_side::WORLD].poll() {
             if !world_down {
                 break Some(status);
             }
@@ -437,27 +321,20 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
                         let i = match service {
                             Service::WorldSim => {
                                 world_down = true;
-                                0
+                                world_side::WORLD
                             }
-                            Service::CclOperator => 1,
+                            Service::CclOperator => world_side::CCL,
                         };
                         children.procs[i].kill();
                     }
                     faults::Action::Up(Service::WorldSim) => {
                         // It resumes the run directory; the robots rejoin where they are.
-                        let mut again = world_args.clone();
-                        again.extend([
-                            "--resume".to_string(),
-                            "--expect".into(),
-                            live.len().to_string(),
-                        ]);
-                        children.procs[0] = spawn("world-sim", &world_bin, &again, &world_log)?;
-                        wait_for_port(&addr, &mut children, &world_log).await?;
+                        side.restart_world(&mut children, live.len()).await?;
                         world_down = false;
                     }
                     faults::Action::Up(Service::CclOperator) => {
                         // It resumes from ccl-state.json in the run directory.
-                        children.procs[1] = spawn("ccl-operator", &ccl_bin, &ccl_args, &ccl_log)?;
+                        side.restart_ccl(&mut children)?;
                     }
                 }
             }
@@ -483,32 +360,10 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
-    if world_status.is_none() {
-        // Stopped by the user: world-sim first, so it writes what it recorded.
-        children.procs[0].terminate();
-        if !children.wait_one(0, Duration::from_secs(5)).await {
-            children.procs[0].kill();
-        }
-    }
-    // Nodes leave on world/end; give them a moment, then make sure.
-    if !children.wait_all(Duration::from_secs(3)).await {
-        children.stop_all(Duration::from_secs(2)).await;
-    }
-    let status = children.procs[0].poll();
+    let status = side.wind_down(&mut children, world_status.is_none()).await;
     drop(children);
     rss.write(&dir.join("processes.csv"))?;
-
-    let summary_path = dir.join("summary.json");
-    let summary: Summary = match std::fs::read_to_string(&summary_path) {
-        Ok(text) => serde_json::from_str(&text)
-            .with_context(|| format!("reading {}", summary_path.display()))?,
-        Err(_) => bail!(
-            "world-sim ended ({}) without writing {}; last lines of its log:\n{}",
-            status.map_or("killed".to_string(), |s| s.to_string()),
-            summary_path.display(),
-            tail(&world_log, 15)
-        ),
-    };
+    let summary = side.summary(&dir, status)?;
     if !args.quiet {
         eprintln!(
             "run finished in {:.1} s wall: {} ticks ({:.0} ticks/s), {} robots at the end",
@@ -518,34 +373,6 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             summary.robots_end
         );
     }
-    end_report(&args, &dir);
+    end_report(&dir);
     Ok((dir, summary))
-}
-
-/// Whether a TCP connection to `addr` succeeds.
-fn accepting(addr: &str) -> bool {
-    addr.to_socket_addrs()
-        .ok()
-        .and_then(|mut a| a.next())
-        .is_some_and(|a| TcpStream::connect_timeout(&a, Duration::from_millis(200)).is_ok())
-}
-
-/// Wait until world-sim accepts connections on `addr` (or fails).
-async fn wait_for_port(addr: &str, children: &mut Children, log: &Path) -> anyhow::Result<()> {
-    let deadline = Instant::now() + Duration::from_secs(20);
-    loop {
-        if accepting(addr) {
-            return Ok(());
-        }
-        if let Some(status) = children.procs[0].poll() {
-            bail!(
-                "world-sim exited ({status}) before listening on {addr}; last lines of its log:\n{}",
-                tail(log, 15)
-            );
-        }
-        if Instant::now() >= deadline {
-            bail!("world-sim is not listening on {addr} after 20 s");
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
 }

@@ -32,12 +32,55 @@ fn fail(e: anyhow::Error) -> ExitCode {
     ExitCode::FAILURE
 }
 
+/// A run's exit status: success only if it ran its whole duration.
+fn run_ended(quiet: bool, dir: &std::path::Path, summary: &world_sim::Summary) -> ExitCode {
+    if !quiet {
+        println!("{}", dir.display());
+    }
+    if summary.end_reason == "duration" {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("swarm-launch: run ended early: {}", summary.end_reason);
+        ExitCode::FAILURE
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if std::env::var_os("RUST_LOG").is_some() {
-        let _ = fluidswarm_bus::init_tracing(None);
+    match &cli.command {
+        // A service: it logs what it does, like world-sim.
+        Command::Router(args) => {
+            if let Err(e) = fluidswarm_bus::init_tracing(args.log_file.as_deref()) {
+                return fail(e);
+            }
+        }
+        _ if std::env::var_os("RUST_LOG").is_some() => {
+            let _ = fluidswarm_bus::init_tracing(None);
+        }
+        _ => {}
     }
     match cli.command {
+        Command::Router(args) => match block_on(2, |s| swarm_launch::router::serve(args, s)) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
+        Command::World(args) => {
+            let quiet = args.quiet;
+            match block_on(1, |s| swarm_launch::world_side::world(args, s)) {
+                Ok((dir, summary)) => run_ended(quiet, &dir, &summary),
+                Err(e) => fail(e),
+            }
+        }
+        Command::Robots(args) => match block_on(1, |s| swarm_launch::robots::robots(args, s)) {
+            Ok(end) if end.failed.is_empty() => ExitCode::SUCCESS,
+            Ok(end) => {
+                for (id, status) in &end.failed {
+                    eprintln!("swarm-launch: robot-node {id}: {status}");
+                }
+                ExitCode::FAILURE
+            }
+            Err(e) => fail(e),
+        },
         Command::Report { dir, at } => match swarm_launch::report::report(&dir, &at) {
             Ok(w) => {
                 for f in &w.files {
@@ -95,17 +138,7 @@ fn main() -> ExitCode {
         Command::Run(args) => {
             let quiet = args.quiet;
             match block_on(1, |shutdown| swarm_launch::run(args, shutdown)) {
-                Ok((dir, summary)) => {
-                    if !quiet {
-                        println!("{}", dir.display());
-                    }
-                    if summary.end_reason == "duration" {
-                        ExitCode::SUCCESS
-                    } else {
-                        eprintln!("swarm-launch: run ended early: {}", summary.end_reason);
-                        ExitCode::FAILURE
-                    }
-                }
+                Ok((dir, summary)) => run_ended(quiet, &dir, &summary),
                 Err(e) => fail(e),
             }
         }

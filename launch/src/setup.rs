@@ -1,0 +1,206 @@
+//! What every command that starts processes of a run settles first: the scenario (with
+//! its overrides), the run directory and its `logs/`, the run name, the binaries, and
+//! the arguments every process of the run shares. `run`, `world` and `robots` start
+//! from the same [`Setup`], so the processes of one run agree wherever they are started.
+
+use std::net::{TcpStream, ToSocketAddrs};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context};
+use fluidswarm_protocol::Keys;
+use fluidswarm_scenario::Scenario;
+
+use crate::supervisor::Children;
+
+/// A run about to be started on this host.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub scenario: Scenario,
+    /// The scenario file as given: every process reads its own copy.
+    pub scenario_path: PathBuf,
+    /// `--set` overrides (with `--seed` last), handed on to every process.
+    pub sets: Vec<String>,
+    pub dir: PathBuf,
+    pub logs: PathBuf,
+    pub run: String,
+}
+
+impl Setup {
+    /// Load and check the scenario; the run directory is `out` or
+    /// `runs/<scenario name>-<unix time>`, the run name `run`, else `fallback_run`
+    /// (e.g. an access directory's), else one derived from the directory.
+    pub fn new(
+        scenario_path: &Path,
+        sets: Vec<String>,
+        out: Option<PathBuf>,
+        run: Option<String>,
+        fallback_run: Option<String>,
+    ) -> anyhow::Result<Setup> {
+        let scenario = crate::check(scenario_path, &sets)?;
+        let dir = out.unwrap_or_else(|| default_out(&scenario));
+        let run = run.or(fallback_run).unwrap_or_else(|| run_name_for(&dir));
+        Keys::new(&run).map_err(|e| anyhow!("--run {run}: {e}"))?;
+        let logs = dir.join("logs");
+        Ok(Setup {
+            scenario,
+            scenario_path: scenario_path.to_path_buf(),
+            sets,
+            dir,
+            logs,
+            run,
+        })
+    }
+
+    /// Create `logs/` (and the run directory).
+    pub fn create_logs(&self) -> anyhow::Result<()> {
+        std::fs::create_dir_all(&self.logs)
+            .with_context(|| format!("creating {}", self.logs.display()))
+    }
+
+    /// `--scenario`, every `--set`, `--run`, then `extra`: what every process takes.
+    pub fn common(&self, extra: &[String]) -> Vec<String> {
+        let mut v = vec![
+            "--scenario".to_string(),
+            self.scenario_path.display().to_string(),
+        ];
+        for s in &self.sets {
+            v.push("--set".into());
+            v.push(s.clone());
+        }
+        v.extend(["--run".to_string(), self.run.clone()]);
+        v.extend_from_slice(extra);
+        v
+    }
+
+    /// robot-node `id`'s arguments: the common ones, its id, where it connects, its log.
+    pub fn robot_args(&self, id: u32, connect: &[String]) -> Vec<String> {
+        let mut extra = vec!["--id".to_string(), id.to_string()];
+        for c in connect {
+            extra.extend(["--connect".to_string(), c.clone()]);
+        }
+        extra.extend([
+            "--log-file".to_string(),
+            self.robot_log(id).display().to_string(),
+        ]);
+        self.common(&extra)
+    }
+
+    pub fn robot_log(&self, id: u32) -> PathBuf {
+        self.logs.join(format!("robot-{id}.log"))
+    }
+}
+
+/// A run name from a directory name: the characters a key expression chunk allows.
+pub(crate) fn run_name_for(dir: &Path) -> String {
+    let raw = dir
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "run".into());
+    let mut name: String = raw
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(64)
+        .collect();
+    if name.is_empty() {
+        name.push_str("run");
+    }
+    name
+}
+
+fn default_out(scenario: &Scenario) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let name = if scenario.name.is_empty() {
+        "run"
+    } else {
+        &scenario.name
+    };
+    PathBuf::from("runs").join(format!("{name}-{secs}"))
+}
+
+/// `host:port` of a `tcp/host:port` or `tls/host:port` endpoint (TLS runs over TCP, so
+/// the same address tells when the hub listens).
+pub fn tcp_addr(endpoint: &str) -> anyhow::Result<String> {
+    let rest = endpoint
+        .strip_prefix("tcp/")
+        .or_else(|| endpoint.strip_prefix("tls/"))
+        .ok_or_else(|| {
+            anyhow!("endpoint {endpoint}: only tcp/<host>:<port> and tls/<host>:<port> endpoints are supported")
+        })?;
+    let addr = rest.split('#').next().unwrap_or(rest);
+    Ok(addr.to_string())
+}
+
+/// `name` in `dir`, or next to this executable.
+pub fn find_binary(dir: &Option<PathBuf>, name: &str) -> anyhow::Result<PathBuf> {
+    let dir = match dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .context("locating swarm-launch")?
+            .parent()
+            .map(Path::to_path_buf)
+            .ok_or_else(|| anyhow!("swarm-launch has no parent directory"))?,
+    };
+    let path = dir.join(name);
+    if !path.is_file() {
+        bail!(
+            "{name} not found at {} (build the workspace with `cargo build`, or pass --bin-dir)",
+            path.display()
+        );
+    }
+    Ok(path)
+}
+
+/// The last `n` lines of a file, for error messages.
+pub fn tail(path: &Path, n: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].join("\n")
+}
+
+/// Whether a TCP connection to `addr` succeeds.
+pub fn accepting(addr: &str) -> bool {
+    addr.to_socket_addrs()
+        .ok()
+        .and_then(|mut a| a.next())
+        .is_some_and(|a| TcpStream::connect_timeout(&a, Duration::from_millis(200)).is_ok())
+}
+
+/// Wait until something accepts connections on `addr`: the hub child `index` (failing
+/// early if it exits, with its log's tail), or a router elsewhere (`index` None).
+pub async fn wait_for_port(
+    addr: &str,
+    children: &mut Children,
+    index: Option<usize>,
+    log: &Path,
+    within: Duration,
+) -> anyhow::Result<()> {
+    let deadline = Instant::now() + within;
+    loop {
+        if accepting(addr) {
+            return Ok(());
+        }
+        if let Some(i) = index {
+            if let Some(status) = children.procs[i].poll() {
+                bail!(
+                    "{} exited ({status}) before listening on {addr}; last lines of its log:\n{}",
+                    children.procs[i].name,
+                    tail(log, 15)
+                );
+            }
+        }
+        if Instant::now() >= deadline {
+            bail!("nothing accepts connections on {addr} after {within:?}");
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
