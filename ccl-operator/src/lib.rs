@@ -7,7 +7,8 @@
 //!   global values, per-group and per-robot overrides of any fluid parameter, guidance and
 //!   explicit body forces — publishes it on `ccl/params`, answers queries for it, applies
 //!   the scenario's timed changes, runs adaptive deployment ([`deploy`], Listing 2) by
-//!   starting robot-node processes ([`children`]), follows the robots, and keeps its
+//!   starting robot-node processes ([`children`]) or asking robot hosts' agents to
+//!   ([`remote`]), follows the robots, and keeps its
 //!   state in the run directory ([`persisted`]); its decisions are the pure [`rounds`], which the
 //!   in-process oracle runs too, and in lockstep they are part of world-sim's round;
 //!   what it believes of the bus is decided by [`world_clock`] (world snapshots) and
@@ -22,6 +23,7 @@ pub mod console;
 pub mod deploy;
 pub mod persisted;
 pub mod quorum;
+pub mod remote;
 pub mod rounds;
 pub mod serve;
 pub mod state;

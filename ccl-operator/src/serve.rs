@@ -23,7 +23,7 @@ use fluidswarm_bus::{
     decode_payload, open_session, payload_within, BusArgs, RejectLog, Role, Shutdown,
 };
 use fluidswarm_protocol::{
-    encode, CclCommand, CclDecision, CclRound, Keys, MetricsSample, ParamSet, ParamStamp,
+    encode, CclCommand, CclDecision, CclRound, HostName, Keys, MetricsSample, ParamSet, ParamStamp,
     RobotOutput, RunEnd, WorldState, MAX_COMMAND_BYTES, MAX_MESSAGE_BYTES, MAX_WORLD_STATE_BYTES,
 };
 use fluidswarm_scenario::{ClockMode, DeploymentMode, Scenario};
@@ -71,6 +71,10 @@ pub struct ServeArgs {
     /// directory): an injected robot gets its own credentials, never the operator's.
     #[arg(long, value_name = "DIR")]
     pub robot_configs: Option<PathBuf>,
+    /// Robot hosts whose agents start the robots it injects (`swarm-launch robots
+    /// --name NAME`), asked in this order; without it it starts them itself.
+    #[arg(long, value_delimiter = ',', value_name = "NAME,...")]
+    pub deploy_hosts: Vec<String>,
     #[command(flatten)]
     pub bus: BusArgs,
     /// Log to this file instead of stderr.
@@ -119,6 +123,8 @@ struct Operator {
     logs: PathBuf,
     node_bin: PathBuf,
     robot_configs: Option<PathBuf>,
+    deploy_hosts: Vec<HostName>,
+    session: Session,
     ccl: Ccl,
     mon: Monitor,
     children: Children,
@@ -175,6 +181,11 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         }
         None => Persisted::new(keys.run(), CclState::initial(&scenario)),
     };
+    let deploy_hosts = args
+        .deploy_hosts
+        .iter()
+        .map(|h| HostName::new(h).map_err(|e| anyhow!("--deploy-hosts: {e}")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let session = open_session(&args.bus, Role::Member).await?;
     let lockstep = scenario.clock == ClockMode::Lockstep;
     let id_bound = scenario.id_bound();
@@ -189,6 +200,8 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         logs,
         node_bin,
         robot_configs: args.robot_configs.clone(),
+        deploy_hosts,
+        session: session.clone(),
         mon: Monitor::default(),
         children: Children::default(),
         spawner: Spawner::new()?,
@@ -557,8 +570,28 @@ impl Operator {
         self.carry_out(&d).await;
     }
 
-    /// Start robot-node `id` at `spawn`.
+    /// Start robot-node `id` at `spawn`: on a robot host if `--deploy-hosts`, else here.
     async fn inject(&mut self, id: u32, spawn: [f64; 2]) {
+        if !self.deploy_hosts.is_empty() {
+            let hosts = &self.deploy_hosts;
+            match crate::remote::deploy(&self.session, &self.keys, hosts, id, spawn, &self.rejects)
+                .await
+            {
+                Ok((host, pid)) => tracing::info!(
+                    robot = id,
+                    %host,
+                    pid,
+                    x = spawn[0],
+                    y = spawn[1],
+                    "injected a robot-node on a robot host"
+                ),
+                Err(why) => {
+                    tracing::error!(robot = id, "no robot host started it: {why}");
+                    self.ccl.give_up(id);
+                }
+            }
+            return;
+        }
         if let Err(e) = std::fs::create_dir_all(&self.logs) {
             tracing::error!("creating {}: {e}", self.logs.display());
         }

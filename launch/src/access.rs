@@ -4,9 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context};
+use anyhow::{anyhow, bail, Context};
 use fluidswarm_access::{parse_ids, AccessDir, Plan};
-use fluidswarm_protocol::Role;
+use fluidswarm_protocol::{HostName, Role};
 use fluidswarm_scenario::Scenario;
 
 /// The access flags of `swarm-launch run`.
@@ -99,6 +99,7 @@ impl RunAccess {
                     run: run.to_owned(),
                     endpoint: endpoint.to_owned(),
                     robots: ids,
+                    hosts: Vec::new(),
                     base: args.zenoh_config.clone(),
                 },
             )?,
@@ -195,6 +196,10 @@ pub enum AccessCommand {
         /// A zenoh configuration (json5) every generated file starts from (e.g. TLS).
         #[arg(long = "zenoh-config", value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
+        /// Robot hosts whose agents start injected robots (`swarm-launch robots --name`):
+        /// credentials for each agent.
+        #[arg(long, value_delimiter = ',', value_name = "NAME,...")]
+        hosts: Vec<String>,
     },
     /// Write the credentials of some robots only, for the host that runs them.
     Bundle {
@@ -209,6 +214,9 @@ pub enum AccessCommand {
         /// The hub's or router's endpoint as that host reaches it.
         #[arg(long, value_name = "ENDPOINT")]
         connect: Option<String>,
+        /// Also the credentials of this host's agent (made with `access init --hosts`).
+        #[arg(long, value_name = "NAME")]
+        host: Option<String>,
     },
 }
 
@@ -222,7 +230,12 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
             listen,
             set,
             zenoh_config,
+            hosts,
         } => {
+            let hosts = hosts
+                .iter()
+                .map(|h| HostName::new(h).map_err(|e| anyhow!("--hosts: {e}")))
+                .collect::<anyhow::Result<Vec<_>>>()?;
             let s = crate::check(&scenario, &set)?;
             let run = run.unwrap_or_else(|| crate::run_name_for(Path::new(&s.name)));
             let ids = run_ids(&s);
@@ -233,6 +246,7 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
                     run: run.clone(),
                     endpoint: listen.clone(),
                     robots: ids,
+                    hosts,
                     base: zenoh_config,
                 },
             )?;
@@ -247,9 +261,13 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
             ids,
             out,
             connect,
+            host,
         } => {
             let ids = parse_ids(&ids)?;
-            let b = AccessDir::open(&dir)?.bundle(&ids, connect.as_deref(), &out)?;
+            let host = host
+                .map(|h| HostName::new(&h).map_err(|e| anyhow!("--host: {e}")))
+                .transpose()?;
+            let b = AccessDir::open(&dir)?.bundle(&ids, host, connect.as_deref(), &out)?;
             Ok(format!(
                 "{}: {} robot credential file(s) for run `{}`, connecting to {}",
                 out.display(),

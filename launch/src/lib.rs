@@ -18,6 +18,7 @@ pub mod access;
 pub mod bench;
 pub mod experiments;
 pub mod faults;
+pub mod host_agent;
 pub mod inprocess;
 pub mod report;
 pub mod robots;

@@ -48,11 +48,14 @@ fn run_ended(quiet: bool, dir: &std::path::Path, summary: &world_sim::Summary) -
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match &cli.command {
-        // A service: it logs what it does, like world-sim.
+        // Services log what they do, like world-sim.
         Command::Router(args) => {
             if let Err(e) = fluidswarm_bus::init_tracing(args.log_file.as_deref()) {
                 return fail(e);
             }
+        }
+        Command::Robots(_) | Command::World(_) => {
+            let _ = fluidswarm_bus::init_tracing(None);
         }
         _ if std::env::var_os("RUST_LOG").is_some() => {
             let _ = fluidswarm_bus::init_tracing(None);
@@ -60,10 +63,18 @@ fn main() -> ExitCode {
         _ => {}
     }
     match cli.command {
-        Command::Router(args) => match block_on(2, |s| swarm_launch::router::serve(args, s)) {
-            Ok(()) => ExitCode::SUCCESS,
-            Err(e) => fail(e),
-        },
+        Command::Router(args) => {
+            // zenoh closes a dead host's TCP link with SO_LINGER (10 s): each close can
+            // hold one of its receive threads that long, and with its default two a host
+            // with two robots stalls the whole router. Spare threads keep it routing.
+            if std::env::var_os("ZENOH_RUNTIME").is_none() {
+                std::env::set_var("ZENOH_RUNTIME", swarm_launch::router::ZENOH_RUNTIME);
+            }
+            match block_on(2, |s| swarm_launch::router::serve(args, s)) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => fail(e),
+            }
+        }
         Command::World(args) => {
             let quiet = args.quiet;
             match block_on(1, |s| swarm_launch::world_side::world(args, s)) {

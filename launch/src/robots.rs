@@ -1,18 +1,21 @@
 //! `swarm-launch robots`: this host's share of a run's robot-node processes, against a
 //! router (or a world-sim hub) on another host. The same supervision as `run`: every
 //! robot in its own process group with a parent-death signal, SIGINT/SIGTERM stops them
-//! cleanly, and the command exits once they all left (they leave on `world/end`).
+//! cleanly, and the command exits once they all left (they leave on `world/end`). With
+//! `--name` it is also the host's agent ([`crate::host_agent`]): it starts the robots the
+//! CCL injects on this host, and runs until the run ends.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::bail;
+use anyhow::{anyhow, bail};
 use fluidswarm_access::{parse_ids, AccessDir};
-use fluidswarm_bus::Shutdown;
-use fluidswarm_protocol::Role;
+use fluidswarm_bus::{decode_payload, open_session, BusArgs, RejectLog, Role as BusRole, Shutdown};
+use fluidswarm_protocol::{encode, DeployReply, DeployRequest, HostName, Keys, Role, RunEnd};
 
 use crate::access::AccessArgs;
+use crate::host_agent::decide;
 use crate::setup::{find_binary, Setup};
 use crate::supervisor::{spawn, Children};
 
@@ -43,6 +46,10 @@ pub struct RobotsArgs {
     /// Directory holding the robot-node binary (default: next to this one).
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
+    /// Serve as this host's agent under this name: start the robots the CCL injects
+    /// here (`swarm-launch world --deploy-hosts NAME,...`), until the run ends.
+    #[arg(long, value_name = "NAME")]
+    pub name: Option<String>,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -62,29 +69,131 @@ pub struct RobotsEnd {
     pub stopped: bool,
 }
 
-/// What each robot is given to join: its own credentials from the bundle, or the base
-/// configuration without access control.
-fn credentials(args: &RobotsArgs, run: &str, ids: &[u32]) -> anyhow::Result<Vec<Vec<String>>> {
-    let flag = |p: &std::path::Path| vec!["--zenoh-config".to_string(), p.display().to_string()];
-    match (&args.access.access, args.access.no_access) {
-        (Some(dir), _) => {
-            if args.access.zenoh_config.is_some() {
-                bail!("--zenoh-config is baked into the bundle's files when the access directory is made; it cannot be added with --access");
+/// What each process is given to join: its own credentials from the bundle, or the
+/// base configuration without access control.
+struct Creds {
+    bundle: Option<AccessDir>,
+    base: Option<PathBuf>,
+}
+
+fn config_flag(p: &std::path::Path) -> Vec<String> {
+    vec!["--zenoh-config".to_string(), p.display().to_string()]
+}
+
+impl Creds {
+    fn new(args: &RobotsArgs) -> anyhow::Result<Creds> {
+        match (&args.access.access, args.access.no_access) {
+            (Some(dir), _) => {
+                if args.access.zenoh_config.is_some() {
+                    bail!("--zenoh-config is baked into the bundle's files when the access directory is made; it cannot be added with --access");
+                }
+                Ok(Creds {
+                    bundle: Some(AccessDir::open(dir)?),
+                    base: None,
+                })
             }
-            let bundle = AccessDir::open(dir)?;
-            bundle.require(run, ids.iter().copied())?;
-            ids.iter()
-                .map(|&id| Ok(flag(&bundle.config(Role::Robot(id))?)))
-                .collect()
+            (None, true) => Ok(Creds {
+                bundle: None,
+                base: args.access.zenoh_config.clone(),
+            }),
+            (None, false) => bail!(
+                "pass --access DIR with this host's bundle (`swarm-launch access bundle … --ids {}`), or --no-access",
+                args.ids
+            ),
         }
-        (None, true) => Ok(ids
-            .iter()
-            .map(|_| args.access.zenoh_config.as_deref().map(flag).unwrap_or_default())
-            .collect()),
-        (None, false) => bail!(
-            "pass --access DIR with this host's bundle (`swarm-launch access bundle … --ids {}`), or --no-access",
-            args.ids
-        ),
+    }
+
+    /// robot-node `id`'s configuration flags.
+    fn robot(&self, id: u32) -> anyhow::Result<Vec<String>> {
+        match &self.bundle {
+            Some(b) => Ok(config_flag(&b.config(Role::Robot(id))?)),
+            None => Ok(self.base.as_deref().map(config_flag).unwrap_or_default()),
+        }
+    }
+
+    /// The robot ids this host holds credentials for (None: no access control).
+    fn held(&self) -> Option<Vec<u32>> {
+        self.bundle.as_ref().map(|b| b.manifest().robots.clone())
+    }
+
+    /// The agent's own configuration file.
+    fn agent(&self, name: HostName) -> anyhow::Result<Option<PathBuf>> {
+        match &self.bundle {
+            Some(b) => Ok(Some(b.config(Role::Host(name))?)),
+            None => Ok(self.base.clone()),
+        }
+    }
+}
+
+/// This host's robot-node processes.
+struct Fleet<'a> {
+    setup: &'a Setup,
+    node_bin: &'a std::path::Path,
+    connect: &'a [String],
+    children: Children,
+    /// Child index → robot id.
+    index: BTreeMap<usize, u32>,
+}
+
+impl Fleet<'_> {
+    /// Start robot-node `id` (at `spawn`, for an injected one) with `creds`; its pid.
+    fn start(
+        &mut self,
+        id: u32,
+        spawn_at: Option<[f64; 2]>,
+        creds: Vec<String>,
+    ) -> anyhow::Result<u32> {
+        let mut a = self.setup.robot_args(id, self.connect);
+        if let Some([x, y]) = spawn_at {
+            a.extend(["--spawn".to_string(), format!("{x},{y}")]);
+        }
+        a.extend(creds);
+        self.index.insert(self.children.procs.len(), id);
+        let p = spawn(
+            &format!("robot-node {id}"),
+            self.node_bin,
+            &a,
+            &self.setup.robot_log(id),
+        )?;
+        let pid = p.pid();
+        self.children.push(p);
+        Ok(pid)
+    }
+
+    fn running(&mut self) -> BTreeSet<u32> {
+        let index = &self.index;
+        self.children
+            .procs
+            .iter_mut()
+            .enumerate()
+            .filter_map(|(i, p)| p.poll().is_none().then(|| index[&i]))
+            .collect()
+    }
+
+    /// Carry out (or refuse) the CCL's request to start a robot here.
+    fn deploy(
+        &mut self,
+        req: &DeployRequest,
+        bound: u32,
+        held: Option<&[u32]>,
+        creds: &Creds,
+    ) -> DeployReply {
+        let running = self.running();
+        let started = decide(req, bound, held, &running).and_then(|()| {
+            let c = creds.robot(req.id).map_err(|e| format!("{e:#}"))?;
+            self.start(req.id, Some(req.spawn), c)
+                .map_err(|e| format!("{e:#}"))
+        });
+        match started {
+            Ok(pid) => {
+                tracing::info!(robot = req.id, pid, "started an injected robot-node");
+                DeployReply::started(req.id, pid)
+            }
+            Err(why) => {
+                tracing::warn!(robot = req.id, "refused to start an injected robot: {why}");
+                DeployReply::refused(req.id, &why)
+            }
+        }
     }
 }
 
@@ -112,23 +221,54 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
     if let Some(id) = ids.iter().find(|&&id| id >= bound) {
         bail!("robot id {id} is beyond this scenario's ids (below {bound}: robots.count + deployment budget + 64)");
     }
-    let creds = credentials(&args, &setup.run, &ids)?;
+    let creds = Creds::new(&args)?;
+    if let Some(b) = &creds.bundle {
+        b.require(&setup.run, ids.iter().copied())?;
+    }
+    let name = args
+        .name
+        .as_deref()
+        .map(|n| HostName::new(n).map_err(|e| anyhow!("--name: {e}")))
+        .transpose()?;
     let node_bin = find_binary(&args.bin_dir, "robot-node")?;
     setup.create_logs()?;
     let connect: Vec<String> = args.connect.iter().cloned().collect();
-    let mut children = Children::default();
-    let mut index = BTreeMap::new();
-    for (&id, cred) in ids.iter().zip(creds) {
-        let mut a = setup.robot_args(id, &connect);
-        a.extend(cred);
-        index.insert(children.procs.len(), id);
-        children.push(spawn(
-            &format!("robot-node {id}"),
-            &node_bin,
-            &a,
-            &setup.robot_log(id),
-        )?);
+    let mut fleet = Fleet {
+        setup: &setup,
+        node_bin: &node_bin,
+        connect: &connect,
+        children: Children::default(),
+        index: BTreeMap::new(),
+    };
+    for &id in &ids {
+        fleet.start(id, None, creds.robot(id)?)?;
     }
+    // The agent's session, if this host takes injected robots.
+    let agent = match name {
+        Some(name) => {
+            let bus = BusArgs {
+                run: setup.run.clone(),
+                connect: connect.clone(),
+                zenoh_config: creds.agent(name)?,
+                ..BusArgs::default()
+            };
+            let session = open_session(&bus, BusRole::Member).await?;
+            let keys = Keys::new(&setup.run).map_err(|e| anyhow!("{e}"))?;
+            let deploy = session
+                .declare_queryable(keys.host_deploy(name))
+                .await
+                .map_err(|e| anyhow!("declaring {}: {e}", keys.host_deploy(name)))?;
+            let end = session
+                .declare_subscriber(keys.world_end())
+                .await
+                .map_err(|e| anyhow!("subscribing to {}: {e}", keys.world_end()))?;
+            tracing::info!(host = %name, "host agent serving {}", keys.host_deploy(name));
+            Some((session, deploy, end))
+        }
+        None => None,
+    };
+    let held = creds.held();
+    let rejects = RejectLog::new();
     if !args.quiet {
         eprintln!(
             "{} robot-node(s) of run `{}` started ({}); logs in {}",
@@ -139,20 +279,77 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
         );
     }
     let started = Instant::now();
+    // When the run's end was heard (agent only): the robots leave on it too.
+    let mut ended: Option<Instant> = None;
     let stopped = loop {
-        if children.running() == 0 {
-            break false;
+        let all_left = fleet.children.running() == 0;
+        // Without an agent the robots are the whole job; an agent waits for the run's
+        // end, since the CCL may still inject, then gives its robots a moment to leave.
+        match (&agent, ended) {
+            (None, _) if all_left => break false,
+            (Some(_), Some(_)) if all_left => break false,
+            (Some(_), Some(at)) if at.elapsed() > Duration::from_secs(5) => {
+                fleet.children.stop_all(Duration::from_secs(2)).await;
+                break false;
+            }
+            _ => {}
         }
         if shutdown.is_triggered() {
             break true;
         }
-        tokio::select! {
-            _ = tokio::time::sleep(Duration::from_millis(200)) => {}
-            _ = shutdown.recv() => {}
+        let tick = tokio::time::sleep(Duration::from_millis(200));
+        match &agent {
+            Some((_, deploy, end)) => tokio::select! {
+                _ = tick => {}
+                _ = shutdown.recv() => {}
+                q = deploy.recv_async() => match q {
+                    Ok(q) => {
+                        let reply = match q.payload().map(decode_payload::<DeployRequest>) {
+                            Some(Ok(req)) => Some(fleet.deploy(&req, bound, held.as_deref(), &creds)),
+                            Some(Err(e)) => {
+                                rejects.reject("deploy", e.kind(), &e);
+                                None
+                            }
+                            None => {
+                                rejects.reject("deploy", "empty", &"request without payload");
+                                None
+                            }
+                        };
+                        if let Some(r) = reply {
+                            if let Err(e) = q.reply(q.key_expr().clone(), encode(&r)).await {
+                                tracing::warn!("answering a deploy request: {e}");
+                            }
+                        }
+                    }
+                    Err(e) => bail!("the deploy queryable closed: {e}"),
+                },
+                s = end.recv_async() => match s {
+                    Ok(s) => match decode_payload::<RunEnd>(s.payload()) {
+                        Ok(e) if ended.is_none() => {
+                            tracing::info!(reason = %e.reason, "the run ended");
+                            ended = Some(Instant::now());
+                        }
+                        Ok(_) => {}
+                        Err(e) => rejects.reject("end", e.kind(), &e),
+                    },
+                    Err(e) => bail!("the run-end subscription closed: {e}"),
+                },
+            },
+            None => tokio::select! {
+                _ = tick => {}
+                _ = shutdown.recv() => {}
+            },
         }
     };
+    let mut children = fleet.children;
+    let index = fleet.index;
     if stopped {
         children.stop_all(Duration::from_secs(3)).await;
+    }
+    if let Some((session, ..)) = agent {
+        if let Err(e) = session.close().await {
+            tracing::debug!("closing the agent's session: {e}");
+        }
     }
     let mut end = RobotsEnd {
         stopped,

@@ -11,6 +11,13 @@ use fluidswarm_access::AccessDir;
 use fluidswarm_bus::{session_config, BusArgs, Mode, Role, Shutdown};
 use serde_json::Value;
 
+/// zenoh's runtime threads for the router (`ZENOH_RUNTIME`, unless set): zenoh closes a
+/// lost host's TCP links with SO_LINGER, which blocks the receive thread doing it for up
+/// to 10 s per link; with zenoh's default of two receive threads, two dead links stop
+/// all routing for that long. 16 keep the router routing while up to 15 links of lost
+/// hosts close at once (docs/reliability.md, "Lost host").
+pub const ZENOH_RUNTIME: &str = "(rx: (worker_threads: 16))";
+
 /// Command line of `swarm-launch router`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct RouterArgs {
@@ -167,6 +174,7 @@ mod tests {
                 run: "r1".into(),
                 endpoint: "tcp/127.0.0.1:17448".into(),
                 robots: vec![0, 1],
+                hosts: Vec::new(),
                 base: None,
             },
         )?;

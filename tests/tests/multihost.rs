@@ -211,16 +211,20 @@ fn credentials(dir: &Path, base: &Path, sets: &[String]) -> PathBuf {
         access.display().to_string(),
         "--zenoh-config".into(),
         base.display().to_string(),
+        "--hosts".into(),
+        "b,c".into(),
     ];
     args.extend(sets.iter().cloned());
     launcher(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    for (host, ids) in [("b", (0, PER_HOST - 1)), ("c", (PER_HOST, ROBOTS - 1))] {
+    for host in ["b", "c"] {
         launcher(&[
             "access",
             "bundle",
             &access.display().to_string(),
             "--ids",
-            &format!("{}-{}", ids.0, ids.1),
+            bundle_ids(host),
+            "--host",
+            host,
             "--connect",
             &Net::router_ep(host),
             "--out",
@@ -228,6 +232,22 @@ fn credentials(dir: &Path, base: &Path, sets: &[String]) -> PathBuf {
         ]);
     }
     access
+}
+
+/// The robots each host starts.
+fn started_ids(host: &str) -> String {
+    match host {
+        "b" => format!("0-{}", PER_HOST - 1),
+        _ => format!("{PER_HOST}-{}", ROBOTS - 1),
+    }
+}
+
+/// The credentials each host holds: B also those of the ids the CCL may inject.
+fn bundle_ids(host: &str) -> &'static str {
+    match host {
+        "b" => "0-3,8-9",
+        _ => "4-7",
+    }
 }
 
 /// `--set K=V` for each of `sets`.
@@ -251,15 +271,20 @@ fn start_run(net: &Net, procs: &mut Procs, dir: &Path, out: &Path, sets: &[Strin
         out.display().to_string(),
         "--quiet".into(),
         "--no-report".into(),
+        // C first: it holds no credentials for injected ids and says so; B starts them.
+        "--deploy-hosts".into(),
+        "c,b".into(),
     ];
     world.extend(sets.iter().cloned());
     net.spawn(procs, "world", "a", &world, &out.join("world.out"));
-    for (host, ids) in [("b", (0, PER_HOST - 1)), ("c", (PER_HOST, ROBOTS - 1))] {
+    for host in ["b", "c"] {
         let mut robots = vec![
             "robots".to_string(),
             corridor().display().to_string(),
+            "--name".into(),
+            host.to_string(),
             "--ids".into(),
-            format!("{}-{}", ids.0, ids.1),
+            started_ids(host),
             "--access".into(),
             dir.join(format!("host-{host}")).display().to_string(),
             "--out".into(),
@@ -345,7 +370,9 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
     )
     .expect("router config");
     let count = format!("robots.count={ROBOTS}");
-    let access = credentials(&dir, &base, &set_flags(&[&count]));
+    // Two ids for injection (8, 9): the run's credentials cover them.
+    let budget = "ccl.deployment.budget=2";
+    let access = credentials(&dir, &base, &set_flags(&[&count, budget]));
 
     let net = Net::new();
     // Declared after the network: dropped first, so no process outlives its namespace.
@@ -382,9 +409,17 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
         std::thread::sleep(Duration::from_millis(20));
     }
 
-    // Run 1: lockstep across the hosts equals the one-host oracle.
+    // Run 1: lockstep across the hosts equals the one-host oracle, with one robot the
+    // CCL injects at an entrance far from the swarm (λ = 1), started by B's agent.
     let t1 = Instant::now();
-    let sets1 = [count.as_str(), "duration=3"];
+    let sets1 = [
+        count.as_str(),
+        budget,
+        "duration=3",
+        "ccl.deployment.mode=\"adaptive\"",
+        "ccl.deployment.entrances=[[1.0, 1.0]]",
+        "ccl.deployment.lambda=1",
+    ];
     let run1 = dir.join("run1");
     start_run(&net, &mut procs, &dir, &run1, &set_flags(&sets1));
     exits_cleanly(
@@ -405,8 +440,22 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
     let run1_wall = t1.elapsed();
     let s = summary(&run1);
     assert_eq!(s["end_reason"], "duration", "{s}");
-    assert_eq!(s["robots_end"], ROBOTS, "{s}");
+    assert_eq!(s["robots_end"], ROBOTS + 1, "the injected robot is in: {s}");
     assert_eq!(s["reproducible"], true, "{s}");
+    let agent_log = |host: &str| {
+        std::fs::read_to_string(run1.join(format!("robots-{host}.out"))).unwrap_or_default()
+    };
+    assert!(
+        agent_log("c").contains("this host holds no credentials for robot 8"),
+        "C refuses, naming why:\n{}",
+        agent_log("c")
+    );
+    assert!(
+        agent_log("b").contains("started an injected robot-node robot=8"),
+        "B starts robot 8:\n{}",
+        agent_log("b")
+    );
+    assert!(run1.join("host-b/logs/robot-8.log").is_file());
     let oracle = dir.join("oracle");
     run_oracle(&corridor(), &oracle, &sets1);
     let bus = std::fs::read(run1.join("poses.csv")).expect("bus poses");
@@ -420,7 +469,7 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
     // Run 2: host C loses its link for longer than the lease, then gets it back.
     let timeout = format!("lockstep_timeout_ms={LOCKSTEP_TIMEOUT_MS}");
     // Long enough never to end by itself: it is stopped once C's robots are back.
-    let sets2 = [count.as_str(), "duration=100000", timeout.as_str()];
+    let sets2 = [count.as_str(), budget, "duration=100000", timeout.as_str()];
     let run2 = dir.join("run2");
     start_run(&net, &mut procs, &dir, &run2, &set_flags(&sets2));
     let world_log = run2.join("logs/world-sim.log");

@@ -10,6 +10,7 @@
 //!   world.json5        world-sim behind a router: connects with the world's user
 //!   ccl.json5  console.json5  viewer.json5
 //!   robots/robot-<id>.json5
+//!   hosts/host-<name>.json5   a robot host's agent (adaptive deployment across hosts)
 //! ```
 //!
 //! Everything is 0600 in a 0700 directory and created once; secrets never go on a
@@ -19,7 +20,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_protocol::{Keys, Role};
+use fluidswarm_protocol::{HostName, Keys, Role};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -36,6 +37,8 @@ pub struct Plan {
     pub endpoint: String,
     /// Every robot id the run can have: the scenario's robots and the deployment budget.
     pub robots: Vec<u32>,
+    /// The robot hosts whose agents start injected robots (`swarm-launch robots --name`).
+    pub hosts: Vec<HostName>,
     /// A zenoh configuration (json5) every generated file starts from, e.g. TLS settings.
     pub base: Option<PathBuf>,
 }
@@ -46,6 +49,9 @@ pub struct Manifest {
     pub run: String,
     pub endpoint: String,
     pub robots: Vec<u32>,
+    /// Host agents with credentials here (absent in directories made before they existed).
+    #[serde(default)]
+    pub hosts: Vec<String>,
 }
 
 /// An access directory on disk.
@@ -130,11 +136,22 @@ impl AccessDir {
             .collect::<BTreeSet<_>>()
             .into_iter()
             .collect();
+        let hosts: Vec<HostName> = plan
+            .hosts
+            .iter()
+            .copied()
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
         let mut roles = vec![Role::World, Role::Ccl, Role::Console, Role::Viewer];
         roles.extend(robots.iter().map(|&id| Role::Robot(id)));
+        roles.extend(hosts.iter().map(|&h| Role::Host(h)));
 
         private_dir(root)?;
         private_dir(&root.join("robots"))?;
+        if !hosts.is_empty() {
+            private_dir(&root.join("hosts"))?;
+        }
         let secrets: Vec<(Role, String)> = roles.iter().map(|&r| (r, password())).collect();
         let dictionary: String = secrets
             .iter()
@@ -194,6 +211,7 @@ impl AccessDir {
                 run: plan.run.clone(),
                 endpoint: plan.endpoint.clone(),
                 robots,
+                hosts: hosts.iter().map(|h| h.to_string()).collect(),
             },
         };
         for (role, pw) in &secrets {
@@ -235,6 +253,7 @@ impl AccessDir {
     fn relative(&self, role: Role) -> PathBuf {
         match role {
             Role::Robot(_) => Path::new("robots").join(format!("{}.json5", role.user())),
+            Role::Host(_) => Path::new("hosts").join(format!("{}.json5", role.user())),
             _ => PathBuf::from(format!("{}.json5", role.user())),
         }
     }
@@ -301,12 +320,13 @@ impl AccessDir {
         Ok(())
     }
 
-    /// Write a bundle for another host into `out`: the credentials of robots `ids` only,
-    /// connecting to `connect` (the address of the hub or router as that host sees it;
-    /// default: this directory's endpoint).
+    /// Write a bundle for another host into `out`: the credentials of robots `ids` only
+    /// (and of that host's agent `host`, if given), connecting to `connect` (the address
+    /// of the hub or router as that host sees it; default: this directory's endpoint).
     pub fn bundle(
         &self,
         ids: &[u32],
+        host: Option<HostName>,
         connect: Option<&str>,
         out: &Path,
     ) -> anyhow::Result<AccessDir> {
@@ -317,10 +337,22 @@ impl AccessDir {
         ids.sort_unstable();
         ids.dedup();
         self.require(&self.manifest.run, ids.iter().copied())?;
+        if let Some(h) = host {
+            if !self.manifest.hosts.iter().any(|n| n == h.as_str()) {
+                bail!(
+                    "{} has no credentials for the host agent `{h}` (make it with --hosts {h})",
+                    self.root.display()
+                );
+            }
+            private_dir(&out.join("hosts"))?;
+        }
         private_dir(&out.join("robots"))?;
         let endpoint = connect.unwrap_or(&self.manifest.endpoint);
-        for &id in &ids {
-            let role = Role::Robot(id);
+        let roles = ids
+            .iter()
+            .map(|&id| Role::Robot(id))
+            .chain(host.map(Role::Host));
+        for role in roles {
             let src = self.config(role)?;
             let text = std::fs::read_to_string(&src)
                 .with_context(|| format!("reading {}", src.display()))?;
@@ -333,6 +365,7 @@ impl AccessDir {
             run: self.manifest.run.clone(),
             endpoint: endpoint.to_owned(),
             robots: ids,
+            hosts: host.iter().map(|h| h.to_string()).collect(),
         };
         let text = serde_json::to_string_pretty(&manifest).context("manifest")?;
         write_secret(&out.join(MANIFEST), &text)?;
@@ -396,6 +429,7 @@ mod tests {
             run: "r1".into(),
             endpoint: "tcp/127.0.0.1:7999".into(),
             robots,
+            hosts: vec![HostName::new("b").expect("valid")],
             base: None,
         }
     }
@@ -434,13 +468,17 @@ mod tests {
         assert_eq!(sessions, "1000", "a small run keeps zenoh's default");
         zenoh::Config::from_file(dir.router()?).map_err(|e| anyhow!("{e}"))?;
         let dict = std::fs::read_to_string(root.join(PASSWORDS))?;
-        assert_eq!(dict.lines().count(), 4 + 3);
+        assert_eq!(
+            dict.lines().count(),
+            4 + 3 + 1,
+            "roles, robots, the host agent"
+        );
         let pws: BTreeSet<&str> = dict
             .lines()
             .filter_map(|l| l.split_once(':'))
             .map(|p| p.1)
             .collect();
-        assert_eq!(pws.len(), 7, "every user has its own password");
+        assert_eq!(pws.len(), 8, "every user has its own password");
         assert!(pws.iter().all(|p| p.len() == 32));
         assert_eq!(
             std::fs::metadata(&root)?.permissions().mode() & 0o777,
@@ -471,7 +509,26 @@ mod tests {
     fn a_bundle_holds_only_its_hosts_robots() -> anyhow::Result<()> {
         let top = scratch("bundle");
         let dir = AccessDir::create(&top.join("access"), &plan((0..6).collect()))?;
-        let b = dir.bundle(&[4, 2], Some("tcp/10.0.0.1:7447"), &top.join("host-b"))?;
+        let host_b = HostName::new("b").map_err(|e| anyhow!(e))?;
+        let b = dir.bundle(
+            &[4, 2],
+            Some(host_b),
+            Some("tcp/10.0.0.1:7447"),
+            &top.join("host-b"),
+        )?;
+        assert_eq!(b.manifest().hosts, vec!["b".to_string()]);
+        let agent =
+            zenoh::Config::from_file(b.config(Role::Host(host_b))?).map_err(|e| anyhow!("{e}"))?;
+        assert_eq!(
+            agent
+                .get_json("transport/auth/usrpwd/user")
+                .map_err(|e| anyhow!("{e}"))?,
+            "\"host-b\""
+        );
+        let unknown = HostName::new("z").map_err(|e| anyhow!(e))?;
+        assert!(dir
+            .bundle(&[2], Some(unknown), None, &top.join("host-z"))
+            .is_err());
         assert_eq!(b.manifest().robots, vec![2, 4]);
         let names: BTreeSet<String> = std::fs::read_dir(top.join("host-b/robots"))?
             .filter_map(|e| e.ok())
@@ -488,7 +545,7 @@ mod tests {
                 .map_err(|e| anyhow!("{e}"))?,
             "[\"tcp/10.0.0.1:7447\"]"
         );
-        assert!(dir.bundle(&[9], None, &top.join("host-c")).is_err());
+        assert!(dir.bundle(&[9], None, None, &top.join("host-c")).is_err());
         std::fs::remove_dir_all(&top)?;
         Ok(())
     }
@@ -531,7 +588,7 @@ mod tests {
                 .map_err(|e| anyhow!("{e}"))?;
             assert_eq!(
                 n,
-                (1100 + 4 + SPARE_SESSIONS).to_string(),
+                (1100 + 4 + 1 + SPARE_SESSIONS).to_string(),
                 "{}",
                 path.display()
             );

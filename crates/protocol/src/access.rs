@@ -7,7 +7,7 @@
 
 use std::fmt;
 
-use crate::Keys;
+use crate::{HostName, Keys};
 
 /// The roles of a run. Each process of a run joins the bus as exactly one of them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -18,6 +18,9 @@ pub enum Role {
     Ccl,
     /// One robot-node; every robot is its own subject.
     Robot(u32),
+    /// A host's agent (`swarm-launch robots --name`): starts the robots the CCL injects
+    /// on its host.
+    Host(HostName),
     /// An operator's tool: commands through the CCL, telemetry.
     Console,
     /// A read-only tool: telemetry only.
@@ -25,12 +28,14 @@ pub enum Role {
 }
 
 impl Role {
-    /// The zenoh user name of this role (`world`, `ccl`, `robot-7`, `console`, `viewer`).
+    /// The zenoh user name of this role (`world`, `ccl`, `robot-7`, `host-<name>`,
+    /// `console`, `viewer`).
     pub fn user(self) -> String {
         match self {
             Role::World => "world".to_owned(),
             Role::Ccl => "ccl".to_owned(),
             Role::Robot(id) => format!("robot-{id}"),
+            Role::Host(name) => format!("host-{name}"),
             Role::Console => "console".to_owned(),
             Role::Viewer => "viewer".to_owned(),
         }
@@ -43,6 +48,9 @@ impl Role {
             "ccl" => Some(Role::Ccl),
             "console" => Some(Role::Console),
             "viewer" => Some(Role::Viewer),
+            _ if user.starts_with("host-") => {
+                HostName::new(&user["host-".len()..]).ok().map(Role::Host)
+            }
             _ => {
                 let id = user.strip_prefix("robot-")?;
                 // Only the canonical spelling, so one robot has one user name.
@@ -108,6 +116,7 @@ impl Keys {
                 (Subscribe, self.telemetry_metrics()),
                 (Watch, self.all_alive()),
                 (Query, self.world_state()),
+                (Query, self.all_host_deploy()),
             ],
             Role::Robot(id) => vec![
                 (Publish, self.robot_out(id)),
@@ -120,6 +129,12 @@ impl Keys {
                 (Subscribe, self.world_end()),
                 (Subscribe, self.ccl_params()),
                 (Query, self.ccl_params()),
+            ],
+            // Nothing but its own queryable and the end of the run; the robots it starts
+            // join with their own credentials.
+            Role::Host(name) => vec![
+                (Serve, self.host_deploy(name)),
+                (Subscribe, self.world_end()),
             ],
             Role::Console => vec![(Query, self.ccl_command()), (Subscribe, telemetry)],
             Role::Viewer => vec![(Subscribe, telemetry)],
@@ -145,6 +160,8 @@ mod tests {
             Role::Robot(0),
             Role::Robot(42),
             Role::Robot(u32::MAX),
+            Role::Host(HostName::new("b").expect("valid")),
+            Role::Host(HostName::new("rack-2").expect("valid")),
             Role::Console,
             Role::Viewer,
         ] {
@@ -157,6 +174,9 @@ mod tests {
             "robot-x",
             "robot-4294967296",
             "root",
+            "host-",
+            "host-B",
+            "host-a/b",
         ] {
             assert_eq!(Role::from_user(bad), None, "{bad}");
         }
@@ -190,6 +210,30 @@ mod tests {
     }
 
     #[test]
+    fn a_host_agent_serves_only_its_own_deploy_key_and_only_the_ccl_asks_it() {
+        let k = Keys::new("r").expect("valid");
+        let b = HostName::new("b").expect("valid");
+        let c = HostName::new("c").expect("valid");
+        assert_eq!(
+            k.grants(Role::Host(b)),
+            vec![
+                (Grant::Serve, k.host_deploy(b)),
+                (Grant::Subscribe, k.world_end())
+            ]
+        );
+        assert!(!has(&k, Role::Host(b), Grant::Serve, &k.host_deploy(c)));
+        assert!(has(&k, Role::Ccl, Grant::Query, &k.all_host_deploy()));
+        for role in [Role::World, Role::Robot(1), Role::Console, Role::Viewer] {
+            assert!(
+                k.grants(role)
+                    .iter()
+                    .all(|(_, key)| !key.contains("/host/")),
+                "{role}"
+            );
+        }
+    }
+
+    #[test]
     fn tools_read_telemetry_and_only_the_console_commands() {
         let k = Keys::new("r").expect("valid");
         assert!(has(&k, Role::Console, Grant::Query, &k.ccl_command()));
@@ -208,6 +252,7 @@ mod tests {
             Role::World,
             Role::Ccl,
             Role::Robot(1),
+            Role::Host(HostName::new("b").expect("valid")),
             Role::Console,
             Role::Viewer,
         ] {

@@ -138,6 +138,17 @@ impl Keys {
         format!("{}/ccl/command", self.prefix)
     }
 
+    /// `…/host/<name>/deploy`: queryable of host agent `name` ([`crate::DeployRequest`]
+    /// → [`crate::DeployReply`]): start an injected robot on that host.
+    pub fn host_deploy(&self, host: crate::HostName) -> String {
+        format!("{}/host/{host}/deploy", self.prefix)
+    }
+
+    /// `…/host/*/deploy`: every host agent's deploy queryable (the CCL's grant).
+    pub fn all_host_deploy(&self) -> String {
+        format!("{}/host/*/deploy", self.prefix)
+    }
+
     /// `…/world/end`: world-sim → everyone, [`crate::RunEnd`].
     pub fn world_end(&self) -> String {
         format!("{}/world/end", self.prefix)
@@ -192,6 +203,9 @@ mod tests {
         assert_eq!(k.ccl_round(), "fluidswarm/run_1-a/ccl/round");
         assert_eq!(k.ccl_alive(), "fluidswarm/run_1-a/ccl/alive");
         assert_eq!(k.world_state(), "fluidswarm/run_1-a/world/state");
+        let b = crate::HostName::new("host-b").expect("valid");
+        assert_eq!(k.host_deploy(b), "fluidswarm/run_1-a/host/host-b/deploy");
+        assert_eq!(k.all_host_deploy(), "fluidswarm/run_1-a/host/*/deploy");
         assert_eq!(
             k.telemetry_metrics(),
             "fluidswarm/run_1-a/telemetry/metrics"

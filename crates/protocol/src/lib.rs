@@ -4,7 +4,7 @@
 //! environment and the radio) and to the CCL only over zenoh. This crate is what those
 //! processes agree on, and nothing else: key expressions ([`Keys`]), typed messages
 //! ([`Hello`], [`SensorFrame`], [`RobotOutput`], [`ParamSet`], [`RunEnd`],
-//! [`CclRound`], [`CclDecision`], [`MetricsSample`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
+//! [`CclRound`], [`CclDecision`], [`DeployRequest`], [`DeployReply`], [`MetricsSample`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
 //! is given. It is pure: no zenoh, no I/O, no clock — so it can be tested byte by byte.
 //!
 //! The messages carry the Fluid Dynamics Layer's own types ([`fluidswarm_fdl::Neighbor`],
@@ -21,6 +21,7 @@ mod access;
 mod ccl;
 mod codec;
 mod guidance_wire;
+mod host;
 mod keys;
 mod messages;
 mod metrics;
@@ -37,6 +38,7 @@ pub use codec::{
     MAX_MESSAGE_BYTES, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
     MAX_WORLD_STATE_BYTES,
 };
+pub use host::{DeployOutcome, DeployReply, DeployRequest, HostName, MAX_HOST_NAME};
 pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
 pub use messages::{
     Broadcast, Hello, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame,
@@ -53,4 +55,7 @@ pub use stop::Stop;
 ///
 /// 2: `ParamSet::epoch`, `Broadcast::param_epoch`, `SensorFrame::params`, the `ccl/round`
 /// messages, and the isolated-robot rule in `FluidParams`.
-pub const PROTOCOL_VERSION: u16 = 2;
+///
+/// 3: adaptive deployment across hosts — `DeployRequest` and `DeployReply` on
+/// `host/<name>/deploy`, and the host agent's role.
+pub const PROTOCOL_VERSION: u16 = 3;
