@@ -354,6 +354,7 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
     let started = Instant::now();
     let dir = scratch("multihost");
     bin("swarm-launch");
+    let built = started.elapsed();
     // Every process starts from this: a dead host is noticed after 2 s.
     let base = dir.join("base.json5");
     std::fs::write(
@@ -471,6 +472,7 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
     // Long enough never to end by itself: it is stopped once C's robots are back.
     let sets2 = [count.as_str(), budget, "duration=100000", timeout.as_str()];
     let run2 = dir.join("run2");
+    let t2 = Instant::now();
     start_run(&net, &mut procs, &dir, &run2, &set_flags(&sets2));
     let world_log = run2.join("logs/world-sim.log");
     until_sample(
@@ -576,10 +578,12 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
         procs.running()
     );
     eprintln!(
-        "multihost: run 1 (lockstep, {ROBOTS} robots on 2 hosts, 3 s sim) {:.1} s wall; \
-         run 2: C down {:.1} s, its robots removed {:.1} s after the cut, back {:.1} s after \
-         the link came up; test {:.1} s",
+        "multihost: build check {:.1} s; run 1 (lockstep, {ROBOTS} robots on 2 hosts, 3 s sim) \
+         {:.1} s wall; run 2 {:.1} s wall: C down {:.1} s, its robots removed {:.1} s after \
+         the cut, back {:.1} s after the link came up; test {:.1} s",
+        built.as_secs_f64(),
         run1_wall.as_secs_f64(),
+        t2.elapsed().as_secs_f64(),
         down.as_secs_f64(),
         gone.as_secs_f64(),
         back.as_secs_f64(),
