@@ -16,9 +16,9 @@ use std::sync::OnceLock;
 use serde::Serialize;
 
 use fluidswarm_protocol::{
-    decode, encode, CclCommand, CclDecision, CclRound, DecodeError, Hello, Message, MetricsSample,
-    ParamSet, RobotOutput, RunEnd, SensorFrame, Stop, WorldState, MAX_ADMISSIONS,
-    MAX_COMMAND_BYTES, METRICS_CSV_HEADER, PROTOCOL_VERSION,
+    decode, encode, CclCommand, CclDecision, CclRound, DecodeError, DeployOutcome, DeployReply,
+    DeployRequest, Hello, Message, MetricsSample, ParamSet, RobotOutput, RunEnd, SensorFrame, Stop,
+    WorldState, MAX_ADMISSIONS, MAX_COMMAND_BYTES, METRICS_CSV_HEADER, PROTOCOL_VERSION,
 };
 use fluidswarm_scenario::Scenario;
 
@@ -34,6 +34,8 @@ pub const TARGETS: &[&str] = &[
     "decode_stop",
     "decode_round",
     "decode_decision",
+    "decode_deploy_request",
+    "decode_deploy_reply",
     "ccl_command",
     "world_state",
     "metrics_json",
@@ -52,6 +54,8 @@ pub fn check_fn(target: &str) -> Option<fn(&[u8])> {
         "decode_stop" => decode_stop,
         "decode_round" => decode_round,
         "decode_decision" => decode_decision,
+        "decode_deploy_request" => decode_deploy_request,
+        "decode_deploy_reply" => decode_deploy_reply,
         "ccl_command" => ccl_command,
         "world_state" => world_state,
         "metrics_json" => metrics_json,
@@ -199,6 +203,27 @@ pub fn decode_round(data: &[u8]) {
         match WorldState::from_json(json.as_bytes()) {
             Ok(b) => assert_json_round_trip(&b, s, "round's world state", &json),
             Err(e) => panic!("a round's state is refused as world/state JSON: {e}\n{json}"),
+        }
+    });
+}
+
+/// `host/<name>/deploy` query payload (ccl-operator → a host agent): the agent starts a
+/// robot-node at the spawn it names.
+pub fn decode_deploy_request(data: &[u8]) {
+    message::<DeployRequest>(data, |r| {
+        assert!(
+            r.spawn.iter().all(|x| x.is_finite()),
+            "DeployRequest accepted with a non-finite spawn: {r:?}"
+        );
+    });
+}
+
+/// `host/<name>/deploy` reply (a host agent → ccl-operator): started, or refused with a
+/// reason the operator logs.
+pub fn decode_deploy_reply(data: &[u8]) {
+    message::<DeployReply>(data, |r| {
+        if let DeployOutcome::Refused { reason } = &r.outcome {
+            assert!(reason.chars().count() <= fluidswarm_protocol::MAX_REASON_CHARS);
         }
     });
 }

@@ -5,9 +5,9 @@ use fluidswarm_fdl::{
     FlowVars, FluidParams, Guidance, IsolatedRule, Neighbor, ObstaclePoint, Strain,
 };
 use fluidswarm_protocol::{
-    encode, Admission, BodyState, Broadcast, CclDecision, CclRound, Hello, MetricsSample, ParamSet,
-    ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame, Stop, WorldState, MAX_ADMISSIONS,
-    PROTOCOL_VERSION,
+    encode, Admission, BodyState, Broadcast, CclDecision, CclRound, DeployReply, DeployRequest,
+    Hello, MetricsSample, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame,
+    Stop, WorldState, MAX_ADMISSIONS, PROTOCOL_VERSION,
 };
 
 fn flow() -> FlowVars {
@@ -363,6 +363,31 @@ fn stops() -> Vec<Vec<u8>> {
     ]
 }
 
+fn deploy_requests() -> Vec<Vec<u8>> {
+    [[0.0, 0.0], [1.0, 1.0], [-3.5e6, 12.25]]
+        .into_iter()
+        .zip([0, 8, u32::MAX])
+        .map(|(spawn, id)| {
+            encode(&DeployRequest {
+                version: PROTOCOL_VERSION,
+                id,
+                spawn,
+            })
+        })
+        .collect()
+}
+
+fn deploy_replies() -> Vec<Vec<u8>> {
+    vec![
+        encode(&DeployReply::started(8, 4242)),
+        encode(&DeployReply::refused(
+            8,
+            "this host holds no credentials for robot 8",
+        )),
+        encode(&DeployReply::refused(u32::MAX, &"é".repeat(300))),
+    ]
+}
+
 fn ccl_commands() -> Vec<Vec<u8>> {
     [
         r#"{"cmd":"status"}"#,
@@ -626,6 +651,8 @@ pub fn seeds(target: &str) -> Vec<Vec<u8>> {
         "decode_stop" => stops(),
         "decode_round" => rounds(),
         "decode_decision" => decisions(),
+        "decode_deploy_request" => deploy_requests(),
+        "decode_deploy_reply" => deploy_replies(),
         "ccl_command" => ccl_commands(),
         "world_state" => world_states(),
         "metrics_json" => metrics(),

@@ -105,6 +105,8 @@ fn seeds_are_accepted_inputs() {
     all::<Stop>("decode_stop");
     all::<CclRound>("decode_round");
     all::<CclDecision>("decode_decision");
+    all::<DeployRequest>("decode_deploy_request");
+    all::<DeployReply>("decode_deploy_reply");
     for (i, s) in seeds("ccl_command").iter().enumerate() {
         if let Err(e) = CclCommand::from_json(s) {
             panic!("ccl_command seed {i} refused: {e}");
