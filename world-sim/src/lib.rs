@@ -617,7 +617,10 @@ impl<'s> World<'s> {
             let sample = match reply.result() {
                 Ok(s) => s,
                 Err(e) => {
-                    why = format!("error reply: {:?}", e.payload().to_bytes());
+                    // Text for the log, cut short: the payload came over the bus.
+                    let bytes = e.payload().to_bytes();
+                    let text: String = String::from_utf8_lossy(&bytes).chars().take(200).collect();
+                    why = format!("error reply: {text}");
                     continue;
                 }
             };
