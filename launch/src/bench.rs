@@ -585,17 +585,7 @@ fn descendants(root: u32) -> Vec<u32> {
             let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
                 continue;
             };
-            let ppid = std::fs::read_to_string(format!("/proc/{pid}/stat"))
-                .ok()
-                .and_then(|s| {
-                    s.rsplit_once(')')?
-                        .1
-                        .split_whitespace()
-                        .nth(1)?
-                        .parse()
-                        .ok()
-                });
-            if let Some(ppid) = ppid {
+            if let Some(ppid) = fluidswarm_procs::parent_pid(pid) {
                 parent.insert(pid, ppid);
             }
         }

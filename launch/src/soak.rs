@@ -255,17 +255,7 @@ fn ancestors() -> Vec<u32> {
     let mut out = vec![std::process::id()];
     let mut pid = std::process::id();
     while pid > 1 {
-        let ppid = std::fs::read_to_string(format!("/proc/{pid}/stat"))
-            .ok()
-            .and_then(|s| {
-                s.rsplit_once(')')?
-                    .1
-                    .split_whitespace()
-                    .nth(1)?
-                    .parse()
-                    .ok()
-            });
-        match ppid {
+        match fluidswarm_procs::parent_pid(pid) {
             Some(p) if p != pid => {
                 out.push(p);
                 pid = p;

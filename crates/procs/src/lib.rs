@@ -72,6 +72,18 @@ pub fn clock_ticks_per_second() -> f64 {
     }
 }
 
+/// The parent of a process, from /proc; None if it is gone.
+pub fn parent_pid(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // After the parenthesised command name (which may hold spaces): state, then ppid.
+    stat.rsplit_once(')')?
+        .1
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
+}
+
 /// CPU ticks (user + system) and RSS [kB] of a process, from /proc; None if it is gone.
 pub fn proc_usage(pid: u32) -> Option<(u64, u64)> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
@@ -94,6 +106,10 @@ mod tests {
 
     #[test]
     fn usage_of_this_process_and_signals_to_a_child() {
+        // SAFETY: getppid only reads this process's parent id.
+        let ppid = unsafe { libc::getppid() } as u32;
+        assert_eq!(parent_pid(std::process::id()), Some(ppid));
+        assert_eq!(parent_pid(u32::MAX), None);
         let (ticks, rss) = proc_usage(std::process::id()).expect("our own /proc entry");
         assert!(rss > 0);
         let _ = ticks;
