@@ -256,7 +256,12 @@ async fn bring_in(
     frame: SensorFrame,
     want: ParamStamp,
 ) {
-    let found = ask_for(session, keys, core, want).await;
+    // Frames queued behind one that brought the set in need no query of their own.
+    let running = {
+        let mut c = Core::lock(core);
+        c.brain.needs(&frame).is_none() || c.apply_held(want)
+    };
+    let found = running || ask_for(session, keys, core, want).await;
     let mut c = Core::lock(core);
     if !found && !c.apply_held(want) {
         tracing::warn!(%want, running = %c.brain.params(), "the frame's parameter set did not come: running on");
