@@ -277,8 +277,9 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     let mut next_rss = Instant::now();
     // world-sim killed on purpose by a restart fault, and due back.
     let mut world_down = false;
-    // Until the first tick, a robot process that exits is one the run will miss: the
-    // run fails at once, naming it, instead of starting smaller after the join timeout.
+    // Until the first tick, a robot process that fails is one the run will miss: the run
+    // fails at once, naming it, instead of starting smaller after the join timeout. (A
+    // node that exits cleanly left on `world/end`: a short run may end between looks.)
     let mut started_ticking = false;
     let world_status = loop {
         if let Some(status) = children.procs[world_side::WORLD].poll() {
@@ -287,11 +288,13 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             }
         }
         if !started_ticking {
+            let failed = robot_index.iter().find_map(|(&id, &i)| {
+                let status = children.procs[i].poll()?;
+                (!status.success()).then_some((id, status))
+            });
+            // Looked at after the exits: a run that started meanwhile is not failed.
             started_ticking = progress(&dir).is_some();
-            if let Some((id, status)) = robot_index
-                .iter()
-                .find_map(|(&id, &i)| children.procs[i].poll().map(|s| (id, s)))
-            {
+            if let Some((id, status)) = failed.filter(|_| !started_ticking) {
                 let log = &robot_args[&id].1;
                 let why = format!(
                     "robot-node {id} exited ({status}) before the run started; last lines of its log:\n{}",

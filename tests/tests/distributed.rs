@@ -156,6 +156,88 @@ fn sigkilled_robots_are_gone_and_the_run_finishes() {
 }
 
 #[test]
+fn a_lockstep_run_short_of_a_robot_fails_naming_it() {
+    let _serial = serial();
+    let dir = scratch("short");
+    // Three robots in the scenario, two started: the third never joins.
+    let sets = ["robots.count=3", "join_timeout_s=2", "duration=2"];
+    let (mut procs, ..) = start_swarm(&corridor(), &dir, 2, &sets);
+    let status = procs.wait("world-sim", Duration::from_secs(60));
+    let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        status.is_some_and(|s| !s.success()),
+        "world-sim must fail ({status:?}): {log}"
+    );
+    assert!(
+        log.contains("2 of 3 robots joined") && log.contains("missing ids 2"),
+        "the failure names what is missing: {log}"
+    );
+    assert!(
+        !dir.join("run/summary.json").exists(),
+        "no run was recorded as done"
+    );
+    // The two that came were told the run is over, and leave.
+    for id in 0..2 {
+        let s = procs.wait(&format!("robot-{id}"), Duration::from_secs(15));
+        assert!(s.is_some_and(|s| s.success()), "robot {id}: {s:?}");
+    }
+}
+
+#[test]
+fn swarm_launch_fails_at_once_when_a_robot_process_dies_before_the_first_tick() {
+    let _serial = serial();
+    let dir = scratch("dead-robot");
+    // The real world-sim and operator, and a robot-node that cannot start.
+    let bins = dir.join("bin");
+    std::fs::create_dir_all(&bins).expect("bin dir");
+    for b in ["world-sim", "ccl-operator"] {
+        std::os::unix::fs::symlink(bin(b), bins.join(b)).expect("symlink");
+    }
+    let node = bins.join("robot-node");
+    std::fs::write(
+        &node,
+        "#!/bin/sh\necho 'robot-node: cannot start' >&2\nexit 3\n",
+    )
+    .expect("script");
+    std::fs::set_permissions(&node, std::os::unix::fs::PermissionsExt::from_mode(0o755))
+        .expect("chmod");
+    let started = Instant::now();
+    let run = output_within(
+        std::process::Command::new(bin("swarm-launch")).args([
+            "run",
+            &corridor().display().to_string(),
+            "--quiet",
+            "--no-report",
+            "--set",
+            "robots.count=3",
+            "--listen",
+            &format!("tcp/127.0.0.1:{}", free_port()),
+            "--bin-dir",
+            &bins.display().to_string(),
+            "--out",
+            &dir.join("run").display().to_string(),
+        ]),
+        RUN_TIMEOUT,
+    );
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success(), "the run must fail: {stderr}");
+    assert!(
+        stderr.contains("robot-node 0 exited") && stderr.contains("cannot start"),
+        "the failure names the robot and shows its log: {stderr}"
+    );
+    // At once, not after the 30 s join timeout.
+    assert!(
+        started.elapsed() < Duration::from_secs(25),
+        "{:?}",
+        started.elapsed()
+    );
+    assert!(
+        pids_with(&dir.display().to_string()).is_empty(),
+        "processes left"
+    );
+}
+
+#[test]
 fn swarm_launch_runs_a_scenario_and_leaves_no_process() {
     let _serial = serial();
     let dir = scratch("launch");
