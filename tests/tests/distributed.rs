@@ -222,7 +222,10 @@ fn swarm_launch_fails_at_once_when_a_robot_process_dies_before_the_first_tick() 
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success(), "the run must fail: {stderr}");
     assert!(
-        stderr.contains("robot-node 0 exited") && stderr.contains("cannot start"),
+        // Every node fails; whichever the launcher saw first is named.
+        stderr.contains("exited (exit status: 3) before the run started")
+            && stderr.contains("robot-node ")
+            && stderr.contains("cannot start"),
         "the failure names the robot and shows its log: {stderr}"
     );
     // At once, not after the 30 s join timeout.
