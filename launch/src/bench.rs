@@ -195,24 +195,6 @@ fn free_port() -> anyhow::Result<u16> {
         .port())
 }
 
-fn bin_path(dir: &Option<PathBuf>, name: &str) -> anyhow::Result<PathBuf> {
-    let dir = match dir {
-        Some(d) => d.clone(),
-        None => std::env::current_exe()?
-            .parent()
-            .map(Path::to_path_buf)
-            .ok_or_else(|| anyhow!("no directory for the binaries"))?,
-    };
-    let p = dir.join(name);
-    if !p.is_file() {
-        bail!(
-            "{name} not found at {} (cargo build --release)",
-            p.display()
-        );
-    }
-    Ok(p)
-}
-
 /// The echo client: answer each ping with `pong_bytes` bytes starting with its sequence
 /// number, from the subscriber's callback as a robot-node answers a frame.
 pub async fn echo_client(args: EchoClientArgs, shutdown: Shutdown) -> anyhow::Result<()> {
@@ -771,7 +753,7 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
     }
     // The runs need these next to swarm-launch (or in --bin-dir): say so before starting.
     for bin in ["world-sim", "robot-node", "ccl-operator"] {
-        bin_path(&args.bin_dir, bin)?;
+        crate::setup::find_binary(&args.bin_dir, bin)?;
     }
     std::fs::create_dir_all(&args.out)?;
     let want = |part: &str| args.only.is_empty() || args.only.iter().any(|p| p == part);
