@@ -19,6 +19,8 @@ use serde_json::Value;
 const DT: f64 = 0.05;
 const ROBOTS: u32 = 6;
 const DURATION: f64 = 6.0;
+/// world-sim's `--pace`: sim seconds per wall second.
+const PACE: f64 = 2.0;
 /// metrics_every / dt.
 const METRICS_EVERY: u64 = 10;
 const POSES_HEADER: &str = "t,id,x,y,vx,vy";
@@ -162,6 +164,10 @@ impl Run {
             self.out().display().to_string(),
             "--listen".into(),
             self.endpoint.clone(),
+            // Paced, so the kill points land where they are drawn however fast the
+            // robots answer; pacing changes no row.
+            "--pace".into(),
+            PACE.to_string(),
         ]);
         if let Some(n) = resume {
             args.extend(["--resume".into(), "--expect".into(), n.to_string()]);

@@ -100,11 +100,25 @@ pub struct WorldArgs {
     /// tick and run its rounds (`ccl/round`).
     #[arg(long)]
     pub ccl: bool,
+    /// Lockstep: run at most this many seconds of sim time per wall second (1 = as fast
+    /// as real time), to watch a run live; 0 runs as fast as the robots answer. Only
+    /// wall time changes: the run stays reproducible. Real time ignores it.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_pace)]
+    pub pace: f64,
     #[command(flatten)]
     pub bus: BusArgs,
     /// Log to this file instead of stderr.
     #[arg(long, value_name = "FILE")]
     pub log_file: Option<PathBuf>,
+}
+
+fn parse_pace(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be a finite number ≥ 0, got {s}"))
+    }
 }
 
 fn zerr(e: zenoh::Error) -> anyhow::Error {
@@ -156,6 +170,7 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         world.ccl = Some(CclLink::default());
     }
     world.strict_join = !args.resume && world.scenario.clock == ClockMode::Lockstep;
+    world.pace = args.pace;
     if args.resume {
         world.irreproducible("world-sim was restarted (--resume)".into());
         // The CCL's earlier admissions are not on record: its robots may come back.
@@ -257,6 +272,8 @@ struct World<'s> {
     clock: TickClock,
     /// Fewer than `expect` robots at the first tick fails the run (fresh lockstep runs).
     strict_join: bool,
+    /// Sim seconds per wall second at most (lockstep); 0 = unpaced.
+    pace: f64,
 }
 
 /// Answer `world/state` queries with the latest snapshot until the session closes.
@@ -363,6 +380,7 @@ impl<'s> World<'s> {
             snapshot,
             clock: TickClock::default(),
             strict_join: false,
+            pace: 0.0,
         })
     }
 
@@ -911,10 +929,16 @@ impl<'s> World<'s> {
         let timeout = Duration::from_millis(self.scenario.lockstep_timeout_ms);
         self.record(recorder).await?;
         let mut early = Vec::new();
+        let (paced_from, first_tick) = (tokio::time::Instant::now(), self.sim.tick());
         self.clock.start();
         while self.sim.tick() < total_ticks {
             if self.shutdown.is_triggered() {
                 return Ok("shutdown".into());
+            }
+            if self.pace > 0.0 {
+                let ahead = (self.sim.tick() - first_tick) as f64 * self.scenario.dt / self.pace;
+                tokio::time::sleep_until(paced_from + Duration::from_secs_f64(ahead)).await;
+                self.clock.lap(Part::Pace);
             }
             self.events(recorder).await?;
             self.clock.lap(Part::Frames);

@@ -13,12 +13,14 @@ pub enum Part {
     Publish,
     Wait,
     Apply,
+    /// Held back by `--pace`: not counted in any part.
+    Pace,
 }
 
 /// Accumulated wall time per part over the ticks of a run.
 #[derive(Debug, Default)]
 pub struct TickClock {
-    spent: [Duration; 5],
+    spent: [Duration; 6],
     ticks: u64,
     mark: Option<Instant>,
 }
