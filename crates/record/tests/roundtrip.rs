@@ -1,0 +1,127 @@
+//! A recording read back with the `mcap` crate: every channel with its schema, messages
+//! at their sim times, and a resumed run's next segment.
+
+use std::collections::BTreeMap;
+
+use fluidswarm_record::mcap::{segment_name, topics};
+use fluidswarm_record::{segment_path, Recording, RobotPose, RunFacts};
+use fluidswarm_world::geometry::Shape;
+use foxglove::messages::log;
+
+fn facts() -> RunFacts {
+    RunFacts {
+        bounds: [0.0, 0.0, 10.0, 10.0],
+        sensing_radius: 1.2,
+        comm_radius: 3.2,
+    }
+}
+
+fn pose(id: u32, x: f64) -> RobotPose {
+    RobotPose {
+        id,
+        position: [x, 1.0],
+        z: 0.0,
+        velocity: [0.1, 0.0],
+    }
+}
+
+#[test]
+fn every_channel_comes_back_with_its_schema_and_messages_at_sim_time() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = segment_path(dir.path());
+    assert_eq!(path.file_name().and_then(|s| s.to_str()), Some("run.mcap"));
+    let mut rec = Recording::create(&path, facts(), &["t", "tick", "robots"]).expect("create");
+    rec.obstacles(
+        0.0,
+        &[Shape::Circle {
+            center: [5.0, 5.0],
+            radius: 1.0,
+        }],
+    );
+    for k in 0..10u32 {
+        let t = f64::from(k) * 0.05;
+        rec.links(t, &[(0, 1), (1, 0)]);
+        rec.robots(t + 0.05, &[pose(0, 1.0), pose(1, 2.0)]);
+    }
+    rec.metrics(0.5, &[0.5, 10.0, 2.0]);
+    rec.event(0.25, log::Level::Info, "scenario", "destroyed 1 robots");
+    rec.params(0.1, 1, 3);
+    rec.applied(0.2, 1, 1, 3);
+    rec.log_line(0.3, log::Level::Warning, "robot-1", "late frame");
+    rec.close().expect("close");
+
+    let bytes = std::fs::read(&path).expect("read");
+    let summary = mcap::Summary::read(&bytes)
+        .expect("summary")
+        .expect("a summary section");
+    let by_topic: BTreeMap<String, (String, String)> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let schema = c.schema.as_ref().map_or(String::new(), |s| s.name.clone());
+            (c.topic.clone(), (schema, c.message_encoding.clone()))
+        })
+        .collect();
+    let want = [
+        (topics::ROBOTS, "foxglove.SceneUpdate", "protobuf"),
+        (topics::RANGES, "foxglove.SceneUpdate", "protobuf"),
+        (topics::LINKS, "foxglove.SceneUpdate", "protobuf"),
+        (topics::WORLD, "foxglove.SceneUpdate", "protobuf"),
+        (topics::METRICS, "fluidswarm.Metrics", "json"),
+        (topics::EVENTS, "foxglove.Log", "protobuf"),
+        (topics::PARAMS, "fluidswarm.ParamSet", "json"),
+        (topics::APPLIED, "fluidswarm.Applied", "json"),
+        (topics::LOG, "foxglove.Log", "protobuf"),
+    ];
+    for (topic, schema, encoding) in want {
+        assert_eq!(
+            by_topic.get(topic),
+            Some(&(schema.to_string(), encoding.to_string())),
+            "{topic} in {by_topic:?}"
+        );
+    }
+
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    let mut metrics = None;
+    let mut first_robots = None;
+    for m in mcap::MessageStream::new(&bytes).expect("stream") {
+        let m = m.expect("message");
+        *counts.entry(m.channel.topic.clone()).or_default() += 1;
+        if m.channel.topic == topics::METRICS {
+            metrics = Some((
+                m.log_time,
+                String::from_utf8(m.data.to_vec()).expect("utf8"),
+            ));
+        }
+        if m.channel.topic == topics::ROBOTS && first_robots.is_none() {
+            first_robots = Some(m.log_time);
+        }
+    }
+    assert_eq!(counts[topics::ROBOTS], 10);
+    assert_eq!(counts[topics::RANGES], 10);
+    assert_eq!(counts[topics::LINKS], 10);
+    assert_eq!(counts[topics::WORLD], 1);
+    assert_eq!(first_robots, Some(50_000_000), "sim time 0.05 s");
+    let (time, json) = metrics.expect("a metrics message");
+    assert_eq!(time, 500_000_000);
+    let v: serde_json::Value = serde_json::from_str(&json).expect("json");
+    assert_eq!(
+        v,
+        serde_json::json!({"t": 0.5, "tick": 10.0, "robots": 2.0})
+    );
+}
+
+#[test]
+fn a_resume_writes_the_next_segment_and_leaves_the_first_alone() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::write(dir.path().join(segment_name(0)), b"first").expect("write");
+    std::fs::write(dir.path().join(segment_name(1)), b"second").expect("write");
+    let next = segment_path(dir.path());
+    assert_eq!(next, dir.path().join("run.2.mcap"));
+    let rec = Recording::create(&next, facts(), &["t"]).expect("create");
+    rec.close().expect("close");
+    assert_eq!(
+        std::fs::read(dir.path().join("run.mcap")).expect("read"),
+        b"first"
+    );
+}
