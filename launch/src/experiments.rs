@@ -96,7 +96,7 @@ fn run_one(scenario: &Path, dir: &Path) -> anyhow::Result<()> {
         .and_then(|n| n.to_str())
         .unwrap_or("experiment")
         .replace('.', "_");
-    crate::inprocess::run(&s, &name, dir)
+    crate::inprocess::run(&s, &name, dir, true)
         .with_context(|| format!("running {}", scenario.display()))?;
     Ok(())
 }

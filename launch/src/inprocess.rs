@@ -30,7 +30,7 @@ pub fn supported(scenario: &Scenario) -> anyhow::Result<()> {
 }
 
 /// Run `scenario` in-process and write the run directory `dir`.
-pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Summary> {
+pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyhow::Result<Summary> {
     supported(scenario)?;
     let mut sim = Sim::new(scenario).map_err(|e| anyhow!("{e}"))?;
     let brain = |id: u32| {
@@ -50,6 +50,9 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
     let mut next_round: Option<u64> = None;
     let mut last_round: Option<u64> = None;
     let mut recorder = Recorder::create(dir, scenario)?;
+    if !mcap {
+        recorder = recorder.without_mcap();
+    }
     let total_ticks = (scenario.duration / scenario.dt).round() as u64;
     let started = Instant::now();
     recorder.record(&sim)?;
@@ -82,6 +85,8 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path) -> anyhow::Result<Su
         }
         let stamp = set.stamp();
         let mut frames = sim.frames();
+        recorder.record_params(&sim, stamp)?;
+        recorder.record_frames(&sim, &frames)?;
         frames_sent += frames.len() as u64;
         let mut outputs = Vec::with_capacity(frames.len());
         for f in &mut frames {

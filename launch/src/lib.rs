@@ -148,6 +148,9 @@ pub struct RunArgs {
     /// Do not draw the report (PNGs in DIR/report/) at the end of the run.
     #[arg(long)]
     pub no_report: bool,
+    /// Do not record `run.mcap` (the CSV files are always written).
+    #[arg(long)]
+    pub no_mcap: bool,
     /// Snapshot times [s] for the report, besides the end (comma-separated).
     #[arg(long, value_delimiter = ',', value_name = "T,...")]
     pub at: Vec<f64>,
@@ -216,7 +219,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     };
 
     if args.in_process {
-        let summary = inprocess::run(scenario, &setup.run, &dir)?;
+        let summary = inprocess::run(scenario, &setup.run, &dir, !args.no_mcap)?;
         end_report(&dir);
         return Ok((dir, summary));
     }
@@ -239,7 +242,12 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         &dir,
     )?;
     let mut children = Children::default();
-    let side = world_side::start(&setup, &hub, &access, &args.bin_dir, &[], &mut children).await?;
+    let mut extra = world_side::Extra::default();
+    if args.no_mcap {
+        extra.world.push("--no-mcap".into());
+    }
+    let side =
+        world_side::start(&setup, &hub, &access, &args.bin_dir, &extra, &mut children).await?;
 
     // Which child runs which robot, and how it was started, for the fault injector.
     let mut robot_index = std::collections::BTreeMap::new();

@@ -324,6 +324,7 @@ pub async fn run(args: SoakArgs, shutdown: Shutdown) -> anyhow::Result<SoakRepor
         in_process: false,
         bin_dir: args.bin_dir.clone(),
         no_report: false,
+        no_mcap: false,
         at: Vec::new(),
         access: Default::default(),
     };

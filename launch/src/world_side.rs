@@ -37,6 +37,13 @@ impl Hub {
     }
 }
 
+/// Arguments of one run for world-sim and the operator beyond the shared ones.
+#[derive(Debug, Clone, Default)]
+pub struct Extra {
+    pub world: Vec<String>,
+    pub ccl: Vec<String>,
+}
+
 /// How the world side was started, to start its processes again (restart faults).
 #[derive(Debug, Clone)]
 pub struct WorldSide {
@@ -52,14 +59,14 @@ pub struct WorldSide {
 }
 
 /// Start world-sim (as child [`WORLD`]) and the ccl-operator (as [`CCL`]) into `children`,
-/// which must be empty; returns once the operator wrote its state file. `ccl_extra` goes
-/// to the operator (e.g. `--deploy-hosts`).
+/// which must be empty; returns once the operator wrote its state file. `extra` holds
+/// arguments for world-sim (e.g. `--no-mcap`) and the operator (e.g. `--deploy-hosts`).
 pub async fn start(
     setup: &Setup,
     hub: &Hub,
     access: &RunAccess,
     bin_dir: &Option<PathBuf>,
-    ccl_extra: &[String],
+    extra: &Extra,
     children: &mut Children,
 ) -> anyhow::Result<WorldSide> {
     let world_bin = find_binary(bin_dir, "world-sim")?;
@@ -69,26 +76,27 @@ pub async fn start(
     let dir = setup.dir.display().to_string();
     let world_log = setup.logs.join("world-sim.log");
     // The operator started below takes part in world-sim's lockstep rounds (`--ccl`).
-    let mut extra = vec!["--out".to_string(), dir.clone(), "--ccl".into()];
+    let mut world_extra = vec!["--out".to_string(), dir.clone(), "--ccl".into()];
+    world_extra.extend_from_slice(&extra.world);
     match hub {
         Hub::Listen(e) => {
             if accepting(&addr) {
                 bail!("something already listens on {addr} (another run?); pass --listen tcp/127.0.0.1:<free port>");
             }
-            extra.extend(["--listen".to_string(), e.clone()]);
-            extra.extend(access.world()?);
+            world_extra.extend(["--listen".to_string(), e.clone()]);
+            world_extra.extend(access.world()?);
         }
         Hub::Connect(e) => {
             // A zenoh client that finds nobody fails at once: wait for the router.
             wait_for_port(&addr, children, None, &world_log, Duration::from_secs(30))
                 .await
                 .with_context(|| format!("the router at {e}"))?;
-            extra.extend(["--connect".to_string(), e.clone()]);
-            extra.extend(access.world_behind_router()?);
+            world_extra.extend(["--connect".to_string(), e.clone()]);
+            world_extra.extend(access.world_behind_router()?);
         }
     }
-    extra.extend(["--log-file".to_string(), world_log.display().to_string()]);
-    let world_args = setup.common(&extra);
+    world_extra.extend(["--log-file".to_string(), world_log.display().to_string()]);
+    let world_args = setup.common(&world_extra);
     children.push(spawn("world-sim", &world_bin, &world_args, &world_log)?);
     match hub {
         Hub::Listen(_) => {
@@ -121,7 +129,7 @@ pub async fn start(
         ccl_log.display().to_string(),
     ]));
     ccl_args.extend(access.ccl()?);
-    ccl_args.extend_from_slice(ccl_extra);
+    ccl_args.extend_from_slice(&extra.ccl);
     children.push(spawn("ccl-operator", &ccl_bin, &ccl_args, &ccl_log)?);
     let ready = Instant::now() + Duration::from_secs(5);
     while !setup.dir.join("ccl-state.json").is_file() && Instant::now() < ready {
@@ -252,6 +260,9 @@ pub struct WorldArgs {
     /// Do not draw the report at the end of the run.
     #[arg(long)]
     pub no_report: bool,
+    /// Do not record `run.mcap` (the CSV files are always written).
+    #[arg(long)]
+    pub no_mcap: bool,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -298,20 +309,17 @@ pub async fn world(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<(PathB
         &setup.scenario,
         &setup.dir,
     )?;
-    let mut ccl_extra = Vec::new();
+    let mut extra = Extra::default();
     if !args.deploy_hosts.is_empty() {
-        ccl_extra.extend(["--deploy-hosts".to_string(), args.deploy_hosts.join(",")]);
+        extra
+            .ccl
+            .extend(["--deploy-hosts".to_string(), args.deploy_hosts.join(",")]);
+    }
+    if args.no_mcap {
+        extra.world.push("--no-mcap".into());
     }
     let mut children = Children::default();
-    let side = start(
-        &setup,
-        &hub,
-        &access,
-        &args.bin_dir,
-        &ccl_extra,
-        &mut children,
-    )
-    .await?;
+    let side = start(&setup, &hub, &access, &args.bin_dir, &extra, &mut children).await?;
     if !args.quiet {
         eprintln!(
             "world side of run `{}` up ({}); waiting for its robots",

@@ -105,6 +105,9 @@ pub struct WorldArgs {
     /// wall time changes: the run stays reproducible. Real time ignores it.
     #[arg(long, default_value_t = 0.0, value_parser = parse_pace)]
     pub pace: f64,
+    /// Write no `run.mcap` (the CSV files are always written).
+    #[arg(long)]
+    pub no_mcap: bool,
     #[command(flatten)]
     pub bus: BusArgs,
     /// Log to this file instead of stderr.
@@ -155,6 +158,11 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         resumed.recorder
     } else {
         Recorder::create(&dir, &scenario)?
+    };
+    let recorder = if args.no_mcap {
+        recorder.without_mcap()
+    } else {
+        recorder
     };
     let expect = args.expect.unwrap_or(scenario.robots.count);
     // Every id the run can have (a robot restarted by hand may still hold its old
@@ -950,7 +958,9 @@ impl<'s> World<'s> {
                 for f in &mut frames {
                     f.params = Some(stamp);
                 }
+                recorder.record_params(&self.sim, stamp)?;
             }
+            recorder.record_frames(&self.sim, &frames)?;
             let tick = self.sim.tick();
             let mut waiting: BTreeSet<u32> = frames
                 .iter()
@@ -1008,7 +1018,9 @@ impl<'s> World<'s> {
                 );
                 self.failed.insert(id);
                 self.ever_failed.insert(id);
-                self.irreproducible(format!("robot {id} missed the deadline of tick {tick}"));
+                let why = format!("robot {id} missed the deadline of tick {tick}");
+                recorder.record_note(&self.sim, true, &format!("{why}: marked failed"))?;
+                self.irreproducible(why);
             }
             self.clock.lap(Part::Wait);
             // Outputs in id order: the world must not depend on arrival order.
@@ -1070,6 +1082,7 @@ impl<'s> World<'s> {
             // After the last tick there is no next one to answer for.
             if self.sim.tick() < total_ticks {
                 let frames = self.sim.frames();
+                recorder.record_frames(&self.sim, &frames)?;
                 self.clock.lap(Part::Frames);
                 self.publish_frames(&frames).await;
                 self.clock.lap(Part::Publish);

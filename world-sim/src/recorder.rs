@@ -4,6 +4,11 @@
 //!
 //! Every CSV is flushed after each tick's rows, so a world-sim that is killed loses at
 //! most the tick it was writing; [`Recorder::resume`] takes the directory up again.
+//!
+//! `run.mcap` ([`fluidswarm_record`]) holds the same run for Foxglove: the scene after
+//! every tick, the radio links of every tick's frames, obstacles and terrain, the
+//! metrics rows, events and the parameter sets in force. The CSV files stay the record
+//! of a run; a resume starts the next MCAP segment (`run.1.mcap`, …).
 
 mod cut;
 
@@ -13,7 +18,8 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fluidswarm_protocol::{MetricsSample, METRICS_CSV_HEADER};
+use fluidswarm_protocol::{MetricsSample, ParamStamp, SensorFrame, METRICS_CSV_HEADER};
+use fluidswarm_record::{from_sim, Recording};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::{EventOutcome, Sim};
 use serde::{Deserialize, Serialize};
@@ -163,6 +169,20 @@ pub struct Recorder {
     /// `events.csv`, created with the first event (or taken up by a resume).
     events: Option<BufWriter<File>>,
     metrics_every_ticks: u64,
+    mcap: Mcap,
+}
+
+/// The MCAP side of a recorder: opened with the first tick recorded (it needs the world's
+/// facts), or off.
+#[derive(Debug)]
+enum Mcap {
+    Off,
+    Pending,
+    Open {
+        rec: Recording,
+        /// The parameter set last recorded as in force.
+        params: Option<ParamStamp>,
+    },
 }
 
 fn create(path: &Path) -> anyhow::Result<BufWriter<File>> {
@@ -188,6 +208,7 @@ impl Recorder {
             poses,
             events: None,
             metrics_every_ticks: every,
+            mcap: Mcap::Pending,
         })
     }
 
@@ -239,6 +260,7 @@ impl Recorder {
             poses: BufWriter::new(poses),
             events: events.map(BufWriter::new),
             metrics_every_ticks: every,
+            mcap: Mcap::Pending,
         };
         Ok(Resumed {
             recorder,
@@ -251,23 +273,84 @@ impl Recorder {
         &self.dir
     }
 
+    /// Write no `run.mcap` (`--no-mcap`).
+    pub fn without_mcap(mut self) -> Recorder {
+        self.mcap = Mcap::Off;
+        self
+    }
+
+    /// The open recording, opening it (with the world as it is now) on first use.
+    fn mcap(&mut self, sim: &Sim) -> anyhow::Result<Option<&mut Recording>> {
+        if matches!(self.mcap, Mcap::Pending) {
+            let path = fluidswarm_record::segment_path(&self.dir);
+            let mut rec =
+                Recording::create(&path, from_sim::facts(sim), &from_sim::metric_fields())?;
+            draw_world(&mut rec, sim);
+            self.mcap = Mcap::Open { rec, params: None };
+        }
+        Ok(match &mut self.mcap {
+            Mcap::Open { rec, .. } => Some(rec),
+            _ => None,
+        })
+    }
+
+    /// The frames of the tick about to run: the radio links they deliver.
+    pub fn record_frames(&mut self, sim: &Sim, frames: &[SensorFrame]) -> anyhow::Result<()> {
+        if let Some(rec) = self.mcap(sim)? {
+            rec.links(sim.time(), &from_sim::heard(frames));
+        }
+        Ok(())
+    }
+
+    /// The parameter set in force for the tick about to run (recorded when it changes).
+    pub fn record_params(&mut self, sim: &Sim, stamp: ParamStamp) -> anyhow::Result<()> {
+        self.mcap(sim)?;
+        if let Mcap::Open { rec, params } = &mut self.mcap {
+            if *params != Some(stamp) {
+                rec.params(sim.time(), stamp.epoch, stamp.version);
+                *params = Some(stamp);
+            }
+        }
+        Ok(())
+    }
+
+    /// Something the world saw happen to a robot (failed, left, injected), for the log
+    /// of the recording.
+    pub fn record_note(&mut self, sim: &Sim, warning: bool, message: &str) -> anyhow::Result<()> {
+        use fluidswarm_record::mcap::Level;
+        if let Some(rec) = self.mcap(sim)? {
+            let level = if warning { Level::Warning } else { Level::Info };
+            rec.event(sim.time(), level, "world-sim", message);
+        }
+        Ok(())
+    }
+
     /// Record the state after a tick: poses always, metrics every `metrics_every`.
     /// Returns the metrics sample when one was taken.
     pub fn record(&mut self, sim: &Sim) -> anyhow::Result<Option<MetricsSample>> {
         let t = sim.time();
-        for (id, p, v) in sim.poses() {
+        let poses = sim.poses();
+        for (id, p, v) in &poses {
             writeln!(self.poses, "{t},{id},{},{},{},{}", p[0], p[1], v[0], v[1])?;
         }
         // Per tick: a killed world-sim loses at most the tick it was writing.
         self.poses.flush()?;
-        if sim.tick() % self.metrics_every_ticks == 0 {
+        let sample = if sim.tick() % self.metrics_every_ticks == 0 {
             let m = sim.metrics();
             writeln!(self.metrics, "{}", m.csv_row())?;
             // Flushed per sample so progress readers (swarm-launch, tests) see it live.
             self.metrics.flush()?;
-            return Ok(Some(m));
+            Some(m)
+        } else {
+            None
+        };
+        if let Some(rec) = self.mcap(sim)? {
+            rec.robots(t, &from_sim::robot_poses(sim))?;
+            if let Some(m) = &sample {
+                rec.metrics(t, &from_sim::metric_values(m));
+            }
         }
-        Ok(None)
+        Ok(sample)
     }
 
     /// Append applied scenario events to `events.csv` (`t,tick,action,destroyed,detail`;
@@ -293,13 +376,24 @@ impl Recorder {
             }
             w.flush()?;
         }
+        if let Some(rec) = self.mcap(sim)? {
+            use fluidswarm_record::mcap::Level;
+            for o in outcomes {
+                rec.event(sim.time(), Level::Info, o.action, &o.detail);
+            }
+            // An event may have removed an obstacle or flattened the ground.
+            draw_world(rec, sim);
+        }
         Ok(())
     }
 
-    /// Flush the CSVs and write `summary.json`.
+    /// Flush the CSVs, finish `run.mcap` and write `summary.json`.
     pub fn finish(mut self, mut summary: Summary, sim: &Sim) -> anyhow::Result<Summary> {
         self.metrics.flush()?;
         self.poses.flush()?;
+        if let Mcap::Open { rec, .. } = std::mem::replace(&mut self.mcap, Mcap::Off) {
+            rec.close()?;
+        }
         if summary.final_metrics.is_none() {
             summary.final_metrics = Some(sim.metrics());
         }
@@ -307,6 +401,16 @@ impl Recorder {
         let json = serde_json::to_string_pretty(&summary)?;
         std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
         Ok(summary)
+    }
+}
+
+/// The obstacles and terrain as they are now.
+fn draw_world(rec: &mut Recording, sim: &Sim) {
+    let t = sim.time();
+    let shapes: Vec<_> = sim.occupancy().shapes().cloned().collect();
+    rec.obstacles(t, &shapes);
+    if let Some(terrain) = sim.terrain() {
+        rec.terrain(t, terrain, &sim.slope_obstacles());
     }
 }
 

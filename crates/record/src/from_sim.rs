@@ -1,7 +1,6 @@
 //! The world's state and frames in the scene's terms.
 
 use fluidswarm_protocol::{MetricsSample, SensorFrame, METRICS_CSV_HEADER};
-use fluidswarm_scenario::Scenario;
 use fluidswarm_world::Sim;
 
 use crate::mcap::RunFacts;
@@ -43,10 +42,10 @@ pub fn metric_values(m: &MetricsSample) -> Vec<f64> {
 }
 
 /// The run's fixed facts: the world's bounds (given, or the terrain's) and the ranges.
-pub fn facts(scenario: &Scenario, sim: &Sim) -> RunFacts {
+pub fn facts(sim: &Sim) -> RunFacts {
     RunFacts {
         bounds: sim.occupancy().bounds(),
-        sensing_radius: scenario.fluid.sensing_radius,
-        comm_radius: scenario.fluid.communication_radius,
+        sensing_radius: sim.sensing_radius(),
+        comm_radius: sim.default_comm_radius(),
     }
 }

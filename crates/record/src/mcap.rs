@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 use fluidswarm_world::geometry::Shape;
 use fluidswarm_world::terrain::Terrain;
-use foxglove::messages::{log, Grid, Log, SceneUpdate};
+use foxglove::messages::{Grid, Log, SceneUpdate};
 use foxglove::{
     Channel, Context, McapCompression, McapWriteOptions, McapWriter, McapWriterHandle,
     PartialMetadata, RawChannel, Schema,
@@ -24,9 +24,14 @@ use serde_json::{json, Map, Value};
 
 use crate::scene::{self, nanos, stamp, RobotPose};
 
-/// Uncompressed bytes per chunk: about a second of a 100-robot run, so a crash loses
-/// about that much of the recording (the CSV files lose at most a tick).
+pub use foxglove::messages::log::Level;
+
+/// Uncompressed bytes per chunk at most (about a second of a 100-robot run).
 pub const CHUNK_BYTES: u64 = 256 * 1024;
+
+/// Sim time between two flushes [s]: the current chunk is finished and written, so a
+/// crash loses at most this much of the recording (the CSV files lose at most a tick).
+pub const FLUSH_EVERY_S: f64 = 1.0;
 
 /// Every topic a recording has, in the order they are created.
 pub mod topics {
@@ -53,6 +58,11 @@ pub enum RecordError {
     #[error("channel {topic}: {source}")]
     Channel {
         topic: &'static str,
+        source: foxglove::FoxgloveError,
+    },
+    #[error("writing {path}: {source}")]
+    Flush {
+        path: PathBuf,
         source: foxglove::FoxgloveError,
     },
     #[error("finishing {path}: {source}")]
@@ -134,6 +144,8 @@ pub struct Recording {
     /// Last known position of each robot (with z), for drawing links.
     positions: BTreeMap<u32, [f64; 3]>,
     metric_fields: Vec<String>,
+    /// Sim time of the last flush (NaN before the first update).
+    flushed_at: f64,
 }
 
 impl std::fmt::Debug for Recording {
@@ -192,6 +204,7 @@ impl Recording {
             facts,
             shown: BTreeSet::new(),
             positions: BTreeMap::new(),
+            flushed_at: f64::NAN,
         })
     }
 
@@ -199,8 +212,9 @@ impl Recording {
         &self.path
     }
 
-    /// The robots after a tick at sim time `t`: bodies, velocity arrows and ranges.
-    pub fn robots(&mut self, t: f64, robots: &[RobotPose]) {
+    /// The robots after a tick at sim time `t`: bodies, velocity arrows and ranges. Every
+    /// [`FLUSH_EVERY_S`] of sim time the chunk so far is written out.
+    pub fn robots(&mut self, t: f64, robots: &[RobotPose]) -> Result<(), RecordError> {
         let now: BTreeSet<u32> = robots.iter().map(|r| r.id).collect();
         let gone: Vec<u32> = self.shown.difference(&now).copied().collect();
         let ts = nanos(t);
@@ -221,6 +235,18 @@ impl Recording {
             .map(|r| (r.id, [r.position[0], r.position[1], r.z]))
             .collect();
         self.shown = now;
+        if self.flushed_at.is_nan() {
+            self.flushed_at = t;
+        } else if t - self.flushed_at >= FLUSH_EVERY_S {
+            self.flushed_at = t;
+            if let Some(w) = &self.writer {
+                w.flush().map_err(|source| RecordError::Flush {
+                    path: self.path.clone(),
+                    source,
+                })?;
+            }
+        }
+        Ok(())
     }
 
     /// The broadcasts the radio delivered in the tick at `t`, (receiver, sender), drawn
@@ -254,7 +280,7 @@ impl Recording {
     }
 
     /// A scenario event, fault or failure seen by the world, shown in the Log panel.
-    pub fn event(&mut self, t: f64, level: log::Level, name: &str, message: &str) {
+    pub fn event(&mut self, t: f64, level: Level, name: &str, message: &str) {
         self.events.log_with_time(
             &Log {
                 timestamp: Some(stamp(t)),
@@ -269,7 +295,7 @@ impl Recording {
     }
 
     /// A process's log line (warning and above) at sim time `t`.
-    pub fn log_line(&mut self, t: f64, level: log::Level, process: &str, message: &str) {
+    pub fn log_line(&mut self, t: f64, level: Level, process: &str, message: &str) {
         self.log.log_with_time(
             &Log {
                 timestamp: Some(stamp(t)),

@@ -41,7 +41,8 @@ fn every_channel_comes_back_with_its_schema_and_messages_at_sim_time() {
     for k in 0..10u32 {
         let t = f64::from(k) * 0.05;
         rec.links(t, &[(0, 1), (1, 0)]);
-        rec.robots(t + 0.05, &[pose(0, 1.0), pose(1, 2.0)]);
+        rec.robots(t + 0.05, &[pose(0, 1.0), pose(1, 2.0)])
+            .expect("robots");
     }
     rec.metrics(0.5, &[0.5, 10.0, 2.0]);
     rec.event(0.25, log::Level::Info, "scenario", "destroyed 1 robots");

@@ -402,6 +402,23 @@ impl Sim {
         &self.occupancy
     }
 
+    /// The terrain's slope-obstacle cells, row-major from the bottom (empty without one).
+    pub fn slope_obstacles(&self) -> Vec<bool> {
+        self.terrain
+            .as_ref()
+            .map_or_else(Vec::new, |t| t.slope_obstacles(self.max_inclination_deg))
+    }
+
+    /// R_s, the obstacle sensor's range [m].
+    pub fn sensing_radius(&self) -> f64 {
+        self.sensing_radius
+    }
+
+    /// R_c of a robot that has not broadcast its own yet [m] (`fluid.communication_radius`).
+    pub fn default_comm_radius(&self) -> f64 {
+        self.default_comm_radius
+    }
+
     /// The terrain, if the world has one.
     pub fn terrain(&self) -> Option<&Terrain> {
         self.terrain.as_ref()
