@@ -28,6 +28,7 @@ pub mod remote;
 pub mod rounds;
 pub mod serve;
 pub mod state;
+pub mod status_view;
 pub mod world_clock;
 
 use std::process::ExitCode;

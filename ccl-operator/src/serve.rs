@@ -47,7 +47,7 @@ pub const REPUBLISH: Duration = Duration::from_secs(1);
 /// world-sim is asked for its snapshot this often.
 pub const WORLD_POLL: Duration = Duration::from_millis(50);
 /// A robot whose output is older than this is not counted as following.
-const HEARD_WITHIN: Duration = Duration::from_secs(2);
+pub(crate) const HEARD_WITHIN: Duration = Duration::from_secs(2);
 
 /// Command line of `ccl-operator serve`.
 #[derive(Debug, Clone, clap::Args)]
