@@ -1,6 +1,6 @@
 //! `ccl-operator console`: an interactive console (history, help, tab completion) that
-//! turns short lines into the API's JSON commands and prints the replies.
-//! [`parse_line`] is the pure part.
+//! turns short lines into the API's JSON commands and prints the replies: `status` as a
+//! summary ([`crate::status_view`]), the others as JSON. [`parse_line`] is the pure part.
 
 use fluidswarm_scenario::parse_point;
 use rustyline::completion::Completer;
@@ -12,8 +12,10 @@ use serde_json::{json, Value};
 /// What one console line asks for.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Line {
-    /// Send this command.
+    /// Send this command, print the reply as JSON.
     Send(Value),
+    /// Send [`status_command`], print the reply's summary.
+    Status,
     Help,
     Quit,
     Empty,
@@ -23,7 +25,7 @@ pub enum Line {
 pub const COMMANDS: &[(&str, &str)] = &[
     (
         "status",
-        "robots alive, applied versions (who lags), last metrics, deployment",
+        "a summary: robots, the set in force and who lags, deployment, guidance, metrics",
     ),
     ("get", "the full parameter set"),
     (
@@ -47,10 +49,18 @@ pub const COMMANDS: &[(&str, &str)] = &[
     ("gas", "compressible (compressibility = gas)"),
     ("liquid", "incompressible (compressibility = liquid)"),
     ("inject", "inject on|off   adaptive deployment"),
-    ("json", "json {...}   send a raw JSON command"),
+    (
+        "json",
+        "json {...}   send a raw JSON command; json status   the raw status reply",
+    ),
     ("help", "this list"),
     ("quit", "leave the console (the swarm keeps running)"),
 ];
+
+/// The API's `status` command, for `status` and `json status`.
+pub fn status_command() -> Value {
+    json!({"cmd": "status"})
+}
 
 fn ids(s: &str) -> Result<Vec<u32>, String> {
     s.split(',')
@@ -136,11 +146,13 @@ pub fn parse_line(line: &str) -> Result<Line, String> {
     match head {
         "help" | "?" => Ok(Line::Help),
         "quit" | "exit" => Ok(Line::Quit),
-        "status" => send(json!({"cmd": "status"})),
+        "status" => Ok(Line::Status),
         "get" => send(json!({"cmd": "get"})),
+        // The whole reply, as `send` prints it, for what the summary leaves out.
+        "json" if tail.trim() == "status" => send(status_command()),
         "json" => serde_json::from_str(tail)
             .map(Line::Send)
-            .map_err(|e| format!("not JSON: {e}")),
+            .map_err(|e| format!("not JSON (or `json status`): {e}")),
         "gas" | "liquid" => send(json!({"cmd": "set", "param": "compressibility", "value": head})),
         "inject" => match words.as_slice() {
             ["on"] => send(json!({"cmd": "inject", "on": true})),
@@ -256,6 +268,7 @@ pub fn complete(line: &str, pos: usize) -> (usize, Vec<String>) {
             p
         }
         ["inject"] => vec!["on".into(), "off".into()],
+        ["json"] => vec!["status".into()],
         ["set", "compressibility"] => vec!["gas".into(), "liquid".into(), "liquid_linear".into()],
         ["set", "flow"] => ["inviscid", "friction", "stress", "both"]
             .map(String::from)
@@ -303,7 +316,10 @@ mod tests {
 
     #[test]
     fn lines_become_api_commands() {
-        assert_eq!(sent("status"), json!({"cmd": "status"}));
+        assert_eq!(parse_line("status"), Ok(Line::Status));
+        assert_eq!(sent("json status"), json!({"cmd": "status"}));
+        assert_eq!(sent(" json  status "), json!({"cmd": "status"}));
+        assert_eq!(sent(r#"json {"cmd":"status"}"#), json!({"cmd": "status"}));
         assert_eq!(
             sent("set gas_constant 0.5"),
             json!({"cmd": "set", "param": "gas_constant", "value": 0.5})
@@ -356,6 +372,8 @@ mod tests {
             "inject maybe",
             "set mass 1 robots a",
             "json {",
+            "json statu",
+            "json status now",
         ] {
             assert!(parse_line(bad).is_err(), "{bad}");
         }
@@ -373,5 +391,21 @@ mod tests {
         assert!(complete("set compressibility l", 21)
             .1
             .contains(&"liquid".to_string()));
+        assert_eq!(complete("json s", 6), (5, vec!["status".to_string()]));
+    }
+
+    #[test]
+    fn help_names_the_raw_status_reply() {
+        let help = help();
+        assert!(
+            help.lines().any(|l| l
+                == "  json        json {...}   send a raw JSON command; json status   the raw status reply"),
+            "{help}"
+        );
+        assert!(
+            help.lines()
+                .any(|l| l.starts_with("  status      a summary: ")),
+            "{help}"
+        );
     }
 }

@@ -15,7 +15,8 @@
 //!   [`quorum`] (robots that run a newer set than its state);
 //! - its JSON command API on `ccl/command` ([`fluidswarm_protocol::CclCommand`]) is open
 //!   to any zenoh client ([`client`]; docs/operator.md);
-//! - `ccl-operator console` ([`console`]) and `ccl-operator send '<json>'` use it.
+//! - `ccl-operator console` ([`console`]; `status` as a summary, [`status_view`]) and
+//!   `ccl-operator send '<json>'` use it.
 
 pub mod children;
 pub mod client;
@@ -173,20 +174,24 @@ fn console(bus: &BusArgs) -> anyhow::Result<()> {
             Err(e) => return Err(anyhow!("reading a line: {e}")),
         };
         let _ = editor.add_history_entry(line.as_str());
-        match parse_line(&line) {
-            Ok(Line::Empty) => {}
-            Ok(Line::Help) => print!("{}", console::help()),
-            Ok(Line::Quit) => break,
-            Ok(Line::Send(cmd)) => {
-                match rt.block_on(client::request(&session, &keys, &cmd.to_string())) {
-                    Ok(reply) => println!(
-                        "{}",
-                        serde_json::to_string_pretty(&reply).unwrap_or_else(|_| reply.to_string())
-                    ),
-                    Err(e) => println!("error: {e:#}"),
+        let (cmd, show): (serde_json::Value, fn(&serde_json::Value) -> String) =
+            match parse_line(&line) {
+                Ok(Line::Empty) => continue,
+                Ok(Line::Help) => {
+                    print!("{}", console::help());
+                    continue;
                 }
-            }
-            Err(e) => println!("error: {e}"),
+                Ok(Line::Quit) => break,
+                Ok(Line::Send(cmd)) => (cmd, pretty_json),
+                Ok(Line::Status) => (console::status_command(), status_view::summary),
+                Err(e) => {
+                    println!("error: {e}");
+                    continue;
+                }
+            };
+        match rt.block_on(client::request(&session, &keys, &cmd.to_string())) {
+            Ok(reply) => println!("{}", show(&reply)),
+            Err(e) => println!("error: {e:#}"),
         }
     }
     if let Some(h) = &history {
@@ -194,4 +199,8 @@ fn console(bus: &BusArgs) -> anyhow::Result<()> {
     }
     let _ = rt.block_on(async { session.close().await });
     Ok(())
+}
+
+fn pretty_json(v: &serde_json::Value) -> String {
+    serde_json::to_string_pretty(v).unwrap_or_else(|_| v.to_string())
 }
