@@ -412,6 +412,16 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             );
         }
     }
+    // Every process has exited: their warnings go into the recording, on sim time.
+    if !args.no_mcap {
+        match fluidswarm_record::logs::merge_run_logs(&dir, &setup.logs) {
+            Ok(n) if n > 0 && !args.quiet => {
+                eprintln!("{n} warning lines of the processes' logs merged into run.mcap")
+            }
+            Ok(_) => {}
+            Err(e) => eprintln!("warning: merging the logs into run.mcap: {e}"),
+        }
+    }
     end_report(&dir);
     Ok((dir, summary))
 }

@@ -136,6 +136,28 @@ fn a_lockstep_bus_run_and_the_oracle_record_the_same_scene_and_python_reads_it_a
         );
     }
 
+    // swarm-launch merged every warning of the processes' logs into the recording.
+    let mut warnings = 0;
+    for e in std::fs::read_dir(bus.join("logs"))
+        .expect("logs/")
+        .flatten()
+    {
+        let text = std::fs::read_to_string(e.path()).unwrap_or_default();
+        warnings += text
+            .lines()
+            .filter(|l| matches!(l.split_whitespace().nth(1), Some("WARN" | "ERROR")))
+            .count();
+    }
+    assert!(
+        warnings > 0,
+        "a bus run logs some warning (zenoh's gossip notice)"
+    );
+    assert_eq!(
+        b.get("/log").map_or(0, Vec::len),
+        warnings,
+        "one /log message per line"
+    );
+
     if !python_has_mcap() {
         return;
     }

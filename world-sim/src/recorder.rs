@@ -179,7 +179,7 @@ enum Mcap {
     Off,
     Pending,
     Open {
-        rec: Recording,
+        rec: Box<Recording>,
         /// The parameter set last recorded as in force.
         params: Option<ParamStamp>,
     },
@@ -286,7 +286,10 @@ impl Recorder {
             let mut rec =
                 Recording::create(&path, from_sim::facts(sim), &from_sim::metric_fields())?;
             draw_world(&mut rec, sim);
-            self.mcap = Mcap::Open { rec, params: None };
+            self.mcap = Mcap::Open {
+                rec: Box::new(rec),
+                params: None,
+            };
         }
         Ok(match &mut self.mcap {
             Mcap::Open { rec, .. } => Some(rec),
@@ -335,7 +338,7 @@ impl Recorder {
         }
         // Per tick: a killed world-sim loses at most the tick it was writing.
         self.poses.flush()?;
-        let sample = if sim.tick() % self.metrics_every_ticks == 0 {
+        let sample = if sim.tick().is_multiple_of(self.metrics_every_ticks) {
             let m = sim.metrics();
             writeln!(self.metrics, "{}", m.csv_row())?;
             // Flushed per sample so progress readers (swarm-launch, tests) see it live.

@@ -5,6 +5,7 @@
 //!   the recording and a live view.
 //! - [`mcap`]: `run.mcap`, written by world-sim (bus runs) and by the in-process oracle,
 //!   with sim-time log times.
+//! - [`logs`]: process warnings merged into a finished recording on `/log`.
 //! - [`from_sim`]: what a [`fluidswarm_world::Sim`] and its frames hold, in the scene's
 //!   terms.
 //!
@@ -12,6 +13,7 @@
 //! ("Foxglove").
 
 pub mod from_sim;
+pub mod logs;
 pub mod mcap;
 pub mod scene;
 

@@ -45,6 +45,7 @@ pub mod topics {
     pub const PARAMS: &str = "/ccl/params";
     pub const APPLIED: &str = "/robots/applied";
     pub const LOG: &str = "/log";
+    pub const CLOCK: &str = "/sim/clock";
 }
 
 /// What went wrong creating or closing a recording.
@@ -139,6 +140,9 @@ pub struct Recording {
     params: Arc<RawChannel>,
     applied: Arc<RawChannel>,
     log: Channel<Log>,
+    /// Wall time against sim time, to place process logs (written in wall time) on the
+    /// sim-time axis ([`crate::logs`]).
+    clock: Arc<RawChannel>,
     /// Robots drawn by the last update, to delete the ones that left.
     shown: BTreeSet<u32>,
     /// Last known position of each robot (with z), for drawing links.
@@ -198,6 +202,7 @@ impl Recording {
                 &["id", "epoch", "version"],
             )?,
             log: typed(topics::LOG).build(),
+            clock: json_channel(&ctx, topics::CLOCK, "fluidswarm.Clock", &["wall_unix_ns"])?,
             metric_fields: metric_fields.iter().map(|s| s.to_string()).collect(),
             _ctx: ctx,
             writer: Some(writer),
@@ -237,8 +242,10 @@ impl Recording {
         self.shown = now;
         if self.flushed_at.is_nan() {
             self.flushed_at = t;
+            self.wall_clock(t);
         } else if t - self.flushed_at >= FLUSH_EVERY_S {
             self.flushed_at = t;
+            self.wall_clock(t);
             if let Some(w) = &self.writer {
                 w.flush().map_err(|source| RecordError::Flush {
                     path: self.path.clone(),
@@ -325,6 +332,14 @@ impl Recording {
             t,
             &json!({"id": id, "epoch": epoch, "version": version}),
         );
+    }
+
+    /// The wall time now, logged at sim time `t`.
+    fn wall_clock(&self, t: f64) {
+        let wall = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        self.log_json(&self.clock, t, &json!({ "wall_unix_ns": wall }));
     }
 
     fn log_json(&self, channel: &RawChannel, t: f64, v: &Value) {

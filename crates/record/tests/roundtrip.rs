@@ -126,3 +126,68 @@ fn a_resume_writes_the_next_segment_and_leaves_the_first_alone() {
         b"first"
     );
 }
+
+#[test]
+fn process_warnings_are_merged_on_the_log_topic_and_nothing_else_changes() {
+    use fluidswarm_record::logs;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = segment_path(dir.path());
+    let mut rec = Recording::create(&path, facts(), &["t"]).expect("create");
+    for k in 0..=60u32 {
+        rec.robots(f64::from(k) * 0.05, &[pose(0, 1.0)])
+            .expect("robots");
+    }
+    rec.close().expect("close");
+    let before = mcap::MessageStream::new(&std::fs::read(&path).expect("read"))
+        .expect("stream")
+        .count();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .expect("after 1970")
+        .as_nanos() as u64;
+    let logs_dir = dir.path().join("logs");
+    std::fs::create_dir(&logs_dir).expect("logs");
+    // Written the way tracing writes, at the wall time the recording was made.
+    let secs = now / 1_000_000_000;
+    let stamp = std::process::Command::new("date")
+        .args([
+            "-u",
+            "-d",
+            &format!("@{secs}"),
+            "+%Y-%m-%dT%H:%M:%S.000000Z",
+        ])
+        .output()
+        .expect("date");
+    let stamp = String::from_utf8_lossy(&stamp.stdout).trim().to_string();
+    std::fs::write(
+        logs_dir.join("robot-1.log"),
+        format!("{stamp}  INFO robot_node: joined\n{stamp}  WARN robot_node: late frame\n"),
+    )
+    .expect("log");
+    assert_eq!(
+        logs::merge_run_logs(dir.path(), &logs_dir).expect("merge"),
+        1
+    );
+
+    let bytes = std::fs::read(&path).expect("read");
+    let all: Vec<_> = mcap::MessageStream::new(&bytes)
+        .expect("stream")
+        .map(|m| m.expect("message"))
+        .collect();
+    assert_eq!(all.len(), before + 1);
+    let log: Vec<_> = all
+        .iter()
+        .filter(|m| m.channel.topic == topics::LOG)
+        .collect();
+    assert_eq!(log.len(), 1);
+    assert_eq!(
+        log[0].channel.schema.as_ref().map(|s| s.name.as_str()),
+        Some("foxglove.Log")
+    );
+    assert!(log[0].log_time <= 3_000_000_000, "{}", log[0].log_time);
+    let text = String::from_utf8_lossy(&log[0].data);
+    assert!(
+        text.contains("late frame") && text.contains("robot-1"),
+        "{text}"
+    );
+}
