@@ -1,6 +1,7 @@
 //! `swarm-launch report DIR` and `swarm-launch compare DIR…`: PNG plots of a run
 //! directory, drawn with plotters' bitmap backend and a font shipped in the binary
-//! (DejaVu Sans Mono, `launch/assets/`), so they work on a machine without fonts.
+//! (DejaVu Sans Mono, [`fluidswarm_animate::world_view::font`]), so they work on a
+//! machine without fonts.
 //!
 //! `report` writes into `DIR/report/`:
 //! - `coverage.png`, `robots.png`, `speed.png` — coverage [m²], robot count, mean speed
@@ -19,32 +20,18 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 use anyhow::{anyhow, bail, Context};
+use fluidswarm_animate::world_view::{font, world_pixels};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::Sim;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 /// Size of the time plots [px].
 pub const PLOT_SIZE: (u32, u32) = (800, 480);
 /// Longest side of a snapshot [px].
 pub const SNAPSHOT_MAX: u32 = 900;
-
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
-
-/// Register the shipped font as "sans-serif" once.
-fn font() -> anyhow::Result<()> {
-    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
-    DONE.get_or_init(|| {
-        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
-            .map_err(|_| "the shipped font cannot be parsed".to_string())
-    })
-    .clone()
-    .map_err(|e| anyhow!(e))
-}
 
 /// A CSV of numbers with a header (one reader for reports and experiments).
 pub use fluidswarm_experiments::run::Table;
@@ -523,7 +510,8 @@ fn snapshot(
     save_png(path, &buf, size)
 }
 
-/// Background: ground height as shading, obstacles dark.
+/// Background: the world as every picture of a run shows it
+/// ([`fluidswarm_animate::world_view`]).
 fn draw_world(
     chart: &ChartContext<
         BitMapBackend,
@@ -533,31 +521,11 @@ fn draw_world(
 ) -> anyhow::Result<()> {
     let area: &DrawingArea<BitMapBackend, Shift> = &chart.plotting_area().strip_coord_spec();
     let (xr, yr) = chart.plotting_area().get_pixel_range();
-    let b = sim.occupancy().bounds();
     let (pw, ph) = ((xr.end - xr.start).max(1), (yr.end - yr.start).max(1));
-    let zmax = sim.terrain().map_or(0.0, |t| {
-        let mut m: f64 = 0.0;
-        for j in 0..t.height() {
-            for i in 0..t.width() {
-                m = m.max(t.cell_z(i, j));
-            }
-        }
-        m
-    });
-    for py in 0..ph {
-        for px in 0..pw {
-            let x = b[0] + (f64::from(px) + 0.5) / f64::from(pw) * (b[2] - b[0]);
-            let y = b[3] - (f64::from(py) + 0.5) / f64::from(ph) * (b[3] - b[1]);
-            let color = if sim.occupancy().blocked_at([x, y]) {
-                RGBColor(70, 70, 70)
-            } else {
-                let z = sim.terrain().map_or(0.0, |t| t.height_at([x, y]));
-                let shade = if zmax > 0.0 { z / zmax } else { 0.0 };
-                let v = (245.0 - 90.0 * shade).round() as u8;
-                RGBColor(v, v, (f64::from(v) * 0.97) as u8)
-            };
-            area.draw_pixel((px, py), &color).map_err(draw_err)?;
-        }
+    let pixels = world_pixels(sim, pw as u32, ph as u32);
+    for (i, color) in pixels.iter().enumerate() {
+        let (px, py) = (i as i32 % pw, i as i32 / pw);
+        area.draw_pixel((px, py), color).map_err(draw_err)?;
     }
     Ok(())
 }
