@@ -7,6 +7,8 @@
 //! - `swarm-launch run --in-process SCENARIO` runs the same world model and robot logic in
 //!   one process without the bus: the test oracle ([`inprocess`]).
 //! - `swarm-launch check SCENARIO` only validates.
+//! - `swarm-launch animate DIR` draws a run directory as `DIR/animation.gif`
+//!   ([`fluidswarm_animate`]; `run --animate` does it at the end of the run).
 //! - `swarm-launch experiments [--docs docs/experiments.md]` re-runs every thesis
 //!   experiment and checks it ([`experiments`]).
 //! - Every bus run also starts `ccl-operator serve` (after world-sim listens, before the
@@ -15,6 +17,7 @@
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
 pub mod access;
+pub mod animate;
 pub mod bench;
 pub mod experiments;
 pub mod faults;
@@ -75,6 +78,9 @@ pub enum Command {
         #[arg(long, value_delimiter = ',', value_name = "T,...")]
         at: Vec<f64>,
     },
+    /// Draw a run directory as an animated GIF (DIR/animation.gif): the swarm over the
+    /// terrain with trails, one frame per 0.5 s of sim time.
+    Animate(animate::AnimateArgs),
     /// Overlay one metric of several runs in one PNG.
     Compare {
         /// Run directories.
@@ -151,6 +157,10 @@ pub struct RunArgs {
     /// Snapshot times [s] for the report, besides the end (comma-separated).
     #[arg(long, value_delimiter = ',', value_name = "T,...")]
     pub at: Vec<f64>,
+    /// Also draw the run as DIR/animation.gif at the end (after the report; see
+    /// `swarm-launch animate` for other options).
+    #[arg(long)]
+    pub animate: bool,
     #[command(flatten)]
     pub access: access::AccessArgs,
 }
@@ -212,6 +222,9 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     let end_report = |dir: &Path| {
         if !args.no_report {
             end_report(dir, &args.at, args.quiet);
+        }
+        if args.animate {
+            animate::end_animation(dir, args.quiet);
         }
     };
 

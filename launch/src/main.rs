@@ -104,6 +104,13 @@ fn main() -> ExitCode {
                 ExitCode::FAILURE
             }
         },
+        Command::Animate(args) => match swarm_launch::animate::command(&args) {
+            Ok(a) => {
+                println!("{}", swarm_launch::animate::describe(&a));
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        },
         Command::Compare { dirs, metric, out } => {
             match swarm_launch::report::compare(&dirs, &metric, &out) {
                 Ok(()) => {

@@ -325,6 +325,7 @@ pub async fn run(args: SoakArgs, shutdown: Shutdown) -> anyhow::Result<SoakRepor
         bin_dir: args.bin_dir.clone(),
         no_report: false,
         at: Vec::new(),
+        animate: false,
         access: Default::default(),
     };
     let (dir, summary) = crate::run(run_args, shutdown).await?;

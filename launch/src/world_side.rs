@@ -252,6 +252,9 @@ pub struct WorldArgs {
     /// Do not draw the report at the end of the run.
     #[arg(long)]
     pub no_report: bool,
+    /// Also draw the run as DIR/animation.gif at the end (after the report).
+    #[arg(long)]
+    pub animate: bool,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -348,6 +351,9 @@ pub async fn world(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<(PathB
     }
     if !args.no_report {
         crate::end_report(&setup.dir, &[], args.quiet);
+    }
+    if args.animate {
+        crate::animate::end_animation(&setup.dir, args.quiet);
     }
     Ok((setup.dir, summary))
 }

@@ -148,6 +148,73 @@ fn short_runs_write_the_run_directory_and_a_report_of_valid_pngs() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("metrics.csv"));
 }
 
+/// Frames and size of a GIF, composited as a viewer shows them.
+fn gif_frames(path: &Path) -> Vec<image::RgbaImage> {
+    use image::AnimationDecoder;
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    image::codecs::gif::GifDecoder::new(std::io::BufReader::new(file))
+        .unwrap_or_else(|e| panic!("{} is not a GIF: {e}", path.display()))
+        .into_frames()
+        .collect_frames()
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .into_iter()
+        .map(|f| f.into_buffer())
+        .collect()
+}
+
+#[test]
+fn run_animate_and_swarm_launch_animate_write_the_gif() {
+    let dir = scratch("experiments-animate");
+    let out = dir.join("spread");
+    let o = launch(&[
+        "run",
+        "--in-process",
+        "--quiet",
+        "--no-report",
+        "--animate",
+        &scenario("fig16-spread-rd1.0.toml").display().to_string(),
+        "--set",
+        "duration=2",
+        "--out",
+        &out.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // 2 s at one frame per 0.5 s, 560 px on the long side, the 20 robots drawn.
+    let frames = gif_frames(&out.join("animation.gif"));
+    assert_eq!(frames.len(), 5);
+    assert_eq!(frames[0].width().max(frames[0].height()), 560);
+    let red = frames[4]
+        .pixels()
+        .filter(|p| p.0[..3] == fluidswarm_animate::ROBOT)
+        .count();
+    assert!(red > 20 * 4, "robots drawn: {red} red pixels");
+    assert!(!out.join("report").exists(), "--no-report draws none");
+
+    let gif = dir.join("small.gif");
+    let o = launch(&[
+        "animate",
+        &out.display().to_string(),
+        "--every",
+        "1",
+        "--size",
+        "300",
+        "--out",
+        &gif.display().to_string(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("3 frames"));
+    let frames = gif_frames(&gif);
+    assert_eq!(frames.len(), 3);
+    assert_eq!(frames[0].width().max(frames[0].height()), 300);
+
+    // Not a run: the error names the file it needs.
+    std::fs::remove_file(out.join("poses.csv")).expect("rm");
+    let o = launch(&["animate", &out.display().to_string()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("poses.csv"), "{err}");
+}
+
 #[test]
 fn bad_event_and_terrain_entries_are_refused_naming_them() {
     // (Misspelt top-level keys and unknown enum values elsewhere: distributed.rs.)
