@@ -1,13 +1,15 @@
 //! `swarm-launch experiments`: re-run every thesis experiment in-process (the oracle a
 //! lockstep bus run equals), evaluate its checks ([`fluidswarm_experiments::catalog`]),
-//! and rewrite the results table and figures of docs/experiments.md, so the document
-//! cannot drift from the code.
+//! and rewrite the results table, figures and animations of docs/experiments.md, so the
+//! document cannot drift from the code.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_experiments::{catalog, table, Check, Experiment, Run, Runs, END_SNAPSHOT};
+use fluidswarm_experiments::{
+    catalog, table, Check, Experiment, Run, Runs, ANIMATION, END_SNAPSHOT,
+};
 use fluidswarm_scenario::Scenario;
 
 /// Command line of `swarm-launch experiments`.
@@ -22,8 +24,8 @@ pub struct ExperimentsArgs {
     /// Directory of the scenario files.
     #[arg(long, value_name = "DIR", default_value = "launch/scenarios")]
     pub scenarios: PathBuf,
-    /// Rewrite this document's results table (between its markers) and copy the figures
-    /// next to it into `img/`.
+    /// Rewrite this document's results table (between its markers) and write the figures
+    /// and animations next to it into `img/`.
     #[arg(long, value_name = "FILE")]
     pub docs: Option<PathBuf>,
 }
@@ -101,6 +103,16 @@ fn run_one(scenario: &Path, dir: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The document's animations: smaller than `swarm-launch animate`'s default, so each
+/// stays around a megabyte; still one frame per 0.5 s.
+fn doc_animation(out: PathBuf) -> fluidswarm_animate::Options {
+    fluidswarm_animate::Options {
+        size: 480,
+        out: Some(out),
+        ..fluidswarm_animate::Options::default()
+    }
+}
+
 fn write_docs(
     args: &ExperimentsArgs,
     doc: &Path,
@@ -120,13 +132,19 @@ fn write_docs(
             }
         }
         for f in e.figures {
+            let to = img.join(f.name);
+            if f.file == ANIMATION {
+                let dir = args.out.join(f.scenario);
+                fluidswarm_animate::animate(&dir, &doc_animation(to))
+                    .with_context(|| format!("animating {}", f.scenario))?;
+                continue;
+            }
             let report = args.out.join(f.scenario).join("report");
             let from = if f.file == END_SNAPSHOT {
                 last_snapshot(&report)?
             } else {
                 report.join(f.file)
             };
-            let to = img.join(f.name);
             std::fs::copy(&from, &to)
                 .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
         }

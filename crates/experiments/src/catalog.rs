@@ -9,10 +9,13 @@ use crate::{Check, Runs};
 
 /// The `file` of a [`Figure`] that is the run's last snapshot, whatever its duration.
 pub const END_SNAPSHOT: &str = "snapshot-end.png";
+/// The `file` of a [`Figure`] that is the run animated (`swarm-launch animate`), drawn
+/// smaller for the document.
+pub const ANIMATION: &str = "animation.gif";
 
 /// A figure of docs/experiments.md drawn from one run: `swarm-launch report` writes
 /// `report/<file>` in the run directory (snapshots from `at`; [`END_SNAPSHOT`] for the
-/// last one), copied to `docs/img/<name>`.
+/// last one), copied to `docs/img/<name>`; [`ANIMATION`] is drawn to `docs/img/<name>`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Figure {
     pub scenario: &'static str,
@@ -690,6 +693,8 @@ pub fn catalog() -> Vec<Experiment> {
             figures: &[
                 Figure { scenario: "fig20-compressible-corridor", file: "snapshot-12.0.png", name: "fig20-compressible-t12.png" },
                 Figure { scenario: "fig20-incompressible-corridor", file: "snapshot-12.0.png", name: "fig20-incompressible-t12.png" },
+                Figure { scenario: "fig20-compressible-corridor", file: ANIMATION, name: "fig20-compressible.gif" },
+                Figure { scenario: "fig20-incompressible-corridor", file: ANIMATION, name: "fig20-incompressible.gif" },
             ],
             checks: fig20,
         },
@@ -720,6 +725,7 @@ pub fn catalog() -> Vec<Experiment> {
             figures: &[
                 Figure { scenario: "sim1.1-deployment", file: END_SNAPSHOT, name: "sim1.1-end.png" },
                 Figure { scenario: "sim1.1-deployment", file: "coverage_vs_robots.png", name: "sim1.1-coverage-vs-robots.png" },
+                Figure { scenario: "sim1.1-deployment", file: ANIMATION, name: "sim1.1.gif" },
             ],
             checks: sim11,
         },
@@ -750,6 +756,7 @@ pub fn catalog() -> Vec<Experiment> {
             figures: &[
                 Figure { scenario: "sim2.1-navigation", file: "snapshot-15.0.png", name: "sim2.1-t15.png" },
                 Figure { scenario: "sim2.1-navigation", file: END_SNAPSHOT, name: "sim2.1-end.png" },
+                Figure { scenario: "sim2.1-navigation", file: ANIMATION, name: "sim2.1.gif" },
             ],
             checks: sim21,
         },

@@ -14,7 +14,7 @@ pub mod run;
 pub mod stats;
 pub mod table;
 
-pub use catalog::{catalog, Experiment, Figure, END_SNAPSHOT};
+pub use catalog::{catalog, Experiment, Figure, ANIMATION, END_SNAPSHOT};
 pub use run::Run;
 
 /// One statistic of one experiment, with the band it must lie in.
