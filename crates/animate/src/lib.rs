@@ -21,9 +21,9 @@
 //! ## Size
 //!
 //! [`Options::size`] pixels on the long side (default 560); one global palette and
-//! frames holding only the pixels that changed ([`encode`]) keep a 90 s, 137-robot run
-//! around a megabyte. `poses.csv` is streamed one tick at a time ([`record`]), so the
-//! length of a run costs time, not memory.
+//! frames holding only the pixels that changed ([`encode`]) keep Sim 1.1 (90 s, 80
+//! robots) under a megabyte. `poses.csv` is streamed one tick at a time ([`record`]), so
+//! the length of a run costs time, not memory.
 
 pub mod encode;
 pub mod record;
