@@ -326,6 +326,7 @@ pub async fn run(args: SoakArgs, shutdown: Shutdown) -> anyhow::Result<SoakRepor
         no_report: false,
         no_mcap: false,
         at: Vec::new(),
+        animate: false,
         access: Default::default(),
     };
     let (dir, summary) = crate::run(run_args, shutdown).await?;

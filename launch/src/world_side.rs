@@ -263,6 +263,9 @@ pub struct WorldArgs {
     /// Do not record `run.mcap` (the CSV files are always written).
     #[arg(long)]
     pub no_mcap: bool,
+    /// Also draw the run as DIR/animation.gif at the end (after the report).
+    #[arg(long)]
+    pub animate: bool,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -356,6 +359,9 @@ pub async fn world(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<(PathB
     }
     if !args.no_report {
         crate::end_report(&setup.dir, &[], args.quiet);
+    }
+    if args.animate {
+        crate::animate::end_animation(&setup.dir, args.quiet);
     }
     Ok((setup.dir, summary))
 }
