@@ -44,8 +44,8 @@ use fluidswarm_bus::{
     decode_payload, open_configured, session_config, size_hub, BusArgs, RejectLog, Role, Shutdown,
 };
 use fluidswarm_protocol::{
-    encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, RobotOutput, RunEnd,
-    SensorFrame, Stop, WorldState,
+    encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, PoseEntry, RobotOutput,
+    RunEnd, SensorFrame, Stop, TelemetryPoses, WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -68,6 +68,9 @@ pub const MAX_ROUND_GAP_TICKS: u64 = 20;
 
 /// At most this many reasons for irreproducibility are kept for the summary.
 const MAX_REASONS: usize = 16;
+/// Shortest wall time between two `telemetry/poses` (20 Hz at most; every tick when the
+/// ticks are slower).
+pub const POSES_EVERY: Duration = Duration::from_millis(50);
 
 /// At most this many queued messages are taken in one drain between ticks: a flood
 /// must not keep the clock from ticking.
@@ -256,6 +259,11 @@ struct World<'s> {
     reasons: Vec<String>,
     frame_pubs: BTreeMap<u32, zenoh::pubsub::Publisher<'s>>,
     metrics_pub: zenoh::pubsub::Publisher<'s>,
+    /// `telemetry/poses`, at most every [`POSES_EVERY`] of wall time.
+    poses_pub: zenoh::pubsub::Publisher<'s>,
+    poses_sent_at: Option<Instant>,
+    /// The (receiver, sender) pairs of the frames last sent: the links of the next tick.
+    links: Vec<(u32, u32)>,
     /// Robots whose liveliness token is up.
     alive: BTreeSet<u32>,
     /// Spawn pose each alive-or-announced robot asked for.
@@ -349,6 +357,13 @@ impl<'s> World<'s> {
             .priority(Priority::DataLow)
             .await
             .map_err(zerr)?;
+        // A live view only: lost or late poses are replaced by the next ones.
+        let poses_pub = session
+            .declare_publisher(keys.telemetry_poses())
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::DataLow)
+            .await
+            .map_err(zerr)?;
         let snapshot = Arc::new(Mutex::new(WorldState {
             dt: scenario.dt,
             ..Default::default()
@@ -375,6 +390,9 @@ impl<'s> World<'s> {
             reasons: Vec::new(),
             frame_pubs: BTreeMap::new(),
             metrics_pub,
+            poses_pub,
+            poses_sent_at: None,
+            links: Vec::new(),
             alive: BTreeSet::new(),
             hellos: BTreeMap::new(),
             failed: BTreeSet::new(),
@@ -730,6 +748,37 @@ impl<'s> World<'s> {
         }
     }
 
+    /// The bodies and last links on `telemetry/poses`, unless poses went out less than
+    /// [`POSES_EVERY`] ago (wall time: a fast lockstep run is not drawn at 1000 Hz).
+    async fn publish_poses(&mut self) {
+        let now = Instant::now();
+        if self
+            .poses_sent_at
+            .is_some_and(|t| now.saturating_duration_since(t) < POSES_EVERY)
+        {
+            return;
+        }
+        self.poses_sent_at = Some(now);
+        let robots = fluidswarm_record::from_sim::robot_poses(&self.sim)
+            .into_iter()
+            .map(|r| PoseEntry {
+                id: r.id,
+                position: r.position,
+                z: r.z,
+                velocity: r.velocity,
+            })
+            .collect();
+        let m = TelemetryPoses::new(
+            self.sim.tick(),
+            self.sim.time(),
+            robots,
+            self.links.clone(),
+        );
+        if let Err(e) = self.poses_pub.put(encode(&m)).await {
+            warn!("publishing poses: {e}");
+        }
+    }
+
     /// Whether robot `id` may get a body now. In lockstep with the CCL, joins are part of
     /// the replayable run: the scenario's own ids, and those a CCL round admitted.
     fn may_join(&self, id: u32) -> bool {
@@ -872,7 +921,7 @@ impl<'s> World<'s> {
     }
 
     /// Record the state after a tick, publishing the metrics sample when one is taken.
-    async fn record(&self, recorder: &mut Recorder) -> anyhow::Result<()> {
+    async fn record(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
         let state = self.sim.state();
         if let Ok(mut s) = self.snapshot.lock() {
             *s = state;
@@ -880,6 +929,7 @@ impl<'s> World<'s> {
         if let Some(m) = recorder.record(&self.sim)? {
             self.publish_metrics(&m).await;
         }
+        self.publish_poses().await;
         Ok(())
     }
 
@@ -961,6 +1011,7 @@ impl<'s> World<'s> {
                 recorder.record_params(&self.sim, stamp)?;
             }
             recorder.record_frames(&self.sim, &frames)?;
+            self.links = fluidswarm_record::from_sim::heard(&frames);
             let tick = self.sim.tick();
             let mut waiting: BTreeSet<u32> = frames
                 .iter()
@@ -1083,6 +1134,7 @@ impl<'s> World<'s> {
             if self.sim.tick() < total_ticks {
                 let frames = self.sim.frames();
                 recorder.record_frames(&self.sim, &frames)?;
+                self.links = fluidswarm_record::from_sim::heard(&frames);
                 self.clock.lap(Part::Frames);
                 self.publish_frames(&frames).await;
                 self.clock.lap(Part::Publish);

@@ -176,6 +176,12 @@ impl Keys {
         format!("{}/telemetry/metrics", self.prefix)
     }
 
+    /// `…/telemetry/poses`: world-sim → outside tools, [`crate::TelemetryPoses`]
+    /// (postcard): the bodies and radio links, at most 20 times a second.
+    pub fn telemetry_poses(&self) -> String {
+        format!("{}/telemetry/poses", self.prefix)
+    }
+
     /// The robot id in a key `fluidswarm/<run>/robot/<id>/<leaf…>` of *this* run; `None`
     /// for a key of another run, another topic, or an id that is not a plain decimal u32.
     pub fn robot_id(&self, key: &str) -> Option<u32> {
@@ -221,6 +227,7 @@ mod tests {
             k.telemetry_metrics(),
             "fluidswarm/run_1-a/telemetry/metrics"
         );
+        assert_eq!(k.telemetry_poses(), "fluidswarm/run_1-a/telemetry/poses");
     }
 
     #[test]

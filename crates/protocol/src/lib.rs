@@ -4,7 +4,8 @@
 //! environment and the radio) and to the CCL only over zenoh. This crate is what those
 //! processes agree on, and nothing else: key expressions ([`Keys`]), typed messages
 //! ([`Hello`], [`SensorFrame`], [`RobotOutput`], [`ParamSet`], [`RunEnd`],
-//! [`CclRound`], [`CclDecision`], [`DeployRequest`], [`DeployReply`], [`MetricsSample`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
+//! [`CclRound`], [`CclDecision`], [`DeployRequest`], [`DeployReply`], [`MetricsSample`],
+//! [`TelemetryPoses`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
 //! is given. It is pure: no zenoh, no I/O, no clock — so it can be tested byte by byte.
 //!
 //! The messages carry the Fluid Dynamics Layer's own types ([`fluidswarm_fdl::Neighbor`],
@@ -27,6 +28,7 @@ mod messages;
 mod metrics;
 mod round;
 mod stop;
+mod telemetry;
 
 pub use access::{Grant, Role};
 pub use ccl::{
@@ -47,6 +49,7 @@ pub use messages::{
 pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
 pub use round::{Admission, CclDecision, CclRound, MAX_ADMISSIONS};
 pub use stop::Stop;
+pub use telemetry::{PoseEntry, TelemetryPoses, MAX_POSE_LINKS, MAX_POSE_ROBOTS};
 
 /// Version of the wire format; the first field of every control-path message.
 ///
@@ -60,4 +63,6 @@ pub use stop::Stop;
 /// 3: adaptive deployment across hosts — `DeployRequest` and `DeployReply` on
 /// `host/<name>/deploy`, and the host agent's role; `Applied` on `robot/<id>/applied`
 /// (the CCL no longer subscribes to every output).
-pub const PROTOCOL_VERSION: u16 = 3;
+///
+/// 4: `TelemetryPoses` on `telemetry/poses`, the bodies and radio links for a live view.
+pub const PROTOCOL_VERSION: u16 = 4;
