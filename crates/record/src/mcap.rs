@@ -89,8 +89,9 @@ pub fn segment_path(dir: &Path) -> PathBuf {
         .unwrap_or_else(|| dir.join("run.mcap"))
 }
 
-/// A JSON-encoded channel whose messages are objects of the given number fields.
-fn json_channel(
+/// A JSON-encoded channel whose messages are objects of the given number fields (the
+/// recording's and the live view's `/metrics`).
+pub fn json_channel(
     ctx: &Arc<Context>,
     topic: &'static str,
     schema: &str,

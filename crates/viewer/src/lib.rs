@@ -1,0 +1,442 @@
+//! # fluidswarm-viewer — a live Foxglove view of a running swarm
+//!
+//! A zenoh client of the run (viewer role; console role with `--commands`) that follows
+//! `telemetry/poses` and `telemetry/metrics` and serves them over the Foxglove WebSocket
+//! protocol with the recording's topics (`/swarm/robots`, `/swarm/ranges`,
+//! `/swarm/links`, `/world/obstacles`, `/world/terrain`, `/metrics`), drawn by
+//! [`fluidswarm_record::scene`]. The world's obstacles come from the scenario file.
+//!
+//! A slow client never slows the swarm: the zenoh callbacks only replace the latest
+//! sample (older ones are dropped), and the server drops the oldest queued messages of a
+//! client that does not keep up.
+//!
+//! With `--commands`, clicks of the 3D panel's "Publish point" on `/clicked_point`
+//! (`/clicked_point/append`) become `waypoints` commands of the CCL, and the Parameters
+//! panel reads and sets the CCL's `fluid.*` values; the CCL's refusals come back as
+//! error status messages. Off by default: Foxglove's WebSocket has no login, and anyone
+//! who reaches the port could steer the swarm.
+
+pub mod convert;
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{anyhow, Context as _};
+use fluidswarm_bus::{decode_payload, open_session, payload_within, BusArgs, RejectLog, Shutdown};
+use fluidswarm_protocol::{Keys, MetricsSample, TelemetryPoses, MAX_MESSAGE_BYTES};
+use fluidswarm_record::mcap::{json_channel, topics};
+use fluidswarm_record::{from_sim, scene};
+use fluidswarm_scenario::Scenario;
+use fluidswarm_world::geometry::Shape;
+use fluidswarm_world::Sim;
+use foxglove::messages::{Grid, SceneUpdate};
+use foxglove::websocket::{
+    AnyClient, Capability, ChannelView, Client, ClientChannel, GetParametersResponder, Parameter,
+    ParameterHandler, ServerListener, SetParametersResponder, Status, StatusLevel,
+};
+use foxglove::{Channel, Context, RawChannel, WebSocketServer};
+use serde_json::{Map, Value};
+use tokio::sync::{watch, Notify, Semaphore};
+use tracing::info;
+use zenoh::bytes::ZBytes;
+use zenoh::Session;
+
+use crate::convert::{
+    click_point, parameters_of, refusal, set_command, waypoint_command, Scene,
+};
+
+/// The port Foxglove's "Open connection" suggests.
+pub const DEFAULT_PORT: u16 = 8765;
+/// The obstacles and terrain are sent again this often, for clients that missed them.
+pub const WORLD_EVERY: Duration = Duration::from_secs(2);
+/// Messages queued per client at most; a slow client loses the oldest.
+pub const BACKLOG: usize = 64;
+/// CCL commands in flight at most; more clicks meanwhile are refused.
+pub const MAX_IN_FLIGHT: usize = 4;
+/// A line of counts this often.
+const STATS_EVERY: Duration = Duration::from_secs(10);
+
+/// Command line of the viewer (`swarm-launch view`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ViewArgs {
+    /// Scenario file of the run: the world's bounds, obstacles, terrain and ranges.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: PathBuf,
+    /// Override a scenario value, `KEY=VALUE` (repeatable), as the run was started.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Address the Foxglove WebSocket server listens on.
+    #[arg(long, value_name = "HOST", default_value = "127.0.0.1")]
+    pub view_host: String,
+    /// Port of the Foxglove WebSocket server (0: any free one).
+    #[arg(long, value_name = "PORT", default_value_t = DEFAULT_PORT)]
+    pub view_port: u16,
+    /// Clicks and parameter edits become CCL commands (needs the console role). Anyone
+    /// who reaches the port can then steer the swarm.
+    #[arg(long)]
+    pub commands: bool,
+    /// Topic of clicked points that replace the route (`<topic>/append` appends).
+    #[arg(long, value_name = "TOPIC", default_value = "/clicked_point")]
+    pub click_topic: String,
+    #[command(flatten)]
+    pub bus: BusArgs,
+}
+
+/// The channels of the live view, on a context of its own.
+struct Channels {
+    robots: Channel<SceneUpdate>,
+    ranges: Channel<SceneUpdate>,
+    links: Channel<SceneUpdate>,
+    world: Channel<SceneUpdate>,
+    terrain: Channel<Grid>,
+    metrics: Arc<RawChannel>,
+}
+
+/// What the viewer counted (also for tests).
+#[derive(Debug, Default)]
+pub struct Counts {
+    pub poses: AtomicU64,
+    pub metrics: AtomicU64,
+    pub commands: AtomicU64,
+}
+
+/// The server's callbacks: subscriptions, clicks, parameters.
+struct Listener {
+    commands: bool,
+    click_topic: String,
+    append_topic: String,
+    bounds: [f64; 4],
+    session: Session,
+    keys: Keys,
+    runtime: tokio::runtime::Handle,
+    world_due: Arc<Notify>,
+    in_flight: Arc<Semaphore>,
+    counts: Arc<Counts>,
+}
+
+fn status(level: StatusLevel, message: impl Into<String>) -> Status {
+    Status::new(level, message)
+}
+
+impl Listener {
+    /// Send `cmd` to the CCL off the server's thread; `reply` gets the answer or the
+    /// reason it failed. Refused at once when [`MAX_IN_FLIGHT`] commands are pending.
+    fn send(
+        &self,
+        cmd: Value,
+        reply: impl FnOnce(Result<Value, String>) + Send + 'static,
+    ) -> Result<(), String> {
+        let permit = self
+            .in_flight
+            .clone()
+            .try_acquire_owned()
+            .map_err(|_| format!("{MAX_IN_FLIGHT} commands are still waiting for the CCL"))?;
+        let (session, keys) = (self.session.clone(), self.keys.clone());
+        self.counts.commands.fetch_add(1, Ordering::Relaxed);
+        self.runtime.spawn(async move {
+            let r = ccl_operator::client::request(&session, &keys, &cmd.to_string())
+                .await
+                .map_err(|e| format!("{e:#}"));
+            drop(permit);
+            reply(r);
+        });
+        Ok(())
+    }
+
+    fn click(&self, client: Client, payload: &[u8], append: bool) {
+        let point = match click_point(payload, self.bounds) {
+            Ok(p) => p,
+            Err(e) => return client.send_status(status(StatusLevel::Error, e)),
+        };
+        let cmd = waypoint_command(point, append);
+        let what = if append { "appended" } else { "route" };
+        let c = client.clone();
+        let sent = self.send(cmd, move |r| {
+            let s = match r.map(|reply| (refusal(&reply), reply)) {
+                Ok((None, reply)) => status(
+                    StatusLevel::Info,
+                    format!(
+                        "waypoint {what} ({}, {}): parameter set version {}",
+                        point[0], point[1], reply["version"]
+                    ),
+                ),
+                Ok((Some(why), _)) => status(StatusLevel::Error, format!("CCL: {why}")),
+                Err(e) => status(StatusLevel::Error, e),
+            };
+            c.send_status(s);
+        });
+        if let Err(e) = sent {
+            client.send_status(status(StatusLevel::Error, e));
+        }
+    }
+}
+
+impl ServerListener for Listener {
+    fn on_subscribe(&self, _client: Client, channel: ChannelView) {
+        if channel.topic() == topics::WORLD || channel.topic() == topics::TERRAIN {
+            self.world_due.notify_one();
+        }
+    }
+
+    fn on_message_data(&self, client: Client, channel: &ClientChannel, payload: &[u8]) {
+        if !self.commands {
+            return;
+        }
+        if channel.topic == self.click_topic {
+            self.click(client, payload, false);
+        } else if channel.topic == self.append_topic {
+            self.click(client, payload, true);
+        }
+    }
+}
+
+impl ParameterHandler for Listener {
+    fn get(
+        &self,
+        client: AnyClient,
+        names: Vec<String>,
+        _request_id: Option<String>,
+        responder: GetParametersResponder,
+    ) {
+        let status_cmd = ccl_operator::console::status_command();
+        let asker = client.clone();
+        let sent = self.send(status_cmd, move |r| match r {
+            Ok(reply) => {
+                if let Some(why) = refusal(&reply) {
+                    client.send_error(format!("CCL: {why}"));
+                }
+                responder.respond(parameters_of(&reply, &names));
+            }
+            Err(e) => {
+                client.send_error(e);
+                responder.respond(Vec::new());
+            }
+        });
+        if let Err(e) = sent {
+            // The responder went with the closure: dropped, it sends a generic error.
+            asker.send_error(e);
+        }
+    }
+
+    fn set(
+        &self,
+        client: AnyClient,
+        parameters: Vec<Parameter>,
+        _request_id: Option<String>,
+        responder: SetParametersResponder,
+    ) {
+        let (session, keys) = (self.session.clone(), self.keys.clone());
+        let Ok(permit) = self.in_flight.clone().try_acquire_owned() else {
+            client.send_error(format!(
+                "{MAX_IN_FLIGHT} commands are still waiting for the CCL"
+            ));
+            return responder.respond(Vec::new());
+        };
+        self.counts.commands.fetch_add(1, Ordering::Relaxed);
+        self.runtime.spawn(async move {
+            let names: Vec<String> = parameters.iter().map(|p| p.name.clone()).collect();
+            for p in &parameters {
+                let outcome = match set_command(p) {
+                    Ok(cmd) => ccl_operator::client::request(&session, &keys, &cmd.to_string())
+                        .await
+                        .map_err(|e| format!("{e:#}"))
+                        .and_then(|reply| refusal(&reply).map_or(Ok(()), Err)),
+                    Err(e) => Err(e),
+                };
+                if let Err(why) = outcome {
+                    client.send_error(format!("CCL: {}: {why}", p.name));
+                }
+            }
+            // Answer with the values in force, refused or not.
+            let status = ccl_operator::console::status_command().to_string();
+            let now = ccl_operator::client::request(&session, &keys, &status)
+                .await
+                .map(|reply| parameters_of(&reply, &names))
+                .unwrap_or_default();
+            drop(permit);
+            responder.respond(now);
+        });
+    }
+}
+
+/// The obstacles and terrain of the scenario, as sent to every client.
+struct World {
+    bounds: [f64; 4],
+    shapes: Vec<Shape>,
+    terrain: Option<Grid>,
+}
+
+/// Serve the view until `shutdown`.
+pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
+    let scenario = Scenario::load(&args.scenario, &args.set).map_err(|e| anyhow!("{e}"))?;
+    let sim = Sim::new(&scenario).map_err(|e| anyhow!("{}: {e}", args.scenario.display()))?;
+    let facts = from_sim::facts(&sim);
+    let world = World {
+        bounds: facts.bounds,
+        shapes: sim.occupancy().shapes().cloned().collect(),
+        terrain: sim
+            .terrain()
+            .map(|t| scene::terrain(0.0, t, &sim.slope_obstacles())),
+    };
+    drop(sim);
+    let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("--run {}: {e}", args.bus.run))?;
+    let session = open_session(&args.bus, fluidswarm_bus::Role::Member).await?;
+
+    let ctx = Context::new();
+    let fields = from_sim::metric_fields();
+    let ch = Channels {
+        robots: ctx.channel_builder(topics::ROBOTS).build(),
+        ranges: ctx.channel_builder(topics::RANGES).build(),
+        links: ctx.channel_builder(topics::LINKS).build(),
+        world: ctx.channel_builder(topics::WORLD).build(),
+        terrain: ctx.channel_builder(topics::TERRAIN).build(),
+        metrics: json_channel(&ctx, topics::METRICS, "fluidswarm.Metrics", &fields)?,
+    };
+    let counts = Arc::new(Counts::default());
+    let world_due = Arc::new(Notify::new());
+    let listener = Arc::new(Listener {
+        commands: args.commands,
+        click_topic: args.click_topic.clone(),
+        append_topic: format!("{}/append", args.click_topic),
+        bounds: world.bounds,
+        session: session.clone(),
+        keys: keys.clone(),
+        runtime: tokio::runtime::Handle::current(),
+        world_due: world_due.clone(),
+        in_flight: Arc::new(Semaphore::new(MAX_IN_FLIGHT)),
+        counts: counts.clone(),
+    });
+    let mut server = WebSocketServer::new()
+        .name("fluidswarm-viewer")
+        .bind(args.view_host.clone(), args.view_port)
+        .context(&ctx)
+        .supported_encodings(["json"])
+        .message_backlog_size(BACKLOG)
+        .listener(listener.clone());
+    if args.commands {
+        server = server
+            .capabilities([Capability::ClientPublish, Capability::Parameters])
+            .parameter_handler(listener.clone());
+    }
+    let handle = server
+        .start()
+        .await
+        .map_err(|e| anyhow!("{e}"))
+        .with_context(|| {
+            format!(
+                "starting the Foxglove WebSocket server on {}:{}",
+                args.view_host, args.view_port
+            )
+        })?;
+    info!(
+        run = keys.run(),
+        commands = args.commands,
+        "Foxglove WebSocket on ws://{}:{}",
+        args.view_host,
+        handle.port()
+    );
+
+    // The callbacks only keep the latest payload: decoding and drawing happen below,
+    // and whatever arrives meanwhile replaces what was not drawn yet.
+    let (poses_tx, mut poses_rx) = watch::channel::<Option<ZBytes>>(None);
+    let (metrics_tx, mut metrics_rx) = watch::channel::<Option<ZBytes>>(None);
+    let _poses_sub = session
+        .declare_subscriber(keys.telemetry_poses())
+        .callback(move |s| {
+            poses_tx.send_replace(Some(s.payload().clone()));
+        })
+        .await
+        .map_err(|e| anyhow!("subscribing to telemetry/poses: {e}"))?;
+    let _metrics_sub = session
+        .declare_subscriber(keys.telemetry_metrics())
+        .callback(move |s| {
+            metrics_tx.send_replace(Some(s.payload().clone()));
+        })
+        .await
+        .map_err(|e| anyhow!("subscribing to telemetry/metrics: {e}"))?;
+
+    let rejects = RejectLog::new();
+    let mut scene_state = Scene::new(facts);
+    let mut world_every = tokio::time::interval(WORLD_EVERY);
+    let mut stats = tokio::time::interval(STATS_EVERY);
+    stats.tick().await;
+    loop {
+        tokio::select! {
+            _ = shutdown.recv() => break,
+            r = poses_rx.changed() => {
+                if r.is_err() { break; }
+                let p = poses_rx.borrow_and_update().clone();
+                if let Some(p) = p {
+                    match decode_payload::<TelemetryPoses>(&p) {
+                        Ok(m) => {
+                            let f = scene_state.frame(&m);
+                            ch.robots.log(&f.robots);
+                            ch.ranges.log(&f.ranges);
+                            ch.links.log(&f.links);
+                            counts.poses.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(e) => rejects.reject("poses", e.kind(), &e),
+                    }
+                }
+            }
+            r = metrics_rx.changed() => {
+                if r.is_err() { break; }
+                let p = metrics_rx.borrow_and_update().clone();
+                if let Some(p) = p {
+                    match metrics_json(&p, &fields) {
+                        Ok(json) => {
+                            ch.metrics.log(json.as_bytes());
+                            counts.metrics.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err((kind, why)) => rejects.reject("metrics", kind, &why),
+                    }
+                }
+            }
+            _ = world_due.notified() => send_world(&ch, &world),
+            _ = world_every.tick() => send_world(&ch, &world),
+            _ = stats.tick() => info!(
+                poses = counts.poses.load(Ordering::Relaxed),
+                metrics = counts.metrics.load(Ordering::Relaxed),
+                commands = counts.commands.load(Ordering::Relaxed),
+                rejected = rejects.total(),
+                clients = handle.client_count(),
+                "viewer"
+            ),
+        }
+    }
+    let _ = handle.stop();
+    let _ = session.close().await;
+    Ok(())
+}
+
+fn send_world(ch: &Channels, w: &World) {
+    ch.world.log(&scene::world(0.0, w.bounds, &w.shapes));
+    if let Some(g) = &w.terrain {
+        ch.terrain.log(g);
+    }
+}
+
+/// A `telemetry/metrics` payload as the recording's `/metrics` message: an object of
+/// metrics.csv's columns. Errors name their kind for the reject log.
+fn metrics_json(p: &ZBytes, fields: &[&str]) -> Result<String, (&'static str, String)> {
+    let bytes = payload_within(p, MAX_MESSAGE_BYTES).map_err(|e| (e.kind(), e.to_string()))?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| ("malformed", e.to_string()))?;
+    let m = MetricsSample::from_json(text).map_err(|e| ("malformed", e.to_string()))?;
+    let obj: Map<String, Value> = fields
+        .iter()
+        .zip(from_sim::metric_values(&m))
+        .map(|(k, v)| (k.to_string(), Value::from(v)))
+        .collect();
+    Ok(Value::Object(obj).to_string())
+}
+
+/// The bus role the viewer needs.
+pub fn role(commands: bool) -> fluidswarm_protocol::Role {
+    if commands {
+        fluidswarm_protocol::Role::Console
+    } else {
+        fluidswarm_protocol::Role::Viewer
+    }
+}
