@@ -152,6 +152,18 @@ impl RunAccess {
         }
     }
 
+    /// An outside tool's (`swarm-launch view`): the access directory, whose credentials
+    /// for `role` it picks itself.
+    pub fn tool(&self, role: Role) -> anyhow::Result<Vec<String>> {
+        match self {
+            RunAccess::Off { base } => Ok(Self::base(base)),
+            RunAccess::On(a) => {
+                a.config(role)?;
+                Ok(vec!["--access".into(), a.root().display().to_string()])
+            }
+        }
+    }
+
     /// robot-node `id`'s: its own credentials.
     pub fn robot(&self, id: u32) -> anyhow::Result<Vec<String>> {
         match self {

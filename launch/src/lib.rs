@@ -12,6 +12,8 @@
 //! - Every bus run also starts `ccl-operator serve` (after world-sim listens, before the
 //!   robots): the CCL, its command API and adaptive deployment.
 //!
+//! - `swarm-launch view` (and `run --view`): a live Foxglove view of a run ([`view`]).
+//!
 //! [`supervisor`] owns the child processes: none outlives the launcher.
 
 pub mod access;
@@ -27,6 +29,7 @@ pub mod setup;
 pub mod soak;
 pub mod supervisor;
 pub mod terrain_gen;
+pub mod view;
 pub mod world_side;
 
 use std::path::{Path, PathBuf};
@@ -105,6 +108,9 @@ pub enum Command {
     /// One echo client of `bench` (started by it).
     #[command(hide = true)]
     EchoClient(bench::EchoClientArgs),
+    /// A live Foxglove view of a running swarm (Foxglove WebSocket, default
+    /// ws://127.0.0.1:8765).
+    View(view::ViewCmd),
     /// Credentials and access control for runs started by hand or over several hosts.
     #[command(subcommand)]
     Access(access::AccessCommand),
@@ -154,6 +160,15 @@ pub struct RunArgs {
     /// Snapshot times [s] for the report, besides the end (comma-separated).
     #[arg(long, value_delimiter = ',', value_name = "T,...")]
     pub at: Vec<f64>,
+    /// Also start the live Foxglove view (`swarm-launch view`) for the run's length.
+    #[arg(long)]
+    pub view: bool,
+    /// Port of the view's Foxglove WebSocket server.
+    #[arg(long, value_name = "PORT", default_value_t = fluidswarm_viewer::DEFAULT_PORT, requires = "view")]
+    pub view_port: u16,
+    /// The view turns clicks and parameter edits into CCL commands (console role).
+    #[arg(long, requires = "view")]
+    pub commands: bool,
     #[command(flatten)]
     pub access: access::AccessArgs,
 }
@@ -248,6 +263,30 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     }
     let side =
         world_side::start(&setup, &hub, &access, &args.bin_dir, &extra, &mut children).await?;
+
+    // The view after the CCL (its commands need it), before the robots (it shows them
+    // joining). Stopped first at the end: it never ends by itself.
+    let viewer = if args.view {
+        let bin = setup::find_binary(&args.bin_dir, "swarm-launch")?;
+        let log = setup.logs.join("viewer.log");
+        let mut view_args = vec!["view".to_string()];
+        view_args.extend(setup.common(&[
+            "--connect".into(),
+            args.listen.clone(),
+            "--view-port".into(),
+            args.view_port.to_string(),
+            "--log-file".into(),
+            log.display().to_string(),
+        ]));
+        if args.commands {
+            view_args.push("--commands".into());
+        }
+        view_args.extend(access.tool(fluidswarm_viewer::role(args.commands))?);
+        children.push(spawn("viewer", &bin, &view_args, &log)?);
+        Some(children.procs.len() - 1)
+    } else {
+        None
+    };
 
     // Which child runs which robot, and how it was started, for the fault injector.
     let mut robot_index = std::collections::BTreeMap::new();
@@ -389,6 +428,9 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     };
     if let Some(bar) = &bar {
         bar.finish_and_clear();
+    }
+    if let Some(i) = viewer {
+        children.procs[i].terminate();
     }
     let status = side.wind_down(&mut children, world_status.is_none()).await;
     drop(children);

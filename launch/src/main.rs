@@ -54,6 +54,11 @@ fn main() -> ExitCode {
                 return fail(e);
             }
         }
+        Command::View(args) => {
+            if let Err(e) = fluidswarm_bus::init_tracing(args.log_file.as_deref()) {
+                return fail(e);
+            }
+        }
         Command::Robots(_) | Command::World(_) => {
             let _ = fluidswarm_bus::init_tracing(None);
         }
@@ -125,6 +130,10 @@ fn main() -> ExitCode {
                 eprintln!("swarm-launch: {e:#}");
                 ExitCode::FAILURE
             }
+        },
+        Command::View(args) => match block_on(2, |s| swarm_launch::view::view(args, s)) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
         },
         Command::Access(cmd) => match swarm_launch::access::command(cmd) {
             Ok(msg) => {

@@ -326,6 +326,9 @@ pub async fn run(args: SoakArgs, shutdown: Shutdown) -> anyhow::Result<SoakRepor
         no_report: false,
         no_mcap: false,
         at: Vec::new(),
+        view: false,
+        view_port: fluidswarm_viewer::DEFAULT_PORT,
+        commands: false,
         access: Default::default(),
     };
     let (dir, summary) = crate::run(run_args, shutdown).await?;

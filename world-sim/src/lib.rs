@@ -71,6 +71,8 @@ const MAX_REASONS: usize = 16;
 /// Shortest wall time between two `telemetry/poses` (20 Hz at most; every tick when the
 /// ticks are slower).
 pub const POSES_EVERY: Duration = Duration::from_millis(50);
+/// How early a tick may be and still send its poses.
+pub const POSES_SLACK: Duration = Duration::from_millis(10);
 
 /// At most this many queued messages are taken in one drain between ticks: a flood
 /// must not keep the clock from ticking.
@@ -259,9 +261,10 @@ struct World<'s> {
     reasons: Vec<String>,
     frame_pubs: BTreeMap<u32, zenoh::pubsub::Publisher<'s>>,
     metrics_pub: zenoh::pubsub::Publisher<'s>,
-    /// `telemetry/poses`, at most every [`POSES_EVERY`] of wall time.
+    /// `telemetry/poses`, at most one per [`POSES_EVERY`] of wall time on average.
     poses_pub: zenoh::pubsub::Publisher<'s>,
-    poses_sent_at: Option<Instant>,
+    /// When the next `telemetry/poses` is due (None: at once).
+    poses_due: Option<Instant>,
     /// The (receiver, sender) pairs of the frames last sent: the links of the next tick.
     links: Vec<(u32, u32)>,
     /// Robots whose liveliness token is up.
@@ -391,7 +394,7 @@ impl<'s> World<'s> {
             frame_pubs: BTreeMap::new(),
             metrics_pub,
             poses_pub,
-            poses_sent_at: None,
+            poses_due: None,
             links: Vec::new(),
             alive: BTreeSet::new(),
             hellos: BTreeMap::new(),
@@ -748,17 +751,18 @@ impl<'s> World<'s> {
         }
     }
 
-    /// The bodies and last links on `telemetry/poses`, unless poses went out less than
-    /// [`POSES_EVERY`] ago (wall time: a fast lockstep run is not drawn at 1000 Hz).
+    /// The bodies and last links on `telemetry/poses`, at most at [`POSES_EVERY`] on
+    /// average (wall time: a fast lockstep run is not drawn at 1000 Hz). A tick up to
+    /// [`POSES_SLACK`] early still goes out, so 20 Hz realtime ticks are all sent.
     async fn publish_poses(&mut self) {
         let now = Instant::now();
-        if self
-            .poses_sent_at
-            .is_some_and(|t| now.saturating_duration_since(t) < POSES_EVERY)
-        {
+        if self.poses_due.is_some_and(|due| now + POSES_SLACK < due) {
             return;
         }
-        self.poses_sent_at = Some(now);
+        // The due time advances by a whole period per message: the average stays at or
+        // below one per period, jitter or not.
+        let due = self.poses_due.map_or(now, |d| d + POSES_EVERY);
+        self.poses_due = Some(due.max(now + POSES_EVERY - POSES_SLACK));
         let robots = fluidswarm_record::from_sim::robot_poses(&self.sim)
             .into_iter()
             .map(|r| PoseEntry {
@@ -768,12 +772,7 @@ impl<'s> World<'s> {
                 velocity: r.velocity,
             })
             .collect();
-        let m = TelemetryPoses::new(
-            self.sim.tick(),
-            self.sim.time(),
-            robots,
-            self.links.clone(),
-        );
+        let m = TelemetryPoses::new(self.sim.tick(), self.sim.time(), robots, self.links.clone());
         if let Err(e) = self.poses_pub.put(encode(&m)).await {
             warn!("publishing poses: {e}");
         }

@@ -3,9 +3,9 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use fluidswarm_protocol::TelemetryPoses;
 use fluidswarm_record::scene::{self, RobotPose};
 use fluidswarm_record::RunFacts;
-use fluidswarm_protocol::TelemetryPoses;
 use foxglove::messages::SceneUpdate;
 use foxglove::websocket::{Parameter, ParameterValue};
 use serde_json::{json, Value};
@@ -194,7 +194,11 @@ mod tests {
             br#"[1,2]"#,
             br#"{"point":{"x":1e999,"y":2}}"#,
         ] {
-            assert!(click_point(bad, B).is_err(), "{}", String::from_utf8_lossy(bad));
+            assert!(
+                click_point(bad, B).is_err(),
+                "{}",
+                String::from_utf8_lossy(bad)
+            );
         }
         let e = click_point(br#"{"point":{"x":25,"y":2}}"#, B).expect_err("outside");
         assert!(e.contains("outside the world"), "{e}");
@@ -227,7 +231,11 @@ mod tests {
         let names: Vec<&str> = all.iter().map(|p| p.name.as_str()).collect();
         assert_eq!(
             names,
-            ["fluid.compressibility", "fluid.gas_constant", "fluid.isolated_stop"]
+            [
+                "fluid.compressibility",
+                "fluid.gas_constant",
+                "fluid.isolated_stop"
+            ]
         );
         let one = parameters_of(&status, &["fluid.gas_constant".into()]);
         assert_eq!(one.len(), 1);

@@ -43,9 +43,7 @@ use tracing::info;
 use zenoh::bytes::ZBytes;
 use zenoh::Session;
 
-use crate::convert::{
-    click_point, parameters_of, refusal, set_command, waypoint_command, Scene,
-};
+use crate::convert::{click_point, parameters_of, refusal, set_command, waypoint_command, Scene};
 
 /// The port Foxglove's "Open connection" suggests.
 pub const DEFAULT_PORT: u16 = 8765;

@@ -1,0 +1,99 @@
+// A Foxglove WebSocket client nobody here wrote (@foxglove/ws-protocol over the `ws`
+// package), for tests/tests/viewer.rs: it connects to the viewer, subscribes to the
+// scene and the metrics, counts what arrives, then clicks — a point appended to a route
+// the CCL does not have (refused), a point that becomes the route (accepted), a point
+// outside the world (refused by the viewer) — reads the parameters and sets an unknown
+// one (refused). It prints one JSON line of what it saw and exits 0; any failure to
+// connect exits 1.
+//
+// usage: node view_client.mjs ws://127.0.0.1:PORT X Y [LISTEN_SECONDS]
+import wsProtocol from "@foxglove/ws-protocol";
+import WebSocket from "ws";
+
+const { FoxgloveClient } = wsProtocol;
+
+const [url, xs, ys, secs] = process.argv.slice(2);
+const point = { x: Number(xs), y: Number(ys), z: 0 };
+const listen = Number(secs ?? 3) * 1000;
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+const seen = {
+  server: null,
+  capabilities: [],
+  topics: [],
+  counts: {},
+  rate_hz: {},
+  metrics_last: null,
+  statuses: [],
+  parameters: null,
+};
+const bail = (why) => {
+  console.log(JSON.stringify({ error: why, ...seen }));
+  process.exit(1);
+};
+setTimeout(() => bail("timed out"), 60_000).unref();
+
+// The Foxglove SDK's server names the protocol `foxglove.sdk.v1` (the same messages as
+// the spec's `foxglove.websocket.v1`, the one this client names); offer both.
+const client = new FoxgloveClient({
+  ws: new WebSocket(url, ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL]),
+});
+const bySub = new Map();
+const wanted = ["/swarm/robots", "/swarm/links", "/metrics", "/world/obstacles"];
+client.on("error", (e) => bail(`websocket: ${e?.message ?? e}`));
+client.on("serverInfo", (info) => {
+  seen.server = info.name;
+  seen.capabilities = info.capabilities;
+});
+client.on("advertise", (channels) => {
+  for (const ch of channels) {
+    seen.topics.push(ch.topic);
+    if (wanted.includes(ch.topic)) {
+      bySub.set(client.subscribe(ch.id), ch.topic);
+      seen.counts[ch.topic] = 0;
+    }
+  }
+});
+client.on("message", ({ subscriptionId, data }) => {
+  const topic = bySub.get(subscriptionId);
+  if (!topic) return;
+  seen.counts[topic] += 1;
+  if (topic === "/metrics") {
+    seen.metrics_last = JSON.parse(new TextDecoder().decode(data));
+  }
+});
+client.on("status", (s) => seen.statuses.push({ level: s.level, message: s.message }));
+client.on("parameterValues", (p) => {
+  if (p.id === "get") seen.parameters = p.parameters.map((q) => q.name);
+});
+
+await new Promise((resolve) => client.on("open", resolve));
+await sleep(listen);
+for (const [topic, n] of Object.entries(seen.counts)) {
+  seen.rate_hz[topic] = n / (listen / 1000);
+}
+
+const enc = (v) => new TextEncoder().encode(JSON.stringify(v));
+const stamped = (p) => ({
+  header: { stamp: { sec: 0, nsec: 0 }, frame_id: "world" },
+  point: p,
+});
+const waitStatus = async (n) => {
+  for (let i = 0; i < 100 && seen.statuses.length < n; i++) await sleep(100);
+};
+const schemaName = "geometry_msgs/PointStamped";
+const append = client.advertise({ topic: "/clicked_point/append", encoding: "json", schemaName });
+const route = client.advertise({ topic: "/clicked_point", encoding: "json", schemaName });
+await sleep(200);
+client.sendMessage(append, enc(stamped(point)));
+await waitStatus(1);
+client.sendMessage(route, enc(stamped(point)));
+await waitStatus(2);
+client.sendMessage(route, enc(stamped({ x: 1e6, y: 0, z: 0 })));
+await waitStatus(3);
+client.getParameters([], "get");
+for (let i = 0; i < 50 && seen.parameters === null; i++) await sleep(100);
+client.setParameters([{ name: "fluid.no_such_parameter", value: 1 }], "set");
+await waitStatus(4);
+client.close();
+console.log(JSON.stringify(seen));
+process.exit(0);
