@@ -175,6 +175,8 @@ pub struct Recorder {
 /// The MCAP side of a recorder: opened with the first tick recorded (it needs the world's
 /// facts), or off.
 #[derive(Debug)]
+// One per run: the size of the open recording is no cost worth a box.
+#[allow(clippy::large_enum_variant)]
 enum Mcap {
     Off,
     Pending,
@@ -335,7 +337,7 @@ impl Recorder {
         }
         // Per tick: a killed world-sim loses at most the tick it was writing.
         self.poses.flush()?;
-        let sample = if sim.tick() % self.metrics_every_ticks == 0 {
+        let sample = if sim.tick().is_multiple_of(self.metrics_every_ticks) {
             let m = sim.metrics();
             writeln!(self.metrics, "{}", m.csv_row())?;
             // Flushed per sample so progress readers (swarm-launch, tests) see it live.

@@ -404,7 +404,7 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
             ),
         }
     }
-    let _ = handle.stop();
+    handle.stop().wait().await;
     let _ = session.close().await;
     Ok(())
 }
