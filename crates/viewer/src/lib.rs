@@ -438,3 +438,46 @@ pub fn role(commands: bool) -> fluidswarm_protocol::Role {
         fluidswarm_protocol::Role::Viewer
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn metrics_become_the_recordings_object_and_garbage_is_refused_by_kind() {
+        let fields = from_sim::metric_fields();
+        let m = MetricsSample {
+            t: 1.5,
+            robots: 6,
+            coverage_m2: 2.25,
+            ..Default::default()
+        };
+        let json = metrics_json(&ZBytes::from(m.to_json()), &fields).expect("metrics");
+        let v: Value = serde_json::from_str(&json).expect("json");
+        assert_eq!(
+            (v["t"].as_f64(), v["robots"].as_f64()),
+            (Some(1.5), Some(6.0))
+        );
+        assert_eq!(v.as_object().map(|o| o.len()), Some(fields.len()));
+        for (bad, kind) in [
+            (ZBytes::from(vec![0xff, 0xfe]), "malformed"),
+            (ZBytes::from("{\"t\": \"x\"}"), "malformed"),
+            (ZBytes::from(vec![b' '; MAX_MESSAGE_BYTES + 1]), "too_large"),
+        ] {
+            assert_eq!(metrics_json(&bad, &fields).map_err(|e| e.0), Err(kind));
+        }
+    }
+
+    #[test]
+    fn poses_that_do_not_decode_are_refused_not_drawn() {
+        let mut m = TelemetryPoses::new(1, 0.0, Vec::new(), Vec::new());
+        m.time = f64::NAN;
+        let bad = ZBytes::from(fluidswarm_protocol::encode(&m));
+        assert_eq!(
+            decode_payload::<TelemetryPoses>(&bad).map_err(|e| e.kind()),
+            Err("invalid")
+        );
+        let junk = ZBytes::from(vec![4u8, 0xff, 0xff, 0xff]);
+        assert!(decode_payload::<TelemetryPoses>(&junk).is_err());
+    }
+}
