@@ -12,9 +12,10 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use fluidswarm_protocol::{decode, Keys, TelemetryPoses};
 use fluidswarm_tests::{
     bin, corridor, free_port, launch_args, output_within, pids_with, scratch, serial, sim_time,
-    workspace, Csv, Procs, COMMAND_TIMEOUT,
+    start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
 };
 use serde_json::Value;
 
@@ -271,4 +272,73 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     assert!(!after.is_empty(), "no poses after the click: {h:?}");
     assert!(mean(&before) < 0.5, "already heading there: {h:?}");
     assert!(mean(&after) > 0.7, "did not turn toward the point: {h:?}");
+}
+
+/// A lockstep run ticks far faster than a screen needs: world-sim sends its poses at most
+/// 20 times a second of wall time, each one valid and complete.
+#[test]
+fn a_fast_lockstep_run_sends_poses_at_most_twenty_times_a_second() {
+    let _serial = serial();
+    let dir = scratch("poses-rate");
+    let (procs, run, endpoint) =
+        start_swarm(&corridor(), &dir, 4, &["duration=300", "robots.count=4"]);
+    let keys = Keys::new(&run).expect("run name");
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let got: Vec<(Instant, TelemetryPoses)> = runtime.block_on(async {
+        let mut config = zenoh::Config::default();
+        config.insert_json5("mode", "\"client\"").expect("mode");
+        config
+            .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+            .expect("connect");
+        config
+            .insert_json5("scouting/multicast/enabled", "false")
+            .expect("scouting");
+        let session = zenoh::open(config).await.expect("test session");
+        let sub = session
+            .declare_subscriber(keys.telemetry_poses())
+            .await
+            .expect("subscriber");
+        let mut got = Vec::new();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+        let mut window_end: Option<Instant> = None;
+        while window_end.is_none_or(|end| Instant::now() < end) {
+            let next = tokio::time::timeout_at(deadline, sub.recv_async()).await;
+            let Ok(Ok(sample)) = next else { break };
+            let m = decode::<TelemetryPoses>(&sample.payload().to_bytes())
+                .expect("poses decode and validate");
+            // Once all four bodies are there, listen for 4 s.
+            if window_end.is_none() && m.robots.len() == 4 {
+                window_end = Some(Instant::now() + Duration::from_secs(4));
+            }
+            if window_end.is_some() {
+                got.push((Instant::now(), m));
+            }
+        }
+        let _ = session.close().await;
+        got
+    });
+    drop(procs);
+    assert!(got.len() > 10, "only {} poses messages", got.len());
+    let (first, last) = (&got[0], &got[got.len() - 1]);
+    let wall = last.0.duration_since(first.0).as_secs_f64();
+    let hz = (got.len() - 1) as f64 / wall;
+    let ticks_per_msg = (last.1.tick - first.1.tick) as f64 / (got.len() - 1) as f64;
+    eprintln!(
+        "{} poses in {wall:.2} s: {hz:.1} Hz, {ticks_per_msg:.1} ticks apart, {} links in the last",
+        got.len(),
+        last.1.links.len()
+    );
+    assert!(hz <= 21.0, "{hz:.1} Hz");
+    assert!(hz >= 10.0, "{hz:.1} Hz: fewer than the world could send");
+    assert!(
+        ticks_per_msg > 1.0,
+        "the run was not faster than 20 Hz here"
+    );
+    assert!(got.windows(2).all(|w| w[0].1.tick < w[1].1.tick));
+    assert!(got.iter().all(|(_, m)| m.robots.len() == 4));
+    assert!(!last.1.links.is_empty(), "no radio links in {:?}", last.1);
 }
