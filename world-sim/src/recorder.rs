@@ -175,6 +175,8 @@ pub struct Recorder {
 /// The MCAP side of a recorder: opened with the first tick recorded (it needs the world's
 /// facts), or off.
 #[derive(Debug)]
+// One per run: the size of the open recording is no cost worth a box.
+#[allow(clippy::large_enum_variant)]
 enum Mcap {
     Off,
     Pending,
