@@ -86,7 +86,7 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
         let stamp = set.stamp();
         let mut frames = sim.frames();
         recorder.record_params(&sim, stamp)?;
-        recorder.record_frames(&sim, &frames)?;
+        recorder.record_links(&sim, &fluidswarm_record::from_sim::heard(&frames))?;
         frames_sent += frames.len() as u64;
         let mut outputs = Vec::with_capacity(frames.len());
         for f in &mut frames {

@@ -1009,8 +1009,9 @@ impl<'s> World<'s> {
                 }
                 recorder.record_params(&self.sim, stamp)?;
             }
-            recorder.record_frames(&self.sim, &frames)?;
+            // Computed once: recorded, and sent with the next telemetry/poses.
             self.links = fluidswarm_record::from_sim::heard(&frames);
+            recorder.record_links(&self.sim, &self.links)?;
             let tick = self.sim.tick();
             let mut waiting: BTreeSet<u32> = frames
                 .iter()
@@ -1132,8 +1133,8 @@ impl<'s> World<'s> {
             // After the last tick there is no next one to answer for.
             if self.sim.tick() < total_ticks {
                 let frames = self.sim.frames();
-                recorder.record_frames(&self.sim, &frames)?;
                 self.links = fluidswarm_record::from_sim::heard(&frames);
+                recorder.record_links(&self.sim, &self.links)?;
                 self.clock.lap(Part::Frames);
                 self.publish_frames(&frames).await;
                 self.clock.lap(Part::Publish);

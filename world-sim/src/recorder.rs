@@ -18,7 +18,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fluidswarm_protocol::{MetricsSample, ParamStamp, SensorFrame, METRICS_CSV_HEADER};
+use fluidswarm_protocol::{MetricsSample, ParamStamp, METRICS_CSV_HEADER};
 use fluidswarm_record::{from_sim, Recording};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::{EventOutcome, Sim};
@@ -299,10 +299,11 @@ impl Recorder {
         })
     }
 
-    /// The frames of the tick about to run: the radio links they deliver.
-    pub fn record_frames(&mut self, sim: &Sim, frames: &[SensorFrame]) -> anyhow::Result<()> {
+    /// The radio links the frames of the tick about to run deliver, (receiver, sender)
+    /// ([`from_sim::heard`]).
+    pub fn record_links(&mut self, sim: &Sim, heard: &[(u32, u32)]) -> anyhow::Result<()> {
         if let Some(rec) = self.mcap(sim)? {
-            rec.links(sim.time(), &from_sim::heard(frames));
+            rec.links(sim.time(), heard);
         }
         Ok(())
     }
