@@ -351,7 +351,7 @@ impl Recorder {
             None
         };
         if let Some(rec) = self.mcap(sim)? {
-            rec.robots(t, &from_sim::robot_poses(sim))?;
+            rec.robots(t, &from_sim::with_heights(sim, &poses))?;
             if let Some(m) = &sample {
                 rec.metrics(t, &from_sim::metric_values(m));
             }

@@ -8,10 +8,16 @@ use crate::scene::RobotPose;
 
 /// Every robot with a body, with the ground height under it.
 pub fn robot_poses(sim: &Sim) -> Vec<RobotPose> {
+    with_heights(sim, &sim.poses())
+}
+
+/// `poses` as [`Sim::poses`] gave them, with the ground height under each (for a caller
+/// that already holds them this tick).
+pub fn with_heights(sim: &Sim, poses: &[(u32, [f64; 2], [f64; 2])]) -> Vec<RobotPose> {
     let terrain = sim.terrain();
-    sim.poses()
-        .into_iter()
-        .map(|(id, position, velocity)| RobotPose {
+    poses
+        .iter()
+        .map(|&(id, position, velocity)| RobotPose {
             id,
             position,
             z: terrain.map_or(0.0, |t| t.height_at(position)),
