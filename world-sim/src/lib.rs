@@ -50,6 +50,7 @@ use fluidswarm_protocol::{
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use tracing::{info, warn};
+use zenoh::handlers::FifoChannel;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
@@ -65,6 +66,8 @@ pub const WATCHDOG: Duration = Duration::from_millis(500);
 /// In lockstep with a CCL, the world asks it at least this often (an operator's command
 /// then takes effect within this many ticks).
 pub const MAX_ROUND_GAP_TICKS: u64 = 20;
+/// The smallest subscriber queue (zenoh's default size).
+const QUEUE_MIN: usize = 256;
 
 /// At most this many reasons for irreproducibility are kept for the summary.
 const MAX_REASONS: usize = 16;
@@ -330,13 +333,22 @@ impl<'s> World<'s> {
         expect: u32,
         shutdown: Shutdown,
     ) -> anyhow::Result<World<'s>> {
+        let id_bound = scenario
+            .id_bound()
+            .max(expect.saturating_add(fluidswarm_scenario::ID_MARGIN));
+        // zenoh blocks its receive thread while a subscriber's queue is full: room for
+        // two answers and two announcements of every robot the run can have, so a tick's
+        // answers do not wait for the world to finish publishing its frames.
+        let queue = || FifoChannel::new((2 * id_bound as usize).max(QUEUE_MIN));
         let out_sub = session
             .declare_subscriber(keys.all_out())
+            .with(queue())
             .await
             .map_err(zerr)
             .context("subscribing to robot outputs")?;
         let hello_sub = session
             .declare_subscriber(keys.all_hello())
+            .with(queue())
             .await
             .map_err(zerr)
             .context("subscribing to hellos")?;
@@ -344,6 +356,7 @@ impl<'s> World<'s> {
             .liveliness()
             .declare_subscriber(keys.all_alive())
             .history(true)
+            .with(queue())
             .await
             .map_err(zerr)
             .context("subscribing to liveliness")?;
@@ -372,9 +385,6 @@ impl<'s> World<'s> {
             ..Default::default()
         }));
         serve_state(session, &keys, snapshot.clone()).await?;
-        let id_bound = scenario
-            .id_bound()
-            .max(expect.saturating_add(fluidswarm_scenario::ID_MARGIN));
         Ok(World {
             session,
             keys,
@@ -594,7 +604,9 @@ impl<'s> World<'s> {
             return;
         }
         let timeout = Duration::from_millis(self.scenario.lockstep_timeout_ms);
-        let decision = self.ask_ccl(tick, timeout).await;
+        let mut early = Vec::new();
+        let decision = self.ask_ccl(tick, timeout, &mut early).await;
+        self.take_early(early, tick);
         let Some(link) = self.ccl.as_mut() else {
             return;
         };
@@ -640,6 +652,12 @@ impl<'s> World<'s> {
                 "injected robots {missing:?} did not join at tick {tick}"
             ));
         }
+        self.take_early(early, tick);
+    }
+
+    /// Outputs that came in before the frames of `tick` went out: late answers to older
+    /// frames, or answers to frames never sent.
+    fn take_early(&mut self, early: Vec<RobotOutput>, tick: u64) {
         for o in early {
             match classify(o.tick, tick) {
                 Answer::Late => self.late_answer(&o),
@@ -650,7 +668,16 @@ impl<'s> World<'s> {
     }
 
     /// One `ccl/round` query; the CCL's decision for `tick`.
-    async fn ask_ccl(&self, tick: u64, timeout: Duration) -> Result<CclDecision, String> {
+    ///
+    /// The subscribers are drained while it is out (membership applied, outputs into
+    /// `early`): zenoh blocks its receive thread on a full subscriber queue, and Hellos
+    /// at 4 Hz from every robot not yet running would fill them and keep the answer out.
+    async fn ask_ccl(
+        &mut self,
+        tick: u64,
+        timeout: Duration,
+        early: &mut Vec<RobotOutput>,
+    ) -> Result<CclDecision, String> {
         let payload = encode(&CclRound::new(self.sim.state()));
         let replies = self
             .session
@@ -660,7 +687,24 @@ impl<'s> World<'s> {
             .await
             .map_err(|e| e.to_string())?;
         let mut why = format!("no answer within {timeout:?}");
-        while let Ok(reply) = replies.recv_async().await {
+        // zenoh ends the query at `timeout`; the margin lets its own reply say so.
+        let deadline = tokio::time::Instant::now() + timeout + Duration::from_millis(500);
+        loop {
+            let next = tokio::select! {
+                biased;
+                r = replies.recv_async() => Ok(r),
+                e = self.next_event(deadline) => Err(e),
+            };
+            let reply = match next {
+                Ok(Ok(reply)) => reply,
+                // Every reply is in (or zenoh's timeout ended the query).
+                Ok(Err(_)) => break,
+                Err(Some(event)) => {
+                    early.extend(self.on_membership(event));
+                    continue;
+                }
+                Err(None) => break,
+            };
             let sample = match reply.result() {
                 Ok(s) => s,
                 Err(e) => {

@@ -1,0 +1,206 @@
+//! world-sim keeps reading the bus while it waits for the CCL's lockstep round.
+//!
+//! zenoh hands a sample to a subscriber's queue on its receive thread and blocks there
+//! while the queue is full. A world that waited for the round without draining its
+//! queues let announcements fill them, and with both receive threads blocked the CCL's
+//! answer could not get in: at 1000 robots, whose Hellos come at 4 Hz each until the
+//! first frame, round 0 timed out and the run went on without the CCL.
+
+use std::time::{Duration, Instant};
+
+use fluidswarm_protocol::{decode, encode, CclDecision, CclRound, Keys, ParamStamp};
+use fluidswarm_tests::*;
+use zenoh::Wait;
+
+/// How long the CCL takes to answer; the flood runs all that time.
+const ANSWER_AFTER: Duration = Duration::from_millis(1500);
+/// Sessions flooding at once: more than zenoh's receive threads on the hub.
+const FLOODERS: u32 = 4;
+
+fn client(endpoint: &str) -> zenoh::Config {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"client\"").expect("mode");
+    config
+        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .expect("connect");
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    config
+}
+
+#[test]
+fn a_flood_while_the_world_waits_for_the_round_does_not_hold_back_the_ccls_answer() {
+    let _serial = serial();
+    let dir = scratch("ccl_round_flood");
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let run = "ccl_round_flood".to_string();
+    let keys = Keys::new(&run).expect("run name");
+    let sets = [
+        "robots.count=3",
+        "duration=0.5",
+        "lockstep_timeout_ms=4000",
+        "join_timeout_s=20",
+    ];
+    let mut world_args = vec![
+        "--scenario".to_string(),
+        corridor().display().to_string(),
+        "--out".into(),
+        dir.join("run").display().to_string(),
+        "--run".into(),
+        run.clone(),
+        "--listen".into(),
+        endpoint.clone(),
+        "--ccl".into(),
+    ];
+    for s in sets {
+        world_args.extend(["--set".to_string(), s.to_string()]);
+    }
+    let mut procs = Procs::default();
+    procs.spawn(
+        "world-sim",
+        &bin("world-sim"),
+        &world_args,
+        &dir.join("world-sim.log"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < deadline, "world-sim never listened");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let flooded = runtime.block_on(async {
+        // A CCL that takes its time: every round is answered after ANSWER_AFTER, with
+        // the set the robots already run, while other sessions flood the world.
+        let ccl = zenoh::open(client(&endpoint)).await.expect("ccl session");
+        let rounds_q = ccl
+            .declare_queryable(keys.ccl_round())
+            .await
+            .expect("round queryable");
+        let _token = ccl
+            .liveliness()
+            .declare_token(keys.ccl_alive())
+            .await
+            .expect("ccl token");
+        // Held until the run is over: a CCL that goes away is a reason of its own.
+        let ended = ccl.declare_subscriber(keys.world_end()).await.expect("end");
+        let mut flooders = Vec::new();
+        for _ in 0..FLOODERS {
+            flooders.push(zenoh::open(client(&endpoint)).await.expect("flood session"));
+        }
+        for id in 0..3u32 {
+            let mut args = vec![
+                "--id".to_string(),
+                id.to_string(),
+                "--scenario".into(),
+                corridor().display().to_string(),
+                "--run".into(),
+                run.clone(),
+                "--connect".into(),
+                endpoint.clone(),
+            ];
+            for s in sets {
+                args.extend(["--set".to_string(), s.to_string()]);
+            }
+            procs.spawn(
+                &format!("robot-{id}"),
+                &bin("robot-node"),
+                &args,
+                &dir.join(format!("robot-{id}.log")),
+            );
+        }
+        // A run of 10 ticks has one round, at tick 0 (the next would be due at 20).
+        let query = tokio::time::timeout(Duration::from_secs(60), rounds_q.recv_async())
+            .await
+            .expect("the world never asked for round 0")
+            .expect("round queryable");
+        let round: CclRound = decode(
+            &query
+                .payload()
+                .expect("a round carries the world")
+                .to_bytes(),
+        )
+        .expect("a valid round");
+        let stop = Instant::now() + ANSWER_AFTER;
+        let mut floods = Vec::new();
+        for (i, s) in flooders.iter().enumerate() {
+            let (s, key) = (s.clone(), keys.robot_hello(100 + i as u32));
+            floods.push(tokio::task::spawn_blocking(move || {
+                let mut n = 0u64;
+                while Instant::now() < stop {
+                    // Garbage: the world refuses it, but only after taking it off its
+                    // queue.
+                    let _ = s.put(&key, vec![0xAB; 64]).wait();
+                    n += 1;
+                }
+                n
+            }));
+        }
+        let mut flooded = 0;
+        for f in floods {
+            flooded += f.await.expect("flood task");
+        }
+        let decision = CclDecision {
+            version: fluidswarm_protocol::PROTOCOL_VERSION,
+            tick: round.state.tick,
+            params: ParamStamp::default(),
+            admit: Vec::new(),
+            next_round: None,
+        };
+        query
+            .reply(keys.ccl_round(), encode(&decision))
+            .await
+            .expect("answering the round");
+        drop(query);
+        for s in flooders {
+            let _ = s.close().await;
+        }
+        let _ = tokio::time::timeout(Duration::from_secs(60), ended.recv_async()).await;
+        let _ = ccl.close().await;
+        flooded
+    });
+    drop(runtime);
+
+    let status = procs.wait("world-sim", Duration::from_secs(60));
+    let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "world-sim: {status:?}\n{}",
+        tail(&log, 40)
+    );
+    assert!(
+        flooded > 10_000,
+        "the flood was too small to fill a queue: {flooded} messages"
+    );
+    let summary = summary(&dir.join("run"));
+    assert_eq!(
+        summary["reproducible"],
+        true,
+        "the round's answer was held back: {}\n{}",
+        summary["irreproducible"],
+        tail(&log, 40)
+    );
+    assert_eq!(summary["robots_end"], 3, "{summary}");
+    assert!(
+        summary["rejected"]
+            .as_object()
+            .is_some_and(|m| m.keys().any(|k| k.starts_with("hello"))),
+        "the flood never reached the world: {summary}"
+    );
+    assert!(
+        !log.contains("missed the round"),
+        "world-sim: {}",
+        tail(&log, 40)
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !procs.running().is_empty() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(procs.running().is_empty(), "{:?}", procs.running());
+}
