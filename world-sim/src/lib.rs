@@ -1144,13 +1144,25 @@ impl<'s> World<'s> {
         self.record(recorder).await?;
         self.clock.start();
         while self.sim.tick() < total_ticks {
-            tokio::select! {
-                _ = self.shutdown.recv() => return Ok("shutdown".into()),
-                _ = interval.tick() => {}
+            // Answers are taken as they come, not when the tick is due: a queue left to
+            // fill meanwhile blocks zenoh's receive thread, and the answers behind it
+            // miss the tick.
+            let mut fresh = Vec::new();
+            let until = tokio::time::Instant::now() + 2 * period;
+            loop {
+                tokio::select! {
+                    biased;
+                    _ = self.shutdown.recv() => return Ok("shutdown".into()),
+                    _ = interval.tick() => break,
+                    e = self.next_event(until) => match e {
+                        Some(e) => fresh.extend(self.on_membership(e)),
+                        // Shutdown or a late tick: both are the branches above.
+                        None => tokio::task::yield_now().await,
+                    },
+                }
             }
             self.clock.lap(Part::Wait);
             self.events(recorder).await?;
-            let mut fresh = Vec::new();
             self.drain(&mut fresh).await;
             let tick = self.sim.tick();
             for o in fresh {
