@@ -28,7 +28,7 @@ use fluidswarm_protocol::{
 };
 use fluidswarm_scenario::{ClockMode, DeploymentMode, Scenario};
 use serde_json::{json, Value};
-use zenoh::handlers::RingChannel;
+use zenoh::handlers::{FifoChannel, RingChannel};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::Query;
 use zenoh::sample::{Sample, SampleKind};
@@ -275,8 +275,13 @@ impl Operator {
             .await
             .map_err(zerr)
             .context("declaring the parameter publisher")?;
+        // zenoh blocks its receive thread while a queue is full, and the loop awaits
+        // host agents while it injects: room for a start-up query and a liveliness
+        // change of every robot the run can have.
+        let queue = || FifoChannel::new((2 * self.id_bound as usize).max(256));
         let params_q = session
             .declare_queryable(keys.ccl_params())
+            .with(queue())
             .await
             .map_err(zerr)
             .context("declaring the ccl/params queryable")?;
@@ -317,6 +322,7 @@ impl Operator {
             .liveliness()
             .declare_subscriber(keys.all_alive())
             .history(true)
+            .with(queue())
             .await
             .map_err(zerr)
             .context("subscribing to liveliness")?;
