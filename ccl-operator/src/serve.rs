@@ -103,6 +103,26 @@ struct Monitor {
 }
 
 impl Monitor {
+    /// Whether set `pv` has reached every live robot: how many run it, and when the last
+    /// of them was heard running it. A robot alive but never heard has not got it yet; one
+    /// heard before but silent for [`HEARD_WITHIN`] (frozen) is not waited for.
+    fn propagated(&self, pv: ParamStamp, now: Instant) -> Option<(usize, Instant)> {
+        let mut running = 0;
+        let mut reached = None::<Instant>;
+        for id in &self.alive {
+            match self.applied.get(id) {
+                None => return None,
+                Some((v, at)) if *v >= pv => {
+                    running += 1;
+                    reached = Some(reached.map_or(*at, |r| r.max(*at)));
+                }
+                Some((_, at)) if now.saturating_duration_since(*at) <= HEARD_WITHIN => return None,
+                Some(_) => {}
+            }
+        }
+        Some((running, reached?))
+    }
+
     fn following(&self, now: Instant) -> Vec<u32> {
         self.applied
             .iter()
@@ -470,24 +490,9 @@ impl Operator {
             self.maybe_move_past(id, v, now);
         }
         if let Some((pv, at)) = self.mon.propagating {
-            let following = self.mon.following(now);
-            let done = !following.is_empty()
-                && following
-                    .iter()
-                    .all(|id| self.mon.applied.get(id).is_some_and(|(v, _)| *v >= pv));
-            if done {
-                // When the last of them was heard running it, not when we looked.
-                let reached = following
-                    .iter()
-                    .filter_map(|id| self.mon.applied.get(id).map(|(_, t)| *t))
-                    .max()
-                    .unwrap_or(now);
+            if let Some((robots, reached)) = self.mon.propagated(pv, now) {
                 let ms = reached.saturating_duration_since(at).as_secs_f64() * 1000.0;
-                tracing::info!(
-                    stamp = %pv,
-                    robots = following.len(),
-                    "every robot runs {pv} after {ms:.0} ms"
-                );
+                tracing::info!(stamp = %pv, robots, "every robot runs {pv} after {ms:.0} ms");
                 self.mon.last_propagation = Some((pv.version, ms));
                 self.mon.propagating = None;
             }
@@ -892,5 +897,46 @@ async fn poll_world(
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stamp(version: u64) -> ParamStamp {
+        ParamStamp { epoch: 1, version }
+    }
+
+    #[test]
+    fn a_set_has_propagated_only_once_every_live_robot_was_heard_running_it() {
+        let t0 = Instant::now();
+        let at = |ms| t0 + Duration::from_millis(ms);
+        let mut mon = Monitor {
+            alive: (0..3).collect(),
+            ..Default::default()
+        };
+        // One robot heard on the new set and two not heard at all: not yet.
+        mon.applied.insert(0, (stamp(2), at(10)));
+        assert_eq!(mon.propagated(stamp(2), at(20)), None);
+        // One still on the old set and fresh: not yet.
+        mon.applied.insert(1, (stamp(2), at(30)));
+        mon.applied.insert(2, (stamp(1), at(40)));
+        assert_eq!(mon.propagated(stamp(2), at(50)), None);
+        // It moves on: done when the last was heard running it.
+        mon.applied.insert(2, (stamp(2), at(60)));
+        assert_eq!(mon.propagated(stamp(2), at(70)), Some((3, at(60))));
+        // A robot that froze on the old set is not waited for once silent; one that
+        // went away (no token) does not count.
+        mon.applied.insert(2, (stamp(1), at(80)));
+        assert_eq!(mon.propagated(stamp(2), at(90)), None);
+        let later = at(80) + HEARD_WITHIN + Duration::from_millis(1);
+        assert_eq!(mon.propagated(stamp(2), later), Some((2, at(30))));
+        mon.alive.remove(&2);
+        assert_eq!(mon.propagated(stamp(2), at(90)), Some((2, at(30))));
+        // Nobody running it at all is no propagation.
+        mon.alive = BTreeSet::from([5]);
+        mon.applied.insert(5, (stamp(1), at(0)));
+        assert_eq!(mon.propagated(stamp(2), later), None);
     }
 }
