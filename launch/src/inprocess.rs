@@ -3,6 +3,11 @@
 //! bus. A lockstep bus run of the same scenario and seed — timed changes, per-robot
 //! overrides and adaptive deployment included — writes the same `poses.csv` byte for
 //! byte. What the oracle cannot do (process faults, a real-time clock) it refuses.
+//!
+//! Its `run.mcap` has the bus run's channels. `/robots/applied` holds, for each robot,
+//! the set its brain ran in a tick whenever that changed, logged after the tick, where a
+//! bus run logs the robot's `Applied` report at the first tick after it came: the same
+//! sets, at the same or a later tick.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -103,6 +108,13 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
         answers += outputs.len() as u64;
         sim.apply(&outputs);
         recorder.record(&sim)?;
+        // What each robot-node reports on `robot/<id>/applied` with its answer: the set
+        // it ran, recorded when it changed (world-sim records the report when it comes).
+        for f in &frames {
+            if let Some(b) = brains.get(&f.id) {
+                recorder.record_applied(&sim, f.id, b.params())?;
+            }
+        }
         if sim.robot_ids().is_empty() {
             end_reason = "no robots";
             break;

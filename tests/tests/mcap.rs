@@ -3,7 +3,8 @@
 //!
 //! - a lockstep bus run and the in-process oracle of the same scenario record the same
 //!   scene and metrics message for message, at sim time, and the channels, schemas and
-//!   message counts match the run's CSV files;
+//!   message counts match the run's CSV files; both record every robot's applied
+//!   parameter set once, the one the CCL put in force;
 //! - a world-sim killed mid-run leaves every chunk before the kill readable by the
 //!   non-seeking reader, and its resume records a new segment (`run.1.mcap`).
 //!
@@ -115,6 +116,34 @@ fn a_lockstep_bus_run_and_the_oracle_record_the_same_scene_and_python_reads_it_a
         }
     }
 
+    // Every robot's applied set, once: the one the CCL put in force (the once-a-second
+    // repeats of its report are not recorded). The oracle's brains ran the same sets.
+    let ccl: Value = serde_json::from_slice(&b["/ccl/params"][0].1).expect("json");
+    let want: std::collections::BTreeSet<(u64, u64, u64)> = (0..6)
+        .map(|id| {
+            let n = |k: &str| ccl[k].as_u64().expect("a stamp");
+            (id, n("epoch"), n("version"))
+        })
+        .collect();
+    for (side, rec) in [("bus", &b), ("oracle", &o)] {
+        let got: Vec<(u64, u64, u64)> = rec
+            .get("/robots/applied")
+            .into_iter()
+            .flatten()
+            .map(|(_, data)| {
+                let v: Value = serde_json::from_slice(data).expect("json");
+                let n = |k: &str| v[k].as_u64().expect("a number");
+                (n("id"), n("epoch"), n("version"))
+            })
+            .collect();
+        assert_eq!(got.len(), want.len(), "{side}: /robots/applied {got:?}");
+        assert_eq!(
+            got.into_iter().collect::<std::collections::BTreeSet<_>>(),
+            want,
+            "{side}"
+        );
+    }
+
     // What the CSV files hold, the recording holds: a scene per recorded tick (and a
     // link set per tick run), a metrics message per row with its values, every event.
     let poses = Csv::read(&bus.join("poses.csv"));
@@ -186,6 +215,7 @@ fn a_lockstep_bus_run_and_the_oracle_record_the_same_scene_and_python_reads_it_a
         ("/metrics", "fluidswarm.Metrics", "json", metrics.rows.len()),
         ("/events", "foxglove.Log", "protobuf", event_rows),
         ("/ccl/params", "fluidswarm.ParamSet", "json", 1),
+        ("/robots/applied", "fluidswarm.Applied", "json", 6),
         // Once at the start and again after each event.
         (
             "/world/obstacles",

@@ -44,8 +44,8 @@ use fluidswarm_bus::{
     decode_payload, open_configured, session_config, size_hub, BusArgs, RejectLog, Role, Shutdown,
 };
 use fluidswarm_protocol::{
-    encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, PoseEntry, RobotOutput,
-    RunEnd, SensorFrame, Stop, TelemetryPoses, WorldState,
+    encode, Applied, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, PoseEntry,
+    RobotOutput, RunEnd, SensorFrame, Stop, TelemetryPoses, WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -233,6 +233,31 @@ pub fn round_due(last_round: Option<u64>, next_round: Option<u64>, tick: u64) ->
     }
 }
 
+/// The [`Applied`] report on `key`, decoded and validated, from a robot below `id_bound`
+/// whose key names it; otherwise the reject's kind and why.
+fn applied_of(
+    keys: &Keys,
+    id_bound: u32,
+    key: &str,
+    payload: &zenoh::bytes::ZBytes,
+) -> Result<Applied, (&'static str, String)> {
+    let key_id = keys
+        .robot_id(key)
+        .ok_or_else(|| ("key", format!("unexpected key {key}")))?;
+    if key_id >= id_bound {
+        let why = format!("robot {key_id} on {key}: ids of this run are below {id_bound}");
+        return Err(("id_bound", why));
+    }
+    let a = decode_payload::<Applied>(payload).map_err(|e| (e.kind(), e.to_string()))?;
+    if a.id != key_id {
+        return Err((
+            "id",
+            format!("applied of robot {} on the key of {key_id}", a.id),
+        ));
+    }
+    Ok(a)
+}
+
 impl CclLink {
     fn due(&self, tick: u64) -> bool {
         self.alive && !self.lost && round_due(self.last_round, self.next_round, tick)
@@ -248,11 +273,16 @@ struct World<'s> {
     /// Robot ids at or above this are refused ([`Scenario::id_bound`]).
     id_bound: u32,
     shutdown: Shutdown,
-    rejects: RejectLog,
+    /// Shared with the `robot/*/applied` callback.
+    rejects: Arc<RejectLog>,
     out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     hello_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     ccl_alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    /// `robot/*/applied`, taken on zenoh's callback into [`World::applied`].
+    _applied_sub: zenoh::pubsub::Subscriber<()>,
+    /// The latest set each robot reported since the last tick, drained once per tick.
+    applied: Arc<Mutex<BTreeMap<u32, ParamStamp>>>,
     /// The CCL in the lockstep round (`--ccl`).
     ccl: Option<CclLink>,
     /// The parameter set in force, named in every frame (lockstep with the CCL).
@@ -375,6 +405,27 @@ impl<'s> World<'s> {
         let id_bound = scenario
             .id_bound()
             .max(expect.saturating_add(fluidswarm_scenario::ID_MARGIN));
+        let rejects = Arc::new(RejectLog::new());
+        let applied = Arc::new(Mutex::new(BTreeMap::new()));
+        // Off the tick loop: the callback decodes and keeps only each robot's latest set
+        // (at most `id_bound` entries); the tick takes them in `record`.
+        let _applied_sub = {
+            let (keys, rejects, applied) = (keys.clone(), rejects.clone(), applied.clone());
+            session
+                .declare_subscriber(keys.all_applied())
+                .callback(move |s: Sample| {
+                    match applied_of(&keys, id_bound, s.key_expr().as_str(), s.payload()) {
+                        Ok(a) => {
+                            let mut m = applied.lock().unwrap_or_else(|p| p.into_inner());
+                            m.insert(a.id, a.params);
+                        }
+                        Err((kind, why)) => rejects.reject("applied", kind, &why),
+                    }
+                })
+                .await
+                .map_err(zerr)
+                .context("subscribing to the robots' applied sets")?
+        };
         Ok(World {
             session,
             keys,
@@ -383,11 +434,13 @@ impl<'s> World<'s> {
             expect,
             id_bound,
             shutdown,
-            rejects: RejectLog::new(),
+            rejects,
             out_sub,
             hello_sub,
             alive_sub,
             ccl_alive_sub,
+            _applied_sub,
+            applied,
             ccl: None,
             in_force: None,
             reasons: Vec::new(),
@@ -929,6 +982,14 @@ impl<'s> World<'s> {
             self.publish_metrics(&m).await;
         }
         self.publish_poses().await;
+        // The sets the robots reported since the last tick, at this tick's time.
+        let reported = {
+            let mut m = self.applied.lock().unwrap_or_else(|p| p.into_inner());
+            std::mem::take(&mut *m)
+        };
+        for (id, stamp) in reported {
+            recorder.record_applied(&self.sim, id, stamp)?;
+        }
         Ok(())
     }
 
@@ -1142,5 +1203,34 @@ impl<'s> World<'s> {
             self.clock.tick();
         }
         Ok("duration".into())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zenoh::bytes::ZBytes;
+
+    #[test]
+    fn an_applied_report_is_taken_only_from_the_robot_its_key_names() {
+        let keys = Keys::new("r").expect("valid");
+        let stamp = ParamStamp {
+            epoch: 1,
+            version: 3,
+        };
+        let report = |id| ZBytes::from(encode(&Applied::new(id, stamp)));
+        let got = applied_of(&keys, 10, &keys.robot_applied(4), &report(4));
+        assert_eq!(got, Ok(Applied::new(4, stamp)));
+        let kind =
+            |key: &str, payload: &ZBytes| applied_of(&keys, 10, key, payload).map_err(|e| e.0);
+        assert_eq!(kind(&keys.robot_applied(4), &report(5)), Err("id"));
+        assert_eq!(kind(&keys.robot_applied(12), &report(12)), Err("id_bound"));
+        assert_eq!(kind("fluidswarm/r/robot/x/applied", &report(4)), Err("key"));
+        assert_eq!(
+            kind(&keys.robot_applied(4), &ZBytes::from(vec![99u8, 0xff])),
+            Err("version")
+        );
+        let junk = ZBytes::from(vec![fluidswarm_protocol::PROTOCOL_VERSION as u8, 0xff]);
+        assert_eq!(kind(&keys.robot_applied(4), &junk), Err("malformed"));
     }
 }

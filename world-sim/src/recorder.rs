@@ -7,12 +7,12 @@
 //!
 //! `run.mcap` ([`fluidswarm_record`]) holds the same run for Foxglove: the scene after
 //! every tick, the radio links of every tick's frames, obstacles and terrain, the
-//! metrics rows, events and the parameter sets in force. The CSV files stay the record
+//! metrics rows, events, the parameter sets in force and the set each robot runs. The CSV files stay the record
 //! of a run; a resume starts the next MCAP segment (`run.1.mcap`, …).
 
 mod cut;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -184,6 +184,8 @@ enum Mcap {
         rec: Box<Recording>,
         /// The parameter set last recorded as in force.
         params: Option<ParamStamp>,
+        /// The set each robot was last recorded running.
+        applied: BTreeMap<u32, ParamStamp>,
     },
 }
 
@@ -291,6 +293,7 @@ impl Recorder {
             self.mcap = Mcap::Open {
                 rec: Box::new(rec),
                 params: None,
+                applied: BTreeMap::new(),
             };
         }
         Ok(match &mut self.mcap {
@@ -311,10 +314,23 @@ impl Recorder {
     /// The parameter set in force for the tick about to run (recorded when it changes).
     pub fn record_params(&mut self, sim: &Sim, stamp: ParamStamp) -> anyhow::Result<()> {
         self.mcap(sim)?;
-        if let Mcap::Open { rec, params } = &mut self.mcap {
+        if let Mcap::Open { rec, params, .. } = &mut self.mcap {
             if *params != Some(stamp) {
                 rec.params(sim.time(), stamp.epoch, stamp.version);
                 *params = Some(stamp);
+            }
+        }
+        Ok(())
+    }
+
+    /// The set robot `id` runs (its `Applied` report, or in the oracle its brain's set),
+    /// recorded on `/robots/applied` at the world's sim time when it differs from the one
+    /// last recorded for that robot: the once-a-second repeats are not.
+    pub fn record_applied(&mut self, sim: &Sim, id: u32, stamp: ParamStamp) -> anyhow::Result<()> {
+        self.mcap(sim)?;
+        if let Mcap::Open { rec, applied, .. } = &mut self.mcap {
+            if applied.insert(id, stamp) != Some(stamp) {
+                rec.applied(sim.time(), id, stamp.epoch, stamp.version);
             }
         }
         Ok(())

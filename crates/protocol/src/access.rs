@@ -100,6 +100,8 @@ impl Keys {
                 (Publish, telemetry),
                 (Subscribe, self.all_out()),
                 (Subscribe, self.all_hello()),
+                // Each robot's set in force, for the recording (`/robots/applied`).
+                (Subscribe, self.all_applied()),
                 (Watch, self.all_alive()),
                 (Watch, self.ccl_alive()),
                 (Query, self.ccl_round()),
@@ -263,6 +265,24 @@ mod tests {
         assert!(covered(Role::Console, Grant::Subscribe));
         for role in [Role::Ccl, Role::Robot(1), Role::Viewer, Role::Console] {
             assert!(!covered(role, Grant::Publish), "{role}");
+        }
+    }
+
+    #[test]
+    fn the_world_and_the_ccl_hear_every_robots_applied_set_and_only_the_robot_says_it() {
+        let k = Keys::new("r").expect("valid");
+        assert!(has(&k, Role::World, Grant::Subscribe, &k.all_applied()));
+        assert!(has(&k, Role::Ccl, Grant::Subscribe, &k.all_applied()));
+        assert!(has(&k, Role::Robot(3), Grant::Publish, &k.robot_applied(3)));
+        for role in [Role::World, Role::Ccl, Role::Console, Role::Viewer] {
+            let says = k.grants(role).iter().any(|(g, key)| {
+                *g == Grant::Publish && (key.ends_with("/applied") || *key == k.all_applied())
+            });
+            assert!(!says, "{role} may not speak for a robot");
+        }
+        // The tools see telemetry only, not the robots' keys.
+        for role in [Role::Console, Role::Viewer] {
+            assert!(!has(&k, role, Grant::Subscribe, &k.all_applied()), "{role}");
         }
     }
 
