@@ -1,10 +1,10 @@
 // A Foxglove WebSocket client nobody here wrote (@foxglove/ws-protocol over the `ws`
 // package), for tests/tests/viewer.rs: it connects to the viewer, subscribes to the
-// scene and the metrics, counts what arrives, then clicks — a point appended to a route
-// the CCL does not have (refused), a point that becomes the route (accepted), a point
-// outside the world (refused by the viewer) — reads the parameters and sets an unknown
-// one (refused). It prints one JSON line of what it saw and exits 0; any failure to
-// connect exits 1.
+// scene, the metrics and the events, counts what arrives, then clicks — a point appended
+// to a route the CCL does not have (refused), a point that becomes the route (accepted),
+// a point outside the world (refused by the viewer) — reads the parameters, sets an
+// unknown one (refused), and waits up to 20 s for a first `/events` message (a Log). It
+// prints one JSON line of what it saw and exits 0; any failure to connect exits 1.
 //
 // usage: node view_client.mjs ws://127.0.0.1:PORT X Y [LISTEN_SECONDS]
 import wsProtocol from "@foxglove/ws-protocol";
@@ -23,6 +23,7 @@ const seen = {
   counts: {},
   rate_hz: {},
   metrics_last: null,
+  events: [],
   statuses: [],
   parameters: null,
 };
@@ -38,7 +39,8 @@ const client = new FoxgloveClient({
   ws: new WebSocket(url, ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL]),
 });
 const bySub = new Map();
-const wanted = ["/swarm/robots", "/swarm/links", "/metrics", "/world/obstacles"];
+const wanted = ["/swarm/robots", "/swarm/links", "/metrics", "/world/obstacles", "/events"];
+const schemas = new Map();
 client.on("error", (e) => bail(`websocket: ${e?.message ?? e}`));
 client.on("serverInfo", (info) => {
   seen.server = info.name;
@@ -47,6 +49,7 @@ client.on("serverInfo", (info) => {
 client.on("advertise", (channels) => {
   for (const ch of channels) {
     seen.topics.push(ch.topic);
+    schemas.set(ch.topic, ch.schemaName);
     if (wanted.includes(ch.topic)) {
       bySub.set(client.subscribe(ch.id), ch.topic);
       seen.counts[ch.topic] = 0;
@@ -60,11 +63,50 @@ client.on("message", ({ subscriptionId, data }) => {
   if (topic === "/metrics") {
     seen.metrics_last = JSON.parse(new TextDecoder().decode(data));
   }
+  if (topic === "/events") {
+    seen.events.push({ schema: schemas.get(topic), log: logMessage(data) });
+  }
 });
 client.on("status", (s) => seen.statuses.push({ level: s.level, message: s.message }));
 client.on("parameterValues", (p) => {
   if (p.id === "get") seen.parameters = p.parameters.map((q) => q.name);
 });
+
+// foxglove.Log as protobuf: the fields a Log panel shows (2 level, 3 message, 4 name).
+function logMessage(data) {
+  const bytes = new Uint8Array(data.buffer, data.byteOffset, data.byteLength);
+  const out = {};
+  let i = 0;
+  const varint = () => {
+    let v = 0;
+    for (let shift = 0; ; shift += 7) {
+      const b = bytes[i++];
+      v += (b & 0x7f) * 2 ** shift;
+      if (b < 0x80) return v;
+    }
+  };
+  while (i < bytes.length) {
+    const key = varint();
+    const [field, wire] = [key >>> 3, key & 7];
+    if (wire === 0) {
+      const v = varint();
+      if (field === 2) out.level = v;
+    } else if (wire === 2) {
+      const len = varint();
+      const text = new TextDecoder().decode(bytes.subarray(i, i + len));
+      if (field === 3) out.message = text;
+      if (field === 4) out.name = text;
+      i += len;
+    } else if (wire === 1) {
+      i += 8;
+    } else if (wire === 5) {
+      i += 4;
+    } else {
+      return { error: `wire type ${wire}` };
+    }
+  }
+  return out;
+}
 
 await new Promise((resolve) => client.on("open", resolve));
 await sleep(listen);
@@ -94,6 +136,7 @@ client.getParameters([], "get");
 for (let i = 0; i < 50 && seen.parameters === null; i++) await sleep(100);
 client.setParameters([{ name: "fluid.no_such_parameter", value: 1 }], "set");
 await waitStatus(4);
+for (let i = 0; i < 200 && seen.events.length === 0; i++) await sleep(100);
 client.close();
 console.log(JSON.stringify(seen));
 process.exit(0);

@@ -1,7 +1,7 @@
 //! The live Foxglove view from a client nobody here wrote: `@foxglove/ws-protocol`'s
 //! `FoxgloveClient` over the `ws` package (tests/node/view_client.mjs) connects to the
-//! viewer of a realtime `swarm-launch run --view --commands`, receives the scene, and
-//! clicks: an append to a route the CCL does not have (the CCL refuses), a point that
+//! viewer of a realtime `swarm-launch run --view --commands`, receives the scene and the
+//! scenario's timed event on `/events` (`telemetry/events`), and clicks: an append to a route the CCL does not have (the CCL refuses), a point that
 //! becomes the route (the CCL's status shows it and the swarm turns toward it), a point
 //! outside the world (the viewer refuses), and an unknown parameter (the CCL refuses).
 //!
@@ -21,6 +21,8 @@ use serde_json::Value;
 
 /// Where the click goes: above the block, which the scenario pushes along +x.
 const TARGET: [f64; 2] = [3.5, 7.5];
+/// Sim time of the scenario's event [s]: after the client connected (at t ≥ 1 s).
+const EVENT_T: f64 = 4.0;
 
 fn node_ready() -> bool {
     let pkg = workspace().join("tests/node/node_modules/@foxglove/ws-protocol");
@@ -94,8 +96,16 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     let run = format!("view{}", std::process::id());
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let view_port = free_port();
+    // A radio event that changes nothing the swarm does, while the client listens.
+    let base = std::fs::read_to_string(corridor()).expect("corridor.toml");
+    let scenario = dir.join("scenario.toml");
+    std::fs::write(
+        &scenario,
+        format!("{base}\n[[events]]\nt = {EVENT_T}\naction = \"radio\"\nloss = 0.0\n"),
+    )
+    .expect("scenario");
     let args = launch_args(
-        &corridor(),
+        &scenario,
         &out,
         &[
             "--no-report",
@@ -182,6 +192,7 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
         "/swarm/links",
         "/world/obstacles",
         "/metrics",
+        "/events",
     ] {
         assert!(
             seen["topics"]
@@ -198,6 +209,17 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     );
     assert!(seen["counts"]["/metrics"].as_u64() >= Some(1), "{seen}");
     assert_eq!(seen["metrics_last"]["robots"], 6, "{seen}");
+    // The scenario's event, live, as the recording's Log line (level 2 = info).
+    let event = &seen["events"][0];
+    assert_eq!(event["schema"], "foxglove.Log", "{seen}");
+    assert_eq!(event["log"]["name"], "radio", "{seen}");
+    assert_eq!(event["log"]["level"], 2, "{seen}");
+    assert!(
+        event["log"]["message"]
+            .as_str()
+            .is_some_and(|m| m.starts_with("radio: loss Some(0.0)")),
+        "{seen}"
+    );
     let statuses = seen["statuses"].as_array().cloned().unwrap_or_default();
     let has = |level: u64, text: &str| {
         statuses.iter().any(|s| {

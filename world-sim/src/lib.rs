@@ -45,7 +45,7 @@ use fluidswarm_bus::{
 };
 use fluidswarm_protocol::{
     encode, Applied, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, PoseEntry,
-    RobotOutput, RunEnd, SensorFrame, Stop, TelemetryPoses, WorldState,
+    RobotOutput, RunEnd, SensorFrame, Stop, TelemetryEvent, TelemetryPoses, WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -293,6 +293,8 @@ struct World<'s> {
     metrics_pub: zenoh::pubsub::Publisher<'s>,
     /// `telemetry/poses`, at most one per [`POSES_EVERY`] of wall time on average.
     poses_pub: zenoh::pubsub::Publisher<'s>,
+    /// `telemetry/events`: every event and failure the recording's `/events` gets.
+    events_pub: zenoh::pubsub::Publisher<'s>,
     /// When the next `telemetry/poses` is due (None: at once).
     poses_due: Option<Instant>,
     /// The (receiver, sender) pairs of the frames last sent: the links of the next tick.
@@ -397,6 +399,12 @@ impl<'s> World<'s> {
             .priority(Priority::DataLow)
             .await
             .map_err(zerr)?;
+        // Rare (scenario events, failures); a lost one is not sent again.
+        let events_pub = session
+            .declare_publisher(keys.telemetry_events())
+            .congestion_control(CongestionControl::Drop)
+            .await
+            .map_err(zerr)?;
         let snapshot = Arc::new(Mutex::new(WorldState {
             dt: scenario.dt,
             ..Default::default()
@@ -447,6 +455,7 @@ impl<'s> World<'s> {
             frame_pubs: BTreeMap::new(),
             metrics_pub,
             poses_pub,
+            events_pub,
             poses_due: None,
             links: Vec::new(),
             alive: BTreeSet::new(),
@@ -831,6 +840,13 @@ impl<'s> World<'s> {
         }
     }
 
+    /// An event of the recording's `/events` on `telemetry/events`, for a live view.
+    async fn publish_event(&self, e: &TelemetryEvent) {
+        if let Err(e) = self.events_pub.put(encode(e)).await {
+            warn!("publishing an event: {e}");
+        }
+    }
+
     /// Whether robot `id` may get a body now. In lockstep with the CCL, joins are part of
     /// the replayable run: the scenario's own ids, and those a CCL round admitted.
     fn may_join(&self, id: u32) -> bool {
@@ -1000,7 +1016,9 @@ impl<'s> World<'s> {
         if outcomes.is_empty() {
             return Ok(());
         }
-        recorder.record_events(&self.sim, &outcomes)?;
+        for e in recorder.record_events(&self.sim, &outcomes)? {
+            self.publish_event(&e).await;
+        }
         for o in outcomes {
             info!(
                 tick = o.tick,
@@ -1131,7 +1149,8 @@ impl<'s> World<'s> {
                 self.failed.insert(id);
                 self.ever_failed.insert(id);
                 let why = format!("robot {id} missed the deadline of tick {tick}");
-                recorder.record_note(&self.sim, true, &format!("{why}: marked failed"))?;
+                let e = recorder.record_note(&self.sim, true, &format!("{why}: marked failed"))?;
+                self.publish_event(&e).await;
                 self.irreproducible(why);
             }
             self.clock.lap(Part::Wait);

@@ -18,7 +18,9 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fluidswarm_protocol::{MetricsSample, ParamStamp, METRICS_CSV_HEADER};
+use fluidswarm_protocol::{
+    EventLevel, MetricsSample, ParamStamp, TelemetryEvent, METRICS_CSV_HEADER,
+};
 use fluidswarm_record::{from_sim, Recording};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::{EventOutcome, Sim};
@@ -337,14 +339,23 @@ impl Recorder {
     }
 
     /// Something the world saw happen to a robot (failed, left, injected), for the log
-    /// of the recording.
-    pub fn record_note(&mut self, sim: &Sim, warning: bool, message: &str) -> anyhow::Result<()> {
-        use fluidswarm_record::mcap::Level;
+    /// of the recording; returned as the event world-sim also publishes.
+    pub fn record_note(
+        &mut self,
+        sim: &Sim,
+        warning: bool,
+        message: &str,
+    ) -> anyhow::Result<TelemetryEvent> {
+        let level = if warning {
+            EventLevel::Warning
+        } else {
+            EventLevel::Info
+        };
+        let e = TelemetryEvent::new(sim.tick(), sim.time(), level, "world-sim", message);
         if let Some(rec) = self.mcap(sim)? {
-            let level = if warning { Level::Warning } else { Level::Info };
-            rec.event(sim.time(), level, "world-sim", message);
+            record_event(rec, &e);
         }
-        Ok(())
+        Ok(e)
     }
 
     /// Record the state after a tick: poses always, metrics every `metrics_every`.
@@ -376,8 +387,13 @@ impl Recorder {
     }
 
     /// Append applied scenario events to `events.csv` (`t,tick,action,destroyed,detail`;
-    /// `destroyed` is the ids joined by `;`), flushed at once.
-    pub fn record_events(&mut self, sim: &Sim, outcomes: &[EventOutcome]) -> anyhow::Result<()> {
+    /// `destroyed` is the ids joined by `;`), flushed at once, and to the recording's
+    /// `/events`; returned as the events world-sim also publishes.
+    pub fn record_events(
+        &mut self,
+        sim: &Sim,
+        outcomes: &[EventOutcome],
+    ) -> anyhow::Result<Vec<TelemetryEvent>> {
         if self.events.is_none() {
             let mut w = create(&self.dir.join("events.csv"))?;
             writeln!(w, "{}", EVENTS.header)?;
@@ -398,15 +414,18 @@ impl Recorder {
             }
             w.flush()?;
         }
+        let events: Vec<TelemetryEvent> = outcomes
+            .iter()
+            .map(|o| TelemetryEvent::new(o.tick, sim.time(), EventLevel::Info, o.action, &o.detail))
+            .collect();
         if let Some(rec) = self.mcap(sim)? {
-            use fluidswarm_record::mcap::Level;
-            for o in outcomes {
-                rec.event(sim.time(), Level::Info, o.action, &o.detail);
+            for e in &events {
+                record_event(rec, e);
             }
             // An event may have removed an obstacle or flattened the ground.
             draw_world(rec, sim);
         }
-        Ok(())
+        Ok(events)
     }
 
     /// Flush the CSVs, finish `run.mcap` and write `summary.json`.
@@ -424,6 +443,16 @@ impl Recorder {
         std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
         Ok(summary)
     }
+}
+
+/// A world event on `/events`, as a live view shows it.
+fn record_event(rec: &mut Recording, e: &TelemetryEvent) {
+    rec.event(
+        e.time,
+        fluidswarm_record::scene::level(e.level),
+        &e.name,
+        &e.text,
+    );
 }
 
 /// The obstacles and terrain as they are now.

@@ -249,22 +249,21 @@ mod tests {
     }
 
     #[test]
-    fn the_world_publishes_poses_and_the_tools_may_read_them() {
+    fn the_world_publishes_poses_and_events_and_the_tools_may_read_them() {
         let k = Keys::new("r").expect("valid");
-        // `telemetry/**` covers `telemetry/poses`: a key one level below the prefix.
-        let covered = |role: Role, grant: Grant| {
-            k.grants(role).iter().any(|(g, key)| {
-                *g == grant
-                    && key
-                        .strip_suffix("**")
-                        .is_some_and(|p| k.telemetry_poses().starts_with(p))
-            })
-        };
-        assert!(covered(Role::World, Grant::Publish));
-        assert!(covered(Role::Viewer, Grant::Subscribe));
-        assert!(covered(Role::Console, Grant::Subscribe));
-        for role in [Role::Ccl, Role::Robot(1), Role::Viewer, Role::Console] {
-            assert!(!covered(role, Grant::Publish), "{role}");
+        for topic in [k.telemetry_poses(), k.telemetry_events()] {
+            // `telemetry/**` covers it: a key one level below the prefix.
+            let covered = |role: Role, grant: Grant| {
+                k.grants(role).iter().any(|(g, key)| {
+                    *g == grant && key.strip_suffix("**").is_some_and(|p| topic.starts_with(p))
+                })
+            };
+            assert!(covered(Role::World, Grant::Publish), "{topic}");
+            assert!(covered(Role::Viewer, Grant::Subscribe), "{topic}");
+            assert!(covered(Role::Console, Grant::Subscribe), "{topic}");
+            for role in [Role::Ccl, Role::Robot(1), Role::Viewer, Role::Console] {
+                assert!(!covered(role, Grant::Publish), "{role} {topic}");
+            }
         }
     }
 

@@ -182,6 +182,12 @@ impl Keys {
         format!("{}/telemetry/poses", self.prefix)
     }
 
+    /// `…/telemetry/events`: world-sim → outside tools, [`crate::TelemetryEvent`]
+    /// (postcard): each scenario event and failure as the recording's `/events` has it.
+    pub fn telemetry_events(&self) -> String {
+        format!("{}/telemetry/events", self.prefix)
+    }
+
     /// The robot id in a key `fluidswarm/<run>/robot/<id>/<leaf…>` of *this* run; `None`
     /// for a key of another run, another topic, or an id that is not a plain decimal u32.
     pub fn robot_id(&self, key: &str) -> Option<u32> {
@@ -228,6 +234,7 @@ mod tests {
             "fluidswarm/run_1-a/telemetry/metrics"
         );
         assert_eq!(k.telemetry_poses(), "fluidswarm/run_1-a/telemetry/poses");
+        assert_eq!(k.telemetry_events(), "fluidswarm/run_1-a/telemetry/events");
     }
 
     #[test]

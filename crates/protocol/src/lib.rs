@@ -5,7 +5,7 @@
 //! processes agree on, and nothing else: key expressions ([`Keys`]), typed messages
 //! ([`Hello`], [`SensorFrame`], [`RobotOutput`], [`ParamSet`], [`RunEnd`],
 //! [`CclRound`], [`CclDecision`], [`DeployRequest`], [`DeployReply`], [`MetricsSample`],
-//! [`TelemetryPoses`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
+//! [`TelemetryPoses`], [`TelemetryEvent`]) and a codec ([`encode`], [`decode`]) that never trusts the bytes it
 //! is given. It is pure: no zenoh, no I/O, no clock — so it can be tested byte by byte.
 //!
 //! The messages carry the Fluid Dynamics Layer's own types ([`fluidswarm_fdl::Neighbor`],
@@ -49,7 +49,10 @@ pub use messages::{
 pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
 pub use round::{Admission, CclDecision, CclRound, MAX_ADMISSIONS};
 pub use stop::Stop;
-pub use telemetry::{PoseEntry, TelemetryPoses, MAX_POSE_LINKS, MAX_POSE_ROBOTS};
+pub use telemetry::{
+    EventLevel, PoseEntry, TelemetryEvent, TelemetryPoses, MAX_EVENT_NAME_CHARS,
+    MAX_EVENT_TEXT_CHARS, MAX_POSE_LINKS, MAX_POSE_ROBOTS,
+};
 
 /// Version of the wire format; the first field of every control-path message.
 ///
@@ -65,4 +68,6 @@ pub use telemetry::{PoseEntry, TelemetryPoses, MAX_POSE_LINKS, MAX_POSE_ROBOTS};
 /// (the CCL no longer subscribes to every output).
 ///
 /// 4: `TelemetryPoses` on `telemetry/poses`, the bodies and radio links for a live view.
-pub const PROTOCOL_VERSION: u16 = 4;
+///
+/// 5: `TelemetryEvent` on `telemetry/events`, scenario events and failures for a live view.
+pub const PROTOCOL_VERSION: u16 = 5;

@@ -1,10 +1,12 @@
 //! [`TelemetryPoses`]: world-sim → outside tools on `telemetry/poses`, the bodies and the
-//! radio links of one tick, for a live view (`fluidswarm-viewer`). Postcard, like the
-//! control path, and validated on receipt like every other message.
+//! radio links of one tick, for a live view (`fluidswarm-viewer`); [`TelemetryEvent`] on
+//! `telemetry/events`, each scenario event and failure as the recording's `/events` has
+//! it. Postcard, like the control path, and validated on receipt like every other
+//! message.
 
 use serde::{Deserialize, Serialize};
 
-use crate::codec::{check, finite, finite2, DecodeError, Message};
+use crate::codec::{check, finite, finite2, non_negative, DecodeError, Message};
 
 /// Most robots one [`TelemetryPoses`] may carry (about 45 bytes each).
 pub const MAX_POSE_ROBOTS: usize = 4096;
@@ -84,6 +86,68 @@ impl Message for TelemetryPoses {
     }
 }
 
+/// Longest [`TelemetryEvent::text`] [characters].
+pub const MAX_EVENT_TEXT_CHARS: usize = 1024;
+/// Longest [`TelemetryEvent::name`] [characters].
+pub const MAX_EVENT_NAME_CHARS: usize = 64;
+
+/// How much a [`TelemetryEvent`] matters; Foxglove's Log levels of the same names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EventLevel {
+    Debug,
+    Info,
+    Warning,
+    Error,
+}
+
+/// Something the world saw happen, as run.mcap's `/events` records it: a scenario event
+/// as it applies (`name` its action: `destroy`, `radio`, …) or a robot marked failed
+/// (`name` = `world-sim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TelemetryEvent {
+    pub version: u16,
+    /// The world's tick.
+    pub tick: u64,
+    /// Sim time [s], ≥ 0.
+    pub time: f64,
+    pub level: EventLevel,
+    /// Who or what: at most [`MAX_EVENT_NAME_CHARS`] characters.
+    pub name: String,
+    /// What happened: at most [`MAX_EVENT_TEXT_CHARS`] characters.
+    pub text: String,
+}
+
+impl TelemetryEvent {
+    /// An event of the current [`crate::PROTOCOL_VERSION`]; a longer name or text is cut.
+    pub fn new(tick: u64, time: f64, level: EventLevel, name: &str, text: &str) -> Self {
+        TelemetryEvent {
+            version: crate::PROTOCOL_VERSION,
+            tick,
+            time,
+            level,
+            name: name.chars().take(MAX_EVENT_NAME_CHARS).collect(),
+            text: text.chars().take(MAX_EVENT_TEXT_CHARS).collect(),
+        }
+    }
+}
+
+impl Message for TelemetryEvent {
+    const NAME: &'static str = "TelemetryEvent";
+    fn version(&self) -> u16 {
+        self.version
+    }
+    fn validate(&self) -> Result<(), DecodeError> {
+        non_negative("time", self.time)?;
+        let (n, t) = (self.name.chars().count(), self.text.chars().count());
+        check(n <= MAX_EVENT_NAME_CHARS, || {
+            format!("name is {n} characters, at most {MAX_EVENT_NAME_CHARS}")
+        })?;
+        check(t <= MAX_EVENT_TEXT_CHARS, || {
+            format!("text is {t} characters, at most {MAX_EVENT_TEXT_CHARS}")
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,5 +203,56 @@ mod tests {
         let bytes = encode(&m);
         assert!(bytes.len() <= crate::MAX_MESSAGE_BYTES, "{}", bytes.len());
         assert!(decode::<TelemetryPoses>(&bytes).is_ok());
+    }
+
+    #[test]
+    fn events_round_trip_and_refuse_long_text_and_bad_times() {
+        let e = TelemetryEvent::new(
+            20,
+            1.0,
+            EventLevel::Warning,
+            "destroy",
+            "destroyed 1 robots",
+        );
+        assert_eq!(decode::<TelemetryEvent>(&encode(&e)), Ok(e.clone()));
+        let invalid = |m: &TelemetryEvent| {
+            matches!(
+                decode::<TelemetryEvent>(&encode(m)),
+                Err(DecodeError::Invalid(_))
+            )
+        };
+        let mut m = e.clone();
+        m.text = "x".repeat(MAX_EVENT_TEXT_CHARS + 1);
+        assert!(invalid(&m));
+        let mut m = e.clone();
+        m.name = "n".repeat(MAX_EVENT_NAME_CHARS + 1);
+        assert!(invalid(&m));
+        for t in [f64::NAN, f64::INFINITY, -0.5] {
+            let mut m = e.clone();
+            m.time = t;
+            assert!(invalid(&m), "{t}");
+        }
+        // A level past the last one is no level at all.
+        let mut bytes = encode(&e);
+        let level_at = bytes.len() - 1 - e.text.len() - 1 - e.name.len() - 1;
+        bytes[level_at] = 9;
+        assert!(matches!(
+            decode::<TelemetryEvent>(&bytes),
+            Err(DecodeError::Malformed(_))
+        ));
+    }
+
+    #[test]
+    fn the_event_constructor_cuts_on_characters() {
+        let e = TelemetryEvent::new(
+            1,
+            0.0,
+            EventLevel::Info,
+            &"ä".repeat(MAX_EVENT_NAME_CHARS + 3),
+            &"é".repeat(MAX_EVENT_TEXT_CHARS * 2),
+        );
+        assert_eq!(e.name.chars().count(), MAX_EVENT_NAME_CHARS);
+        assert_eq!(e.text.chars().count(), MAX_EVENT_TEXT_CHARS);
+        assert_eq!(decode::<TelemetryEvent>(&encode(&e)), Ok(e));
     }
 }

@@ -302,6 +302,34 @@ proptest! {
         let _ = decode::<RobotOutput>(&bytes);
         let _ = decode::<ParamSet>(&bytes);
         let _ = decode::<RunEnd>(&bytes);
+        let _ = decode::<TelemetryPoses>(&bytes);
+        let _ = decode::<TelemetryEvent>(&bytes);
+    }
+
+    #[test]
+    fn any_event_the_world_builds_survives_the_bus(
+        tick in any::<u64>(),
+        time in 0.0f64..1e9,
+        level in 0usize..4,
+        name in ".{0,80}",
+        text in ".{0,1100}",
+    ) {
+        let levels = [EventLevel::Debug, EventLevel::Info, EventLevel::Warning, EventLevel::Error];
+        let e = TelemetryEvent::new(tick, time, levels[level], &name, &text);
+        prop_assert!(e.text.chars().count() <= MAX_EVENT_TEXT_CHARS);
+        prop_assert!(text.starts_with(e.text.as_str()));
+        prop_assert_eq!(decode::<TelemetryEvent>(&encode(&e)), Ok(e));
+    }
+
+    #[test]
+    fn mutated_events_never_panic(idx in 0usize..400, byte in any::<u8>()) {
+        let e = TelemetryEvent::new(7, 0.35, EventLevel::Info, "radio", "radio: loss 0.05");
+        let mut bytes = encode(&e);
+        let i = idx % bytes.len();
+        bytes[i] = byte;
+        if let Ok(m) = decode::<TelemetryEvent>(&bytes) {
+            prop_assert!(m.time >= 0.0 && m.text.chars().count() <= MAX_EVENT_TEXT_CHARS);
+        }
     }
 
     #[test]

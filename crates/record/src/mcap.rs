@@ -22,7 +22,7 @@ use foxglove::{
 };
 use serde_json::{json, Map, Value};
 
-use crate::scene::{self, nanos, stamp, RobotPose};
+use crate::scene::{self, nanos, RobotPose};
 
 pub use foxglove::messages::log::Level;
 
@@ -289,32 +289,14 @@ impl Recording {
 
     /// A scenario event, fault or failure seen by the world, shown in the Log panel.
     pub fn event(&mut self, t: f64, level: Level, name: &str, message: &str) {
-        self.events.log_with_time(
-            &Log {
-                timestamp: Some(stamp(t)),
-                level: level as i32,
-                message: message.to_string(),
-                name: name.to_string(),
-                file: String::new(),
-                line: 0,
-            },
-            nanos(t),
-        );
+        self.events
+            .log_with_time(&scene::log(t, level, name, message), nanos(t));
     }
 
     /// A process's log line (warning and above) at sim time `t`.
     pub fn log_line(&mut self, t: f64, level: Level, process: &str, message: &str) {
-        self.log.log_with_time(
-            &Log {
-                timestamp: Some(stamp(t)),
-                level: level as i32,
-                message: message.to_string(),
-                name: process.to_string(),
-                file: String::new(),
-                line: 0,
-            },
-            nanos(t),
-        );
+        self.log
+            .log_with_time(&scene::log(t, level, process, message), nanos(t));
     }
 
     /// The parameter set the CCL put in force at `t`.

@@ -7,12 +7,14 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
+use fluidswarm_protocol::{EventLevel, TelemetryEvent};
 use fluidswarm_world::geometry::Shape;
 use fluidswarm_world::terrain::Terrain;
+use foxglove::messages::log::Level;
 use foxglove::messages::{
     line_primitive, scene_entity_deletion, ArrowPrimitive, Color, CylinderPrimitive, Grid,
-    LinePrimitive, PackedElementField, Point3, Pose, Quaternion, SceneEntity, SceneEntityDeletion,
-    SceneUpdate, SpherePrimitive, Timestamp, Vector2, Vector3,
+    LinePrimitive, Log, PackedElementField, Point3, Pose, Quaternion, SceneEntity,
+    SceneEntityDeletion, SceneUpdate, SpherePrimitive, Timestamp, Vector2, Vector3,
 };
 
 /// The frame every entity is drawn in.
@@ -96,6 +98,34 @@ fn deletions(t: f64, prefix: &str, gone: &[u32]) -> Vec<SceneEntityDeletion> {
 const BODY: f64 = 0.25;
 /// Speed below which no velocity arrow is drawn [m/s].
 const STILL: f64 = 1e-3;
+
+/// A line of the Log panel at sim time `t`: `name` says who or what (a scenario event's
+/// action, `world-sim`, a process), `message` what happened.
+pub fn log(t: f64, level: Level, name: &str, message: &str) -> Log {
+    Log {
+        timestamp: Some(stamp(t)),
+        level: level as i32,
+        message: message.to_string(),
+        name: name.to_string(),
+        file: String::new(),
+        line: 0,
+    }
+}
+
+/// Foxglove's Log level of a world event's level.
+pub fn level(l: EventLevel) -> Level {
+    match l {
+        EventLevel::Debug => Level::Debug,
+        EventLevel::Info => Level::Info,
+        EventLevel::Warning => Level::Warning,
+        EventLevel::Error => Level::Error,
+    }
+}
+
+/// A world event as the recording's `/events` holds it and a live view shows it.
+pub fn event(e: &TelemetryEvent) -> Log {
+    log(e.time, level(e.level), &e.name, &e.text)
+}
 
 /// The robots: a sphere each and an arrow of its velocity (length = speed × 1 s).
 /// `gone` are robots that left since the last update: their entities are deleted.

@@ -1,14 +1,16 @@
 //! # fluidswarm-viewer — a live Foxglove view of a running swarm
 //!
 //! A zenoh client of the run (viewer role; console role with `--commands`) that follows
-//! `telemetry/poses` and `telemetry/metrics` and serves them over the Foxglove WebSocket
-//! protocol with the recording's topics (`/swarm/robots`, `/swarm/ranges`,
-//! `/swarm/links`, `/world/obstacles`, `/world/terrain`, `/metrics`), drawn by
-//! [`fluidswarm_record::scene`]. The world's obstacles come from the scenario file.
+//! `telemetry/poses`, `telemetry/metrics` and `telemetry/events` and serves them over the
+//! Foxglove WebSocket protocol with the recording's topics (`/swarm/robots`,
+//! `/swarm/ranges`, `/swarm/links`, `/world/obstacles`, `/world/terrain`, `/metrics`,
+//! `/events`), drawn by [`fluidswarm_record::scene`]. The world's obstacles come from the
+//! scenario file.
 //!
 //! A slow client never slows the swarm: the zenoh callbacks only replace the latest
-//! sample (older ones are dropped), and the server drops the oldest queued messages of a
-//! client that does not keep up.
+//! poses and metrics sample (older ones are dropped) and queue at most [`EVENT_QUEUE`]
+//! events, and the server drops the oldest queued messages of a client that does not
+//! keep up.
 //!
 //! With `--commands`, clicks of the 3D panel's "Publish point" on `/clicked_point`
 //! (`/clicked_point/append`) become `waypoints` commands of the CCL, and the Parameters
@@ -25,20 +27,20 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Context as _};
 use fluidswarm_bus::{decode_payload, open_session, payload_within, BusArgs, RejectLog, Shutdown};
-use fluidswarm_protocol::{Keys, MetricsSample, TelemetryPoses, MAX_MESSAGE_BYTES};
+use fluidswarm_protocol::{Keys, MetricsSample, TelemetryEvent, TelemetryPoses, MAX_MESSAGE_BYTES};
 use fluidswarm_record::mcap::{json_channel, topics};
 use fluidswarm_record::{from_sim, scene};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::geometry::Shape;
 use fluidswarm_world::Sim;
-use foxglove::messages::{Grid, SceneUpdate};
+use foxglove::messages::{Grid, Log, SceneUpdate};
 use foxglove::websocket::{
     AnyClient, Capability, ChannelView, Client, ClientChannel, GetParametersResponder, Parameter,
     ParameterHandler, ServerListener, SetParametersResponder, Status, StatusLevel,
 };
 use foxglove::{Channel, Context, RawChannel, WebSocketServer};
 use serde_json::{Map, Value};
-use tokio::sync::{watch, Notify, Semaphore};
+use tokio::sync::{mpsc, watch, Notify, Semaphore};
 use tracing::info;
 use zenoh::bytes::ZBytes;
 use zenoh::Session;
@@ -53,6 +55,8 @@ pub const WORLD_EVERY: Duration = Duration::from_secs(2);
 pub const BACKLOG: usize = 64;
 /// CCL commands in flight at most; more clicks meanwhile are refused.
 pub const MAX_IN_FLIGHT: usize = 4;
+/// Events waiting to be served at most; more that come meanwhile are dropped (counted).
+pub const EVENT_QUEUE: usize = 256;
 /// A line of counts this often.
 const STATS_EVERY: Duration = Duration::from_secs(10);
 
@@ -90,6 +94,7 @@ struct Channels {
     world: Channel<SceneUpdate>,
     terrain: Channel<Grid>,
     metrics: Arc<RawChannel>,
+    events: Channel<Log>,
 }
 
 /// What the viewer counted (also for tests).
@@ -97,6 +102,7 @@ struct Channels {
 pub struct Counts {
     pub poses: AtomicU64,
     pub metrics: AtomicU64,
+    pub events: AtomicU64,
     pub commands: AtomicU64,
 }
 
@@ -291,6 +297,7 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         world: ctx.channel_builder(topics::WORLD).build(),
         terrain: ctx.channel_builder(topics::TERRAIN).build(),
         metrics: json_channel(&ctx, topics::METRICS, "fluidswarm.Metrics", &fields)?,
+        events: ctx.channel_builder(topics::EVENTS).build(),
     };
     let counts = Arc::new(Counts::default());
     let world_due = Arc::new(Notify::new());
@@ -355,7 +362,20 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         .await
         .map_err(|e| anyhow!("subscribing to telemetry/metrics: {e}"))?;
 
-    let rejects = RejectLog::new();
+    // Events are rare and each one counts: queued, not replaced, up to EVENT_QUEUE.
+    let rejects = Arc::new(RejectLog::new());
+    let (events_tx, mut events_rx) = mpsc::channel::<ZBytes>(EVENT_QUEUE);
+    let dropped = rejects.clone();
+    let _events_sub = session
+        .declare_subscriber(keys.telemetry_events())
+        .callback(move |s| {
+            if events_tx.try_send(s.payload().clone()).is_err() {
+                dropped.reject("events", "queue_full", &"the viewer is behind");
+            }
+        })
+        .await
+        .map_err(|e| anyhow!("subscribing to telemetry/events: {e}"))?;
+
     let mut scene_state = Scene::new(facts);
     let mut world_every = tokio::time::interval(WORLD_EVERY);
     let mut stats = tokio::time::interval(STATS_EVERY);
@@ -392,11 +412,22 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
                     }
                 }
             }
+            p = events_rx.recv() => {
+                let Some(p) = p else { break };
+                match decode_payload::<TelemetryEvent>(&p) {
+                    Ok(e) => {
+                        ch.events.log(&scene::event(&e));
+                        counts.events.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Err(e) => rejects.reject("events", e.kind(), &e),
+                }
+            }
             _ = world_due.notified() => send_world(&ch, &world),
             _ = world_every.tick() => send_world(&ch, &world),
             _ = stats.tick() => info!(
                 poses = counts.poses.load(Ordering::Relaxed),
                 metrics = counts.metrics.load(Ordering::Relaxed),
+                events = counts.events.load(Ordering::Relaxed),
                 commands = counts.commands.load(Ordering::Relaxed),
                 rejected = rejects.total(),
                 clients = handle.client_count(),
@@ -479,5 +510,27 @@ mod tests {
         );
         let junk = ZBytes::from(vec![4u8, 0xff, 0xff, 0xff]);
         assert!(decode_payload::<TelemetryPoses>(&junk).is_err());
+    }
+
+    #[test]
+    fn an_event_is_served_as_the_recordings_log_line_and_garbage_is_refused() {
+        use fluidswarm_protocol::EventLevel;
+        let e = TelemetryEvent::new(40, 2.0, EventLevel::Info, "radio", "radio: loss 0.05");
+        let got = decode_payload::<TelemetryEvent>(&ZBytes::from(fluidswarm_protocol::encode(&e)))
+            .expect("decodes");
+        let log = scene::event(&got);
+        assert_eq!(
+            (log.name.as_str(), log.message.as_str()),
+            ("radio", "radio: loss 0.05")
+        );
+        assert_eq!(log.level, fluidswarm_record::mcap::Level::Info as i32);
+        assert_eq!(log.timestamp, Some(scene::stamp(2.0)));
+        let mut bad = e;
+        bad.time = -1.0;
+        let bad = ZBytes::from(fluidswarm_protocol::encode(&bad));
+        assert_eq!(
+            decode_payload::<TelemetryEvent>(&bad).map_err(|e| e.kind()),
+            Err("invalid")
+        );
     }
 }
