@@ -72,6 +72,29 @@ pub fn output_within(cmd: &mut Command, timeout: Duration) -> Output {
     output
 }
 
+/// Whether an outside tool a test needs is here (`present`): a client nobody here wrote,
+/// installed by `.ci/run`. Without it the test says so on stderr and the caller returns,
+/// passing — unless `CI` is set: CI must run every test, so there it fails, naming
+/// `what` is missing and `install`, the command that installs it.
+pub fn outside_tool(present: bool, what: &str, install: &str) -> bool {
+    if !present {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must have {what} ({install})"
+        );
+        eprintln!("skipped: no {what} ({install})");
+    }
+    present
+}
+
+/// Whether `python3` can import `module`.
+pub fn python_has(module: &str) -> bool {
+    Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
 /// The workspace root.
 pub fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

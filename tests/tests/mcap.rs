@@ -16,26 +16,19 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, bus_run, corridor, free_port, output_within, run_oracle, scratch, serial, workspace, Csv,
-    Procs,
+    bin, bus_run, corridor, free_port, output_within, outside_tool, python_has, run_oracle,
+    scratch, serial, workspace, Csv, Procs,
 };
 use serde_json::Value;
 
 const DT: f64 = 0.05;
 
 fn python_has_mcap() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import mcap.reader"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must have the mcap Python package (pip install mcap)"
-        );
-        eprintln!("skipped: no mcap package for python3 (pip install mcap)");
-    }
-    ok
+    outside_tool(
+        python_has("mcap.reader"),
+        "the mcap Python package",
+        "pip install mcap",
+    )
 }
 
 /// What tests/python/mcap_check.py says of each file.

@@ -9,23 +9,18 @@
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use fluidswarm_tests::{bin, free_port, launch_args, scratch, serial, signal, workspace, Procs};
-
-fn python_has_zenoh() -> bool {
-    Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .output()
-        .is_ok_and(|o| o.status.success())
-}
+use fluidswarm_tests::{
+    bin, free_port, launch_args, outside_tool, python_has, scratch, serial, signal, workspace,
+    Procs,
+};
 
 #[test]
 fn python_console_commands_and_viewer_only_reads() {
-    if !python_has_zenoh() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must have the eclipse-zenoh Python package (pip install eclipse-zenoh)"
-        );
-        eprintln!("skipped: no eclipse-zenoh for python3 (pip install eclipse-zenoh)");
+    if !outside_tool(
+        python_has("zenoh"),
+        "the eclipse-zenoh Python package",
+        "pip install eclipse-zenoh",
+    ) {
         return;
     }
     let _serial = serial();

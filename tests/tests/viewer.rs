@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::{decode, Keys, TelemetryPoses};
 use fluidswarm_tests::{
-    bin, corridor, free_port, launch_args, output_within, pids_with, scratch, serial, sim_time,
-    start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
+    bin, corridor, free_port, launch_args, output_within, outside_tool, pids_with, scratch, serial,
+    sim_time, start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
 };
 use serde_json::Value;
 
@@ -82,12 +82,11 @@ fn heading_to(poses: &Path, target: [f64; 2]) -> Vec<(f64, f64)> {
 
 #[test]
 fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
-    if !node_ready() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must have node and tests/node's packages (npm ci --prefix tests/node)"
-        );
-        eprintln!("skipped: no node or no tests/node/node_modules (npm ci --prefix tests/node)");
+    if !outside_tool(
+        node_ready(),
+        "node and tests/node's packages",
+        "npm ci --prefix tests/node",
+    ) {
         return;
     }
     let _serial = serial();
