@@ -44,8 +44,8 @@ use fluidswarm_bus::{
     decode_payload, open_configured, session_config, size_hub, BusArgs, RejectLog, Role, Shutdown,
 };
 use fluidswarm_protocol::{
-    encode, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, PoseEntry, RobotOutput,
-    RunEnd, SensorFrame, Stop, TelemetryPoses, WorldState,
+    encode, Applied, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, PoseEntry,
+    RobotOutput, RunEnd, SensorFrame, Stop, TelemetryEvent, TelemetryPoses, WorldState,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -236,6 +236,31 @@ pub fn round_due(last_round: Option<u64>, next_round: Option<u64>, tick: u64) ->
     }
 }
 
+/// The [`Applied`] report on `key`, decoded and validated, from a robot below `id_bound`
+/// whose key names it; otherwise the reject's kind and why.
+fn applied_of(
+    keys: &Keys,
+    id_bound: u32,
+    key: &str,
+    payload: &zenoh::bytes::ZBytes,
+) -> Result<Applied, (&'static str, String)> {
+    let key_id = keys
+        .robot_id(key)
+        .ok_or_else(|| ("key", format!("unexpected key {key}")))?;
+    if key_id >= id_bound {
+        let why = format!("robot {key_id} on {key}: ids of this run are below {id_bound}");
+        return Err(("id_bound", why));
+    }
+    let a = decode_payload::<Applied>(payload).map_err(|e| (e.kind(), e.to_string()))?;
+    if a.id != key_id {
+        return Err((
+            "id",
+            format!("applied of robot {} on the key of {key_id}", a.id),
+        ));
+    }
+    Ok(a)
+}
+
 impl CclLink {
     fn due(&self, tick: u64) -> bool {
         self.alive && !self.lost && round_due(self.last_round, self.next_round, tick)
@@ -251,11 +276,16 @@ struct World<'s> {
     /// Robot ids at or above this are refused ([`Scenario::id_bound`]).
     id_bound: u32,
     shutdown: Shutdown,
-    rejects: RejectLog,
+    /// Shared with the `robot/*/applied` callback.
+    rejects: Arc<RejectLog>,
     out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     hello_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     ccl_alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    /// `robot/*/applied`, taken on zenoh's callback into [`World::applied`].
+    _applied_sub: zenoh::pubsub::Subscriber<()>,
+    /// The latest set each robot reported since the last tick, drained once per tick.
+    applied: Arc<Mutex<BTreeMap<u32, ParamStamp>>>,
     /// The CCL in the lockstep round (`--ccl`).
     ccl: Option<CclLink>,
     /// The parameter set in force, named in every frame (lockstep with the CCL).
@@ -266,6 +296,8 @@ struct World<'s> {
     metrics_pub: zenoh::pubsub::Publisher<'s>,
     /// `telemetry/poses`, at most one per [`POSES_EVERY`] of wall time on average.
     poses_pub: zenoh::pubsub::Publisher<'s>,
+    /// `telemetry/events`: every event and failure the recording's `/events` gets.
+    events_pub: zenoh::pubsub::Publisher<'s>,
     /// When the next `telemetry/poses` is due (None: at once).
     poses_due: Option<Instant>,
     /// The (receiver, sender) pairs of the frames last sent: the links of the next tick.
@@ -380,11 +412,38 @@ impl<'s> World<'s> {
             .priority(Priority::DataLow)
             .await
             .map_err(zerr)?;
+        // Rare (scenario events, failures); a lost one is not sent again.
+        let events_pub = session
+            .declare_publisher(keys.telemetry_events())
+            .congestion_control(CongestionControl::Drop)
+            .await
+            .map_err(zerr)?;
         let snapshot = Arc::new(Mutex::new(WorldState {
             dt: scenario.dt,
             ..Default::default()
         }));
         serve_state(session, &keys, snapshot.clone()).await?;
+        let rejects = Arc::new(RejectLog::new());
+        let applied = Arc::new(Mutex::new(BTreeMap::new()));
+        // Off the tick loop: the callback decodes and keeps only each robot's latest set
+        // (at most `id_bound` entries); the tick takes them in `record`.
+        let _applied_sub = {
+            let (keys, rejects, applied) = (keys.clone(), rejects.clone(), applied.clone());
+            session
+                .declare_subscriber(keys.all_applied())
+                .callback(move |s: Sample| {
+                    match applied_of(&keys, id_bound, s.key_expr().as_str(), s.payload()) {
+                        Ok(a) => {
+                            let mut m = applied.lock().unwrap_or_else(|p| p.into_inner());
+                            m.insert(a.id, a.params);
+                        }
+                        Err((kind, why)) => rejects.reject("applied", kind, &why),
+                    }
+                })
+                .await
+                .map_err(zerr)
+                .context("subscribing to the robots' applied sets")?
+        };
         Ok(World {
             session,
             keys,
@@ -393,17 +452,20 @@ impl<'s> World<'s> {
             expect,
             id_bound,
             shutdown,
-            rejects: RejectLog::new(),
+            rejects,
             out_sub,
             hello_sub,
             alive_sub,
             ccl_alive_sub,
+            _applied_sub,
+            applied,
             ccl: None,
             in_force: None,
             reasons: Vec::new(),
             frame_pubs: BTreeMap::new(),
             metrics_pub,
             poses_pub,
+            events_pub,
             poses_due: None,
             links: Vec::new(),
             alive: BTreeSet::new(),
@@ -822,6 +884,13 @@ impl<'s> World<'s> {
         }
     }
 
+    /// An event of the recording's `/events` on `telemetry/events`, for a live view.
+    async fn publish_event(&self, e: &TelemetryEvent) {
+        if let Err(e) = self.events_pub.put(encode(e)).await {
+            warn!("publishing an event: {e}");
+        }
+    }
+
     /// Whether robot `id` may get a body now. In lockstep with the CCL, joins are part of
     /// the replayable run: the scenario's own ids, and those a CCL round admitted.
     fn may_join(&self, id: u32) -> bool {
@@ -973,6 +1042,14 @@ impl<'s> World<'s> {
             self.publish_metrics(&m).await;
         }
         self.publish_poses().await;
+        // The sets the robots reported since the last tick, at this tick's time.
+        let reported = {
+            let mut m = self.applied.lock().unwrap_or_else(|p| p.into_inner());
+            std::mem::take(&mut *m)
+        };
+        for (id, stamp) in reported {
+            recorder.record_applied(&self.sim, id, stamp)?;
+        }
         Ok(())
     }
 
@@ -983,7 +1060,9 @@ impl<'s> World<'s> {
         if outcomes.is_empty() {
             return Ok(());
         }
-        recorder.record_events(&self.sim, &outcomes)?;
+        for e in recorder.record_events(&self.sim, &outcomes)? {
+            self.publish_event(&e).await;
+        }
         for o in outcomes {
             info!(
                 tick = o.tick,
@@ -1114,7 +1193,8 @@ impl<'s> World<'s> {
                 self.failed.insert(id);
                 self.ever_failed.insert(id);
                 let why = format!("robot {id} missed the deadline of tick {tick}");
-                recorder.record_note(&self.sim, true, &format!("{why}: marked failed"))?;
+                let e = recorder.record_note(&self.sim, true, &format!("{why}: marked failed"))?;
+                self.publish_event(&e).await;
                 self.irreproducible(why);
             }
             self.clock.lap(Part::Wait);
@@ -1198,5 +1278,34 @@ impl<'s> World<'s> {
             self.clock.tick();
         }
         Ok("duration".into())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use zenoh::bytes::ZBytes;
+
+    #[test]
+    fn an_applied_report_is_taken_only_from_the_robot_its_key_names() {
+        let keys = Keys::new("r").expect("valid");
+        let stamp = ParamStamp {
+            epoch: 1,
+            version: 3,
+        };
+        let report = |id| ZBytes::from(encode(&Applied::new(id, stamp)));
+        let got = applied_of(&keys, 10, &keys.robot_applied(4), &report(4));
+        assert_eq!(got, Ok(Applied::new(4, stamp)));
+        let kind =
+            |key: &str, payload: &ZBytes| applied_of(&keys, 10, key, payload).map_err(|e| e.0);
+        assert_eq!(kind(&keys.robot_applied(4), &report(5)), Err("id"));
+        assert_eq!(kind(&keys.robot_applied(12), &report(12)), Err("id_bound"));
+        assert_eq!(kind("fluidswarm/r/robot/x/applied", &report(4)), Err("key"));
+        assert_eq!(
+            kind(&keys.robot_applied(4), &ZBytes::from(vec![99u8, 0xff])),
+            Err("version")
+        );
+        let junk = ZBytes::from(vec![fluidswarm_protocol::PROTOCOL_VERSION as u8, 0xff]);
+        assert_eq!(kind(&keys.robot_applied(4), &junk), Err("malformed"));
     }
 }

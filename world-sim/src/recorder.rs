@@ -7,18 +7,20 @@
 //!
 //! `run.mcap` ([`fluidswarm_record`]) holds the same run for Foxglove: the scene after
 //! every tick, the radio links of every tick's frames, obstacles and terrain, the
-//! metrics rows, events and the parameter sets in force. The CSV files stay the record
+//! metrics rows, events, the parameter sets in force and the set each robot runs. The CSV files stay the record
 //! of a run; a resume starts the next MCAP segment (`run.1.mcap`, …).
 
 mod cut;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use fluidswarm_protocol::{MetricsSample, ParamStamp, METRICS_CSV_HEADER};
+use fluidswarm_protocol::{
+    EventLevel, MetricsSample, ParamStamp, TelemetryEvent, METRICS_CSV_HEADER,
+};
 use fluidswarm_record::{from_sim, Recording};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::{EventOutcome, Sim};
@@ -184,6 +186,8 @@ enum Mcap {
         rec: Box<Recording>,
         /// The parameter set last recorded as in force.
         params: Option<ParamStamp>,
+        /// The set each robot was last recorded running.
+        applied: BTreeMap<u32, ParamStamp>,
     },
 }
 
@@ -291,6 +295,7 @@ impl Recorder {
             self.mcap = Mcap::Open {
                 rec: Box::new(rec),
                 params: None,
+                applied: BTreeMap::new(),
             };
         }
         Ok(match &mut self.mcap {
@@ -311,7 +316,7 @@ impl Recorder {
     /// The parameter set in force for the tick about to run (recorded when it changes).
     pub fn record_params(&mut self, sim: &Sim, stamp: ParamStamp) -> anyhow::Result<()> {
         self.mcap(sim)?;
-        if let Mcap::Open { rec, params } = &mut self.mcap {
+        if let Mcap::Open { rec, params, .. } = &mut self.mcap {
             if *params != Some(stamp) {
                 rec.params(sim.time(), stamp.epoch, stamp.version);
                 *params = Some(stamp);
@@ -320,15 +325,37 @@ impl Recorder {
         Ok(())
     }
 
-    /// Something the world saw happen to a robot (failed, left, injected), for the log
-    /// of the recording.
-    pub fn record_note(&mut self, sim: &Sim, warning: bool, message: &str) -> anyhow::Result<()> {
-        use fluidswarm_record::mcap::Level;
-        if let Some(rec) = self.mcap(sim)? {
-            let level = if warning { Level::Warning } else { Level::Info };
-            rec.event(sim.time(), level, "world-sim", message);
+    /// The set robot `id` runs (its `Applied` report, or in the oracle its brain's set),
+    /// recorded on `/robots/applied` at the world's sim time when it differs from the one
+    /// last recorded for that robot: the once-a-second repeats are not.
+    pub fn record_applied(&mut self, sim: &Sim, id: u32, stamp: ParamStamp) -> anyhow::Result<()> {
+        self.mcap(sim)?;
+        if let Mcap::Open { rec, applied, .. } = &mut self.mcap {
+            if applied.insert(id, stamp) != Some(stamp) {
+                rec.applied(sim.time(), id, stamp.epoch, stamp.version);
+            }
         }
         Ok(())
+    }
+
+    /// Something the world saw happen to a robot (failed, left, injected), for the log
+    /// of the recording; returned as the event world-sim also publishes.
+    pub fn record_note(
+        &mut self,
+        sim: &Sim,
+        warning: bool,
+        message: &str,
+    ) -> anyhow::Result<TelemetryEvent> {
+        let level = if warning {
+            EventLevel::Warning
+        } else {
+            EventLevel::Info
+        };
+        let e = TelemetryEvent::new(sim.tick(), sim.time(), level, "world-sim", message);
+        if let Some(rec) = self.mcap(sim)? {
+            record_event(rec, &e);
+        }
+        Ok(e)
     }
 
     /// Record the state after a tick: poses always, metrics every `metrics_every`.
@@ -360,8 +387,13 @@ impl Recorder {
     }
 
     /// Append applied scenario events to `events.csv` (`t,tick,action,destroyed,detail`;
-    /// `destroyed` is the ids joined by `;`), flushed at once.
-    pub fn record_events(&mut self, sim: &Sim, outcomes: &[EventOutcome]) -> anyhow::Result<()> {
+    /// `destroyed` is the ids joined by `;`), flushed at once, and to the recording's
+    /// `/events`; returned as the events world-sim also publishes.
+    pub fn record_events(
+        &mut self,
+        sim: &Sim,
+        outcomes: &[EventOutcome],
+    ) -> anyhow::Result<Vec<TelemetryEvent>> {
         if self.events.is_none() {
             let mut w = create(&self.dir.join("events.csv"))?;
             writeln!(w, "{}", EVENTS.header)?;
@@ -382,15 +414,18 @@ impl Recorder {
             }
             w.flush()?;
         }
+        let events: Vec<TelemetryEvent> = outcomes
+            .iter()
+            .map(|o| TelemetryEvent::new(o.tick, sim.time(), EventLevel::Info, o.action, &o.detail))
+            .collect();
         if let Some(rec) = self.mcap(sim)? {
-            use fluidswarm_record::mcap::Level;
-            for o in outcomes {
-                rec.event(sim.time(), Level::Info, o.action, &o.detail);
+            for e in &events {
+                record_event(rec, e);
             }
             // An event may have removed an obstacle or flattened the ground.
             draw_world(rec, sim);
         }
-        Ok(())
+        Ok(events)
     }
 
     /// Flush the CSVs, finish `run.mcap` and write `summary.json`.
@@ -408,6 +443,16 @@ impl Recorder {
         std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
         Ok(summary)
     }
+}
+
+/// A world event on `/events`, as a live view shows it.
+fn record_event(rec: &mut Recording, e: &TelemetryEvent) {
+    rec.event(
+        e.time,
+        fluidswarm_record::scene::level(e.level),
+        &e.name,
+        &e.text,
+    );
 }
 
 /// The obstacles and terrain as they are now.
