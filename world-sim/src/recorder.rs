@@ -8,7 +8,8 @@
 //! `run.mcap` ([`fluidswarm_record`]) holds the same run for Foxglove: the scene after
 //! every tick, the radio links of every tick's frames, obstacles and terrain, the
 //! metrics rows, events, the parameter sets in force and the set each robot runs. The CSV files stay the record
-//! of a run; a resume starts the next MCAP segment (`run.1.mcap`, …).
+//! of a run; a resume starts the next MCAP segment (`run.1.mcap`, …). A thread of its own
+//! encodes and writes it, in the order of the tick's calls (the same bytes).
 
 mod cut;
 
@@ -21,7 +22,7 @@ use anyhow::Context;
 use fluidswarm_protocol::{
     EventLevel, MetricsSample, ParamStamp, TelemetryEvent, METRICS_CSV_HEADER,
 };
-use fluidswarm_record::{from_sim, Recording};
+use fluidswarm_record::{from_sim, Background, Recording};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::{EventOutcome, Sim};
 use serde::{Deserialize, Serialize};
@@ -175,15 +176,14 @@ pub struct Recorder {
 }
 
 /// The MCAP side of a recorder: opened with the first tick recorded (it needs the world's
-/// facts), or off.
+/// facts), or off. Written by a thread of its own ([`Background`]): the tick hands it the
+/// poses, links and rows it already has.
 #[derive(Debug)]
-// One per run: the size of the open recording is no cost worth a box.
-#[allow(clippy::large_enum_variant)]
 enum Mcap {
     Off,
     Pending,
     Open {
-        rec: Box<Recording>,
+        rec: Background,
         /// The parameter set last recorded as in force.
         params: Option<ParamStamp>,
         /// The set each robot was last recorded running.
@@ -286,19 +286,19 @@ impl Recorder {
     }
 
     /// The open recording, opening it (with the world as it is now) on first use.
-    fn mcap(&mut self, sim: &Sim) -> anyhow::Result<Option<&mut Recording>> {
+    fn mcap(&mut self, sim: &Sim) -> anyhow::Result<Option<&Background>> {
         if matches!(self.mcap, Mcap::Pending) {
             let path = fluidswarm_record::segment_path(&self.dir);
-            let mut rec =
-                Recording::create(&path, from_sim::facts(sim), &from_sim::metric_fields())?;
-            draw_world(&mut rec, sim);
+            let rec = Recording::create(&path, from_sim::facts(sim), &from_sim::metric_fields())?;
+            let rec = Background::start(rec)?;
+            draw_world(&rec, sim);
             self.mcap = Mcap::Open {
-                rec: Box::new(rec),
+                rec,
                 params: None,
                 applied: BTreeMap::new(),
             };
         }
-        Ok(match &mut self.mcap {
+        Ok(match &self.mcap {
             Mcap::Open { rec, .. } => Some(rec),
             _ => None,
         })
@@ -308,7 +308,7 @@ impl Recorder {
     /// ([`from_sim::heard`]).
     pub fn record_links(&mut self, sim: &Sim, heard: &[(u32, u32)]) -> anyhow::Result<()> {
         if let Some(rec) = self.mcap(sim)? {
-            rec.links(sim.time(), heard);
+            rec.links(sim.time(), heard.to_vec());
         }
         Ok(())
     }
@@ -378,9 +378,9 @@ impl Recorder {
             None
         };
         if let Some(rec) = self.mcap(sim)? {
-            rec.robots(t, &from_sim::with_heights(sim, &poses))?;
+            rec.robots(t, from_sim::with_heights(sim, &poses));
             if let Some(m) = &sample {
-                rec.metrics(t, &from_sim::metric_values(m));
+                rec.metrics(t, from_sim::metric_values(m));
             }
         }
         Ok(sample)
@@ -446,7 +446,7 @@ impl Recorder {
 }
 
 /// A world event on `/events`, as a live view shows it.
-fn record_event(rec: &mut Recording, e: &TelemetryEvent) {
+fn record_event(rec: &Background, e: &TelemetryEvent) {
     rec.event(
         e.time,
         fluidswarm_record::scene::level(e.level),
@@ -456,12 +456,11 @@ fn record_event(rec: &mut Recording, e: &TelemetryEvent) {
 }
 
 /// The obstacles and terrain as they are now.
-fn draw_world(rec: &mut Recording, sim: &Sim) {
+fn draw_world(rec: &Background, sim: &Sim) {
     let t = sim.time();
-    let shapes: Vec<_> = sim.occupancy().shapes().cloned().collect();
-    rec.obstacles(t, &shapes);
+    rec.obstacles(t, sim.occupancy().shapes().cloned().collect());
     if let Some(terrain) = sim.terrain() {
-        rec.terrain(t, terrain, &sim.slope_obstacles());
+        rec.terrain(t, terrain, sim.slope_obstacles());
     }
 }
 

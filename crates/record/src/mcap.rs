@@ -71,6 +71,13 @@ pub enum RecordError {
         path: PathBuf,
         source: foxglove::FoxgloveError,
     },
+    #[error("starting the writer thread of {path}: {source}")]
+    Thread {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("the writer thread of {path} panicked")]
+    Panicked { path: PathBuf },
 }
 
 /// `run.mcap` for segment 0, `run.<k>.mcap` for the k-th resume.

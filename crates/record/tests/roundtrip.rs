@@ -191,3 +191,60 @@ fn process_warnings_are_merged_on_the_log_topic_and_nothing_else_changes() {
         "{text}"
     );
 }
+
+/// Every message but the wall clock's, per topic: (log time, bytes).
+fn messages_of(path: &std::path::Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
+    let bytes = std::fs::read(path).expect("read");
+    let mut out: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).expect("an MCAP file") {
+        let m = m.expect("a whole message");
+        if m.channel.topic != topics::CLOCK {
+            out.entry(m.channel.topic.clone())
+                .or_default()
+                .push((m.log_time, m.data.to_vec()));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_writer_thread_records_what_the_recording_records_itself() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (own, threaded) = (dir.path().join("own.mcap"), dir.path().join("thread.mcap"));
+    let fields = ["t", "tick", "robots"];
+    let shapes = vec![Shape::Circle {
+        center: [5.0, 5.0],
+        radius: 1.0,
+    }];
+    let mut rec = Recording::create(&own, facts(), &fields).expect("create");
+    let bg = fluidswarm_record::Background::start(
+        Recording::create(&threaded, facts(), &fields).expect("create"),
+    )
+    .expect("thread");
+    rec.obstacles(0.0, &shapes);
+    bg.obstacles(0.0, shapes.clone());
+    // Three seconds of 20 ticks each: three flushes on the way.
+    for k in 0..60u32 {
+        let t = f64::from(k) * 0.05;
+        let robots = vec![pose(0, 1.0 + t), pose(1, 2.0 - t)];
+        rec.links(t, &[(0, 1), (1, 0)]);
+        bg.links(t, vec![(0, 1), (1, 0)]);
+        rec.robots(t + 0.05, &robots).expect("robots");
+        bg.robots(t + 0.05, robots);
+        if k % 10 == 0 {
+            rec.metrics(t, &[t, f64::from(k), 2.0]);
+            bg.metrics(t, vec![t, f64::from(k), 2.0]);
+        }
+    }
+    rec.event(1.0, log::Level::Info, "destroy", "destroyed 1 robots");
+    bg.event(1.0, log::Level::Info, "destroy", "destroyed 1 robots");
+    rec.params(0.1, 1, 3);
+    bg.params(0.1, 1, 3);
+    rec.applied(0.2, 1, 1, 3);
+    bg.applied(0.2, 1, 1, 3);
+    rec.close().expect("close");
+    bg.close().expect("close");
+    let (a, b) = (messages_of(&own), messages_of(&threaded));
+    assert_eq!(a.len(), 8, "{:?}", a.keys());
+    assert_eq!(a, b);
+}
