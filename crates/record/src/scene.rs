@@ -5,7 +5,7 @@
 //! Entity ids name what they show (`robot/7`, `rs/7`, `rc/7`, `links`, `obstacle/2`), so
 //! the 3D panel lists them and each can be hidden on its own.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 
 use fluidswarm_protocol::{EventLevel, TelemetryEvent};
 use fluidswarm_world::geometry::Shape;
@@ -213,29 +213,18 @@ pub fn ranges(
 /// heard both ways is one solid line; a broadcast heard one way only (loss, or unequal
 /// ranges) is a fainter line. Robots without a position are left out.
 pub fn links(t: f64, positions: &BTreeMap<u32, [f64; 3]>, heard: &[(u32, u32)]) -> SceneUpdate {
-    let directed: BTreeSet<(u32, u32)> = heard.iter().copied().collect();
-    let mut index: BTreeMap<u32, u32> = BTreeMap::new();
-    let mut points = Vec::new();
-    let mut slot = |id: u32| -> Option<u32> {
-        if let Some(&k) = index.get(&id) {
-            return Some(k);
-        }
-        let p = positions.get(&id)?;
-        let k = points.len() as u32;
-        points.push(Point3 {
-            x: p[0],
-            y: p[1],
-            z: p[2] + 0.05,
-        });
-        index.insert(id, k);
-        Some(k)
-    };
+    // Sorted vectors, not sets: this runs every tick over every link of the swarm.
+    let mut directed = heard.to_vec();
+    directed.sort_unstable();
+    directed.dedup();
+    let ids: Vec<u32> = positions.keys().copied().collect();
+    let slot = |id: u32| ids.binary_search(&id).ok().map(|k| k as u32);
     let (mut both, mut one) = (Vec::new(), Vec::new());
     for &(a, b) in &directed {
         if a == b {
             continue;
         }
-        let mutual = directed.contains(&(b, a));
+        let mutual = directed.binary_search(&(b, a)).is_ok();
         if mutual && a > b {
             continue; // drawn from (b, a)
         }
@@ -245,19 +234,36 @@ pub fn links(t: f64, positions: &BTreeMap<u32, [f64; 3]>, heard: &[(u32, u32)]) 
         let list = if mutual { &mut both } else { &mut one };
         list.extend([i, j]);
     }
-    let line = |indices: Vec<u32>, color| LinePrimitive {
+    let points: Vec<Point3> = positions
+        .values()
+        .map(|p| Point3 {
+            x: p[0],
+            y: p[1],
+            z: p[2] + 0.05,
+        })
+        .collect();
+    let line = |indices: Vec<u32>, points: Vec<Point3>, color| LinePrimitive {
         r#type: line_primitive::Type::LineList as i32,
         pose: at(0.0, 0.0, 0.0),
         thickness: 0.02,
         scale_invariant: false,
-        points: points.clone(),
+        points,
         color,
         colors: Vec::new(),
         indices,
     };
+    // A line without indices needs no points.
+    let one_points = if one.is_empty() {
+        Vec::new()
+    } else {
+        points.clone()
+    };
+    let both_points = if both.is_empty() { Vec::new() } else { points };
     let mut e = entity(t, "links".to_string());
-    e.lines.push(line(both, rgba(0.3, 0.3, 0.3, 0.8)));
-    e.lines.push(line(one, rgba(0.8, 0.2, 0.2, 0.5)));
+    e.lines
+        .push(line(both, both_points, rgba(0.3, 0.3, 0.3, 0.8)));
+    e.lines
+        .push(line(one, one_points, rgba(0.8, 0.2, 0.2, 0.5)));
     SceneUpdate {
         deletions: Vec::new(),
         entities: vec![e],
