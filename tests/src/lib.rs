@@ -219,6 +219,22 @@ impl Procs {
         }
     }
 
+    /// Wait (at most 20 s) until the child `name`, a world-sim logging to `log`, listens
+    /// on loopback `port`: nodes connect as zenoh clients and fail fast if nobody listens
+    /// yet. A child that exits first fails the test with its log.
+    pub fn await_listening(&mut self, name: &str, port: u16, log: &Path) {
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(Instant::now() < deadline, "{name} never listened");
+            assert!(
+                self.running().contains(&name.to_string()),
+                "{name} exited early: {}",
+                std::fs::read_to_string(log).unwrap_or_default()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     /// Children that have not exited.
     pub fn running(&mut self) -> Vec<String> {
         self.children
@@ -235,6 +251,20 @@ impl Drop for Procs {
             let _ = c.wait();
         }
     }
+}
+
+/// A zenoh client of the hub at `endpoint`, without credentials and with scouting off:
+/// how a test speaks to a run as a session of its own.
+pub fn client_config(endpoint: &str) -> zenoh::Config {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"client\"").expect("mode");
+    config
+        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .expect("connect");
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    config
 }
 
 /// Pids of processes whose command line contains `needle` (from /proc), excluding us.
@@ -342,17 +372,7 @@ pub fn start_swarm(scenario: &Path, dir: &Path, n: u32, extra: &[&str]) -> (Proc
         &world_args,
         &dir.join("world-sim.log"),
     );
-    // Nodes connect as zenoh clients and fail fast if nobody listens yet.
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(Instant::now() < deadline, "world-sim never listened");
-        assert!(
-            procs.running().contains(&"world-sim".to_string()),
-            "world-sim exited early: {}",
-            std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
     for id in 0..n {
         let mut args = vec![
             "--id".to_string(),

@@ -6,7 +6,7 @@
 
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use fluidswarm_tests::{bin, free_port, scratch, serial, summary, workspace, Procs};
 
@@ -72,11 +72,7 @@ fn robots_join_with_their_own_credentials_only() {
         &args,
         &dir.join("world-sim.log"),
     );
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(Instant::now() < deadline, "world-sim never listened");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
 
     let node_args = |id: u32, config: Option<&Path>| {
         let mut v: Vec<String> = ["--scenario", &scenario, "--run", &run]

@@ -10,7 +10,9 @@ use fluidswarm_fdl::{FlowVars, FluidParams, Guidance};
 use fluidswarm_protocol::{
     encode, Broadcast, Hello, Keys, ParamSet, RobotOutput, SensorFrame, PROTOCOL_VERSION,
 };
-use fluidswarm_tests::{corridor, finish, run_oracle, scratch, serial, start_swarm, summary};
+use fluidswarm_tests::{
+    client_config, corridor, finish, run_oracle, scratch, serial, start_swarm, summary,
+};
 use rand::{Rng, SeedableRng};
 
 fn broadcast() -> Broadcast {
@@ -73,14 +75,7 @@ fn garbage_on_every_key_is_counted_and_changes_nothing() {
         .build()
         .expect("runtime");
     let sent = runtime.block_on(async {
-        let mut config = zenoh::Config::default();
-        config.insert_json5("mode", "\"client\"").expect("mode");
-        config
-            .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-            .expect("connect");
-        config
-            .insert_json5("scouting/multicast/enabled", "false")
-            .expect("scouting");
+        let config = client_config(&endpoint);
         let session = zenoh::open(config).await.expect("test session");
         // Liveliness tokens the world must not take for robots.
         let _tokens = [

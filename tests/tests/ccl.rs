@@ -50,11 +50,8 @@ impl Swarm {
             &args,
             &s.dir.join("world-sim.log"),
         );
-        let deadline = Instant::now() + Duration::from_secs(20);
-        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-            assert!(Instant::now() < deadline, "world-sim never listened");
-            std::thread::sleep(Duration::from_millis(20));
-        }
+        s.procs
+            .await_listening("world-sim", port, &s.dir.join("world-sim.log"));
         s.start_operator("ccl");
         for id in 0..n {
             s.start_robot(id, None);

@@ -17,18 +17,6 @@ const ANSWER_AFTER: Duration = Duration::from_millis(1500);
 /// Sessions flooding at once: more than zenoh's receive threads on the hub.
 const FLOODERS: u32 = 4;
 
-fn client(endpoint: &str) -> zenoh::Config {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", "\"client\"").expect("mode");
-    config
-        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-        .expect("connect");
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    config
-}
-
 #[test]
 fn a_flood_while_the_world_waits_for_the_round_does_not_hold_back_the_ccls_answer() {
     let _serial = serial();
@@ -64,11 +52,7 @@ fn a_flood_while_the_world_waits_for_the_round_does_not_hold_back_the_ccls_answe
         &world_args,
         &dir.join("world-sim.log"),
     );
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(Instant::now() < deadline, "world-sim never listened");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
 
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -78,7 +62,9 @@ fn a_flood_while_the_world_waits_for_the_round_does_not_hold_back_the_ccls_answe
     let flooded = runtime.block_on(async {
         // A CCL that takes its time: every round is answered after ANSWER_AFTER, with
         // the set the robots already run, while other sessions flood the world.
-        let ccl = zenoh::open(client(&endpoint)).await.expect("ccl session");
+        let ccl = zenoh::open(client_config(&endpoint))
+            .await
+            .expect("ccl session");
         let rounds_q = ccl
             .declare_queryable(keys.ccl_round())
             .await
@@ -92,7 +78,11 @@ fn a_flood_while_the_world_waits_for_the_round_does_not_hold_back_the_ccls_answe
         let ended = ccl.declare_subscriber(keys.world_end()).await.expect("end");
         let mut flooders = Vec::new();
         for _ in 0..FLOODERS {
-            flooders.push(zenoh::open(client(&endpoint)).await.expect("flood session"));
+            flooders.push(
+                zenoh::open(client_config(&endpoint))
+                    .await
+                    .expect("flood session"),
+            );
         }
         for id in 0..3u32 {
             let mut args = vec![

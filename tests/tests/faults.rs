@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use fluidswarm_fdl::FlowVars;
 use fluidswarm_protocol::{encode, Broadcast, Hello, Keys, RobotOutput};
 use fluidswarm_tests::{
-    corridor, finish, scratch, serial, signal, sim_time, start_swarm, summary, Csv,
+    client_config, corridor, finish, scratch, serial, signal, sim_time, start_swarm, summary, Csv,
 };
 use zenoh::qos::CongestionControl;
 
@@ -108,14 +108,7 @@ fn flood(endpoint: &str, run: &str, stop: Arc<AtomicBool>) -> std::thread::JoinH
             .build()
             .expect("runtime");
         runtime.block_on(async move {
-            let mut config = zenoh::Config::default();
-            config.insert_json5("mode", "\"client\"").expect("mode");
-            config
-                .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-                .expect("connect");
-            config
-                .insert_json5("scouting/multicast/enabled", "false")
-                .expect("scouting");
+            let config = client_config(&endpoint);
             let session = zenoh::open(config).await.expect("flood session");
             let broadcast = Broadcast {
                 flow: FlowVars::default(),

@@ -19,7 +19,8 @@ use fluidswarm_protocol::{
     PROTOCOL_VERSION,
 };
 use fluidswarm_tests::{
-    bin, free_port, launch_args, run_oracle, scratch, serial, summary, workspace, Procs,
+    bin, client_config, free_port, launch_args, run_oracle, scratch, serial, summary, workspace,
+    Procs,
 };
 use zenoh::sample::Locality;
 use zenoh::Wait;
@@ -213,12 +214,7 @@ fn an_intruder_cannot_steer_stop_deafen_or_impersonate_anything() {
     let keys = Keys::new(&run).expect("run name");
 
     // Without credentials: refused when the session opens, for an authentication reason.
-    let mut anonymous = zenoh::Config::default();
-    anonymous
-        .insert_json5("mode", "\"client\"")
-        .and_then(|()| anonymous.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")))
-        .and_then(|()| anonymous.insert_json5("scouting/multicast/enabled", "false"))
-        .expect("config");
+    let anonymous = client_config(&endpoint);
     let refused = zenoh::open(anonymous).wait();
     assert!(refused.is_err(), "a client without credentials joined");
 

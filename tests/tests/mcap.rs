@@ -261,11 +261,7 @@ fn a_killed_world_leaves_its_chunks_readable_and_the_resume_starts_a_new_segment
         &world(false),
         &dir.join("world-1.log"),
     );
-    let deadline = Instant::now() + Duration::from_secs(20);
-    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
-        assert!(Instant::now() < deadline, "world-sim never listened");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    procs.await_listening("world-sim", port, &dir.join("world-1.log"));
     for id in 0..6 {
         let args = common(&["--id", &id.to_string(), "--connect", &endpoint]);
         procs.spawn(

@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::{decode, Keys, TelemetryPoses};
 use fluidswarm_tests::{
-    bin, corridor, free_port, launch_args, output_within, outside_tool, pids_with, scratch, serial,
-    sim_time, start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
+    bin, client_config, corridor, free_port, launch_args, output_within, outside_tool, pids_with,
+    scratch, serial, sim_time, start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
 };
 use serde_json::Value;
 
@@ -310,14 +310,7 @@ fn a_fast_lockstep_run_sends_poses_at_most_twenty_times_a_second() {
         .build()
         .expect("runtime");
     let got: Vec<(Instant, TelemetryPoses)> = runtime.block_on(async {
-        let mut config = zenoh::Config::default();
-        config.insert_json5("mode", "\"client\"").expect("mode");
-        config
-            .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-            .expect("connect");
-        config
-            .insert_json5("scouting/multicast/enabled", "false")
-            .expect("scouting");
+        let config = client_config(&endpoint);
         let session = zenoh::open(config).await.expect("test session");
         let sub = session
             .declare_subscriber(keys.telemetry_poses())
