@@ -10,8 +10,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, free_port, launch_args, outside_tool, python_has, scratch, serial, signal, workspace,
-    Procs,
+    bin, free_port, launch_args, output_within, outside_tool, python_has, scratch, serial, signal,
+    workspace, Procs,
 };
 
 #[test]
@@ -48,23 +48,14 @@ fn python_console_commands_and_viewer_only_reads() {
         std::thread::sleep(Duration::from_millis(50));
     }
     let script = workspace().join("tests/python/roles.py");
-    let mut child = Command::new("python3")
-        .arg(&script)
-        .arg(out.join("access"))
-        .arg(&run)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("python3");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while child.try_wait().ok().flatten().is_none() {
-        if Instant::now() >= deadline {
-            let _ = child.kill();
-            panic!("the Python client did not finish in 60 s");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let o = child.wait_with_output().expect("python output");
+    // At most 60 s; a client still running then fails the test with its output.
+    let o = output_within(
+        Command::new("python3")
+            .arg(&script)
+            .arg(out.join("access"))
+            .arg(&run),
+        Duration::from_secs(60),
+    );
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),

@@ -9,7 +9,7 @@
 //! the test says so and passes, unless `CI` is set: CI must run it.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::{decode, Keys, TelemetryPoses};
@@ -149,25 +149,16 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     let t_before = sim_time(&metrics);
     let started = Instant::now();
     let script = workspace().join("tests/node/view_client.mjs");
-    let mut child = Command::new("node")
-        .arg(&script)
-        .arg(format!("ws://127.0.0.1:{view_port}"))
-        .arg(TARGET[0].to_string())
-        .arg(TARGET[1].to_string())
-        .arg("3")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("node");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while child.try_wait().ok().flatten().is_none() {
-        if Instant::now() >= deadline {
-            let _ = child.kill();
-            panic!("the Node client did not finish in 60 s");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let o = child.wait_with_output().expect("node output");
+    // At most 60 s; a client still running then fails the test with its output.
+    let o = output_within(
+        Command::new("node")
+            .arg(&script)
+            .arg(format!("ws://127.0.0.1:{view_port}"))
+            .arg(TARGET[0].to_string())
+            .arg(TARGET[1].to_string())
+            .arg("3"),
+        Duration::from_secs(60),
+    );
     let wall = started.elapsed().as_secs_f64();
     let t_click = sim_time(&metrics);
     let cpu = cpu_before
