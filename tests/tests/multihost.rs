@@ -9,7 +9,7 @@
 //! 2. C's link is cut (no FIN, no RST: `ip link set … down`) for longer than zenoh's
 //!    lease, then brought back: C's robots are marked failed and removed, B's go on, and
 //!    C's rejoin once the link is back — every step within the bounds docs/reliability.md
-//!    states ("Lost host"), with the lease at 2 s (a base configuration every process is
+//!    states ("Lost host"), with the lease at 3 s (a base configuration every process is
 //!    given) and the router's `block/wait_before_close` at 0.5 s.
 //!
 //! Needs root (network namespaces). Without root it is skipped with a message, unless
@@ -27,8 +27,11 @@ use fluidswarm_tests::{
 /// Robots per robot host.
 const PER_HOST: u32 = 4;
 const ROBOTS: u32 = 2 * PER_HOST;
-/// zenoh's transport lease of every process in this test [ms].
-const LEASE_MS: u64 = 2000;
+/// zenoh's transport lease of every process in this test [ms]. More than two lockstep
+/// deadlines: a cut in the middle of a tick costs two (the tick's robots whose answers
+/// were lost, then the rest at the next tick), and a robot whose session the router drops
+/// at the lease before its deadline passed is removed without being marked failed.
+const LEASE_MS: u64 = 3000;
 /// The lockstep deadline of run 2 [ms]: a robot silent this long is marked failed.
 const LOCKSTEP_TIMEOUT_MS: u64 = 1000;
 
