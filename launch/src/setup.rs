@@ -167,12 +167,16 @@ pub fn tail(path: &Path, n: usize) -> String {
     lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
-/// Whether a TCP connection to `addr` succeeds.
+/// Whether something listens on `addr`: a TCP connection to it succeeds, and not to
+/// itself. With nobody listening on a loopback port of the ephemeral range, Linux may
+/// pick that same port as the connection's source and connect the socket to itself
+/// (TCP simultaneous open): that is no listener, and robots started on it are refused.
 pub fn accepting(addr: &str) -> bool {
     addr.to_socket_addrs()
         .ok()
         .and_then(|mut a| a.next())
-        .is_some_and(|a| TcpStream::connect_timeout(&a, Duration::from_millis(200)).is_ok())
+        .and_then(|a| TcpStream::connect_timeout(&a, Duration::from_millis(200)).ok())
+        .is_some_and(|s| s.local_addr().ok() != s.peer_addr().ok())
 }
 
 /// Wait until something accepts connections on `addr`: the hub child `index` (failing

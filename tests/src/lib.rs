@@ -224,7 +224,7 @@ impl Procs {
     /// yet. A child that exits first fails the test with its log.
     pub fn await_listening(&mut self, name: &str, port: u16, log: &Path) {
         let deadline = Instant::now() + Duration::from_secs(20);
-        while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        while !listening(port) {
             assert!(Instant::now() < deadline, "{name} never listened");
             assert!(
                 self.running().contains(&name.to_string()),
@@ -251,6 +251,14 @@ impl Drop for Procs {
             let _ = c.wait();
         }
     }
+}
+
+/// Whether something listens on loopback `port`. A connection to itself does not count:
+/// with nobody listening on a port of the ephemeral range, Linux may pick that port as
+/// the source and connect the socket to itself (TCP simultaneous open).
+pub fn listening(port: u16) -> bool {
+    std::net::TcpStream::connect(("127.0.0.1", port))
+        .is_ok_and(|s| s.local_addr().ok() != s.peer_addr().ok())
 }
 
 /// A zenoh client of the hub at `endpoint`, without credentials and with scouting off:

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use fluidswarm_tests::{bin, corridor, free_port, scratch, serial, Procs};
+use fluidswarm_tests::{bin, corridor, free_port, listening, scratch, serial, Procs};
 use rand::{Rng, SeedableRng};
 use serde_json::Value;
 
@@ -187,7 +187,7 @@ impl Run {
                 "world-sim exited: {}",
                 read(&log)
             );
-            std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+            listening(port)
         });
     }
 

@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::{decode, Keys, TelemetryPoses};
 use fluidswarm_tests::{
-    bin, client_config, corridor, free_port, launch_args, output_within, outside_tool, pids_with,
-    scratch, serial, sim_time, start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
+    bin, client_config, corridor, free_port, launch_args, listening, output_within, outside_tool,
+    pids_with, scratch, serial, sim_time, start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
 };
 use serde_json::Value;
 
@@ -128,9 +128,7 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     );
     let metrics = out.join("metrics.csv");
     let deadline = Instant::now() + Duration::from_secs(60);
-    while sim_time(&metrics) < 1.0
-        || std::net::TcpStream::connect(("127.0.0.1", view_port)).is_err()
-    {
+    while sim_time(&metrics) < 1.0 || !listening(view_port) {
         assert!(
             Instant::now() < deadline,
             "the run or its view never got under way: {}",
