@@ -220,11 +220,17 @@ impl Procs {
     }
 
     /// Wait (at most 20 s) until the child `name`, a world-sim logging to `log`, listens
-    /// on loopback `port`: nodes connect as zenoh clients and fail fast if nobody listens
-    /// yet. A child that exits first fails the test with its log.
+    /// on loopback `port` and has said so ("waiting for robots", logged once its session
+    /// is open): nodes connect as zenoh clients and fail fast if nobody listens yet, and
+    /// CI saw a port accept a probe before world-sim was up. A child that exits first
+    /// fails the test with its log.
     pub fn await_listening(&mut self, name: &str, port: u16, log: &Path) {
         let deadline = Instant::now() + Duration::from_secs(20);
-        while !listening(port) {
+        let up = || {
+            std::fs::read_to_string(log).is_ok_and(|t| t.contains("waiting for robots"))
+                && listening(port)
+        };
+        while !up() {
             assert!(Instant::now() < deadline, "{name} never listened");
             assert!(
                 self.running().contains(&name.to_string()),
