@@ -236,6 +236,19 @@ pub fn round_due(last_round: Option<u64>, next_round: Option<u64>, tick: u64) ->
     }
 }
 
+/// The robot id a robot's key names, if it is below `id_bound`; otherwise the reject's
+/// kind and why. Every subscriber of robot keys checks this first.
+fn robot_of_key(keys: &Keys, id_bound: u32, key: &str) -> Result<u32, (&'static str, String)> {
+    let key_id = keys
+        .robot_id(key)
+        .ok_or_else(|| ("key", format!("unexpected key {key}")))?;
+    if key_id >= id_bound {
+        let why = format!("robot {key_id} on {key}: ids of this run are below {id_bound}");
+        return Err(("id_bound", why));
+    }
+    Ok(key_id)
+}
+
 /// The [`Applied`] report on `key`, decoded and validated, from a robot below `id_bound`
 /// whose key names it; otherwise the reject's kind and why.
 fn applied_of(
@@ -244,13 +257,7 @@ fn applied_of(
     key: &str,
     payload: &zenoh::bytes::ZBytes,
 ) -> Result<Applied, (&'static str, String)> {
-    let key_id = keys
-        .robot_id(key)
-        .ok_or_else(|| ("key", format!("unexpected key {key}")))?;
-    if key_id >= id_bound {
-        let why = format!("robot {key_id} on {key}: ids of this run are below {id_bound}");
-        return Err(("id_bound", why));
-    }
+    let key_id = robot_of_key(keys, id_bound, key)?;
     let a = decode_payload::<Applied>(payload).map_err(|e| (e.kind(), e.to_string()))?;
     if a.id != key_id {
         return Err((
@@ -490,20 +497,13 @@ impl<'s> World<'s> {
         if what == "ccl" {
             return Some(Event::Ccl(sample.kind() == SampleKind::Put));
         }
-        let key = sample.key_expr().as_str();
-        let Some(key_id) = self.keys.robot_id(key) else {
-            self.rejects
-                .reject(what, "key", &format!("unexpected key {key}"));
-            return None;
+        let key_id = match robot_of_key(&self.keys, self.id_bound, sample.key_expr().as_str()) {
+            Ok(id) => id,
+            Err((kind, why)) => {
+                self.rejects.reject(what, kind, &why);
+                return None;
+            }
         };
-        if key_id >= self.id_bound {
-            let why = format!(
-                "robot {key_id} on {key}: ids of this run are below {}",
-                self.id_bound
-            );
-            self.rejects.reject(what, "id_bound", &why);
-            return None;
-        }
         match what {
             "alive" => Some(match sample.kind() {
                 SampleKind::Put => Event::Alive(key_id),
