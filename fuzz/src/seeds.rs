@@ -68,6 +68,7 @@ fn frames() -> Vec<Vec<u8>> {
         obstacles: Vec::new(),
         neighbors: Vec::new(),
         params: None,
+        drive: None,
     };
     vec![
         encode(&base),

@@ -530,7 +530,8 @@ pub fn wire_sizes(dir: &Path, n: u32) -> anyhow::Result<(usize, usize)> {
     let mut brains = BTreeMap::new();
     for id in sim.robot_ids() {
         let brain = Brain::new(id, scenario.robot_params(id), scenario.guidance())
-            .map_err(|e| anyhow!("{e}"))?;
+            .map_err(|e| anyhow!("{e}"))?
+            .with_body(scenario.body_of(id));
         brains.insert(id, brain);
     }
     let (mut frame_bytes, mut answer_bytes, mut count) = (0, 0, 0);

@@ -40,6 +40,7 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
     let mut sim = Sim::new(scenario).map_err(|e| anyhow!("{e}"))?;
     let brain = |id: u32| {
         Brain::new(id, scenario.robot_params(id), scenario.guidance())
+            .map(|b| b.with_body(scenario.body_of(id)))
             .map_err(|e| anyhow!("robot {id}: {e}"))
     };
     let mut brains = BTreeMap::new();

@@ -1,7 +1,12 @@
 //! The pure per-robot logic: one `fdl::Controller` plus the bookkeeping that makes it
 //! safe to drive from an unreliable bus (stale ticks, parameter versions). No bus, no
 //! clock — the in-process oracle runs the very same code.
+//!
+//! A unicycle body ([`Brain::with_body`]) is driven around the unchanged FDL: the FDL is
+//! told the velocity of the point ahead of the axle, ṗ of (U2), and the velocity it asks
+//! for is turned into the wheel command (v, ω) of (U3)–(U4) (`fluidswarm_drive`).
 
+use fluidswarm_drive::Unicycle;
 use fluidswarm_fdl::{Controller, Diagnostics, FluidParams, Guidance, ParamError};
 use fluidswarm_protocol::{Broadcast, ParamSet, ParamStamp, RobotOutput, SensorFrame};
 use nalgebra::Vector2;
@@ -17,6 +22,8 @@ pub struct Brain {
     /// Tick of the last frame handled; later frames must be newer.
     last_tick: Option<u64>,
     last_diagnostics: Diagnostics,
+    /// A unicycle body's limits and look-ahead; `None` for a point body.
+    body: Option<Unicycle>,
 }
 
 impl Brain {
@@ -28,7 +35,20 @@ impl Brain {
             params: ParamStamp::default(),
             last_tick: None,
             last_diagnostics: Diagnostics::default(),
+            body: None,
         })
+    }
+
+    /// The same brain for a unicycle body (`Some`) or a point body (`None`).
+    pub fn with_body(mut self, body: Option<Unicycle>) -> Brain {
+        self.body = body;
+        self
+    }
+
+    /// Whether this frame's body is the one this brain drives: a unicycle brain needs the
+    /// frame's heading, and a point brain's velocity would not move a unicycle.
+    pub fn body_matches(&self, frame: &SensorFrame) -> bool {
+        self.body.is_some() == frame.drive.is_some()
     }
 
     pub fn id(&self) -> u32 {
@@ -89,16 +109,22 @@ impl Brain {
             return None;
         }
         self.last_tick = Some(frame.tick);
+        let drive = self.body.zip(frame.drive);
+        // (U2): the FDL steers the point ahead of the axle, so it starts from that
+        // point's velocity.
+        let own = drive.map_or(frame.velocity, |(u, d)| {
+            u.point_velocity(d.heading, d.wheels)
+        });
         let out = self.controller.tick(
             Vector2::new(frame.position[0], frame.position[1]),
-            Vector2::new(frame.velocity[0], frame.velocity[1]),
+            Vector2::new(own[0], own[1]),
             &frame.neighbors,
             &frame.obstacles,
         );
         self.last_diagnostics = out.diagnostics;
         let p = self.controller.params();
         let velocity = [out.velocity.x, out.velocity.y];
-        Some(RobotOutput::new(
+        let mut reply = RobotOutput::new(
             self.id,
             frame.tick,
             velocity,
@@ -112,7 +138,9 @@ impl Brain {
                 param_version: self.params.version,
                 param_epoch: self.params.epoch,
             },
-        ))
+        );
+        reply.wheels = drive.map(|(u, d)| u.command(d.heading, velocity));
+        Some(reply)
     }
 
     /// Apply the CCL's parameter set (Listing 1 step 14) if its (epoch, version) is
@@ -154,6 +182,7 @@ mod tests {
             obstacles: Vec::new(),
             neighbors,
             params: None,
+            drive: None,
         }
     }
 
@@ -320,5 +349,93 @@ mod tests {
         assert!(b.apply_params(&set)?);
         assert_eq!(b.controller().params().viscosity, 0.5);
         Ok(())
+    }
+
+    /// A unicycle facing +x with an obstacle wall close ahead and to its left.
+    fn unicycle_frame(heading: f64) -> SensorFrame {
+        // A neighbour to the right, so that (48) does not stop a robot that hears nobody.
+        let mut f = frame(1, 0, vec![neighbor(2, 0.0, -0.9)]);
+        f.velocity = [0.0, 0.0];
+        f.obstacles = (0..5)
+            .map(|k| fluidswarm_fdl::ObstaclePoint {
+                range: 0.4,
+                bearing: 0.3 * f64::from(k) - 0.6,
+            })
+            .collect();
+        f.drive = Some(fluidswarm_protocol::DriveReading {
+            heading,
+            wheels: fluidswarm_protocol::Wheels::default(),
+        });
+        f
+    }
+
+    #[test]
+    fn a_unicycle_brain_answers_with_the_wheel_command_of_the_fdl_velocity() {
+        let body = Unicycle::default();
+        let mut b = Brain::new(1, FluidParams::default(), Guidance::None)
+            .expect("valid")
+            .with_body(Some(body));
+        let f = unicycle_frame(0.0);
+        assert!(b.body_matches(&f));
+        let out = b.on_frame(&f).expect("answered");
+        let w = out.wheels.expect("a unicycle brain sends wheels");
+        // The FDL pushes away from the wall ahead (−x) and from the neighbour on the right
+        // (+y): the wheels back off and turn left.
+        assert!(
+            out.velocity[0] < 0.0 && out.velocity[1] > 0.0,
+            "{:?}",
+            out.velocity
+        );
+        assert_eq!(w, body.command(0.0, out.velocity));
+        assert!(w.v < 0.0 && w.omega > 0.0, "{w:?}");
+        // The same wall seen by a point brain: same FDL velocity (the start state is
+        // at rest either way), no wheels.
+        let mut point = Brain::new(1, FluidParams::default(), Guidance::None).expect("valid");
+        let mut pf = f.clone();
+        pf.drive = None;
+        let pout = point.on_frame(&pf).expect("answered");
+        assert_eq!(pout.wheels, None);
+        assert_eq!(pout.velocity, out.velocity);
+    }
+
+    #[test]
+    fn a_unicycle_brain_starts_from_the_velocity_of_the_point_ahead() {
+        let body = Unicycle::default();
+        let params = FluidParams::default();
+        let mut b = Brain::new(1, params.clone(), Guidance::None)
+            .expect("valid")
+            .with_body(Some(body));
+        // Turning in place: the axle centre is still, the point ahead moves at d·ω.
+        let mut f = frame(1, 0, Vec::new());
+        f.velocity = [0.0, 0.0];
+        let wheels = fluidswarm_protocol::Wheels { v: 0.0, omega: 2.0 };
+        f.drive = Some(fluidswarm_protocol::DriveReading {
+            heading: 0.0,
+            wheels,
+        });
+        let out = b.on_frame(&f).expect("answered");
+        let mut point = Brain::new(1, params, Guidance::None).expect("valid");
+        let mut pf = f.clone();
+        pf.drive = None;
+        pf.velocity = body.point_velocity(0.0, wheels);
+        assert_eq!(pf.velocity, [0.0, 0.2]);
+        // Its FDL ran on ṗ = (0, 0.2), exactly as a point moving so would.
+        assert_eq!(
+            point.on_frame(&pf).expect("answered").velocity,
+            out.velocity
+        );
+    }
+
+    #[test]
+    fn a_brain_knows_when_its_body_is_not_the_frames() {
+        let point = Brain::new(1, FluidParams::default(), Guidance::None).expect("valid");
+        let uni = point.clone().with_body(Some(Unicycle::default()));
+        let f = unicycle_frame(0.0);
+        assert!(!point.body_matches(&f));
+        assert!(uni.body_matches(&f));
+        let mut pf = f;
+        pf.drive = None;
+        assert!(point.body_matches(&pf));
+        assert!(!uni.body_matches(&pf));
     }
 }

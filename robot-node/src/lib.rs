@@ -57,6 +57,8 @@ pub struct InitialSetup {
     pub params: fluidswarm_fdl::FluidParams,
     pub guidance: fluidswarm_fdl::Guidance,
     pub spawn: [f64; 2],
+    /// A unicycle body's limits (`robots.model`); `None` for a point.
+    pub body: Option<fluidswarm_drive::Unicycle>,
 }
 
 /// The initial parameters, guidance and spawn request: from the scenario (with `--set`)
@@ -71,6 +73,7 @@ pub fn initial_setup(args: &NodeArgs) -> anyhow::Result<InitialSetup> {
             params: fluidswarm_fdl::FluidParams::default(),
             guidance: fluidswarm_fdl::Guidance::None,
             spawn,
+            body: None,
         });
     };
     let scenario = fluidswarm_scenario::Scenario::load(path, &args.set)
@@ -93,6 +96,7 @@ pub fn initial_setup(args: &NodeArgs) -> anyhow::Result<InitialSetup> {
         params: scenario.robot_params(args.id),
         guidance: scenario.guidance(),
         spawn,
+        body: scenario.body_of(args.id),
     })
 }
 

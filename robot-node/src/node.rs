@@ -41,7 +41,8 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         Keys::new(&args.bus.run).map_err(|e| anyhow!("invalid --run `{}`: {e}", args.bus.run))?;
     let setup = initial_setup(&args)?;
     let brain = Brain::new(args.id, setup.params, setup.guidance)
-        .context("the initial parameters or guidance are invalid")?;
+        .context("the initial parameters or guidance are invalid")?
+        .with_body(setup.body);
     check_credentials(&args)?;
     let mut config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
     fluidswarm_bus::lean_client(&mut config)?;
@@ -144,6 +145,21 @@ impl Core {
             return Admit::Ignore;
         }
         match self.presence.heard(now) {
+            Heard::First if !self.brain.body_matches(frame) => tracing::warn!(
+                tick = frame.tick,
+                "first sensor frame: running, but the world's body is {} and this robot's \
+                 scenario says {}: a unicycle given no wheel command stops",
+                if frame.drive.is_some() {
+                    "a unicycle"
+                } else {
+                    "a point"
+                },
+                if frame.drive.is_some() {
+                    "a point"
+                } else {
+                    "a unicycle"
+                },
+            ),
             Heard::First => tracing::info!(tick = frame.tick, "first sensor frame: running"),
             Heard::Resumed => tracing::info!(tick = frame.tick, "sensor frames resumed"),
             Heard::Running => {}

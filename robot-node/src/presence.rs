@@ -115,6 +115,7 @@ mod tests {
             obstacles: Vec::new(),
             neighbors: Vec::new(),
             params: None,
+            drive: None,
         }
     }
 

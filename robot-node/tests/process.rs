@@ -107,6 +107,7 @@ fn frame(id: u32, tick: u64) -> SensorFrame {
         obstacles: Vec::new(),
         neighbors: Vec::new(),
         params: None,
+        drive: None,
     }
 }
 

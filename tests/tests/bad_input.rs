@@ -40,6 +40,7 @@ fn frame(id: u32) -> SensorFrame {
         obstacles: Vec::new(),
         neighbors: Vec::new(),
         params: None,
+        drive: None,
     }
 }
 

@@ -907,6 +907,7 @@ impl<'s> World<'s> {
         // below one per period, jitter or not.
         let due = self.poses_due.map_or(now, |d| d + POSES_EVERY);
         self.poses_due = Some(due.max(now + POSES_EVERY - POSES_SLACK));
+        let headings = self.sim.headings();
         let robots = fluidswarm_record::from_sim::robot_poses(&self.sim)
             .into_iter()
             .map(|r| PoseEntry {
@@ -914,6 +915,7 @@ impl<'s> World<'s> {
                 position: r.position,
                 z: r.z,
                 velocity: r.velocity,
+                heading: headings.get(&r.id).copied(),
             })
             .collect();
         let m = TelemetryPoses::new(self.sim.tick(), self.sim.time(), robots, self.links.clone());

@@ -1,5 +1,5 @@
-//! The run directory: `metrics.csv`, `poses.csv`, `events.csv`, `gaps.csv`,
-//! `summary.json` and the resolved scenario. Shared by the bus run and the in-process
+//! The run directory: `metrics.csv`, `poses.csv`, `headings.csv` (unicycle bodies
+//! only), `events.csv`, `gaps.csv`, `summary.json` and the resolved scenario. Shared by the bus run and the in-process
 //! oracle, so both write the same bytes for the same world.
 //!
 //! Every CSV is flushed after each tick's rows, so a world-sim that is killed loses at
@@ -107,6 +107,17 @@ fn poses_table(dt: f64) -> cut::Table<'static> {
     }
 }
 
+/// `headings.csv`: θ [rad] of every unicycle body after each tick.
+const HEADINGS_HEADER: &str = "t,id,heading";
+
+fn headings_table(dt: f64) -> cut::Table<'static> {
+    cut::Table {
+        header: HEADINGS_HEADER,
+        tick: cut::TickAt::Time { dt },
+        numeric: true,
+    }
+}
+
 const METRICS: cut::Table<'static> = cut::Table {
     header: METRICS_CSV_HEADER,
     tick: cut::TickAt::Column(1),
@@ -178,6 +189,9 @@ pub struct Recorder {
     poses: BufWriter<File>,
     /// `events.csv`, created with the first event (or taken up by a resume).
     events: Option<BufWriter<File>>,
+    /// `headings.csv`, created with the first tick that has a unicycle body (or taken up
+    /// by a resume).
+    headings: Option<BufWriter<File>>,
     metrics_every_ticks: u64,
     mcap: Mcap,
 }
@@ -220,6 +234,7 @@ impl Recorder {
             metrics,
             poses,
             events: None,
+            headings: None,
             metrics_every_ticks: every,
             mcap: Mcap::Pending,
         })
@@ -264,6 +279,16 @@ impl Recorder {
         } else {
             None
         };
+        let headings_path = dir.join("headings.csv");
+        let headings = if headings_path.is_file() {
+            Some(cut::cut_in_place(
+                &headings_path,
+                &headings_table(dt),
+                tick,
+            )?)
+        } else {
+            None
+        };
         sync_dir(dir)?;
         let destroyed = destroyed_in(&events_path)?;
         let every = (scenario.metrics_every / dt).round().max(1.0) as u64;
@@ -272,6 +297,7 @@ impl Recorder {
             metrics: BufWriter::new(metrics),
             poses: BufWriter::new(poses),
             events: events.map(BufWriter::new),
+            headings: headings.map(BufWriter::new),
             metrics_every_ticks: every,
             mcap: Mcap::Pending,
         };
@@ -375,6 +401,20 @@ impl Recorder {
         }
         // Per tick: a killed world-sim loses at most the tick it was writing.
         self.poses.flush()?;
+        let headings = sim.headings();
+        if !headings.is_empty() {
+            if self.headings.is_none() {
+                let mut f = create(&self.dir.join("headings.csv"))?;
+                writeln!(f, "{HEADINGS_HEADER}")?;
+                self.headings = Some(f);
+            }
+            if let Some(f) = &mut self.headings {
+                for (id, h) in &headings {
+                    writeln!(f, "{t},{id},{h}")?;
+                }
+                f.flush()?;
+            }
+        }
         let sample = if sim.tick().is_multiple_of(self.metrics_every_ticks) {
             let m = sim.metrics();
             writeln!(self.metrics, "{}", m.csv_row())?;

@@ -43,8 +43,8 @@ pub use codec::{
 pub use host::{DeployOutcome, DeployReply, DeployRequest, HostName, MAX_HOST_NAME};
 pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
 pub use messages::{
-    Applied, Broadcast, Hello, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, Seal,
-    SensorFrame,
+    Applied, Broadcast, DriveReading, Hello, ParamSet, ParamStamp, RobotOutput, RobotOverride,
+    RunEnd, Seal, SensorFrame, Wheels,
 };
 pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
 pub use round::{Admission, CclDecision, CclRound, MAX_ADMISSIONS};
@@ -76,4 +76,7 @@ pub use telemetry::{
 ///
 /// 7: `ParamSet::seal` and `Applied::seal`, the CCL's MAC over a set's stamp, so that a
 /// robot can report only stamps the CCL issued.
-pub const PROTOCOL_VERSION: u16 = 7;
+///
+/// 8: unicycle bodies — `SensorFrame::drive` (heading and wheel odometry),
+/// `RobotOutput::wheels` (the (v, ω) command) and the headings in `TelemetryPoses`.
+pub const PROTOCOL_VERSION: u16 = 8;

@@ -1,6 +1,7 @@
 //! The control-path messages. Each struct's first field is `version`, checked by
 //! [`crate::decode`] before anything else is parsed.
 
+pub use fluidswarm_drive::Wheels;
 use fluidswarm_fdl::{FlowVars, FluidParams, Guidance, Neighbor, ObstaclePoint};
 use serde::{Deserialize, Serialize};
 
@@ -64,6 +65,18 @@ pub struct SensorFrame {
     /// The CCL parameter set in force at this tick (lockstep with the CCL in the round):
     /// the robot runs exactly this set for this frame. `None`: apply sets as they arrive.
     pub params: Option<ParamStamp>,
+    /// A unicycle body's heading and wheel odometry; `None` for a point body. `velocity`
+    /// is then the axle centre's, v·(cos θ, sin θ).
+    pub drive: Option<DriveReading>,
+}
+
+/// A unicycle's own odometry in a [`SensorFrame`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DriveReading {
+    /// θ [rad], from +x counter-clockwise, in (−π, π].
+    pub heading: f64,
+    /// The forward speed and turn rate it moved with last tick.
+    pub wheels: Wheels,
 }
 
 /// Which parameter set: the CCL's epoch (a new one when its state was lost) and the
@@ -127,9 +140,12 @@ pub struct RobotOutput {
     pub id: u32,
     /// The tick of the frame this answers.
     pub tick: u64,
-    /// Motor command [m/s].
+    /// The FDL's velocity [m/s]: a point body's motor command.
     pub velocity: [f64; 2],
     pub broadcast: Broadcast,
+    /// A unicycle body's motor command (v, ω), mapped from `velocity` by the robot
+    /// (fluidswarm_drive); `None` from a point robot. A unicycle body given none stops.
+    pub wheels: Option<Wheels>,
 }
 
 /// Per-robot exceptions to a [`ParamSet`]'s global values.
@@ -273,6 +289,11 @@ impl Message for SensorFrame {
                 self.neighbors.len()
             )
         })?;
+        if let Some(d) = &self.drive {
+            finite("drive.heading", d.heading)?;
+            finite("drive.wheels.v", d.wheels.v)?;
+            finite("drive.wheels.omega", d.wheels.omega)?;
+        }
         for o in &self.obstacles {
             non_negative("obstacle.range", o.range)?;
             finite("obstacle.bearing", o.bearing)?;
@@ -296,6 +317,10 @@ impl Message for RobotOutput {
     }
     fn validate(&self) -> Result<(), DecodeError> {
         finite2("velocity", &self.velocity)?;
+        if let Some(w) = &self.wheels {
+            finite("wheels.v", w.v)?;
+            finite("wheels.omega", w.omega)?;
+        }
         self.broadcast.validate()
     }
 }
@@ -393,6 +418,7 @@ impl RobotOutput {
             tick,
             velocity,
             broadcast,
+            wheels: None,
         }
     }
 }

@@ -23,6 +23,8 @@ pub struct PoseEntry {
     pub z: f64,
     /// Velocity [m/s].
     pub velocity: [f64; 2],
+    /// Heading [rad] of a unicycle body; `None` for a point.
+    pub heading: Option<f64>,
 }
 
 /// The bodies after a tick and the broadcasts the radio delivered in it.
@@ -81,6 +83,9 @@ impl Message for TelemetryPoses {
             finite2("position", &r.position)?;
             finite("z", r.z)?;
             finite2("velocity", &r.velocity)?;
+            if let Some(h) = r.heading {
+                finite("heading", h)?;
+            }
         }
         Ok(())
     }
@@ -159,6 +164,7 @@ mod tests {
             position: [1.0, 2.0],
             z: 0.0,
             velocity: [0.1, 0.0],
+            heading: (id % 2 == 1).then_some(0.5),
         }
     }
 

@@ -60,6 +60,7 @@ fn frame(neighbors: usize) -> SensorFrame {
         ],
         neighbors: (0..neighbors as u32).map(neighbor).collect(),
         params: None,
+        drive: None,
     }
 }
 
@@ -346,4 +347,34 @@ proptest! {
         bytes[i] = byte;
         let _ = decode::<ParamSet>(&bytes);
     }
+}
+
+#[test]
+fn a_unicycle_frame_and_its_wheel_command_round_trip_and_non_finite_ones_are_refused() {
+    let mut f = frame(2);
+    f.drive = Some(DriveReading {
+        heading: -1.25,
+        wheels: Wheels { v: 0.3, omega: 0.7 },
+    });
+    assert_eq!(decode::<SensorFrame>(&encode(&f)), Ok(f.clone()));
+    let mut bad = f.clone();
+    bad.drive = Some(DriveReading {
+        heading: f64::NAN,
+        wheels: Wheels::default(),
+    });
+    let e = decode::<SensorFrame>(&encode(&bad)).expect_err("NaN heading");
+    assert!(e.to_string().contains("drive.heading"), "{e}");
+
+    let mut o = RobotOutput::new(3, 1234, [0.1, 0.2], broadcast());
+    o.wheels = Some(Wheels {
+        v: 0.2,
+        omega: -1.0,
+    });
+    assert_eq!(decode::<RobotOutput>(&encode(&o)), Ok(o));
+    o.wheels = Some(Wheels {
+        v: 0.2,
+        omega: f64::INFINITY,
+    });
+    let e = decode::<RobotOutput>(&encode(&o)).expect_err("infinite ω");
+    assert!(e.to_string().contains("wheels.omega"), "{e}");
 }

@@ -127,8 +127,8 @@ pub use events::EventSpec;
 pub use faults::{FaultSpec, Service};
 pub use overrides::Override;
 pub use spec::{
-    ClockMode, GuidanceMode, GuidanceSpec, LossModel, ObstacleSpec, Placement, RadioSpec,
-    RobotsSpec, SensingSpec, TerrainSpec, WorldSpec,
+    BodyModel, BodyOverride, ClockMode, GuidanceMode, GuidanceSpec, LossModel, ObstacleSpec,
+    Placement, RadioSpec, RobotsSpec, SensingSpec, SensorModel, TerrainSpec, Unicycle, WorldSpec,
 };
 
 /// Most robots one scenario may hold.
@@ -527,7 +527,45 @@ impl Scenario {
                 ),
             ));
         }
+        let s = &self.sensing;
+        if !(0.0..=1.0).contains(&s.range_noise) {
+            return Err(ScenarioError::invalid(
+                "sensing.range_noise",
+                format!("must be in [0, 1] m, got {}", s.range_noise),
+            ));
+        }
+        if let Some(r) = s.max_range {
+            if !(r > 0.0 && r <= 1000.0) {
+                return Err(ScenarioError::invalid(
+                    "sensing.max_range",
+                    format!("must be in (0, 1000] m, got {r}"),
+                ));
+            }
+        }
+        if s.model == SensorModel::Fan && (s.range_noise != 0.0 || s.max_range.is_some()) {
+            return Err(ScenarioError::invalid(
+                "sensing.model",
+                "range_noise and max_range belong to the \"scan\" model; the fan is exact",
+            ));
+        }
         Ok(())
+    }
+
+    /// Robot `id`'s body: `None` for a point, its limits for a unicycle
+    /// (`[[robots.bodies]]` first, then `robots.model`).
+    pub fn body_of(&self, id: u32) -> Option<Unicycle> {
+        self.robots.body_of(id)
+    }
+
+    /// A unicycle's start heading [rad]: `robots.heading`, else along the initial
+    /// velocity, else 0.
+    pub fn start_heading(&self) -> f64 {
+        let [u, v] = self.robots.initial_velocity;
+        self.robots.heading.unwrap_or(if u == 0.0 && v == 0.0 {
+            0.0
+        } else {
+            v.atan2(u)
+        })
     }
 
     fn validate_world(&self) -> Result<(), ScenarioError> {
@@ -602,6 +640,25 @@ impl Scenario {
             ));
         }
         finite_all("robots.initial_velocity", &r.initial_velocity)?;
+        r.unicycle.validate().map_err(|e| {
+            ScenarioError::invalid(
+                "robots.unicycle",
+                format!("`{}` must be in {}, got {}", e.name, e.range, e.value),
+            )
+        })?;
+        if let Some(h) = r.heading {
+            if !h.is_finite() {
+                return Err(ScenarioError::invalid("robots.heading", "must be finite"));
+            }
+        }
+        for (i, b) in r.bodies.iter().enumerate() {
+            if b.ids.is_empty() {
+                return Err(ScenarioError::invalid(
+                    "robots.bodies",
+                    format!("entry {i} names no robot (ids = [])"),
+                ));
+            }
+        }
         if !(0.0..=1.0).contains(&r.jitter) {
             return Err(ScenarioError::invalid(
                 "robots.jitter",

@@ -5,6 +5,7 @@
 
 use std::path::PathBuf;
 
+pub use fluidswarm_drive::Unicycle;
 use serde::{Deserialize, Serialize};
 
 use crate::error::ScenarioError;
@@ -152,10 +153,67 @@ pub struct RobotsSpec {
     /// Default 0 (the points exactly).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub jitter: f64,
+    /// The robots' body: `"point"` (the thesis's holonomic particle, Ch. 4.3.1 b; the
+    /// default) or `"unicycle"` (differential drive, limits in `[robots.unicycle]`).
+    #[serde(default, skip_serializing_if = "BodyModel::is_point")]
+    pub model: BodyModel,
+    /// `[robots.unicycle]`: speed, turn, acceleration limits, body radius and look-ahead
+    /// of every unicycle body (`fluidswarm_drive::Unicycle`, each field's range there).
+    #[serde(default, skip_serializing_if = "is_default_unicycle")]
+    pub unicycle: Unicycle,
+    /// `[[robots.bodies]]`: robots whose body is not `model`, `{ ids = [..], model = ".." }`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bodies: Vec<BodyOverride>,
+    /// Start heading of unicycle bodies [rad], from +x counter-clockwise. Default: the
+    /// direction of `initial_velocity`, or 0 when it is zero.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading: Option<f64>,
+}
+
+/// A robot's body model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BodyModel {
+    /// Takes any commanded velocity at once (today's and the thesis's robots).
+    #[default]
+    Point,
+    /// Differential drive: forward speed and turn rate, with limits.
+    Unicycle,
+}
+
+impl BodyModel {
+    fn is_point(&self) -> bool {
+        *self == BodyModel::Point
+    }
+}
+
+fn is_default_unicycle(u: &Unicycle) -> bool {
+    *u == Unicycle::default()
+}
+
+/// `[[robots.bodies]]`: these robots have this body model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyOverride {
+    pub ids: Vec<u32>,
+    pub model: BodyModel,
 }
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+impl RobotsSpec {
+    /// Robot `id`'s body: `None` for a point, the unicycle's limits for a unicycle
+    /// (`[[robots.bodies]]` first, then `model`).
+    pub fn body_of(&self, id: u32) -> Option<Unicycle> {
+        let model = self
+            .bodies
+            .iter()
+            .find(|b| b.ids.contains(&id))
+            .map_or(self.model, |b| b.model);
+        (model == BodyModel::Unicycle).then_some(self.unicycle)
+    }
 }
 
 impl Default for RobotsSpec {
@@ -165,6 +223,10 @@ impl Default for RobotsSpec {
             placement: Placement::default(),
             initial_velocity: [0.0, 0.0],
             jitter: 0.0,
+            model: BodyModel::Point,
+            unicycle: Unicycle::default(),
+            bodies: Vec::new(),
+            heading: None,
         }
     }
 }
@@ -349,13 +411,45 @@ impl Default for RadioSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SensingSpec {
-    /// Number of rays in the obstacle-sensing fan (evenly spaced over 360°, range R_s).
-    /// 4..=720. Default 36.
+    /// Number of rays in the obstacle-sensing fan (evenly spaced over 360°, range R_s),
+    /// or beams of the scan. 4..=720. Default 36.
     pub rays: u32,
+    /// `"fan"` (default): exact ranges along world-frame rays, ray 0 along +x. `"scan"`:
+    /// a range-and-bearing laser scan: beams over 360° from the body's heading, each range
+    /// with Gaussian noise of σ = `range_noise`, returns beyond `max_range` lost; the
+    /// robot is given the returns within R_s.
+    #[serde(default, skip_serializing_if = "SensorModel::is_fan")]
+    pub model: SensorModel,
+    /// σ of the scan's range noise [m]. [0, 1]. Default 0. Scan only.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub range_noise: f64,
+    /// The scanner's reach [m]. (0, 1000]. Default: R_s. Scan only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_range: Option<f64>,
+}
+
+/// The obstacle sensor's model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SensorModel {
+    #[default]
+    Fan,
+    Scan,
+}
+
+impl SensorModel {
+    fn is_fan(&self) -> bool {
+        *self == SensorModel::Fan
+    }
 }
 
 impl Default for SensingSpec {
     fn default() -> Self {
-        SensingSpec { rays: 36 }
+        SensingSpec {
+            rays: 36,
+            model: SensorModel::Fan,
+            range_noise: 0.0,
+            max_range: None,
+        }
     }
 }

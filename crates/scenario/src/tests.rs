@@ -698,3 +698,81 @@ mod fuzz {
         }
     }
 }
+
+#[test]
+fn body_models_per_scenario_and_per_robot() {
+    let s = minimal(&[]).unwrap();
+    assert_eq!(s.body_of(0), None, "point by default");
+    let text = format!(
+        "{MINIMAL}[robots]\ncount = 4\nmodel = \"unicycle\"\n\
+         [robots.unicycle]\nmax_speed = 0.22\nlookahead = 0.05\n\
+         [[robots.bodies]]\nids = [2]\nmodel = \"point\"\n"
+    );
+    let s = Scenario::from_toml_str(&text, Path::new("/nonexistent"), "u.toml", &[]).unwrap();
+    let u = s.body_of(0).expect("unicycle");
+    assert_eq!(u.max_speed, 0.22);
+    assert_eq!(u.lookahead, 0.05);
+    assert_eq!(u.max_turn_rate, Unicycle::default().max_turn_rate);
+    assert_eq!(s.body_of(2), None, "robot 2 is a point");
+    assert!(s.body_of(3).is_some());
+    // The resolved file keeps it, and a point scenario writes none of the new keys.
+    let again = Scenario::from_toml_str(
+        &s.to_toml_string(),
+        Path::new("/nonexistent"),
+        "u.toml",
+        &[],
+    )
+    .unwrap();
+    assert_eq!(again.robots, s.robots);
+    let plain = minimal(&[]).unwrap().to_toml_string();
+    assert!(
+        !plain.contains("unicycle") && !plain.contains("range_noise"),
+        "{plain}"
+    );
+    // Start heading: explicit, else along the entry velocity, else 0.
+    assert_eq!(
+        minimal(&["robots.heading=1.5"]).unwrap().start_heading(),
+        1.5
+    );
+    let v = minimal(&["robots.initial_velocity=[0.0, -2.0]"]).unwrap();
+    assert_eq!(v.start_heading(), -std::f64::consts::FRAC_PI_2);
+    assert_eq!(minimal(&[]).unwrap().start_heading(), 0.0);
+}
+
+#[test]
+fn bad_body_and_scan_values_are_refused_naming_key_and_range() {
+    let e = minimal(&["robots.unicycle.lookahead=0"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("robots.unicycle") && e.contains("lookahead"),
+        "{e}"
+    );
+    let e = minimal(&["robots.unicycle.max_turn_rate=1e308"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("max_turn_rate") && e.contains("(0, 100]"), "{e}");
+    assert!(minimal(&["robots.model=\"tank\""]).is_err());
+    let e = minimal(&["sensing.model=\"scan\"", "sensing.range_noise=2"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sensing.range_noise"), "{e}");
+    let e = minimal(&["sensing.range_noise=0.1"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("scan"), "noise on the exact fan: {e}");
+    let e = minimal(&["sensing.model=\"scan\"", "sensing.max_range=0"])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("sensing.max_range"), "{e}");
+    // The same keys at their bounds are taken.
+    assert!(minimal(&[
+        "robots.model=\"unicycle\"",
+        "robots.unicycle.max_turn_rate=100",
+        "robots.unicycle.radius=0",
+        "sensing.model=\"scan\"",
+        "sensing.range_noise=1",
+        "sensing.max_range=1000",
+    ])
+    .is_ok());
+}

@@ -269,6 +269,7 @@ mod tests {
             position: [x, 1.0],
             z: 0.0,
             velocity: [0.0, 0.0],
+            heading: None,
         };
         let p = |robots, links| TelemetryPoses::new(1, 0.05, robots, links);
         let f = s.frame(&p(vec![e(0, 1.0), e(1, 2.0)], vec![(0, 1), (1, 0)]));

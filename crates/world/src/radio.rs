@@ -24,6 +24,8 @@ pub enum Purpose {
     Loss = 0x6c6f_7373,
     /// Gaussian noise on the measured relative position.
     Noise = 0x6e6f_6973,
+    /// Gaussian noise on a laser scan's range (the "receiver" is the beam).
+    Scan = 0x7363_616e,
 }
 
 /// SplitMix64's finaliser: a bijective, well-mixing hash of one u64.
@@ -157,5 +159,17 @@ impl Radio {
         };
         let mut rng = self.rng(tick, sender, receiver, Purpose::Noise);
         [normal.sample(&mut rng), normal.sample(&mut rng)]
+    }
+
+    /// Noise N(0, σ²) on beam `beam` of robot `id`'s scan in the frame of `tick` [m];
+    /// zero when σ = 0. Drawn from the run's seed like the radio's, so a scan replays.
+    pub fn range_noise(&self, tick: u64, id: u32, beam: u32, sigma: f64) -> f64 {
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return 0.0;
+        }
+        let Ok(normal) = Normal::new(0.0, sigma) else {
+            return 0.0;
+        };
+        normal.sample(&mut self.rng(tick, id, beam, Purpose::Scan))
     }
 }

@@ -50,12 +50,13 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
+use fluidswarm_drive::{wrap_angle, Unicycle, UnicycleState, Wheels};
 use fluidswarm_fdl::Neighbor;
 use fluidswarm_protocol::{
-    BodyState, Broadcast, MetricsSample, RobotOutput, SensorFrame, WorldState, MAX_NEIGHBORS,
-    PROTOCOL_VERSION,
+    BodyState, Broadcast, DriveReading, MetricsSample, RobotOutput, SensorFrame, WorldState,
+    MAX_NEIGHBORS, PROTOCOL_VERSION,
 };
-use fluidswarm_scenario::{EventSpec, Scenario};
+use fluidswarm_scenario::{EventSpec, RobotsSpec, Scenario, SensorModel};
 use nalgebra::Vector2;
 
 use crate::error::WorldError;
@@ -63,7 +64,7 @@ use crate::geometry::Shape;
 use crate::metrics::{coverage_m2, radio_graph};
 use crate::occupancy::Occupancy;
 use crate::radio::Radio;
-use crate::sensing::sense;
+use crate::sensing::{scan, sense, ScanSpec};
 use crate::spatial::SpatialIndex;
 use crate::terrain::Terrain;
 
@@ -78,7 +79,22 @@ struct Body {
     /// entry velocity (u0, v0) it was placed with (Listing 2 steps 3 and 6), the state
     /// its controller starts from, and a tick without output does not zero it.
     commanded: bool,
+    /// A unicycle body's limits, heading and wheel speeds; `None` for a point.
+    drive: Option<Drive>,
 }
+
+/// A unicycle body ([`fluidswarm_drive`]): `position` is its axle centre and `velocity`
+/// v·(cos θ, sin θ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Drive {
+    model: Unicycle,
+    heading: f64,
+    wheels: Wheels,
+}
+
+/// Points on the rim of a body's disc tested against the obstacles: 16 around a 0.1 m
+/// body are 4 cm apart, below the thinnest wall a map of 5 cm cells holds.
+const RIM_POINTS: u32 = 16;
 
 /// The broadcasts delivered in the frame of one tick.
 #[derive(Debug, Clone, Default)]
@@ -120,6 +136,21 @@ pub struct Sim {
     max_inclination_deg: f64,
     /// Scenario events not applied yet, (tick, event) in the order they apply.
     pending: VecDeque<(u64, EventSpec)>,
+    /// Which robots have unicycle bodies (`robots.model`, `[[robots.bodies]]`).
+    robots: RobotsSpec,
+    /// A unicycle's start heading [rad].
+    start_heading: f64,
+    sensor: Sensor,
+}
+
+/// The obstacle sensor of `[sensing]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Sensor {
+    /// World-frame rays, exact ([`crate::sensing::sense`]).
+    Fan,
+    /// A laser scan from the heading, with range noise and reach
+    /// ([`crate::sensing::scan`]).
+    Scan { range_noise: f64, max_range: f64 },
 }
 
 /// What one scenario event did ([`Sim::apply_due_events`]).
@@ -133,6 +164,66 @@ pub struct EventOutcome {
     pub destroyed: Vec<u32>,
     /// Human-readable account for the log.
     pub detail: String,
+}
+
+/// One tick of a unicycle body under `cmd` ([`Unicycle::step`]). Returns false for a
+/// blocked move: the step would take its disc into an obstacle or out of the walled
+/// bounds, so the body stays where it is with v = 0 (it may still turn in place).
+fn move_unicycle(occ: &Occupancy, dt: f64, body: &mut Body, drive: Drive, cmd: Wheels) -> bool {
+    let state = UnicycleState {
+        position: body.position,
+        heading: drive.heading,
+        wheels: drive.wheels,
+    };
+    let next = drive.model.step(state, cmd, dt);
+    let p = body.position;
+    let q = next.position;
+    let r = drive.model.radius;
+    // A body spawned touching an obstacle may move out of it, not further in.
+    let free = occ.move_is_free(p, q) && {
+        let at_q = rim_blocked(occ, q, r);
+        at_q == 0 || at_q < rim_blocked(occ, p, r)
+    };
+    let (position, wheels) = if free {
+        (q, next.wheels)
+    } else {
+        (
+            p,
+            Wheels {
+                v: 0.0,
+                omega: next.wheels.omega,
+            },
+        )
+    };
+    body.position = position;
+    body.drive = Some(Drive {
+        heading: next.heading,
+        wheels,
+        ..drive
+    });
+    body.velocity = along(next.heading, wheels.v);
+    free
+}
+
+/// How many of the [`RIM_POINTS`] on the rim of a disc of radius `r` at `c` are in an
+/// obstacle or out of bounds.
+fn rim_blocked(occ: &Occupancy, c: [f64; 2], r: f64) -> usize {
+    if r <= 0.0 {
+        return 0;
+    }
+    (0..RIM_POINTS)
+        .filter(|&k| {
+            let a = std::f64::consts::TAU * f64::from(k) / f64::from(RIM_POINTS);
+            let q = [c[0] + r * a.cos(), c[1] + r * a.sin()];
+            !(occ.in_bounds(q) && occ.is_free(q))
+        })
+        .count()
+}
+
+/// v along heading θ: (v cos θ, v sin θ).
+fn along(heading: f64, v: f64) -> [f64; 2] {
+    let (s, c) = heading.sin_cos();
+    [v * c, v * s]
 }
 
 fn finite2(v: [f64; 2]) -> bool {
@@ -219,6 +310,18 @@ impl Sim {
             late_frames: 0,
             max_neighbors: MAX_NEIGHBORS,
             max_inclination_deg: w.max_inclination_deg,
+            robots: scenario.robots.clone(),
+            start_heading: scenario.start_heading(),
+            sensor: match scenario.sensing.model {
+                SensorModel::Fan => Sensor::Fan,
+                SensorModel::Scan => Sensor::Scan {
+                    range_noise: scenario.sensing.range_noise,
+                    max_range: scenario
+                        .sensing
+                        .max_range
+                        .unwrap_or(scenario.fluid.sensing_radius),
+                },
+            },
             pending: {
                 let mut ev: Vec<(u64, EventSpec)> = scenario
                     .events
@@ -363,13 +466,30 @@ impl Sim {
         if !self.occupancy.is_free(spawn) {
             return Err(refuse("inside an obstacle"));
         }
+        let drive = self.robots.body_of(id).map(|model| {
+            let heading = wrap_angle(self.start_heading);
+            let (sin, cos) = heading.sin_cos();
+            // The entry velocity's part along the heading is the start speed.
+            let v = (self.initial_velocity[0] * cos + self.initial_velocity[1] * sin)
+                .clamp(-model.max_speed, model.max_speed);
+            Drive {
+                model,
+                heading,
+                wheels: Wheels { v, omega: 0.0 },
+            }
+        });
+        let velocity = match &drive {
+            Some(d) => along(d.heading, d.wheels.v),
+            None => self.initial_velocity,
+        };
         self.bodies.insert(
             id,
             Body {
                 position: spawn,
-                velocity: self.initial_velocity,
+                velocity,
                 last: None,
                 commanded: false,
+                drive,
             },
         );
         if let Some(slot) = self.in_flight.iter_mut().find(|s| s.tick == self.tick) {
@@ -511,14 +631,13 @@ impl Sim {
                         .as_ref()
                         .map_or(0.0, |t| t.height_at(body.position)),
                     velocity: body.velocity,
-                    obstacles: sense(
-                        &self.occupancy,
-                        body.position,
-                        self.sensing_radius,
-                        self.rays,
-                    ),
+                    obstacles: self.sense(id, body),
                     neighbors,
                     params: None,
+                    drive: body.drive.map(|d| DriveReading {
+                        heading: d.heading,
+                        wheels: d.wheels,
+                    }),
                 }
             })
             .collect()
@@ -540,6 +659,18 @@ impl Sim {
         let positions: Vec<[f64; 2]> = self.bodies.values().map(|b| b.position).collect();
 
         for (id, body) in self.bodies.iter_mut() {
+            if let Some(drive) = body.drive {
+                let out = by_id.get(id);
+                if !body.commanded && out.is_none() {
+                    continue;
+                }
+                body.commanded = true;
+                let cmd = out.and_then(|o| o.wheels).unwrap_or_default();
+                if !move_unicycle(&self.occupancy, self.dt, body, drive, cmd) {
+                    self.collisions += 1;
+                }
+                continue;
+            }
             let cmd = by_id
                 .get(id)
                 .map(|o| o.velocity)
@@ -618,6 +749,40 @@ impl Sim {
         }
         self.in_flight.push_back(slot);
         self.tick += 1;
+    }
+
+    /// The obstacle points robot `id` senses from `body` in this tick's frame.
+    fn sense(&self, id: u32, body: &Body) -> Vec<fluidswarm_fdl::ObstaclePoint> {
+        match self.sensor {
+            Sensor::Fan => sense(
+                &self.occupancy,
+                body.position,
+                self.sensing_radius,
+                self.rays,
+            ),
+            Sensor::Scan {
+                range_noise,
+                max_range,
+            } => scan(
+                &self.occupancy,
+                &ScanSpec {
+                    origin: body.position,
+                    heading: body.drive.map_or(0.0, |d| d.heading),
+                    beams: self.rays,
+                    max_range,
+                    keep_within: self.sensing_radius,
+                },
+                |beam| self.radio.range_noise(self.tick, id, beam, range_noise),
+            ),
+        }
+    }
+
+    /// Each unicycle body's heading [rad], by id (no entry for a point body).
+    pub fn headings(&self) -> BTreeMap<u32, f64> {
+        self.bodies
+            .iter()
+            .filter_map(|(&id, b)| b.drive.map(|d| (id, d.heading)))
+            .collect()
     }
 
     /// Count one output of robot `id` that arrived too late for its tick; returns whether

@@ -1,0 +1,174 @@
+//! Unicycle bodies and the laser-scan sensor.
+
+mod common;
+
+use common::{arena, broadcast, output};
+use fluidswarm_protocol::Wheels;
+use fluidswarm_world::Sim;
+
+fn with_wheels(id: u32, tick: u64, w: Wheels) -> fluidswarm_protocol::RobotOutput {
+    let mut o = output(id, tick, [0.0, 0.0], broadcast(0.0, [0.0, 0.0], 2.4));
+    o.wheels = Some(w);
+    o
+}
+
+#[test]
+fn a_unicycle_drives_along_its_heading_within_its_acceleration_limit() {
+    let s = arena(
+        10.0,
+        10.0,
+        &[[2.0, 5.0], [5.0, 5.0]],
+        "model = \"unicycle\"\nheading = 1.5707963267948966\n\
+         [[robots.bodies]]\nids = [1]\nmodel = \"point\"\n",
+    );
+    let mut sim = Sim::new(&s).expect("sim");
+    sim.add_robot(0, [2.0, 5.0]).expect("spawn");
+    sim.add_robot(1, [5.0, 5.0]).expect("spawn");
+    let frames = sim.frames();
+    let d = frames[0].drive.expect("robot 0 is a unicycle");
+    assert!((d.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    assert_eq!(
+        frames[1].drive, None,
+        "robot 1 is a point by [[robots.bodies]]"
+    );
+    // Full speed asked at once: a_max = 2 m/s² gives 0.1 m/s after one tick of 0.05 s.
+    let full = Wheels { v: 1.0, omega: 0.0 };
+    sim.apply(&[
+        with_wheels(0, 0, full),
+        output(1, 0, [1.0, 0.0], broadcast(0.0, [1.0, 0.0], 2.4)),
+    ]);
+    let f = sim.frames();
+    let w = f[0].drive.expect("unicycle").wheels;
+    assert!((w.v - 0.1).abs() < 1e-12, "{w:?}");
+    assert!((f[0].position[0] - 2.0).abs() < 1e-12);
+    assert!(
+        (f[0].position[1] - 5.005).abs() < 1e-12,
+        "{:?}",
+        f[0].position
+    );
+    assert!(f[0].velocity[0].abs() < 1e-12 && (f[0].velocity[1] - 0.1).abs() < 1e-12);
+    // The point took its velocity at once.
+    assert_eq!(f[1].velocity, [1.0, 0.0]);
+    assert_eq!(sim.headings().len(), 1);
+}
+
+#[test]
+fn a_unicycle_given_no_wheel_command_brakes_to_a_stop() {
+    let s = arena(10.0, 10.0, &[[2.0, 5.0]], "model = \"unicycle\"\n");
+    let mut sim = Sim::new(&s).expect("sim");
+    sim.add_robot(0, [2.0, 5.0]).expect("spawn");
+    for k in 0..10 {
+        sim.apply(&[with_wheels(0, k, Wheels { v: 1.0, omega: 0.0 })]);
+    }
+    let v = sim.frames()[0].drive.expect("unicycle").wheels.v;
+    assert!((v - 1.0).abs() < 1e-12, "reached v_max: {v}");
+    // A point-style output (no wheels) and then none at all: it decelerates at a_max.
+    sim.apply(&[output(0, 10, [1.0, 0.0], broadcast(0.0, [1.0, 0.0], 2.4))]);
+    let v = sim.frames()[0].drive.expect("unicycle").wheels.v;
+    assert!((v - 0.9).abs() < 1e-12, "{v}");
+    for _ in 0..20 {
+        sim.apply(&[]);
+    }
+    let v = sim.frames()[0].drive.expect("unicycle").wheels.v;
+    assert_eq!(v, 0.0);
+}
+
+#[test]
+fn a_unicycles_disc_stops_at_a_wall_it_may_still_turn() {
+    // Radius 0.3: the body at x = 9.6 touches x = 9.9; the wall of the bounds is x = 10.
+    let s = arena(
+        10.0,
+        10.0,
+        &[[9.6, 5.0]],
+        "model = \"unicycle\"\n[robots.unicycle]\nradius = 0.3\nmax_accel = 1000.0\n",
+    );
+    let mut sim = Sim::new(&s).expect("sim");
+    sim.add_robot(0, [9.6, 5.0]).expect("spawn");
+    // 0.05 s at 1 m/s: 0.05 m east, the rim would reach 9.95 — free.
+    sim.apply(&[with_wheels(0, 0, Wheels { v: 1.0, omega: 0.0 })]);
+    let f = &sim.frames()[0];
+    assert!((f.position[0] - 9.65).abs() < 1e-12, "{:?}", f.position);
+    assert_eq!(sim.metrics().collisions, 0);
+    // More: the rim would pass x = 10 — blocked, counted, v = 0.
+    for k in 1..4 {
+        sim.apply(&[with_wheels(0, k, Wheels { v: 1.0, omega: 0.0 })]);
+    }
+    let f = &sim.frames()[0];
+    let at = f.position;
+    assert!(at[0] + 0.3 <= 10.0, "{at:?}");
+    assert!(sim.metrics().collisions >= 1);
+    assert_eq!(f.drive.expect("unicycle").wheels.v, 0.0);
+    // Turning in place moves no part of the disc outward: allowed.
+    sim.apply(&[with_wheels(0, 4, Wheels { v: 0.0, omega: 2.0 })]);
+    let f = &sim.frames()[0];
+    let d = f.drive.expect("unicycle");
+    assert_eq!(f.position, at);
+    assert!(
+        d.heading > 0.0 && d.wheels.omega > 0.0,
+        "turned in place: {d:?}"
+    );
+}
+
+#[test]
+fn a_point_world_is_unchanged_by_the_unicycle_code() {
+    // Without robots.model the frame has no drive reading and the body moves as before.
+    let s = arena(10.0, 10.0, &[[2.0, 5.0]], "");
+    let mut sim = Sim::new(&s).expect("sim");
+    sim.add_robot(0, [2.0, 5.0]).expect("spawn");
+    assert_eq!(sim.frames()[0].drive, None);
+    sim.apply(&[output(0, 0, [1.0, 0.5], broadcast(0.0, [1.0, 0.5], 2.4))]);
+    let f = &sim.frames()[0];
+    assert_eq!(f.position, [2.0 + 1.0 * 0.05, 5.0 + 0.5 * 0.05]);
+    assert!(sim.headings().is_empty());
+}
+
+#[test]
+fn the_scan_turns_with_the_heading_is_noisy_and_replays() {
+    // A wall 0.5 m east; R_s 0.8. The scan's beam 0 points along the heading (π/2: north),
+    // so the beam toward the wall is beam 27 of 36 (−90°).
+    let extra = "model = \"unicycle\"\nheading = 1.5707963267948966\n\
+                 [sensing]\nmodel = \"scan\"\nrange_noise = 0.01\n";
+    let s = arena(10.0, 10.0, &[[9.5, 5.0]], extra);
+    let mut sim = Sim::new(&s).expect("sim");
+    sim.add_robot(0, [9.5, 5.0]).expect("spawn");
+    let f = sim.frames();
+    let east: Vec<_> = f[0]
+        .obstacles
+        .iter()
+        .filter(|o| o.bearing.cos() > 0.999)
+        .collect();
+    assert_eq!(east.len(), 1, "{:?}", f[0].obstacles);
+    let e = east[0];
+    assert!((e.range - 0.5).abs() < 0.05, "within 5σ: {e:?}");
+    assert!(e.range != 0.5, "noisy");
+    // Every return lies within R_s, and a second world of the same seed sees the same.
+    assert!(f[0].obstacles.iter().all(|o| o.range <= 0.8 + 0.05));
+    let mut again = Sim::new(&s).expect("sim");
+    again.add_robot(0, [9.5, 5.0]).expect("spawn");
+    assert_eq!(again.frames()[0].obstacles, f[0].obstacles);
+    // Without noise the scan hits exactly where the fan does, at rotated bearings.
+    let exact = arena(10.0, 10.0, &[[9.5, 5.0]], "[sensing]\nmodel = \"scan\"\n");
+    let mut sim = Sim::new(&exact).expect("sim");
+    sim.add_robot(0, [9.5, 5.0]).expect("spawn");
+    let fan = arena(10.0, 10.0, &[[9.5, 5.0]], "");
+    let mut fsim = Sim::new(&fan).expect("sim");
+    fsim.add_robot(0, [9.5, 5.0]).expect("spawn");
+    assert_eq!(sim.frames()[0].obstacles, fsim.frames()[0].obstacles);
+}
+
+#[test]
+fn a_short_scanner_loses_the_far_returns() {
+    let s = arena(
+        10.0,
+        10.0,
+        &[[9.5, 5.0]],
+        "[sensing]\nmodel = \"scan\"\nmax_range = 0.52\n",
+    );
+    let mut sim = Sim::new(&s).expect("sim");
+    sim.add_robot(0, [9.5, 5.0]).expect("spawn");
+    let f = sim.frames();
+    // Only beams within ~16° of east reach the wall within 0.52 m.
+    assert!(!f[0].obstacles.is_empty());
+    assert!(f[0].obstacles.len() < 11, "{:?}", f[0].obstacles);
+    assert!(f[0].obstacles.iter().all(|o| o.range <= 0.52));
+}
