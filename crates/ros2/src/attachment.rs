@@ -1,0 +1,162 @@
+//! The attachment rmw_zenoh puts on every publication (and every query and reply of a
+//! service): sequence number, source timestamp and the publisher's gid.
+//!
+//! rmw_zenoh (`attachment_helpers.cpp`, `AttachmentData::serialize_to_zbytes`) writes
+//! them with zenoh-ext's serializer, in this order: `int64_t` sequence number,
+//! `int64_t` source timestamp [ns since the Unix epoch], `std::array<uint8_t, 16>` gid.
+//! In that format (zenoh `zenoh-ext/src/serialization.rs`, zenoh-cpp
+//! `include/zenoh/api/ext/serialization.hxx`) a number is its little-endian bytes and
+//! every sequence, fixed-size arrays included, is its length as LEB128 then its
+//! elements. So the attachment is 33 bytes:
+//!
+//! ```text
+//! seq: i64 LE (8) | timestamp: i64 LE (8) | 0x10 (LEB128 16) | gid (16)
+//! ```
+
+use crate::error::Ros2Error;
+
+/// Length of an attachment as rmw_zenoh writes it [bytes].
+pub const ATTACHMENT_LEN: usize = 8 + 8 + 1 + 16;
+
+/// One publication's attachment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Attachment {
+    /// Per publisher, from 1, one more for every message (`sequence_number_(1)`, `++`).
+    pub sequence_number: i64,
+    /// Publisher's system time at publication [ns since the Unix epoch].
+    pub source_timestamp: i64,
+    /// The publisher's gid ([`crate::Entity::gid`]).
+    pub source_gid: [u8; 16],
+}
+
+impl Attachment {
+    /// The bytes rmw_zenoh writes.
+    pub fn encode(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(ATTACHMENT_LEN);
+        out.extend(self.sequence_number.to_le_bytes());
+        out.extend(self.source_timestamp.to_le_bytes());
+        out.push(16); // LEB128 of the gid's length: one byte below 128.
+        out.extend(self.source_gid);
+        out
+    }
+
+    /// Parse an attachment; never panics. Accepts any LEB128 spelling of the length
+    /// (zenoh's reader does) but only the length 16, and no trailing bytes.
+    pub fn decode(bytes: &[u8]) -> Result<Attachment, Ros2Error> {
+        let bad = |why: String| Ros2Error::Attachment(why);
+        let (seq, rest) = bytes
+            .split_first_chunk::<8>()
+            .ok_or_else(|| bad(format!("{} bytes: no sequence number", bytes.len())))?;
+        let (ts, rest) = rest
+            .split_first_chunk::<8>()
+            .ok_or_else(|| bad(format!("{} bytes: no timestamp", bytes.len())))?;
+        let (len, rest) = leb128(rest).ok_or_else(|| bad("gid length is not LEB128".into()))?;
+        if len != 16 {
+            return Err(bad(format!("gid of {len} bytes, not 16")));
+        }
+        let (gid, rest) = rest
+            .split_first_chunk::<16>()
+            .ok_or_else(|| bad(format!("gid cut at {} bytes", rest.len())))?;
+        if !rest.is_empty() {
+            return Err(bad(format!("{} trailing bytes", rest.len())));
+        }
+        Ok(Attachment {
+            sequence_number: i64::from_le_bytes(*seq),
+            source_timestamp: i64::from_le_bytes(*ts),
+            source_gid: *gid,
+        })
+    }
+}
+
+/// An unsigned LEB128 of at most 10 bytes (a u64), and what follows it.
+fn leb128(bytes: &[u8]) -> Option<(u64, &[u8])> {
+    let mut v: u64 = 0;
+    for (i, &b) in bytes.iter().enumerate().take(10) {
+        let part = u64::from(b & 0x7f);
+        // The tenth byte may only hold u64's last bit.
+        if i == 9 && part > 1 {
+            return None;
+        }
+        v |= part << (7 * i);
+        if b & 0x80 == 0 {
+            return Some((v, &bytes[i + 1..]));
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn sample() -> Attachment {
+        Attachment {
+            sequence_number: 1,
+            source_timestamp: 1_734_000_000_123_456_789,
+            source_gid: core::array::from_fn(|i| 0xa0 + i as u8),
+        }
+    }
+
+    #[test]
+    fn bytes_are_zenoh_ext_serializer_layout() {
+        let b = sample().encode();
+        assert_eq!(b.len(), ATTACHMENT_LEN);
+        assert_eq!(&b[..8], &[1, 0, 0, 0, 0, 0, 0, 0]);
+        assert_eq!(&b[8..16], &1_734_000_000_123_456_789i64.to_le_bytes());
+        assert_eq!(b[16], 0x10);
+        assert_eq!(b[17], 0xa0);
+        assert_eq!(b[32], 0xaf);
+        assert_eq!(Attachment::decode(&b), Ok(sample()));
+    }
+
+    #[test]
+    fn negative_numbers_and_long_leb128_spellings() {
+        let a = Attachment {
+            sequence_number: -1,
+            source_timestamp: i64::MIN,
+            ..sample()
+        };
+        assert_eq!(Attachment::decode(&a.encode()), Ok(a));
+        // 16 spelled in two LEB128 bytes (0x90 0x00) is still 16.
+        let mut long = a.encode();
+        long.splice(16..17, [0x90, 0x00]);
+        assert_eq!(Attachment::decode(&long), Ok(a));
+    }
+
+    #[test]
+    fn wrong_lengths_are_refused_beside_the_right_one() {
+        let b = sample().encode();
+        assert!(Attachment::decode(&b).is_ok());
+        for cut in 0..b.len() {
+            assert_eq!(
+                Attachment::decode(&b[..cut]).map_err(|e| e.kind()),
+                Err("attachment"),
+                "cut {cut}"
+            );
+        }
+        let mut longer = b.clone();
+        longer.push(0);
+        assert!(Attachment::decode(&longer).is_err());
+        let mut other_len = b.clone();
+        other_len[16] = 15;
+        assert!(Attachment::decode(&other_len).is_err());
+        // An unterminated LEB128 (all continuation bits).
+        let mut endless = b[..16].to_vec();
+        endless.extend([0xff; 17]);
+        assert!(Attachment::decode(&endless).is_err());
+    }
+
+    proptest! {
+        #[test]
+        fn any_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..64)) {
+            let _ = Attachment::decode(&bytes);
+        }
+
+        #[test]
+        fn any_attachment_round_trips(seq in any::<i64>(), ts in any::<i64>(), gid in any::<[u8; 16]>()) {
+            let a = Attachment { sequence_number: seq, source_timestamp: ts, source_gid: gid };
+            prop_assert_eq!(Attachment::decode(&a.encode()), Ok(a));
+        }
+    }
+}

@@ -1,0 +1,49 @@
+//! # fluidswarm-ros2 — the wire layer between robot-node and ROS 2 robots on rmw_zenoh
+//!
+//! A ROS 2 Jazzy robot running `rmw_zenoh_cpp` is a zenoh peer like any robot-node, so
+//! robot-node can drive it directly on the zenoh bus once it speaks rmw_zenoh's wire
+//! format. This crate is that format and nothing else: pure, no zenoh, no I/O, no
+//! clock, so it can be tested byte by byte. The process around it declares the keys and
+//! tokens and moves the bytes.
+//!
+//! - [`msg`]: the messages (Twist, TwistStamped, PoseStamped, Odometry, LaserScan,
+//!   TFMessage and what they hold), with [`encode`] / [`decode`] in CDR behind the
+//!   4-byte encapsulation header; [`decode`] validates before anyone sees a value.
+//! - [`keys`]: the data key of a topic, `<domain>/<topic>/<dds type>/<RIHS01 hash>`, the
+//!   liveliness token `@ros2_lv/<domain>/<zid>/<nid>/<id>/<kind>/<enclave>/<ns>/<node>
+//!   [/<topic>/<type>/<hash>/<qos>]` (builder and parser), and the entity gid
+//!   (XXH3-128 of the token).
+//! - [`attachment`]: sequence number, source timestamp and gid of each publication, in
+//!   zenoh-ext's serializer format (33 bytes).
+//!
+//! ## How rmw_zenoh maps ROS 2 onto zenoh
+//!
+//! A publisher on `/cmd_vel` of `geometry_msgs/msg/Twist` in domain 0 puts CDR payloads
+//! on `0/cmd_vel/geometry_msgs::msg::dds_::Twist_/RIHS01_9c45…8d2a`, each with an
+//! attachment, and holds a liveliness token
+//! `@ros2_lv/0/<zid>/<nid>/<id>/MP/%/%/<node>/%cmd_vel/geometry_msgs::msg::dds_::Twist_/RIHS01_…/<qos>`
+//! for as long as it exists; a subscription's token says `MS`, a node's stops after the
+//! node name. ROS tools (`ros2 topic list`, `ros2 node list`) build the graph from these
+//! tokens alone, and a subscriber matches only keys with its own type hash.
+//! docs/protocol.md ("ROS 2 keys (rmw_zenoh)") lists the forms with examples.
+//!
+//! The sources read for each form are named in the module that implements it
+//! (ros2/rmw_zenoh `liveliness_utils.cpp`, `attachment_helpers.cpp`,
+//! `rmw_publisher_data.cpp`, `qos.cpp`; eclipse-zenoh `zenoh-ext` serialization).
+
+pub mod attachment;
+mod cdr;
+mod error;
+pub mod keys;
+pub mod msg;
+
+pub use attachment::{Attachment, ATTACHMENT_LEN};
+pub use cdr::{decode, encode, CDR_BE, CDR_LE, MAX_PAYLOAD_BYTES};
+pub use error::Ros2Error;
+pub use keys::{
+    dds_type_name, topic_key, zid_string, Entity, EntityKind, NodeInfo, Qos, TopicInfo,
+};
+pub use msg::{
+    Header, LaserScan, Odometry, PoseStamped, Ros2Message, TFMessage, Time, Twist, TwistStamped,
+    MAX_FRAME_ID_BYTES, MAX_SCAN_BEAMS, MAX_TRANSFORMS,
+};
