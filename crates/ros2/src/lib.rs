@@ -15,6 +15,7 @@
 //!   (XXH3-128 of the token).
 //! - [`attachment`]: sequence number, source timestamp and gid of each publication, in
 //!   zenoh-ext's serializer format (33 bytes).
+//! - [`type_hash`]: RIHS01 hashes computed from type descriptions held as data.
 //!
 //! ## How rmw_zenoh maps ROS 2 onto zenoh
 //!
@@ -29,13 +30,15 @@
 //!
 //! The sources read for each form are named in the module that implements it
 //! (ros2/rmw_zenoh `liveliness_utils.cpp`, `attachment_helpers.cpp`,
-//! `rmw_publisher_data.cpp`, `qos.cpp`; eclipse-zenoh `zenoh-ext` serialization).
+//! `rmw_publisher_data.cpp`, `qos.cpp`; eclipse-zenoh `zenoh-ext` serialization;
+//! ros2/rosidl `rosidl_generator_type_description`).
 
 pub mod attachment;
 mod cdr;
 mod error;
 pub mod keys;
 pub mod msg;
+pub mod type_hash;
 
 pub use attachment::{Attachment, ATTACHMENT_LEN};
 pub use cdr::{decode, encode, CDR_BE, CDR_LE, MAX_PAYLOAD_BYTES};
@@ -47,3 +50,15 @@ pub use msg::{
     Header, LaserScan, Odometry, PoseStamped, Ros2Message, TFMessage, Time, Twist, TwistStamped,
     MAX_FRAME_ID_BYTES, MAX_SCAN_BEAMS, MAX_TRANSFORMS,
 };
+pub use type_hash::type_hash;
+
+/// The full [`TopicInfo`] of a topic of message type `M`: its DDS name and computed
+/// type hash filled in.
+pub fn topic_info<M: Ros2Message>(name: &str, qos: Qos) -> Option<TopicInfo> {
+    Some(TopicInfo {
+        name: name.to_owned(),
+        dds_type: M::dds_type_name(),
+        type_hash: type_hash(M::TYPE_NAME)?,
+        qos,
+    })
+}
