@@ -16,6 +16,8 @@
 //! - [`attachment`]: sequence number, source timestamp and gid of each publication, in
 //!   zenoh-ext's serializer format (33 bytes).
 //! - [`type_hash`]: RIHS01 hashes computed from type descriptions held as data.
+//! - [`convert`]: scan → world-frame obstacle points within R_s, Odometry → planar
+//!   state, (v, ω) → Twist.
 //!
 //! ## How rmw_zenoh maps ROS 2 onto zenoh
 //!
@@ -35,6 +37,7 @@
 
 pub mod attachment;
 mod cdr;
+pub mod convert;
 mod error;
 pub mod keys;
 pub mod msg;
@@ -42,6 +45,7 @@ pub mod type_hash;
 
 pub use attachment::{Attachment, ATTACHMENT_LEN};
 pub use cdr::{decode, encode, CDR_BE, CDR_LE, MAX_PAYLOAD_BYTES};
+pub use convert::{odometry_state, scan_obstacles, twist, PlanarState, Pose2};
 pub use error::Ros2Error;
 pub use keys::{
     dds_type_name, topic_key, zid_string, Entity, EntityKind, NodeInfo, Qos, TopicInfo,
