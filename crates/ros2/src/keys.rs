@@ -326,7 +326,7 @@ pub struct TopicInfo {
     pub name: String,
     /// `geometry_msgs::msg::dds_::Twist_` ([`dds_type_name`]).
     pub dds_type: String,
-    /// `RIHS01_<64 hex>` ([`crate::type_hash`]).
+    /// `RIHS01_<64 hex>` ([`fn@crate::type_hash`]).
     pub type_hash: String,
     pub qos: Qos,
 }

@@ -15,7 +15,7 @@
 //!   (XXH3-128 of the token).
 //! - [`attachment`]: sequence number, source timestamp and gid of each publication, in
 //!   zenoh-ext's serializer format (33 bytes).
-//! - [`type_hash`]: RIHS01 hashes computed from type descriptions held as data.
+//! - [`mod@type_hash`]: RIHS01 hashes computed from type descriptions held as data.
 //! - [`convert`]: scan → world-frame obstacle points within R_s, Odometry → planar
 //!   state, (v, ω) → Twist.
 //!
