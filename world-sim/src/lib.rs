@@ -34,31 +34,32 @@ pub mod answer;
 pub mod recorder;
 pub mod timing;
 
-use std::collections::{BTreeMap, BTreeSet};
+mod state;
+mod world;
+
+use std::collections::BTreeSet;
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail, Context};
+use anyhow::anyhow;
 use fluidswarm_bus::{
-    decode_payload, open_configured, session_config, size_hub, BusArgs, RejectLog, Role, Shutdown,
+    decode_payload, open_configured, session_config, size_hub, BusArgs, Role, Shutdown,
 };
 use fluidswarm_protocol::{
-    encode, Applied, CclDecision, CclRound, Hello, Keys, MetricsSample, ParamStamp, PoseEntry,
-    RobotOutput, RunEnd, SensorFrame, Stop, TelemetryEvent, TelemetryPoses, WorldState,
+    encode, Applied, CclDecision, CclRound, Hello, Keys, MetricsSample, PoseEntry, RobotOutput,
+    RunEnd, SensorFrame, Stop, TelemetryEvent, TelemetryPoses,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use tracing::{info, warn};
-use zenoh::handlers::FifoChannel;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
-use zenoh::Session;
 
 use crate::answer::{classify, Answer, Held};
 
 pub use recorder::{Recorder, Resumed, Summary, TickTime};
-use timing::{Part, TickClock};
+use timing::Part;
+use world::World;
 
 /// In realtime, a robot whose last command is older than this holds still.
 pub const WATCHDOG: Duration = Duration::from_millis(500);
@@ -66,11 +67,6 @@ pub const WATCHDOG: Duration = Duration::from_millis(500);
 /// In lockstep with a CCL, the world asks it at least this often (an operator's command
 /// then takes effect within this many ticks).
 pub const MAX_ROUND_GAP_TICKS: u64 = 20;
-/// The smallest subscriber queue (zenoh's default size).
-const QUEUE_MIN: usize = 256;
-
-/// At most this many reasons for irreproducibility are kept for the summary.
-const MAX_REASONS: usize = 16;
 /// Shortest wall time between two `telemetry/poses` (20 Hz at most; every tick when the
 /// ticks are slower).
 pub const POSES_EVERY: Duration = Duration::from_millis(50);
@@ -306,227 +302,7 @@ impl CclLink {
     }
 }
 
-struct World<'s> {
-    session: &'s Session,
-    keys: Keys,
-    scenario: Scenario,
-    sim: Sim,
-    expect: u32,
-    /// Robot ids at or above this are refused ([`Scenario::id_bound`]).
-    id_bound: u32,
-    shutdown: Shutdown,
-    /// Shared with the `robot/*/applied` callback.
-    rejects: Arc<RejectLog>,
-    out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
-    hello_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
-    alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
-    ccl_alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
-    /// `robot/*/applied`, taken on zenoh's callback into [`World::applied`].
-    _applied_sub: zenoh::pubsub::Subscriber<()>,
-    /// The latest set each robot reported since the last tick, drained once per tick.
-    applied: Arc<Mutex<BTreeMap<u32, ParamStamp>>>,
-    /// The CCL in the lockstep round (`--ccl`).
-    ccl: Option<CclLink>,
-    /// The parameter set in force, named in every frame (lockstep with the CCL).
-    in_force: Option<ParamStamp>,
-    /// Why the run is not reproducible, if it is not.
-    reasons: Vec<String>,
-    /// Ticks of the CCL rounds that got no decision ([`Summary::ccl_missed_rounds`]).
-    ccl_missed: Vec<u64>,
-    frame_pubs: BTreeMap<u32, zenoh::pubsub::Publisher<'s>>,
-    metrics_pub: zenoh::pubsub::Publisher<'s>,
-    /// `telemetry/poses`, at most one per [`POSES_EVERY`] of wall time on average.
-    poses_pub: zenoh::pubsub::Publisher<'s>,
-    /// `telemetry/events`: every event and failure the recording's `/events` gets.
-    events_pub: zenoh::pubsub::Publisher<'s>,
-    /// When the next `telemetry/poses` is due (None: at once).
-    poses_due: Option<Instant>,
-    /// The (receiver, sender) pairs of the frames last sent: the links of the next tick.
-    links: Vec<(u32, u32)>,
-    /// Robots whose liveliness token is up.
-    alive: BTreeSet<u32>,
-    /// Spawn pose each alive-or-announced robot asked for.
-    hellos: BTreeMap<u32, [f64; 2]>,
-    failed: BTreeSet<u32>,
-    departed: Vec<u32>,
-    ever_failed: BTreeSet<u32>,
-    /// Robots destroyed by a scenario event: never admitted again.
-    destroyed: BTreeSet<u32>,
-    /// Ids beyond the scenario's robots that a CCL decision admitted (lockstep with the
-    /// CCL): only these may join late, so a spare id's credentials cannot add a body.
-    deployed: BTreeSet<u32>,
-    /// Any id may join (realtime, no CCL, or after a resume).
-    open_admission: bool,
-    /// The bodies after the last tick, answered on the `world/state` queryable.
-    snapshot: Arc<Mutex<WorldState>>,
-    /// Frames published, and answers that came for the frame of their tick in time (in
-    /// lockstep before the timeout, in realtime before the next tick).
-    frames_sent: u64,
-    answers_on_time: u64,
-    /// Where the loop's time goes (`summary.json` `tick_time`).
-    clock: TickClock,
-    /// Fewer than `expect` robots at the first tick fails the run (fresh lockstep runs).
-    strict_join: bool,
-    /// Sim seconds per wall second at most (lockstep); 0 = unpaced.
-    pace: f64,
-}
-
-/// Answer `world/state` queries with the latest snapshot until the session closes.
-async fn serve_state(
-    session: &Session,
-    keys: &Keys,
-    snapshot: Arc<Mutex<WorldState>>,
-) -> anyhow::Result<()> {
-    let key = keys.world_state();
-    let queryable = session
-        .declare_queryable(&key)
-        .await
-        .map_err(zerr)
-        .context("declaring the world/state queryable")?;
-    tokio::spawn(async move {
-        while let Ok(query) = queryable.recv_async().await {
-            let json = snapshot
-                .lock()
-                .map(|s| s.to_json())
-                .unwrap_or_else(|p| p.into_inner().to_json());
-            if let Err(e) = query.reply(key.as_str(), json).await {
-                tracing::debug!("answering a world/state query: {e}");
-            }
-        }
-    });
-    Ok(())
-}
-
 impl<'s> World<'s> {
-    async fn new(
-        session: &'s Session,
-        keys: Keys,
-        scenario: Scenario,
-        sim: Sim,
-        expect: u32,
-        shutdown: Shutdown,
-    ) -> anyhow::Result<World<'s>> {
-        let id_bound = scenario
-            .id_bound()
-            .max(expect.saturating_add(fluidswarm_scenario::ID_MARGIN));
-        // zenoh blocks its receive thread while a subscriber's queue is full: room for
-        // two answers and two announcements of every robot the run can have, so a tick's
-        // answers do not wait for the world to finish publishing its frames.
-        let queue = || FifoChannel::new((2 * id_bound as usize).max(QUEUE_MIN));
-        let out_sub = session
-            .declare_subscriber(keys.all_out())
-            .with(queue())
-            .await
-            .map_err(zerr)
-            .context("subscribing to robot outputs")?;
-        let hello_sub = session
-            .declare_subscriber(keys.all_hello())
-            .with(queue())
-            .await
-            .map_err(zerr)
-            .context("subscribing to hellos")?;
-        let alive_sub = session
-            .liveliness()
-            .declare_subscriber(keys.all_alive())
-            .history(true)
-            .with(queue())
-            .await
-            .map_err(zerr)
-            .context("subscribing to liveliness")?;
-        let ccl_alive_sub = session
-            .liveliness()
-            .declare_subscriber(keys.ccl_alive())
-            .history(true)
-            .await
-            .map_err(zerr)
-            .context("subscribing to the CCL's liveliness")?;
-        let metrics_pub = session
-            .declare_publisher(keys.telemetry_metrics())
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::DataLow)
-            .await
-            .map_err(zerr)?;
-        // A live view only: lost or late poses are replaced by the next ones.
-        let poses_pub = session
-            .declare_publisher(keys.telemetry_poses())
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::DataLow)
-            .await
-            .map_err(zerr)?;
-        // Rare (scenario events, failures); a lost one is not sent again.
-        let events_pub = session
-            .declare_publisher(keys.telemetry_events())
-            .congestion_control(CongestionControl::Drop)
-            .await
-            .map_err(zerr)?;
-        let snapshot = Arc::new(Mutex::new(WorldState {
-            dt: scenario.dt,
-            ..Default::default()
-        }));
-        serve_state(session, &keys, snapshot.clone()).await?;
-        let rejects = Arc::new(RejectLog::new());
-        let applied = Arc::new(Mutex::new(BTreeMap::new()));
-        // Off the tick loop: the callback decodes and keeps only each robot's latest set
-        // (at most `id_bound` entries); the tick takes them in `record`.
-        let _applied_sub = {
-            let (keys, rejects, applied) = (keys.clone(), rejects.clone(), applied.clone());
-            session
-                .declare_subscriber(keys.all_applied())
-                .callback(move |s: Sample| {
-                    match applied_of(&keys, id_bound, s.key_expr().as_str(), s.payload()) {
-                        Ok(a) => {
-                            let mut m = applied.lock().unwrap_or_else(|p| p.into_inner());
-                            m.insert(a.id, a.params);
-                        }
-                        Err((kind, why)) => rejects.reject("applied", kind, &why),
-                    }
-                })
-                .await
-                .map_err(zerr)
-                .context("subscribing to the robots' applied sets")?
-        };
-        Ok(World {
-            session,
-            keys,
-            scenario,
-            sim,
-            expect,
-            id_bound,
-            shutdown,
-            rejects,
-            out_sub,
-            hello_sub,
-            alive_sub,
-            ccl_alive_sub,
-            _applied_sub,
-            applied,
-            ccl: None,
-            in_force: None,
-            reasons: Vec::new(),
-            ccl_missed: Vec::new(),
-            frame_pubs: BTreeMap::new(),
-            metrics_pub,
-            poses_pub,
-            events_pub,
-            poses_due: None,
-            links: Vec::new(),
-            alive: BTreeSet::new(),
-            hellos: BTreeMap::new(),
-            failed: BTreeSet::new(),
-            departed: Vec::new(),
-            ever_failed: BTreeSet::new(),
-            frames_sent: 0,
-            answers_on_time: 0,
-            destroyed: BTreeSet::new(),
-            deployed: BTreeSet::new(),
-            open_admission: false,
-            snapshot,
-            clock: TickClock::default(),
-            strict_join: false,
-            pace: 0.0,
-        })
-    }
-
     /// Decode one sample of a subscriber into an event, counting what is refused.
     fn event(&self, what: &str, sample: Sample) -> Option<Event> {
         if what == "ccl" {
@@ -683,14 +459,6 @@ impl<'s> World<'s> {
             }
         }
         None
-    }
-
-    /// Note that this run can no longer be replayed bit for bit, and why.
-    fn irreproducible(&mut self, why: String) {
-        if self.reasons.len() < MAX_REASONS {
-            warn!("run no longer reproducible: {why}");
-            self.reasons.push(why);
-        }
     }
 
     /// The CCL's round at the current tick, if it is due: ask, take its decision, and
@@ -1003,60 +771,6 @@ impl<'s> World<'s> {
         self.admit().await;
     }
 
-    async fn run(mut self, mut recorder: Recorder) -> anyhow::Result<Summary> {
-        self.join().await;
-        let robots_start = self.sim.robot_ids().len() as u32;
-        // A lockstep run is a reproducible experiment of `expect` robots: one that did
-        // not come (its session refused, its process dead) fails the run rather than
-        // shrinking it. A resume, or real time, goes on and admits late robots.
-        if self.strict_join && robots_start < self.expect && !self.shutdown.is_triggered() {
-            let why = self.missing();
-            self.end(&format!("join failed: {why}")).await;
-            bail!("{why}");
-        }
-        let total_ticks = (self.scenario.duration / self.scenario.dt).round() as u64;
-        let started = Instant::now();
-        let end_reason = match self.scenario.clock {
-            ClockMode::Lockstep => self.lockstep(total_ticks, &mut recorder).await?,
-            ClockMode::Realtime => self.realtime(total_ticks, &mut recorder).await?,
-        };
-        let wall = started.elapsed().as_secs_f64();
-        info!(
-            ticks = self.sim.tick(),
-            wall_s = wall,
-            "run ended: {end_reason}"
-        );
-        self.end(&end_reason).await;
-        let summary = Summary {
-            run: self.keys.run().to_string(),
-            scenario: self.scenario.name.clone(),
-            clock: format!("{:?}", self.scenario.clock).to_lowercase(),
-            seed: self.scenario.seed,
-            ticks: self.sim.tick(),
-            sim_time: self.sim.time(),
-            wall_time: wall,
-            ticks_per_second: if wall > 0.0 {
-                self.sim.tick() as f64 / wall
-            } else {
-                0.0
-            },
-            robots_start,
-            robots_end: self.sim.robot_ids().len() as u32,
-            failed: self.ever_failed.iter().copied().collect(),
-            departed: self.departed.clone(),
-            rejected: self.rejects.snapshot(),
-            end_reason,
-            frames_sent: self.frames_sent,
-            answers_on_time: self.answers_on_time,
-            reproducible: self.scenario.clock == ClockMode::Lockstep && self.reasons.is_empty(),
-            irreproducible: self.reasons.clone(),
-            ccl_missed_rounds: self.ccl_missed.clone(),
-            final_metrics: None,
-            tick_time: Some(self.clock.mean()),
-        };
-        recorder.finish(summary, &self.sim)
-    }
-
     /// Tell every node the run is over.
     async fn end(&self, reason: &str) {
         let msg = encode(&RunEnd::new(reason));
@@ -1323,6 +1037,7 @@ impl<'s> World<'s> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use fluidswarm_protocol::ParamStamp;
     use zenoh::bytes::ZBytes;
 
     #[test]
