@@ -1,0 +1,174 @@
+//! Membership: who has a body. A robot gets one when its liveliness token is up and it
+//! said `Hello` (at the spawn point it asked for, or the one a CCL round gave it), loses
+//! it when its token goes, and a robot destroyed by a scenario event never gets one
+//! again. In lockstep with the CCL, joins are part of the replayable run: only the
+//! scenario's own ids and those a CCL round admitted may join ([`World::may_join`]).
+//!
+//! Before the first tick [`World::join`] waits for `expect` robots (and the CCL, with
+//! `--ccl`), up to `join_timeout_s`.
+
+use std::collections::BTreeSet;
+use std::time::Duration;
+
+use fluidswarm_protocol::RobotOutput;
+use fluidswarm_scenario::ClockMode;
+use tracing::{info, warn};
+use zenoh::qos::{CongestionControl, Priority};
+
+use crate::events::Event;
+use crate::world::World;
+
+impl<'s> World<'s> {
+    /// Apply a membership event; outputs are returned to the caller.
+    pub(crate) fn on_membership(&mut self, event: Event) -> Option<RobotOutput> {
+        match event {
+            Event::Alive(id) => {
+                self.alive.insert(id);
+            }
+            Event::Gone(id) => {
+                self.alive.remove(&id);
+                self.hellos.remove(&id);
+                if self.sim.robot_ids().contains(&id) {
+                    info!(robot = id, "node gone: removing its body");
+                    self.sim.remove_robot(id);
+                    self.frame_pubs.remove(&id);
+                    self.failed.remove(&id);
+                    self.departed.push(id);
+                }
+            }
+            // Ids are below `id_bound` (checked in `event`), so neither map outgrows it.
+            Event::Hello(h) => {
+                self.hellos.insert(h.id, h.spawn);
+            }
+            Event::Output(o) => return Some(o),
+            Event::Ccl(up) => {
+                let tick = self.sim.tick();
+                let mut gone = false;
+                if let Some(link) = &mut self.ccl {
+                    info!(up, tick, "the CCL's liveliness token changed");
+                    if up && (link.lost || link.last_round.is_some()) {
+                        // Back after a restart: asked again from the next tick on.
+                        link.lost = false;
+                        link.last_round = None;
+                    }
+                    // Once rounds ran, a CCL that goes away misses decisions.
+                    gone = !up && link.alive && link.last_round.is_some();
+                    link.alive = up;
+                }
+                if gone {
+                    self.irreproducible(format!("the CCL went away at tick {tick}"));
+                }
+            }
+        }
+        None
+    }
+
+    /// Give a body to every robot that is alive and said hello, in id order.
+    pub(crate) async fn admit(&mut self) {
+        let ready: Vec<(u32, [f64; 2])> = self
+            .hellos
+            .iter()
+            .filter(|(id, _)| {
+                self.alive.contains(id)
+                    && !self.frame_pubs.contains_key(id)
+                    && !self.destroyed.contains(id)
+            })
+            .map(|(&id, &p)| (id, p))
+            .collect();
+        let (ready, refused): (Vec<_>, Vec<_>) =
+            ready.into_iter().partition(|(id, _)| self.may_join(*id));
+        for (id, _) in refused {
+            let why =
+                format!("robot {id} is beyond the scenario's robots and no CCL round admitted it");
+            self.rejects.reject("hello", "not_deployed", &why);
+        }
+        for (id, spawn) in ready {
+            if let Err(e) = self.sim.add_robot(id, spawn) {
+                warn!(robot = id, "refusing to admit robot: {e}");
+                self.hellos.remove(&id);
+                continue;
+            }
+            let congestion = match self.scenario.clock {
+                ClockMode::Lockstep => CongestionControl::Block,
+                ClockMode::Realtime => CongestionControl::Drop,
+            };
+            match self
+                .session
+                .declare_publisher(self.keys.robot_frame(id))
+                .congestion_control(congestion)
+                .priority(Priority::RealTime)
+                .await
+            {
+                Ok(p) => {
+                    info!(robot = id, x = spawn[0], y = spawn[1], "robot joined");
+                    self.frame_pubs.insert(id, p);
+                }
+                Err(e) => {
+                    warn!(robot = id, "cannot publish frames: {e}");
+                    self.sim.remove_robot(id);
+                }
+            }
+        }
+    }
+
+    /// Whether robot `id` may get a body now. In lockstep with the CCL, joins are part of
+    /// the replayable run: the scenario's own ids, and those a CCL round admitted.
+    fn may_join(&self, id: u32) -> bool {
+        self.open_admission
+            || self.ccl.is_none()
+            || id < self.expect.max(self.scenario.robots.count)
+            || self.deployed.contains(&id)
+    }
+
+    /// Wait until `expect` robots are admitted, or the join timeout passes.
+    pub(crate) async fn join(&mut self) {
+        let deadline = tokio::time::Instant::now()
+            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
+        info!(
+            expect = self.expect,
+            ccl = self.ccl.is_some(),
+            "waiting for robots"
+        );
+        while (self.sim.robot_ids().len() as u32) < self.expect
+            || self.ccl.as_ref().is_some_and(|l| !l.alive)
+        {
+            match self.next_event(deadline).await {
+                Some(e) => {
+                    self.on_membership(e);
+                }
+                None => break,
+            }
+            self.admit().await;
+        }
+        let n = self.sim.robot_ids().len();
+        if (n as u32) < self.expect && !self.shutdown.is_triggered() {
+            warn!(
+                joined = n,
+                expect = self.expect,
+                "join timeout: {}",
+                self.missing()
+            );
+            self.irreproducible(format!("{n} of {} robots joined", self.expect));
+        }
+        if self.ccl.as_ref().is_some_and(|l| !l.alive) && !self.shutdown.is_triggered() {
+            self.irreproducible("the CCL was not there at the first tick".into());
+        }
+    }
+
+    /// Which of the expected robots have no body, for the join-timeout message.
+    pub(crate) fn missing(&self) -> String {
+        let have: BTreeSet<u32> = self.sim.robot_ids().into_iter().collect();
+        let missing: Vec<u32> = (0..self.expect).filter(|id| !have.contains(id)).collect();
+        let mut list: Vec<String> = missing.iter().take(20).map(u32::to_string).collect();
+        if missing.len() > list.len() {
+            list.push(format!("… ({} in all)", missing.len()));
+        }
+        format!(
+            "{} of {} robots joined within join_timeout_s = {} s; missing ids {}",
+            have.len(),
+            self.expect,
+            self.scenario.join_timeout_s,
+            list.join(", ")
+        )
+    }
+}
