@@ -34,6 +34,7 @@ pub mod answer;
 pub mod recorder;
 pub mod timing;
 
+mod ccl_link;
 mod events;
 mod membership;
 mod state;
@@ -44,12 +45,10 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
-use fluidswarm_bus::{
-    decode_payload, open_configured, session_config, size_hub, BusArgs, Role, Shutdown,
-};
+use fluidswarm_bus::{open_configured, session_config, size_hub, BusArgs, Role, Shutdown};
 use fluidswarm_protocol::{
-    encode, CclDecision, CclRound, Keys, MetricsSample, PoseEntry, RobotOutput, RunEnd,
-    SensorFrame, Stop, TelemetryEvent, TelemetryPoses,
+    encode, Keys, MetricsSample, PoseEntry, RobotOutput, RunEnd, SensorFrame, Stop, TelemetryEvent,
+    TelemetryPoses,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
@@ -58,6 +57,8 @@ use zenoh::qos::{CongestionControl, Priority};
 
 use crate::answer::{classify, Answer, Held};
 
+pub use ccl_link::round_due;
+use ccl_link::CclLink;
 use events::Event;
 pub use recorder::{Recorder, Resumed, Summary, TickTime};
 use timing::Part;
@@ -216,186 +217,7 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     result
 }
 
-/// The CCL's part in the lockstep round.
-#[derive(Debug, Default)]
-struct CclLink {
-    /// Its liveliness token is up.
-    alive: bool,
-    /// It went away after rounds ran: not asked again until its token is announced anew.
-    lost: bool,
-    /// The tick its last decision named; `None` before the first round or when it has
-    /// nothing scheduled.
-    next_round: Option<u64>,
-    /// The tick of the last round.
-    last_round: Option<u64>,
-}
-
-/// Whether the CCL's round is due at `tick`: before the first round, at the tick the last
-/// decision named, or [`MAX_ROUND_GAP_TICKS`] after the last round. The in-process oracle
-/// keeps the same schedule.
-pub fn round_due(last_round: Option<u64>, next_round: Option<u64>, tick: u64) -> bool {
-    match last_round {
-        None => true,
-        Some(last) => {
-            next_round.is_some_and(|n| n <= tick)
-                || tick >= last.saturating_add(MAX_ROUND_GAP_TICKS)
-        }
-    }
-}
-
-impl CclLink {
-    fn due(&self, tick: u64) -> bool {
-        self.alive && !self.lost && round_due(self.last_round, self.next_round, tick)
-    }
-
-    /// The round of `tick` got no decision. Asked again at the next round the schedule
-    /// has with no decision (at most [`MAX_ROUND_GAP_TICKS`] on): a CCL that was only
-    /// busy is back in the loop, and one that is gone costs one timeout per round, not
-    /// one per tick.
-    fn missed(&mut self, tick: u64) {
-        self.last_round = Some(tick);
-        self.next_round = None;
-    }
-}
-
 impl<'s> World<'s> {
-    /// The CCL's round at the current tick, if it is due: ask, take its decision, and
-    /// wait for the robots it injects (they are admitted at this tick).
-    async fn ccl_round(&mut self) {
-        let tick = self.sim.tick();
-        if !self.ccl.as_ref().is_some_and(|l| l.due(tick)) {
-            return;
-        }
-        let timeout = Duration::from_millis(self.scenario.lockstep_timeout_ms);
-        let mut early = Vec::new();
-        let decision = self.ask_ccl(tick, timeout, &mut early).await;
-        self.take_early(early, tick);
-        let Some(link) = self.ccl.as_mut() else {
-            return;
-        };
-        let d = match decision {
-            Ok(d) => d,
-            Err(why) => {
-                link.missed(tick);
-                if self.ccl_missed.len() < recorder::MAX_MISSED_ROUNDS {
-                    self.ccl_missed.push(tick);
-                }
-                self.irreproducible(format!("the CCL missed the round of tick {tick}: {why}"));
-                return;
-            }
-        };
-        link.last_round = Some(tick);
-        link.next_round = d.next_round;
-        self.in_force = Some(d.params);
-        if d.admit.is_empty() {
-            return;
-        }
-        let want: Vec<u32> = d.admit.iter().map(|a| a.id).collect();
-        self.deployed.extend(want.iter().copied());
-        let deadline = tokio::time::Instant::now()
-            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
-        let mut early = Vec::new();
-        // Its Hello, not only its token: a node says hello once it listens for frames.
-        let ready = |w: &Self, id: &u32| w.alive.contains(id) && w.hellos.contains_key(id);
-        while !want.iter().all(|id| ready(self, id)) {
-            match self.next_event(deadline).await {
-                Some(e) => {
-                    if let Some(o) = self.on_membership(e) {
-                        early.push(o);
-                    }
-                }
-                None => break,
-            }
-        }
-        let missing: Vec<u32> = want.iter().copied().filter(|id| !ready(self, id)).collect();
-        for a in d.admit.iter().filter(|a| !missing.contains(&a.id)) {
-            // The decision's spawn point, whatever the robot's Hello says (one that has
-            // not come yet is admitted where its own Hello says, when it does).
-            self.hellos.insert(a.id, a.spawn);
-        }
-        if !missing.is_empty() && !self.shutdown.is_triggered() {
-            self.irreproducible(format!(
-                "injected robots {missing:?} did not join at tick {tick}"
-            ));
-        }
-        self.take_early(early, tick);
-    }
-
-    /// Outputs that came in before the frames of `tick` went out: late answers to older
-    /// frames, or answers to frames never sent.
-    fn take_early(&mut self, early: Vec<RobotOutput>, tick: u64) {
-        for o in early {
-            match classify(o.tick, tick) {
-                Answer::Late => self.late_answer(&o),
-                // No frame of this tick has gone out yet: an answer for it is not real.
-                Answer::OnTime | Answer::Future => self.refuse_future(&o, tick),
-            }
-        }
-    }
-
-    /// One `ccl/round` query; the CCL's decision for `tick`.
-    ///
-    /// The subscribers are drained while it is out (membership applied, outputs into
-    /// `early`): zenoh blocks its receive thread on a full subscriber queue, and Hellos
-    /// at 4 Hz from every robot not yet running would fill them and keep the answer out.
-    async fn ask_ccl(
-        &mut self,
-        tick: u64,
-        timeout: Duration,
-        early: &mut Vec<RobotOutput>,
-    ) -> Result<CclDecision, String> {
-        let payload = encode(&CclRound::new(self.sim.state()));
-        let replies = self
-            .session
-            .get(self.keys.ccl_round())
-            .payload(payload)
-            .timeout(timeout)
-            .await
-            .map_err(|e| e.to_string())?;
-        let mut why = format!("no answer within {timeout:?}");
-        // zenoh ends the query at `timeout`; the margin lets its own reply say so.
-        let deadline = tokio::time::Instant::now() + timeout + Duration::from_millis(500);
-        loop {
-            let next = tokio::select! {
-                biased;
-                r = replies.recv_async() => Ok(r),
-                e = self.next_event(deadline) => Err(e),
-            };
-            let reply = match next {
-                Ok(Ok(reply)) => reply,
-                // Every reply is in (or zenoh's timeout ended the query).
-                Ok(Err(_)) => break,
-                Err(Some(event)) => {
-                    early.extend(self.on_membership(event));
-                    continue;
-                }
-                Err(None) => break,
-            };
-            let sample = match reply.result() {
-                Ok(s) => s,
-                Err(e) => {
-                    // Text for the log, cut short: the payload came over the bus.
-                    let bytes = e.payload().to_bytes();
-                    let text: String = String::from_utf8_lossy(&bytes).chars().take(200).collect();
-                    why = format!("error reply: {text}");
-                    continue;
-                }
-            };
-            match decode_payload::<CclDecision>(sample.payload()) {
-                Ok(d) if d.tick == tick => return Ok(d),
-                Ok(d) => {
-                    why = format!("a decision for tick {} instead of {tick}", d.tick);
-                    self.rejects.reject("round", "tick", &why);
-                }
-                Err(e) => {
-                    self.rejects.reject("round", e.kind(), &e);
-                    why = e.to_string();
-                }
-            }
-        }
-        Err(why)
-    }
-
     async fn publish_frames(&mut self, frames: &[SensorFrame]) {
         for f in frames {
             if let Some(p) = self.frame_pubs.get(&f.id) {
@@ -707,29 +529,5 @@ impl<'s> World<'s> {
             self.clock.tick();
         }
         Ok("duration".into())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_ccl_that_missed_a_round_is_asked_again_at_the_next_round() {
-        let mut link = CclLink {
-            alive: true,
-            last_round: Some(80),
-            next_round: Some(100),
-            ..Default::default()
-        };
-        assert!(link.due(100), "the round its decision named");
-        link.missed(100);
-        // Not at every tick after the miss, and not never: at the next round.
-        assert!(!link.due(101));
-        assert!(!link.due(100 + MAX_ROUND_GAP_TICKS - 1));
-        assert!(link.due(100 + MAX_ROUND_GAP_TICKS));
-        // Missed again: the same schedule from the new miss.
-        link.missed(120);
-        assert!(!link.due(121) && link.due(120 + MAX_ROUND_GAP_TICKS));
     }
 }

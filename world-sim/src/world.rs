@@ -19,10 +19,11 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 use zenoh::Session;
 
+use crate::ccl_link::CclLink;
 use crate::events::applied_of;
 use crate::state::serve_state;
 use crate::timing::TickClock;
-use crate::{zerr, CclLink, Recorder, Summary};
+use crate::{zerr, Recorder, Summary};
 
 /// The smallest subscriber queue (zenoh's default size).
 const QUEUE_MIN: usize = 256;
