@@ -38,6 +38,7 @@ mod ccl_link;
 mod events;
 mod membership;
 mod state;
+mod telemetry;
 mod world;
 
 use std::collections::BTreeSet;
@@ -46,14 +47,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::anyhow;
 use fluidswarm_bus::{open_configured, session_config, size_hub, BusArgs, Role, Shutdown};
-use fluidswarm_protocol::{
-    encode, Keys, MetricsSample, PoseEntry, RobotOutput, RunEnd, SensorFrame, Stop, TelemetryEvent,
-    TelemetryPoses,
-};
+use fluidswarm_protocol::{Keys, RobotOutput};
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use tracing::{info, warn};
-use zenoh::qos::{CongestionControl, Priority};
 
 use crate::answer::{classify, Answer, Held};
 
@@ -218,129 +215,6 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
 }
 
 impl<'s> World<'s> {
-    async fn publish_frames(&mut self, frames: &[SensorFrame]) {
-        for f in frames {
-            if let Some(p) = self.frame_pubs.get(&f.id) {
-                match p.put(encode(f)).await {
-                    Ok(()) => self.frames_sent += 1,
-                    Err(e) => warn!(robot = f.id, "publishing frame: {e}"),
-                }
-            }
-        }
-    }
-
-    async fn publish_metrics(&self, m: &MetricsSample) {
-        if let Err(e) = self.metrics_pub.put(m.to_json()).await {
-            warn!("publishing metrics: {e}");
-        }
-    }
-
-    /// The bodies and last links on `telemetry/poses`, at most at [`POSES_EVERY`] on
-    /// average (wall time: a fast lockstep run is not drawn at 1000 Hz). A tick up to
-    /// [`POSES_SLACK`] early still goes out, so 20 Hz realtime ticks are all sent.
-    async fn publish_poses(&mut self) {
-        let now = Instant::now();
-        if self.poses_due.is_some_and(|due| now + POSES_SLACK < due) {
-            return;
-        }
-        // The due time advances by a whole period per message: the average stays at or
-        // below one per period, jitter or not.
-        let due = self.poses_due.map_or(now, |d| d + POSES_EVERY);
-        self.poses_due = Some(due.max(now + POSES_EVERY - POSES_SLACK));
-        let robots = fluidswarm_record::from_sim::robot_poses(&self.sim)
-            .into_iter()
-            .map(|r| PoseEntry {
-                id: r.id,
-                position: r.position,
-                z: r.z,
-                velocity: r.velocity,
-            })
-            .collect();
-        let m = TelemetryPoses::new(self.sim.tick(), self.sim.time(), robots, self.links.clone());
-        if let Err(e) = self.poses_pub.put(encode(&m)).await {
-            warn!("publishing poses: {e}");
-        }
-    }
-
-    /// An event of the recording's `/events` on `telemetry/events`, for a live view.
-    async fn publish_event(&self, e: &TelemetryEvent) {
-        if let Err(e) = self.events_pub.put(encode(e)).await {
-            warn!("publishing an event: {e}");
-        }
-    }
-
-    /// Tell every node the run is over.
-    async fn end(&self, reason: &str) {
-        let msg = encode(&RunEnd::new(reason));
-        if let Err(e) = self
-            .session
-            .put(self.keys.world_end(), msg)
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::DataHigh)
-            .await
-        {
-            warn!("publishing run end: {e}");
-        }
-    }
-
-    /// Record the state after a tick, publishing the metrics sample when one is taken.
-    async fn record(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
-        let state = self.sim.state();
-        if let Ok(mut s) = self.snapshot.lock() {
-            *s = state;
-        }
-        if let Some(m) = recorder.record(&self.sim)? {
-            self.publish_metrics(&m).await;
-        }
-        self.publish_poses().await;
-        // The sets the robots reported since the last tick, at this tick's time.
-        let reported = {
-            let mut m = self.applied.lock().unwrap_or_else(|p| p.into_inner());
-            std::mem::take(&mut *m)
-        };
-        for (id, stamp) in reported {
-            recorder.record_applied(&self.sim, id, stamp)?;
-        }
-        Ok(())
-    }
-
-    /// Apply the scenario events due now: log them, record them, and tell the nodes of
-    /// destroyed robots to stop.
-    async fn events(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
-        let outcomes = self.sim.apply_due_events();
-        if outcomes.is_empty() {
-            return Ok(());
-        }
-        for e in recorder.record_events(&self.sim, &outcomes)? {
-            self.publish_event(&e).await;
-        }
-        for o in outcomes {
-            info!(
-                tick = o.tick,
-                action = o.action,
-                "scenario event: {}",
-                o.detail
-            );
-            for id in o.destroyed {
-                self.destroyed.insert(id);
-                self.frame_pubs.remove(&id);
-                self.failed.remove(&id);
-                self.hellos.remove(&id);
-                let reason = format!("destroyed at t = {} s", self.sim.time());
-                if let Err(e) = self
-                    .session
-                    .put(self.keys.robot_stop(id), encode(&Stop::new(id, &reason)))
-                    .congestion_control(CongestionControl::Block)
-                    .priority(Priority::DataHigh)
-                    .await
-                {
-                    warn!(robot = id, "publishing stop: {e}");
-                }
-            }
-        }
-        Ok(())
-    }
-
     /// An answer for an older frame: counted late; from a robot marked failed it also
     /// proves the robot is back, so from the next tick on it is waited for again.
     fn late_answer(&mut self, o: &RobotOutput) {
