@@ -5,12 +5,26 @@
 //! broadcast like a communication broker, and the clock. The world model itself is the
 //! pure [`fluidswarm_world::Sim`]; this crate wires it to the bus.
 //!
-//! - [`WorldArgs`] / [`run`] — the process: membership from liveliness tokens and
-//!   `Hello`s, the tick loop, telemetry, the run directory.
+//! - [`WorldArgs`] / [`run`] — the process: the hub's session, the run directory, a
+//!   resume.
 //! - [`recorder`] — the run directory (`metrics.csv`, `poses.csv`, `summary.json`),
 //!   shared with the in-process oracle.
 //! - [`answer`] — on time, late, or for a tick not sent yet (refused); the realtime
 //!   command each body holds.
+//! - [`timing`] — where the tick loop's wall time goes.
+//!
+//! ## Rooms
+//! The running world is one `World` (`world.rs`: its state, its constructor, the run from
+//! join to summary); each concept adds its part of `impl World` in a file of its own:
+//!
+//! - `events.rs` — what the bus tells the world, decoded and checked in one place;
+//! - `membership.rs` — who has a body: liveliness tokens, `Hello`s, admission, the join;
+//! - `lockstep.rs`, `realtime.rs` — the two clocks' tick loops;
+//! - `ccl_link.rs` — the CCL's round in lockstep (`ccl/round`, [`round_due`]);
+//! - `telemetry.rs` — frames, `telemetry/*`, `world/end`, and what each tick records;
+//! - `state.rs` — the `world/state` queryable.
+//!
+//! A new way of serving the robots (ROS 2 topics, say) is one more room beside these.
 //!
 //! ## Distrust
 //! Every robot id from the bus is checked against [`Scenario::id_bound`] before it keys
@@ -25,8 +39,9 @@
 //!   is part of the round: at the ticks its last decision named (and at least every
 //!   [`MAX_ROUND_GAP_TICKS`]) the world asks it on `ccl/round` before the frames, admits
 //!   the robots it injects at that tick, and every frame names the parameter set in
-//!   force. A CCL that misses its deadline is no longer asked until it announces itself
-//!   again; the run goes on, and `summary.json` says it is no longer reproducible.
+//!   force. A CCL that misses its deadline is asked again at its next round (at most
+//!   [`MAX_ROUND_GAP_TICKS`] later); the run goes on, and `summary.json` says it is no
+//!   longer reproducible and names the missed rounds.
 //! - **realtime**: ticks at a fixed rate 1/Δt; each robot's last command is held; a motor
 //!   watchdog stops a robot whose commands stop for [`WATCHDOG`].
 
@@ -36,29 +51,27 @@ pub mod timing;
 
 mod ccl_link;
 mod events;
+mod lockstep;
 mod membership;
+mod realtime;
 mod state;
 mod telemetry;
 mod world;
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::anyhow;
 use fluidswarm_bus::{open_configured, session_config, size_hub, BusArgs, Role, Shutdown};
-use fluidswarm_protocol::{Keys, RobotOutput};
+use fluidswarm_protocol::Keys;
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use tracing::{info, warn};
 
-use crate::answer::{classify, Answer, Held};
-
 pub use ccl_link::round_due;
 use ccl_link::CclLink;
-use events::Event;
 pub use recorder::{Recorder, Resumed, Summary, TickTime};
-use timing::Part;
 use world::World;
 
 /// In realtime, a robot whose last command is older than this holds still.
@@ -212,196 +225,4 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         warn!("closing zenoh session: {e}");
     }
     result
-}
-
-impl<'s> World<'s> {
-    /// An answer for an older frame: counted late; from a robot marked failed it also
-    /// proves the robot is back, so from the next tick on it is waited for again.
-    fn late_answer(&mut self, o: &RobotOutput) {
-        if !self.sim.note_late_frame(o.id) {
-            return;
-        }
-        if self.failed.remove(&o.id) {
-            info!(robot = o.id, "failed robot answered again");
-        }
-    }
-
-    async fn lockstep(
-        &mut self,
-        total_ticks: u64,
-        recorder: &mut Recorder,
-    ) -> anyhow::Result<String> {
-        let timeout = Duration::from_millis(self.scenario.lockstep_timeout_ms);
-        self.record(recorder).await?;
-        let mut early = Vec::new();
-        let (paced_from, first_tick) = (tokio::time::Instant::now(), self.sim.tick());
-        self.clock.start();
-        while self.sim.tick() < total_ticks {
-            if self.shutdown.is_triggered() {
-                return Ok("shutdown".into());
-            }
-            if self.pace > 0.0 {
-                let ahead = (self.sim.tick() - first_tick) as f64 * self.scenario.dt / self.pace;
-                tokio::time::sleep_until(paced_from + Duration::from_secs_f64(ahead)).await;
-                self.clock.lap(Part::Pace);
-            }
-            self.events(recorder).await?;
-            self.clock.lap(Part::Frames);
-            self.ccl_round().await;
-            self.clock.lap(Part::Ccl);
-            self.drain(&mut early).await;
-            let mut frames = self.sim.frames();
-            if let Some(stamp) = self.in_force {
-                for f in &mut frames {
-                    f.params = Some(stamp);
-                }
-                recorder.record_params(&self.sim, stamp)?;
-            }
-            // Computed once: recorded, and sent with the next telemetry/poses.
-            self.links = fluidswarm_record::from_sim::heard(&frames);
-            recorder.record_links(&self.sim, &self.links)?;
-            let tick = self.sim.tick();
-            let mut waiting: BTreeSet<u32> = frames
-                .iter()
-                .map(|f| f.id)
-                .filter(|id| !self.failed.contains(id))
-                .collect();
-            self.clock.lap(Part::Frames);
-            self.publish_frames(&frames).await;
-            self.clock.lap(Part::Publish);
-            let mut outputs: Vec<RobotOutput> = Vec::with_capacity(frames.len());
-            // Drained before this tick's frames went out: none can answer them.
-            for o in early.drain(..) {
-                match classify(o.tick, tick) {
-                    Answer::Late => self.late_answer(&o),
-                    Answer::OnTime | Answer::Future => self.refuse_future(&o, tick),
-                }
-            }
-            // One answer per robot and tick: a second one is counted, not applied.
-            let mut answered: BTreeSet<u32> = BTreeSet::new();
-            let deadline = tokio::time::Instant::now() + timeout;
-            while !waiting.is_empty() {
-                let Some(event) = self.next_event(deadline).await else {
-                    break;
-                };
-                if let Event::Gone(id) = event {
-                    waiting.remove(&id);
-                }
-                let Some(o) = self.on_membership(event) else {
-                    continue;
-                };
-                match classify(o.tick, tick) {
-                    Answer::OnTime if answered.insert(o.id) => {
-                        self.answers_on_time += 1;
-                        waiting.remove(&o.id);
-                        if self.failed.remove(&o.id) {
-                            info!(robot = o.id, "failed robot answered again");
-                        }
-                        outputs.push(o);
-                    }
-                    Answer::OnTime => {
-                        let why = format!("a second output of robot {} for tick {tick}", o.id);
-                        self.rejects.reject("out", "duplicate", &why);
-                    }
-                    Answer::Late => self.late_answer(&o),
-                    Answer::Future => self.refuse_future(&o, tick),
-                }
-            }
-            if self.shutdown.is_triggered() {
-                return Ok("shutdown".into());
-            }
-            for id in waiting {
-                warn!(
-                    robot = id,
-                    tick, "no answer within {timeout:?}: marked failed"
-                );
-                self.failed.insert(id);
-                self.ever_failed.insert(id);
-                let why = format!("robot {id} missed the deadline of tick {tick}");
-                let e = recorder.record_note(&self.sim, true, &format!("{why}: marked failed"))?;
-                self.publish_event(&e).await;
-                self.irreproducible(why);
-            }
-            self.clock.lap(Part::Wait);
-            // Outputs in id order: the world must not depend on arrival order.
-            outputs.sort_by_key(|o| o.id);
-            self.sim.apply(&outputs);
-            self.record(recorder).await?;
-            self.clock.lap(Part::Apply);
-            self.clock.tick();
-            if self.sim.robot_ids().is_empty() {
-                return Ok("no robots".into());
-            }
-        }
-        Ok("duration".into())
-    }
-
-    async fn realtime(
-        &mut self,
-        total_ticks: u64,
-        recorder: &mut Recorder,
-    ) -> anyhow::Result<String> {
-        let period = Duration::from_secs_f64(self.scenario.dt);
-        let mut interval = tokio::time::interval(period);
-        interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        // Last command of each robot and when it arrived.
-        let mut held = Held::default();
-        self.record(recorder).await?;
-        self.clock.start();
-        while self.sim.tick() < total_ticks {
-            // Answers are taken as they come, not when the tick is due: a queue left to
-            // fill meanwhile blocks zenoh's receive thread, and the answers behind it
-            // miss the tick.
-            let mut fresh = Vec::new();
-            let until = tokio::time::Instant::now() + 2 * period;
-            loop {
-                tokio::select! {
-                    biased;
-                    _ = self.shutdown.recv() => return Ok("shutdown".into()),
-                    _ = interval.tick() => break,
-                    e = self.next_event(until) => match e {
-                        Some(e) => fresh.extend(self.on_membership(e)),
-                        // Shutdown or a late tick: both are the branches above.
-                        None => tokio::task::yield_now().await,
-                    },
-                }
-            }
-            self.clock.lap(Part::Wait);
-            self.events(recorder).await?;
-            self.drain(&mut fresh).await;
-            let tick = self.sim.tick();
-            for o in fresh {
-                // The frames of this tick went out at the end of the last one: an answer
-                // for them is on time, an answer for an older frame is late.
-                let (id, out_tick) = (o.id, o.tick);
-                match held.offer(o, tick, Instant::now()) {
-                    Answer::OnTime => self.answers_on_time += 1,
-                    Answer::Late => {
-                        self.sim.note_late_frame(id);
-                    }
-                    Answer::Future => {
-                        let why =
-                            format!("output of robot {id} for tick {out_tick}, world at {tick}");
-                        self.rejects.reject("out", "future_tick", &why);
-                    }
-                }
-            }
-            held.retain(&self.sim.robot_ids());
-            let outputs = held.in_force(tick, Instant::now(), WATCHDOG);
-            self.sim.apply(&outputs);
-            self.record(recorder).await?;
-            self.clock.lap(Part::Apply);
-            // After the last tick there is no next one to answer for.
-            if self.sim.tick() < total_ticks {
-                let frames = self.sim.frames();
-                self.links = fluidswarm_record::from_sim::heard(&frames);
-                recorder.record_links(&self.sim, &self.links)?;
-                self.clock.lap(Part::Frames);
-                self.publish_frames(&frames).await;
-                self.clock.lap(Part::Publish);
-            }
-            self.clock.tick();
-        }
-        Ok("duration".into())
-    }
 }
