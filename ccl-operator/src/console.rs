@@ -9,6 +9,9 @@ use rustyline::hint::Hinter;
 use rustyline::validate::Validator;
 use serde_json::{json, Value};
 
+/// The API's `status` command, for `status` and `json status`.
+pub use fluidswarm_ccl_client::status_command;
+
 /// What one console line asks for.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Line {
@@ -56,11 +59,6 @@ pub const COMMANDS: &[(&str, &str)] = &[
     ("help", "this list"),
     ("quit", "leave the console (the swarm keeps running)"),
 ];
-
-/// The API's `status` command, for `status` and `json status`.
-pub fn status_command() -> Value {
-    json!({"cmd": "status"})
-}
 
 fn ids(s: &str) -> Result<Vec<u32>, String> {
     s.split(',')

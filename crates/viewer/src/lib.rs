@@ -187,7 +187,7 @@ impl Listener {
                 Ok(p) => p,
                 Err(e) => return client.send_status(status(StatusLevel::Error, e)),
             };
-            let r = ccl_operator::client::request(&session, &keys, &cmd.to_string())
+            let r = fluidswarm_ccl_client::request(&session, &keys, &cmd.to_string())
                 .await
                 .map_err(|e| format!("{e:#}"));
             drop(permit);
@@ -257,8 +257,8 @@ impl ParameterHandler for Listener {
                     return responder.respond(Vec::new());
                 }
             };
-            let status_cmd = ccl_operator::console::status_command().to_string();
-            let r = ccl_operator::client::request(&session, &keys, &status_cmd).await;
+            let status_cmd = fluidswarm_ccl_client::status_command().to_string();
+            let r = fluidswarm_ccl_client::request(&session, &keys, &status_cmd).await;
             drop(permit);
             match r {
                 Ok(reply) => {
@@ -298,7 +298,7 @@ impl ParameterHandler for Listener {
             let names: Vec<String> = parameters.iter().map(|p| p.name.clone()).collect();
             for p in &parameters {
                 let outcome = match set_command(p) {
-                    Ok(cmd) => ccl_operator::client::request(&session, &keys, &cmd.to_string())
+                    Ok(cmd) => fluidswarm_ccl_client::request(&session, &keys, &cmd.to_string())
                         .await
                         .map_err(|e| format!("{e:#}"))
                         .and_then(|reply| refusal(&reply).map_or(Ok(()), Err)),
@@ -309,8 +309,8 @@ impl ParameterHandler for Listener {
                 }
             }
             // Answer with the values in force, refused or not.
-            let status = ccl_operator::console::status_command().to_string();
-            let now = ccl_operator::client::request(&session, &keys, &status)
+            let status = fluidswarm_ccl_client::status_command().to_string();
+            let now = fluidswarm_ccl_client::request(&session, &keys, &status)
                 .await
                 .map(|reply| parameters_of(&reply, &names))
                 .unwrap_or_default();
