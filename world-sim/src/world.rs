@@ -1,8 +1,8 @@
 //! The world process's state: one [`World`] per run, holding the session's subscribers
 //! and publishers, the [`Sim`], who is alive, failed or admitted, and what the summary
 //! will say. Its constructor declares everything on the bus; [`World::run`] joins the
-//! robots, runs the scenario's clock (lockstep or realtime) and
-//! writes the summary. The other rooms add their part of `impl World`.
+//! robots, runs the scenario's clock (lockstep or realtime) and writes the summary. The
+//! other rooms of the crate add their part of `impl World`.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
@@ -31,6 +31,7 @@ const QUEUE_MIN: usize = 256;
 /// At most this many reasons for irreproducibility are kept for the summary.
 const MAX_REASONS: usize = 16;
 
+/// One run's world on the bus.
 pub(crate) struct World<'s> {
     pub(crate) session: &'s Session,
     pub(crate) keys: Keys,
