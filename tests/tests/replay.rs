@@ -213,3 +213,42 @@ fn a_ccl_killed_in_lockstep_leaves_the_world_going_and_the_run_marked_irreproduc
         "the reason names the CCL: {reasons}"
     );
 }
+
+#[test]
+fn unicycle_bodies_on_the_bus_equal_the_oracle_headings_and_all() {
+    let _serial = serial();
+    let dir = scratch("replay-unicycle");
+    let scenario = workspace().join("launch/scenarios/fig16-spread-rd1.6-unicycle.toml");
+    let sets = ["duration=5"];
+    bus_run(&scenario, &dir.join("bus"), &sets);
+    run_oracle(&scenario, &dir.join("oracle"), &sets);
+    for f in ["poses.csv", "metrics.csv", "headings.csv"] {
+        assert!(
+            same_file(&dir.join("bus").join(f), &dir.join("oracle").join(f)),
+            "the unicycle bus run and the oracle wrote different {f}"
+        );
+    }
+    // Every body's heading each tick (20 robots × 101 rows), and they turned: the
+    // bodies start facing +x and spread in every direction.
+    let text = std::fs::read_to_string(dir.join("bus/headings.csv")).expect("headings.csv");
+    let headings: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(2)?.parse().ok())
+        .collect();
+    assert_eq!(headings.len(), 20 * 101, "{} heading rows", headings.len());
+    let turned = headings.iter().filter(|h| h.abs() > 0.5).count();
+    assert!(turned > 100, "only {turned} headings away from +x");
+    // The control: the same scenario with point bodies moves differently and writes no
+    // headings.
+    run_oracle(
+        &scenario,
+        &dir.join("point"),
+        &["duration=5", "robots.model=\"point\""],
+    );
+    assert!(!dir.join("point/headings.csv").exists());
+    assert!(
+        !same_file(&dir.join("oracle/poses.csv"), &dir.join("point/poses.csv")),
+        "the unicycle changed nothing"
+    );
+}

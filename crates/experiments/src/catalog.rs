@@ -161,6 +161,139 @@ fn fig16_rd16(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     Ok(checks)
 }
 
+// Unicycle robots (issue 20; docs/model.md §6). The thesis runs none: its claim is only
+// that real robot dynamics are the next step, so each row is a contrast with the point run
+// of the same scenario and seed, and its band is how much the dynamics may cost, written
+// before the first run: spacing, coverage and node count within the thesis's own ±10 %
+// (count ±15 %), still one connected network, and at most twice the time to settle.
+const CH6_DYNAMICS: &str = "Ch. 6: “the primary improvement would be to develop a realistic simulator that can simulate embodied agents, sensing uncertainties, communication aspects, more complex environment features, and various real robot dynamics.”";
+
+const UNICYCLE_BRAKING: &str = "(48) stops a point body the tick its damping factor reaches 0; a unicycle brakes at a_max = 2 m/s² and overshoots, so links break and the spacing is not evened out; with a_max = 1000 m/s² the network stays connected on every seed (measured with --set robots.unicycle.max_accel=1000)";
+const UNICYCLE_RUBBLE: &str = "disc bodies of radius 0.1 m that brake at 2 m/s² run into the rubble (2593 blocked moves on seed 1, none for the points: the boundary particles of (42) keep a point, not a disc, off an obstacle), and stuck nodes near the entrance slow Listing 2: 44 nodes on seed 1 against 118";
+
+/// The first sample time after which `col` stays at or below `level` to the end
+/// (infinite if its last sample is above).
+fn settled_at(r: &crate::Run, col: &str, level: f64) -> f64 {
+    let s = r.series(col).unwrap_or_default();
+    match s.iter().rposition(|(_, v)| *v > level) {
+        None => s.first().map_or(f64::INFINITY, |(t, _)| *t),
+        Some(k) => s.get(k + 1).map_or(f64::INFINITY, |(t, _)| *t),
+    }
+}
+
+fn fig16_unicycle(runs: &Runs) -> anyhow::Result<Vec<Check>> {
+    let (u, p) = (
+        run(runs, "fig16-spread-rd1.6-unicycle")?,
+        run(runs, "fig16-spread-rd1.6")?,
+    );
+    let ratio = |col| metric_end(u, col) / metric_end(p, col);
+    let nn_std = metric_end(u, "nearest_spacing_std") / metric_end(u, "nearest_spacing");
+    Ok(vec![
+        Check::new(
+            "mean separation at the end, unicycle over point",
+            "within 10 % of the point run",
+            ratio("mean_separation"),
+            0.9,
+            1.1,
+        )
+        .quote(CH6_DYNAMICS)
+        .against("fig16-spread-rd1.6"),
+        Check::new(
+            "nearest-neighbour spacing spread at the end (std / mean), unicycle",
+            "< 3 %, as the point run's",
+            nn_std,
+            0.0,
+            0.03,
+        )
+        .quote(FIG16_STD)
+        .deviation(UNICYCLE_BRAKING),
+        Check::new(
+            "coverage at the end, unicycle over point",
+            "within 10 % of the point run",
+            ratio("coverage_m2"),
+            0.9,
+            1.1,
+        )
+        .quote(CH6_DYNAMICS)
+        .against("fig16-spread-rd1.6"),
+        Check::new(
+            "radio components at the end, unicycle",
+            "connected",
+            metric_end(u, "components"),
+            1.0,
+            1.0,
+        )
+        .quote(FIG16_STOP)
+        .deviation(UNICYCLE_BRAKING),
+        Check::new(
+            "time until the mean speed stays ≤ 0.02 m/s, unicycle over point",
+            "at most twice the point run's",
+            settled_at(u, "mean_speed", 0.02) / settled_at(p, "mean_speed", 0.02),
+            0.0,
+            2.0,
+        )
+        .quote(CH6_DYNAMICS)
+        .against("fig16-spread-rd1.6")
+        .deviation("every change of the FDL's direction is a turn first (the steered point moves sideways at d·ω while the axle turns), so the small corrections after the spread keep the mean speed above 0.02 m/s about four times as long; with a_max = 1000 m/s² the ratio stays 5.8 [4.8, 6.2], so braking is not the cause"),
+    ])
+}
+
+fn sim11_unicycle(runs: &Runs) -> anyhow::Result<Vec<Check>> {
+    let (u, p) = (
+        run(runs, "sim1.1-deployment-unicycle")?,
+        run(runs, "sim1.1-deployment")?,
+    );
+    let nd = |r| metric_mean(r, "mean_neighbor_distance", 80.0, 90.0);
+    Ok(vec![
+        Check::new(
+            "nodes in the room at the end, unicycle over point",
+            "within 15 % of the point run",
+            in_room_end(u)? / in_room_end(p)?,
+            0.85,
+            1.15,
+        )
+        .quote(CH6_DYNAMICS)
+        .against("sim1.1-deployment")
+        .deviation(UNICYCLE_RUBBLE),
+        Check::new(
+            "coverage at the end, unicycle over point",
+            "within 10 % of the point run",
+            metric_end(u, "coverage_m2") / metric_end(p, "coverage_m2"),
+            0.9,
+            1.1,
+        )
+        .quote(CH6_DYNAMICS)
+        .against("sim1.1-deployment")
+        .deviation(UNICYCLE_RUBBLE),
+        Check::new(
+            "per-robot neighbour distance over 80–90 s, unicycle over point",
+            "within 10 % of the point run",
+            nd(u) / nd(p),
+            0.9,
+            1.1,
+        )
+        .quote(CH6_DYNAMICS)
+        .against("sim1.1-deployment"),
+        Check::new(
+            "radio components at the end, unicycle",
+            "one network",
+            metric_end(u, "components"),
+            1.0,
+            1.0,
+        )
+        .quote(CH6_DYNAMICS),
+        Check::new(
+            "coverage gain t90, unicycle over point",
+            "at most twice the point run's",
+            t90(u) / t90(p),
+            0.0,
+            2.0,
+        )
+        .quote(CH6_DYNAMICS)
+        .against("sim1.1-deployment"),
+    ])
+}
+
 fn fig22(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let (a, b, c) = (
         run(runs, "fig22-gas-R0.5")?,
@@ -1242,6 +1375,15 @@ pub fn catalog() -> Vec<Experiment> {
             checks: fig16_rd16,
         },
         Experiment {
+            id: "fig16-unicycle",
+            title: "Fig. 16/17, R_d = 1.6 m, unicycle robots",
+            scenarios: &["fig16-spread-rd1.6-unicycle", "fig16-spread-rd1.6"],
+            claim: "(no thesis run) differential-drive robots spread as the points do: spacing, coverage within 10 %, connected, settled within twice the time",
+            at: &[],
+            figures: &[Figure { scenario: "fig16-spread-rd1.6-unicycle", file: END_SNAPSHOT, name: "fig16-unicycle.png" }],
+            checks: fig16_unicycle,
+        },
+        Experiment {
             id: "fig22",
             title: "Fig. 22/23, R = 0.5, 2, 8",
             scenarios: &["fig22-gas-R0.5", "fig22-gas-R2", "fig22-gas-R8"],
@@ -1320,6 +1462,15 @@ pub fn catalog() -> Vec<Experiment> {
                 Figure { scenario: "sim1.1-deployment", file: ANIMATION, name: "sim1.1.gif" },
             ],
             checks: sim11,
+        },
+        Experiment {
+            id: "sim1.1-unicycle",
+            title: "Sim 1.1 with unicycle robots",
+            scenarios: &["sim1.1-deployment-unicycle", "sim1.1-deployment"],
+            claim: "(no thesis run) differential-drive nodes deploy as the points do: count within 15 %, coverage and spacing within 10 %, one network, t90 within twice the time",
+            at: &[],
+            figures: &[Figure { scenario: "sim1.1-deployment-unicycle", file: END_SNAPSHOT, name: "sim1.1-unicycle-end.png" }],
+            checks: sim11_unicycle,
         },
         Experiment {
             id: "sim1.2",

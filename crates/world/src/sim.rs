@@ -596,6 +596,11 @@ impl Sim {
                     let hi = s.deliveries.partition_point(|d| d.0 <= id);
                     &s.deliveries[lo..hi]
                 });
+                // v_i of rel_vel is the velocity the robot's FDL runs on: for a unicycle
+                // that of the steered point ahead of the axle, ṗ of (U2).
+                let own = body.drive.map_or(body.velocity, |d| {
+                    d.model.point_velocity(d.heading, d.wheels)
+                });
                 let mut neighbors: Vec<Neighbor> = heard
                     .iter()
                     .filter_map(|&(_, sender, k)| {
@@ -608,10 +613,7 @@ impl Sim {
                                 other.position[0] - body.position[0] + noise[0],
                                 other.position[1] - body.position[1] + noise[1],
                             ),
-                            rel_vel: Vector2::new(
-                                b.velocity[0] - body.velocity[0],
-                                b.velocity[1] - body.velocity[1],
-                            ),
+                            rel_vel: Vector2::new(b.velocity[0] - own[0], b.velocity[1] - own[1]),
                             flow: b.flow,
                             mass: b.mass,
                             viscosity: b.viscosity,
