@@ -138,6 +138,11 @@ fn fig16_rd1_6_spreads_to_its_separation_and_stops() {
 }
 
 #[test]
+fn fig16_unicycle_robots_spread_at_the_points_spacing() {
+    assert_row("fig16-unicycle");
+}
+
+#[test]
 fn fig22_a_higher_gas_constant_spreads_faster_to_the_same_coverage() {
     assert_row("fig22");
 }
@@ -170,6 +175,11 @@ fn fig24_the_leader_stays_linked_to_every_member() {
 #[test]
 fn sim1_1_adaptive_deployment_covers_the_room() {
     assert_row("sim1.1");
+}
+
+#[test]
+fn sim1_1_unicycle_nodes_deploy_against_the_point_run() {
+    assert_row("sim1.1-unicycle");
 }
 
 #[test]

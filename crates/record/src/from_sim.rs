@@ -15,6 +15,7 @@ pub fn robot_poses(sim: &Sim) -> Vec<RobotPose> {
 /// that already holds them this tick).
 pub fn with_heights(sim: &Sim, poses: &[(u32, [f64; 2], [f64; 2])]) -> Vec<RobotPose> {
     let terrain = sim.terrain();
+    let headings = sim.headings();
     poses
         .iter()
         .map(|&(id, position, velocity)| RobotPose {
@@ -22,6 +23,7 @@ pub fn with_heights(sim: &Sim, poses: &[(u32, [f64; 2], [f64; 2])]) -> Vec<Robot
             position,
             z: terrain.map_or(0.0, |t| t.height_at(position)),
             velocity,
+            heading: headings.get(&id).copied(),
         })
         .collect()
 }

@@ -12,8 +12,8 @@ use fluidswarm_world::geometry::Shape;
 use fluidswarm_world::terrain::Terrain;
 use foxglove::messages::log::Level;
 use foxglove::messages::{
-    line_primitive, scene_entity_deletion, ArrowPrimitive, Color, CylinderPrimitive, Grid,
-    LinePrimitive, Log, PackedElementField, Point3, Pose, Quaternion, SceneEntity,
+    line_primitive, scene_entity_deletion, ArrowPrimitive, Color, CubePrimitive, CylinderPrimitive,
+    Grid, LinePrimitive, Log, PackedElementField, Point3, Pose, Quaternion, SceneEntity,
     SceneEntityDeletion, SceneUpdate, SpherePrimitive, Timestamp, Vector2, Vector3,
 };
 
@@ -30,6 +30,8 @@ pub struct RobotPose {
     pub z: f64,
     /// Velocity [m/s].
     pub velocity: [f64; 2],
+    /// A unicycle body's heading [rad]; `None` for a point.
+    pub heading: Option<f64>,
 }
 
 /// Sim time [s] as a Foxglove timestamp (sim time, not wall time: t = 0 is the run's
@@ -127,7 +129,8 @@ pub fn event(e: &TelemetryEvent) -> Log {
     log(e.time, level(e.level), &e.name, &e.text)
 }
 
-/// The robots: a sphere each and an arrow of its velocity (length = speed × 1 s).
+/// The robots: a sphere each and an arrow of its velocity (length = speed × 1 s); a
+/// unicycle also gets a flat box along its heading (its wheelbase points sideways).
 /// `gone` are robots that left since the last update: their entities are deleted.
 pub fn robots(t: f64, robots: &[RobotPose], gone: &[u32]) -> SceneUpdate {
     let entities = robots
@@ -145,6 +148,21 @@ pub fn robots(t: f64, robots: &[RobotPose], gone: &[u32]) -> SceneUpdate {
                 }),
                 color: rgba(0.12, 0.47, 0.71, 1.0),
             });
+            if let Some(h) = r.heading {
+                let mut pose = at(x, y, r.z + BODY / 4.0);
+                if let Some(p) = &mut pose {
+                    p.orientation = heading(h);
+                }
+                e.cubes.push(CubePrimitive {
+                    pose,
+                    size: Some(Vector3 {
+                        x: 2.0 * BODY,
+                        y: BODY,
+                        z: BODY / 2.0,
+                    }),
+                    color: rgba(0.08, 0.3, 0.45, 1.0),
+                });
+            }
             let speed = r.velocity[0].hypot(r.velocity[1]);
             if speed > STILL {
                 let mut pose = at(x, y, z);
@@ -382,6 +400,7 @@ mod tests {
             position: [x, y],
             z: 0.5,
             velocity: [vx, vy],
+            heading: None,
         }
     }
 
@@ -392,6 +411,29 @@ mod tests {
         assert_eq!(s, Timestamp::new(12, 50_000_000));
         assert_eq!(nanos(-1.0), 0);
         assert_eq!(nanos(f64::NAN), 0);
+    }
+
+    #[test]
+    fn a_unicycle_gets_a_box_along_its_heading_and_a_point_none() {
+        let mut u = pose(1, 2.0, 1.0, 0.0, 0.0);
+        u.heading = Some(std::f64::consts::FRAC_PI_2);
+        let scene = robots(1.0, &[u, pose(2, 0.0, 0.0, 0.0, 0.0)], &[]);
+        let boxes = &scene.entities[0].cubes;
+        assert_eq!(boxes.len(), 1);
+        let q = boxes[0]
+            .pose
+            .as_ref()
+            .and_then(|p| p.orientation.as_ref())
+            .expect("orientation");
+        // π/2 about z: (0, 0, sin π/4, cos π/4).
+        assert!(
+            (q.z - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12,
+            "{q:?}"
+        );
+        assert!(
+            scene.entities[1].cubes.is_empty(),
+            "a point has no heading box"
+        );
     }
 
     #[test]

@@ -22,6 +22,7 @@ fn pose(id: u32, x: f64) -> RobotPose {
         position: [x, 1.0],
         z: 0.0,
         velocity: [0.1, 0.0],
+        heading: None,
     }
 }
 

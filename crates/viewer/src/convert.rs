@@ -54,6 +54,7 @@ impl Scene {
                 position: r.position,
                 z: r.z,
                 velocity: r.velocity,
+                heading: r.heading,
             })
             .collect();
         let now: BTreeSet<u32> = robots.iter().map(|r| r.id).collect();
