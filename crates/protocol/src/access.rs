@@ -89,6 +89,16 @@ impl fmt::Display for Role {
     }
 }
 
+/// A field robot's place on the ROS 2 side (`robot-node --ros2`): the ROS_DOMAIN_ID
+/// and namespace of the base it drives. Its ROS 2 keys lie outside the run's prefix, so
+/// they are granted apart ([`Keys::ros2_grants`]).
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Ros2Binding {
+    pub domain: u32,
+    /// e.g. `/tb3_0`; "/" or "" for none (then every robot without one shares its keys).
+    pub namespace: String,
+}
+
 /// One thing a role may do with a key expression.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Grant {
@@ -152,6 +162,10 @@ impl Keys {
                 (Subscribe, self.world_end()),
                 (Subscribe, self.ccl_params()),
                 (Query, self.ccl_params()),
+                // Field mode: its own broadcast out, every field robot's in (the radio
+                // is real, so the receiver picks its neighbours).
+                (Publish, self.robot_field(id)),
+                (Subscribe, self.all_field()),
             ],
             // Nothing but its own queryable and the end of the run; the robots it starts
             // join with their own credentials.
@@ -162,6 +176,36 @@ impl Keys {
             Role::Console => vec![(Query, self.ccl_command()), (Subscribe, telemetry)],
             Role::Viewer => vec![(Subscribe, telemetry)],
         }
+    }
+}
+
+impl Keys {
+    /// What a field robot driving the ROS 2 base at `b` may do on rmw_zenoh's keys: put
+    /// on its `cmd_vel`, read its `odom`, `pose` and `scan` (any type: the key's type
+    /// chunks follow the topic), and hold liveliness tokens of nodes in its namespace.
+    pub fn ros2_grants(&self, b: &Ros2Binding) -> Vec<(Grant, String)> {
+        use Grant::*;
+        let ns = b.namespace.trim_matches('/');
+        let (topics, mangled) = if ns.is_empty() {
+            (b.domain.to_string(), "%".to_owned())
+        } else {
+            (
+                format!("{}/{ns}", b.domain),
+                format!("%{}", ns.replace('/', "%")),
+            )
+        };
+        vec![
+            (Publish, format!("{topics}/cmd_vel/**")),
+            (Subscribe, format!("{topics}/odom/**")),
+            (Subscribe, format!("{topics}/pose/**")),
+            (Subscribe, format!("{topics}/scan/**")),
+            // @ros2_lv/<domain>/<zid>/<nid>/<id>/<kind>/<enclave>/<namespace>/…: the
+            // session id is not known before the session opens.
+            (
+                Token,
+                format!("@ros2_lv/{}/*/*/*/*/*/{mangled}/**", b.domain),
+            ),
+        ]
     }
 }
 
@@ -216,11 +260,13 @@ mod tests {
         assert!(!has(&k, r, Grant::Publish, &k.robot_out(4)));
         assert!(!has(&k, r, Grant::Subscribe, &k.robot_frame(4)));
         for (g, key) in k.grants(r) {
+            // The one wildcard: every field robot's broadcast, read only.
+            let field_in = g == Grant::Subscribe && key == k.all_field();
             assert!(
-                !key.contains('*'),
-                "a robot's grants name no wildcard: {g:?} {key}"
+                !key.contains('*') || field_in,
+                "a robot's grants name no other wildcard: {g:?} {key}"
             );
-            let own = k.robot_id(&key).is_none_or(|id| id == 3);
+            let own = k.robot_id(&key).is_none_or(|id| id == 3) || field_in;
             assert!(own, "{g:?} {key}");
             if g == Grant::Publish || g == Grant::Token {
                 assert_eq!(k.robot_id(&key), Some(3), "{g:?} {key}");
@@ -320,5 +366,43 @@ mod tests {
                 assert!(key.starts_with("fluidswarm/r/"), "{role}: {key}");
             }
         }
+    }
+
+    #[test]
+    fn a_field_robot_speaks_for_its_own_ros2_namespace_only() {
+        let k = Keys::new("r").expect("valid");
+        let b = Ros2Binding {
+            domain: 7,
+            namespace: "/tb3_0".into(),
+        };
+        let g = k.ros2_grants(&b);
+        assert!(g.contains(&(Grant::Publish, "7/tb3_0/cmd_vel/**".into())));
+        assert!(g.contains(&(Grant::Subscribe, "7/tb3_0/odom/**".into())));
+        assert!(g.contains(&(Grant::Subscribe, "7/tb3_0/scan/**".into())));
+        assert!(g.contains(&(Grant::Token, "@ros2_lv/7/*/*/*/*/*/%tb3_0/**".into())));
+        // Nothing it may put on or announce for another robot's base.
+        let other = k.ros2_grants(&Ros2Binding {
+            domain: 7,
+            namespace: "tb3_1/".into(),
+        });
+        for (grant, key) in &g {
+            if matches!(grant, Grant::Publish | Grant::Token) {
+                assert!(!other.iter().any(|(_, o)| o == key), "{key}");
+            }
+        }
+        assert!(other.contains(&(Grant::Publish, "7/tb3_1/cmd_vel/**".into())));
+        // No namespace: the domain's root topics and "%" tokens.
+        let root = k.ros2_grants(&Ros2Binding {
+            domain: 0,
+            namespace: "/".into(),
+        });
+        assert!(root.contains(&(Grant::Publish, "0/cmd_vel/**".into())));
+        assert!(root.contains(&(Grant::Token, "@ros2_lv/0/*/*/*/*/*/%/**".into())));
+        // The field broadcasts: its own out, everyone's in, nothing of the world's.
+        let r = Role::Robot(3);
+        assert!(has(&k, r, Grant::Publish, &k.robot_field(3)));
+        assert!(!has(&k, r, Grant::Publish, &k.robot_field(4)));
+        assert!(has(&k, r, Grant::Subscribe, &k.all_field()));
+        assert!(!has(&k, r, Grant::Subscribe, &k.all_frame()));
     }
 }

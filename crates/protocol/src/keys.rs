@@ -104,6 +104,17 @@ impl Keys {
         self.robot(id, "stop")
     }
 
+    /// `…/robot/<id>/field`: a field robot → the others, [`crate::FieldBroadcast`]
+    /// (`robot-node --ros2`: robots hear each other directly).
+    pub fn robot_field(&self, id: u32) -> String {
+        self.robot(id, "field")
+    }
+
+    /// `…/robot/*/field`: every field robot's broadcast.
+    pub fn all_field(&self) -> String {
+        format!("{}/robot/*/field", self.prefix)
+    }
+
     /// `…/robot/*/alive`: every robot's liveliness token (membership).
     pub fn all_alive(&self) -> String {
         format!("{}/robot/*/alive", self.prefix)
@@ -217,6 +228,9 @@ mod tests {
         assert_eq!(k.robot_frame(7), "fluidswarm/run_1-a/robot/7/frame");
         assert_eq!(k.robot_out(7), "fluidswarm/run_1-a/robot/7/out");
         assert_eq!(k.robot_stop(7), "fluidswarm/run_1-a/robot/7/stop");
+        assert_eq!(k.robot_field(7), "fluidswarm/run_1-a/robot/7/field");
+        assert_eq!(k.all_field(), "fluidswarm/run_1-a/robot/*/field");
+        assert_eq!(k.robot_id(&k.robot_field(7)), Some(7));
         assert_eq!(k.all_alive(), "fluidswarm/run_1-a/robot/*/alive");
         assert_eq!(k.all_hello(), "fluidswarm/run_1-a/robot/*/hello");
         assert_eq!(k.all_out(), "fluidswarm/run_1-a/robot/*/out");

@@ -21,6 +21,7 @@
 mod access;
 mod ccl;
 mod codec;
+mod field;
 mod guidance_wire;
 mod host;
 mod keys;
@@ -30,7 +31,9 @@ mod round;
 mod stop;
 mod telemetry;
 
-pub use access::{handshake_slots, Grant, Role, HANDSHAKE_SLOTS, HANDSHAKE_TIMEOUT_MS};
+pub use access::{
+    handshake_slots, Grant, Role, Ros2Binding, HANDSHAKE_SLOTS, HANDSHAKE_TIMEOUT_MS,
+};
 pub use ccl::{
     group_name_ok, BodyState, CclCommand, WorldState, MAX_COMMAND_BYTES, MAX_COMMAND_ROBOTS,
     MAX_GROUP_NAME,
@@ -40,6 +43,7 @@ pub use codec::{
     MAX_MESSAGE_BYTES, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
     MAX_WORLD_STATE_BYTES,
 };
+pub use field::FieldBroadcast;
 pub use host::{DeployOutcome, DeployReply, DeployRequest, HostName, MAX_HOST_NAME};
 pub use keys::{KeyError, Keys, MAX_RUN_NAME_LEN};
 pub use messages::{
@@ -78,5 +82,7 @@ pub use telemetry::{
 /// robot can report only stamps the CCL issued.
 ///
 /// 8: unicycle bodies — `SensorFrame::drive` (heading and wheel odometry),
-/// `RobotOutput::wheels` (the (v, ω) command) and the headings in `TelemetryPoses`.
+/// `RobotOutput::wheels` (the (v, ω) command) and the headings in `TelemetryPoses`;
+/// `FieldBroadcast` on `robot/<id>/field`, field robots' broadcasts to each other
+/// (`robot-node --ros2`).
 pub const PROTOCOL_VERSION: u16 = 8;
