@@ -101,6 +101,7 @@ impl RunAccess {
                     robots: ids,
                     hosts: Vec::new(),
                     base: args.zenoh_config.clone(),
+                    ros2: Default::default(),
                 },
             )?,
         };
@@ -262,6 +263,7 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
                     robots: ids,
                     hosts,
                     base: zenoh_config,
+                    ros2: Default::default(),
                 },
             )?;
             Ok(format!(

@@ -176,6 +176,7 @@ mod tests {
                 robots: vec![0, 1],
                 hosts: Vec::new(),
                 base: None,
+                ros2: Default::default(),
             },
         )?;
         let over = top.join("router-extra.json5");

@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 
-use fluidswarm_protocol::{Grant, Keys, Role};
+use fluidswarm_protocol::{Grant, Keys, Role, Ros2Binding};
 use serde_json::{json, Value};
 
 /// The zenoh messages a grant allows, as (flow, message) pairs.
@@ -39,13 +39,32 @@ const METADATA: &[&str] = &["declare_subscriber", "declare_queryable"];
 /// One subject per role (its user name), and per role one rule per flow and key set,
 /// so a thousand robots give a few thousand rules, not one per message kind and key.
 pub fn access_control(keys: &Keys, roles: &[Role]) -> Value {
+    access_control_ros2(keys, roles, &BTreeMap::new())
+}
+
+/// [`access_control`] where the robots of `ros2` are field robots: each also gets
+/// [`Keys::ros2_grants`] of its own ROS 2 base (its `cmd_vel`, `odom`, `pose`, `scan`
+/// and its namespace's liveliness tokens).
+pub fn access_control_ros2(
+    keys: &Keys,
+    roles: &[Role],
+    ros2: &BTreeMap<u32, Ros2Binding>,
+) -> Value {
     let mut rules = Vec::new();
     let mut subjects = Vec::new();
     let mut policies = Vec::new();
     for &role in roles {
         let user = role.user();
         let mut by_message: BTreeMap<(&str, &str), Vec<String>> = BTreeMap::new();
-        for (grant, key) in keys.grants(role) {
+        let mut grants = keys.grants(role);
+        let binding = match role {
+            Role::Robot(id) => ros2.get(&id),
+            _ => None,
+        };
+        if let Some(b) = binding {
+            grants.extend(keys.ros2_grants(b));
+        }
+        for (grant, key) in grants {
             for &(flow, message) in messages(grant) {
                 by_message
                     .entry((flow, message))
@@ -58,6 +77,15 @@ pub fn access_control(keys: &Keys, roles: &[Role]) -> Value {
                 .entry(("egress", message))
                 .or_default()
                 .push(format!("{}/**", keys.prefix()));
+            // The ROS side's declarations on the robot's own topics, so its cmd_vel
+            // publisher knows the base listens.
+            if let Some(b) = binding {
+                for (_, key) in keys.ros2_grants(b) {
+                    if !key.starts_with("@ros2_lv") {
+                        by_message.entry(("egress", message)).or_default().push(key);
+                    }
+                }
+            }
         }
         // (flow, sorted keys) → messages: grants on the same keys share one rule.
         let mut per_rule: BTreeMap<(&str, Vec<String>), Vec<&str>> = BTreeMap::new();
@@ -120,7 +148,12 @@ mod tests {
         let acl = access_control(&k, &[Role::World, Role::Robot(2), Role::Robot(3)]);
         assert_eq!(
             rule_keys(&acl, "robot-3", "ingress", "put"),
-            vec![k.robot_applied(3), k.robot_hello(3), k.robot_out(3)]
+            vec![
+                k.robot_applied(3),
+                k.robot_field(3),
+                k.robot_hello(3),
+                k.robot_out(3)
+            ]
         );
         let frames = rule_keys(&acl, "robot-3", "egress", "put");
         assert!(frames.contains(&k.robot_frame(3)), "{frames:?}");
@@ -166,6 +199,38 @@ mod tests {
     fn zenoh_accepts_the_generated_configuration() {
         let k = Keys::new("r").expect("valid");
         let acl = access_control(&k, &[Role::World, Role::Ccl, Role::Robot(0), Role::Viewer]);
+        let mut config = zenoh::Config::default();
+        config
+            .insert_json5("access_control", &acl.to_string())
+            .expect("zenoh takes the generated access_control section");
+    }
+
+    #[test]
+    fn a_field_robot_may_put_only_its_own_cmd_vel() {
+        let k = Keys::new("r").expect("valid");
+        let mut ros2 = BTreeMap::new();
+        ros2.insert(
+            3,
+            Ros2Binding {
+                domain: 0,
+                namespace: "/tb3_3".into(),
+            },
+        );
+        let roles = [Role::World, Role::Robot(2), Role::Robot(3)];
+        let acl = access_control_ros2(&k, &roles, &ros2);
+        let puts = rule_keys(&acl, "robot-3", "ingress", "put");
+        assert!(puts.contains(&"0/tb3_3/cmd_vel/**".to_owned()), "{puts:?}");
+        assert!(puts.contains(&k.robot_field(3)), "{puts:?}");
+        let reads = rule_keys(&acl, "robot-3", "egress", "put");
+        assert!(reads.contains(&"0/tb3_3/odom/**".to_owned()), "{reads:?}");
+        assert!(reads.contains(&k.all_field()), "{reads:?}");
+        // Control: robot 2 has no binding, so no ROS 2 key at all.
+        let puts2 = rule_keys(&acl, "robot-2", "ingress", "put");
+        assert!(
+            puts2.iter().all(|p| p.starts_with("fluidswarm/")),
+            "{puts2:?}"
+        );
+        // zenoh takes it.
         let mut config = zenoh::Config::default();
         config
             .insert_json5("access_control", &acl.to_string())

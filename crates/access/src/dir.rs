@@ -17,16 +17,17 @@
 //! Everything is 0600 in a 0700 directory and created once; secrets never go on a
 //! command line, processes get the path of their file.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_protocol::{handshake_slots, HostName, Keys, Role, HANDSHAKE_TIMEOUT_MS};
+use fluidswarm_protocol::{
+    handshake_slots, HostName, Keys, Role, Ros2Binding, HANDSHAKE_TIMEOUT_MS,
+};
 use rand::RngCore;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use crate::acl::access_control;
 use crate::files::{check_private, private_dir, write_secret};
 
 /// What an access directory is made for.
@@ -42,6 +43,9 @@ pub struct Plan {
     pub hosts: Vec<HostName>,
     /// A zenoh configuration (json5) every generated file starts from, e.g. TLS settings.
     pub base: Option<PathBuf>,
+    /// Field robots (`robot-node --ros2`): the ROS 2 base each drives, whose keys its
+    /// role is granted too (docs/field.md).
+    pub ros2: BTreeMap<u32, Ros2Binding>,
 }
 
 /// The non-secret part of a directory.
@@ -165,7 +169,7 @@ impl AccessDir {
         // zenoh resolves a relative dictionary path against its working directory.
         let dict_abs = std::fs::canonicalize(&dict_path)
             .with_context(|| format!("resolving {}", dict_path.display()))?;
-        let acl = access_control(&keys, &roles);
+        let acl = crate::access_control_ros2(&keys, &roles, &plan.ros2);
         // Every id of the run may be connected at once, plus the tools.
         let max_sessions = (roles.len() + SPARE_SESSIONS).max(ZENOH_MAX_SESSIONS);
         // Handshake slots and wait, as world-sim sizes a hub itself (`size_hub`): a router
@@ -455,6 +459,7 @@ mod tests {
             robots,
             hosts: vec![HostName::new("b").expect("valid")],
             base: None,
+            ros2: BTreeMap::new(),
         }
     }
 

@@ -11,6 +11,6 @@ mod acl;
 mod dir;
 mod files;
 
-pub use acl::access_control;
+pub use acl::{access_control, access_control_ros2};
 pub use dir::{parse_ids, write_private_copy, AccessDir, Manifest, Plan};
 pub use files::{check_private, private_dir, write_secret};
