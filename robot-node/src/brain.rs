@@ -438,4 +438,78 @@ mod tests {
         assert!(point.body_matches(&pf));
         assert!(!uni.body_matches(&pf));
     }
+
+    /// A field robot at rest facing +x with one neighbour at `rel`; its wheel command.
+    fn field_turn(params: FluidParams, rel: [f64; 2]) -> fluidswarm_protocol::Wheels {
+        let mut b = Brain::new(1, params, Guidance::None)
+            .expect("valid")
+            .with_body(Some(Unicycle::default()));
+        let mut f = frame(1, 0, vec![neighbor(2, rel[0], rel[1])]);
+        f.velocity = [0.0, 0.0];
+        f.drive = Some(fluidswarm_protocol::DriveReading {
+            heading: 0.0,
+            wheels: fluidswarm_protocol::Wheels::default(),
+        });
+        b.on_frame(&f)
+            .and_then(|o| o.wheels)
+            .expect("a unicycle brain answers wheels")
+    }
+
+    #[test]
+    fn a_liquid_turns_toward_a_neighbour_and_a_gas_away() {
+        let liquid = FluidParams {
+            compressibility: fluidswarm_fdl::params::Compressibility::Liquid,
+            ..FluidParams::default()
+        };
+        let gas = FluidParams::default();
+        // Neighbour on the left at 1.2 m, inside R_d = 1.6: the liquid's negative
+        // pressure (37) pulls (turn left, ω > 0), the gas pushes (ω < 0).
+        let l = field_turn(liquid.clone(), [0.0, 1.2]);
+        let g = field_turn(gas.clone(), [0.0, 1.2]);
+        assert!(l.omega > 0.1, "liquid {l:?}");
+        assert!(g.omega < -0.1, "gas {g:?}");
+        // Beyond R_d (2.0 m, still within R_c = 2.4): the support domain is empty, no
+        // SPH force acts and (48) holds the robot still, liquid or gas. Nothing in the
+        // FDL attracts a robot it only hears.
+        for p in [liquid, gas] {
+            assert_eq!(
+                field_turn(p, [0.0, 2.0]),
+                fluidswarm_protocol::Wheels::default()
+            );
+        }
+    }
+
+    #[test]
+    fn a_wall_on_the_front_left_turns_a_field_robot_right() {
+        // tests/scenarios/field.toml: a liquid, (48) over the neighbours heard; the only
+        // neighbour 2 m behind, beyond R_d. A wall at 0.4 m from 20° to 70°.
+        let params = FluidParams {
+            compressibility: fluidswarm_fdl::params::Compressibility::Liquid,
+            isolated: fluidswarm_fdl::params::IsolatedRule::Heard,
+            ..FluidParams::default()
+        };
+        let mut f = frame(1, 0, vec![neighbor(2, -2.0, 0.0)]);
+        f.velocity = [0.0, 0.0];
+        f.drive = Some(fluidswarm_protocol::DriveReading {
+            heading: 0.0,
+            wheels: fluidswarm_protocol::Wheels::default(),
+        });
+        let answer = |f: &SensorFrame| {
+            let mut b = Brain::new(1, params.clone(), Guidance::None)
+                .expect("valid")
+                .with_body(Some(Unicycle::default()));
+            b.on_frame(f).and_then(|o| o.wheels).expect("wheels")
+        };
+        // Control: no wall, no force: still.
+        assert_eq!(answer(&f), fluidswarm_protocol::Wheels::default());
+        f.obstacles = (20..=70)
+            .step_by(5)
+            .map(|deg| fluidswarm_fdl::ObstaclePoint {
+                range: 0.4,
+                bearing: f64::from(deg).to_radians(),
+            })
+            .collect();
+        let w = answer(&f);
+        assert!(w.omega < -0.1 && w.v < 0.0, "{w:?}");
+    }
 }

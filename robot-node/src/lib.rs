@@ -9,8 +9,13 @@
 //! - [`NodeArgs`] / [`run`] — the process around it: bus wiring, liveliness, hello,
 //!   watchdog and shutdown; `presence` decides from the accepted frames when to
 //!   announce again.
+//! - [`FieldArgs`] / `field` — field mode (`--ros2`): the same brain on a ROS 2 robot
+//!   running rmw_zenoh, its odometry and scan in, a Twist out, neighbours heard
+//!   directly (`field_inputs` builds the frames; docs/field.md).
 
 mod brain;
+mod field;
+mod field_inputs;
 mod node;
 mod presence;
 
@@ -20,6 +25,7 @@ use anyhow::Context;
 use fluidswarm_bus::{BusArgs, Shutdown};
 
 pub use brain::Brain;
+pub use field_inputs::{FieldInputs, NotReady, Odom};
 pub use node::{run, ALIVE_CHECK_TIMEOUT, HELLO_PERIOD, PARAMS_QUERY_TIMEOUT};
 
 /// Command line of `robot-node`.
@@ -43,9 +49,34 @@ pub struct NodeArgs {
     pub set: Vec<String>,
     #[command(flatten)]
     pub bus: BusArgs,
+    #[command(flatten)]
+    pub field: FieldArgs,
     /// Log to this file instead of stderr.
     #[arg(long, value_name = "FILE")]
     pub log_file: Option<PathBuf>,
+}
+
+/// Field mode: drive a ROS 2 robot (rmw_zenoh) instead of a body in world-sim.
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct FieldArgs {
+    /// Drive a ROS 2 robot on rmw_zenoh: odometry and scan in, Twist on cmd_vel out.
+    #[arg(long)]
+    pub ros2: bool,
+    /// The robot's ROS namespace, e.g. /tb3_0 (default: none).
+    #[arg(long, value_name = "NS", requires = "ros2")]
+    pub namespace: Option<String>,
+    /// ROS_DOMAIN_ID.
+    #[arg(long, value_name = "ID", default_value_t = 0, requires = "ros2")]
+    pub domain: u32,
+    /// Read geometry_msgs/PoseStamped on `pose` instead of nav_msgs/Odometry on `odom`.
+    #[arg(long, requires = "ros2")]
+    pub pose_topic: bool,
+    /// Publish geometry_msgs/TwistStamped (as Jazzy's nav2 does) instead of Twist.
+    #[arg(long, requires = "ros2")]
+    pub twist_stamped: bool,
+    /// Command a zero Twist when odometry or scan is older than this [ms].
+    #[arg(long, value_name = "MS", default_value_t = 500, requires = "ros2")]
+    pub stale_ms: u64,
 }
 
 /// Parse `x,y` into a finite point (shared with the operator console).
@@ -122,7 +153,11 @@ pub fn run_blocking(args: NodeArgs) -> anyhow::Result<()> {
         shutdown
             .listen_for_signals()
             .context("installing signal handlers")?;
-        run(args, shutdown).await
+        if args.field.ros2 {
+            field::run(args, shutdown).await
+        } else {
+            run(args, shutdown).await
+        }
     })
 }
 

@@ -1,0 +1,638 @@
+//! Field mode (`robot-node --ros2`): the same [`Brain`] driving a ROS 2 robot that runs
+//! rmw_zenoh, on the same zenoh bus. Everything here touches the bus or the clock; the
+//! rules of what a tick sees are in `field_inputs`, the wire format in fluidswarm_ros2.
+//!
+//! Each control period (the scenario's dt) the latest odometry, scan and neighbour
+//! broadcasts become a [`SensorFrame`], the brain answers, and its wheel command goes
+//! out as a Twist on `<ns>/cmd_vel` with rmw_zenoh's attachment; the robot's own
+//! [`FieldBroadcast`] goes to the other field robots. A zero Twist goes out at start,
+//! whenever an input is missing or stale, and on every way out (stop, run end,
+//! SIGINT/SIGTERM) before the session closes.
+
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, Context};
+use fluidswarm_bus::{decode_payload, RejectLog, Role, Shutdown};
+use fluidswarm_drive::Unicycle;
+use fluidswarm_protocol::{encode, FieldBroadcast, Keys, ParamSet, RunEnd, Stop, Wheels};
+use fluidswarm_ros2::{
+    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, PoseStamped,
+    Qos, Ros2Message, Time, TopicInfo, Twist, TwistStamped,
+};
+use tokio::time::MissedTickBehavior;
+use zenoh::bytes::ZBytes;
+use zenoh::qos::CongestionControl;
+use zenoh::Session;
+
+use crate::field_inputs::{FieldInputs, NotReady, Odom};
+use crate::{Brain, NodeArgs};
+
+/// How long the last zero Twist is given to leave before the session closes.
+const FLUSH: Duration = Duration::from_millis(200);
+/// Largest ROS payload read; a LaserScan of [`fluidswarm_ros2::MAX_SCAN_BEAMS`] fits.
+const MAX_ROS_BYTES: usize = fluidswarm_ros2::MAX_PAYLOAD_BYTES;
+
+fn zerr(e: zenoh::Error) -> anyhow::Error {
+    anyhow!("{e}")
+}
+
+/// What field mode runs with, from the scenario (or the defaults without one).
+struct FieldSetup {
+    brain: Brain,
+    dt: Duration,
+    sensing_radius: f64,
+}
+
+fn setup(args: &NodeArgs) -> anyhow::Result<FieldSetup> {
+    let (params, guidance, body) = match &args.scenario {
+        Some(path) => {
+            let s = fluidswarm_scenario::Scenario::load(path, &args.set)
+                .with_context(|| format!("loading scenario {}", path.display()))?;
+            (s.robot_params(args.id), s.guidance(), s.body_of(args.id))
+        }
+        None => (
+            fluidswarm_fdl::FluidParams::default(),
+            fluidswarm_fdl::Guidance::None,
+            None,
+        ),
+    };
+    // A ROS 2 base is differential drive whatever the scenario's robots were.
+    let body = match body {
+        Some(u) => {
+            tracing::info!(?u, "body: the scenario's unicycle");
+            u
+        }
+        None => {
+            let u = Unicycle::default();
+            tracing::info!(
+                ?u,
+                "body: the scenario says point; driving the default unicycle"
+            );
+            u
+        }
+    };
+    let dt = Duration::try_from_secs_f64(params.dt)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .context("the scenario's dt is no control period")?;
+    let sensing_radius = params.sensing_radius;
+    let brain = Brain::new(args.id, params, guidance)
+        .context("the initial parameters or guidance are invalid")?
+        .with_body(Some(body));
+    Ok(FieldSetup {
+        brain,
+        dt,
+        sensing_radius,
+    })
+}
+
+/// A fully qualified topic name under `ns`: `/tb3_0` + `cmd_vel` → `/tb3_0/cmd_vel`.
+pub fn qualified(ns: &str, topic: &str) -> String {
+    let ns = ns.trim_end_matches('/');
+    format!("{ns}/{topic}")
+}
+
+/// The namespace as ROS gives it: "/" for none, else with one leading '/'.
+fn namespace(arg: Option<&str>) -> anyhow::Result<String> {
+    let ns = match arg.map(|s| s.trim_end_matches('/')) {
+        None | Some("") => return Ok("/".into()),
+        Some(s) if s.starts_with('/') => s.to_owned(),
+        Some(s) => format!("/{s}"),
+    };
+    let ok = ns[1..]
+        .split('/')
+        .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));
+    anyhow::ensure!(
+        ok,
+        "--namespace `{ns}`: ROS names are '/'-separated [A-Za-z0-9_] tokens"
+    );
+    Ok(ns)
+}
+
+/// The ROS graph entities this node declares: the node, the cmd_vel publisher, the
+/// odometry (or pose) and scan subscriptions.
+struct Graph {
+    node: Entity,
+    cmd_vel: Entity,
+    odom: Entity,
+    scan: Entity,
+}
+
+fn entity(node: &Entity, id: u64, kind: EntityKind, topic: TopicInfo) -> Entity {
+    Entity {
+        id,
+        kind,
+        topic: Some(topic),
+        ..node.clone()
+    }
+}
+
+fn topic<M: Ros2Message>(name: String, qos: Qos) -> anyhow::Result<TopicInfo> {
+    topic_info::<M>(&name, qos).with_context(|| format!("no type hash for {}", M::TYPE_NAME))
+}
+
+fn graph(args: &NodeArgs, zid: &str) -> anyhow::Result<Graph> {
+    let f = &args.field;
+    let ns = namespace(f.namespace.as_deref())?;
+    let node = Entity::node(
+        zid,
+        0,
+        NodeInfo {
+            domain: f.domain,
+            enclave: "/".into(),
+            namespace: ns.clone(),
+            name: format!("fluidswarm_robot_{}", args.id),
+        },
+    );
+    let cmd = qualified(&ns, "cmd_vel");
+    let cmd_vel = if f.twist_stamped {
+        topic::<TwistStamped>(cmd, Qos::keep_last(10))?
+    } else {
+        topic::<Twist>(cmd, Qos::keep_last(10))?
+    };
+    let odom = if f.pose_topic {
+        topic::<PoseStamped>(qualified(&ns, "pose"), Qos::keep_last(10))?
+    } else {
+        topic::<Odometry>(qualified(&ns, "odom"), Qos::keep_last(10))?
+    };
+    // rclcpp's sensor-data profile, what scan subscribers use: best effort, depth 5.
+    let sensor = Qos {
+        reliability: fluidswarm_ros2::keys::Reliability::BestEffort,
+        depth: 5,
+        ..Qos::default()
+    };
+    let scan = topic::<LaserScan>(qualified(&ns, "scan"), sensor)?;
+    Ok(Graph {
+        cmd_vel: entity(&node, 1, EntityKind::Publisher, cmd_vel),
+        odom: entity(&node, 2, EntityKind::Subscription, odom),
+        scan: entity(&node, 3, EntityKind::Subscription, scan),
+        node,
+    })
+}
+
+fn topic_key(e: &Entity) -> String {
+    e.topic
+        .as_ref()
+        .map(|t| t.key(e.node.domain))
+        .unwrap_or_default()
+}
+
+fn unix_now() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+}
+
+/// The cmd_vel publisher: the CDR payload and rmw_zenoh's attachment of each command.
+struct CmdVel {
+    publisher: zenoh::pubsub::Publisher<'static>,
+    gid: [u8; 16],
+    seq: i64,
+    stamped: bool,
+    /// Whether the last command sent was zero, to log the transitions only.
+    last_zero: Option<bool>,
+    rejects: std::sync::Arc<RejectLog>,
+}
+
+impl CmdVel {
+    async fn send(&mut self, w: Wheels) {
+        self.seq += 1;
+        let now = unix_now();
+        let twist = fluidswarm_ros2::twist(w.v, w.omega);
+        let payload = if self.stamped {
+            fluidswarm_ros2::encode(&TwistStamped {
+                header: Header {
+                    stamp: Time {
+                        sec: i32::try_from(now.as_secs()).unwrap_or(i32::MAX),
+                        nanosec: now.subsec_nanos(),
+                    },
+                    frame_id: "base_link".into(),
+                },
+                twist,
+            })
+        } else {
+            fluidswarm_ros2::encode(&twist)
+        };
+        let attachment = Attachment {
+            sequence_number: self.seq,
+            source_timestamp: i64::try_from(now.as_nanos()).unwrap_or(i64::MAX),
+            source_gid: self.gid,
+        };
+        let put = self
+            .publisher
+            .put(payload)
+            .attachment(ZBytes::from(attachment.encode()));
+        if let Err(e) = put.await {
+            self.rejects.reject("cmd_vel", "publish", &e);
+        }
+        let zero = w.v == 0.0 && w.omega == 0.0;
+        if self.last_zero != Some(zero) {
+            tracing::debug!(
+                v = w.v,
+                omega = w.omega,
+                "cmd_vel now {}",
+                if zero { "zero" } else { "moving" }
+            );
+            self.last_zero = Some(zero);
+        }
+    }
+
+    async fn stop(&mut self) {
+        self.send(Wheels::default()).await;
+    }
+}
+
+/// Decode-and-validate one ROS payload; a refusal is counted, never adopted.
+fn ros<M: Ros2Message>(
+    sample: &zenoh::sample::Sample,
+    kind: &str,
+    rejects: &RejectLog,
+) -> Option<M> {
+    let payload = sample.payload();
+    if payload.len() > MAX_ROS_BYTES {
+        rejects.reject(kind, "too_large", &format!("{} bytes", payload.len()));
+        return None;
+    }
+    match fluidswarm_ros2::decode::<M>(&payload.to_bytes()) {
+        Ok(m) => Some(m),
+        Err(e) => {
+            rejects.reject(kind, e.kind(), &e);
+            None
+        }
+    }
+}
+
+/// The planar odometry of an Odometry message: pose, heading, v = linear.x, ω = angular.z.
+fn odom_of(o: &Odometry) -> Result<Odom, fluidswarm_ros2::Ros2Error> {
+    let s = fluidswarm_ros2::odometry_state(o)?;
+    Ok(Odom {
+        x: s.x,
+        y: s.y,
+        heading: s.heading,
+        wheels: Wheels {
+            v: o.twist.twist.linear.x,
+            omega: o.twist.twist.angular.z,
+        },
+    })
+}
+
+/// A pose carries no velocity: v and ω from the last pose, by its header stamps.
+fn odom_of_pose(
+    p: &PoseStamped,
+    last: Option<(Odom, f64)>,
+) -> Result<(Odom, f64), fluidswarm_ros2::Ros2Error> {
+    let o = Odometry {
+        pose: fluidswarm_ros2::msg::PoseWithCovariance {
+            pose: p.pose,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let s = fluidswarm_ros2::odometry_state(&o)?;
+    let t = f64::from(p.header.stamp.sec) + f64::from(p.header.stamp.nanosec) * 1e-9;
+    let mut wheels = Wheels::default();
+    if let Some((prev, pt)) = last {
+        let dt = t - pt;
+        if dt > 1e-3 && dt < 1.0 {
+            let (dx, dy) = (s.x - prev.x, s.y - prev.y);
+            let dth = (s.heading - prev.heading + std::f64::consts::PI)
+                .rem_euclid(2.0 * std::f64::consts::PI)
+                - std::f64::consts::PI;
+            wheels = Wheels {
+                v: (dx * s.heading.cos() + dy * s.heading.sin()) / dt,
+                omega: dth / dt,
+            };
+        }
+    }
+    Ok((
+        Odom {
+            x: s.x,
+            y: s.y,
+            heading: s.heading,
+            wheels,
+        },
+        t,
+    ))
+}
+
+/// Run one field robot until stop, run end, shutdown, or a fatal bus error. Every way
+/// out, errors included, sends a zero Twist and gives it [`FLUSH`] to leave.
+pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
+    let keys =
+        Keys::new(&args.bus.run).map_err(|e| anyhow!("invalid --run `{}`: {e}", args.bus.run))?;
+    let setup = setup(&args)?;
+    let mut config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
+    fluidswarm_bus::lean_client(&mut config)?;
+    let session = fluidswarm_bus::open_configured(&args.bus, config).await?;
+    let zid = session.zid().to_string();
+    let result = match graph(&args, &zid) {
+        Ok(g) => drive(&session, &keys, &args, setup, &g, shutdown).await,
+        Err(e) => Err(e),
+    };
+    if let Err(e) = session.close().await {
+        tracing::debug!("closing the zenoh session: {e}");
+    }
+    result
+}
+
+/// Declare the cmd_vel publisher, send zero, serve, and send zero again however
+/// serving ended.
+async fn drive(
+    session: &Session,
+    keys: &Keys,
+    args: &NodeArgs,
+    setup: FieldSetup,
+    g: &Graph,
+    shutdown: Shutdown,
+) -> anyhow::Result<()> {
+    let rejects = std::sync::Arc::new(RejectLog::new());
+    let mut cmd = CmdVel {
+        publisher: session
+            .declare_publisher(topic_key(&g.cmd_vel))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(zerr)
+            .context("declaring the cmd_vel publisher")?,
+        gid: g.cmd_vel.gid()?,
+        seq: 0,
+        stamped: args.field.twist_stamped,
+        last_zero: None,
+        rejects: rejects.clone(),
+    };
+    // Zero before anything else: a robot that moved under a previous controller stops.
+    cmd.stop().await;
+    let result = serve(session, keys, args, setup, g, &mut cmd, &rejects, shutdown).await;
+    match &result {
+        Ok(why) => tracing::info!("{why}: zero Twist, leaving"),
+        Err(e) => tracing::error!("{e:#}: zero Twist, leaving"),
+    }
+    cmd.stop().await;
+    // put() hands the sample to the transport; give it time to leave before close.
+    tokio::time::sleep(FLUSH).await;
+    if rejects.total() > 0 {
+        tracing::info!(rejected = ?rejects.snapshot(), "rejected messages");
+    }
+    result.map(|_| ())
+}
+
+/// Subscribe, announce, and run the control loop; returns why it ended.
+#[allow(clippy::too_many_arguments)]
+async fn serve(
+    session: &Session,
+    keys: &Keys,
+    args: &NodeArgs,
+    setup: FieldSetup,
+    g: &Graph,
+    cmd: &mut CmdVel,
+    rejects: &RejectLog,
+    shutdown: Shutdown,
+) -> anyhow::Result<String> {
+    let id = args.id;
+    let zid = &g.node.zid;
+    let odom_sub = session
+        .declare_subscriber(topic_key(&g.odom))
+        .await
+        .map_err(zerr)
+        .context("subscribing to odometry")?;
+    let scan_sub = session
+        .declare_subscriber(topic_key(&g.scan))
+        .await
+        .map_err(zerr)
+        .context("subscribing to the scan")?;
+    let field_sub = session
+        .declare_subscriber(keys.all_field())
+        .await
+        .map_err(zerr)
+        .context("subscribing to field broadcasts")?;
+    let field_pub = session
+        .declare_publisher(keys.robot_field(id))
+        .congestion_control(CongestionControl::Drop)
+        .await
+        .map_err(zerr)
+        .context("declaring the field broadcast publisher")?;
+    let params_sub = session
+        .declare_subscriber(keys.ccl_params())
+        .await
+        .map_err(zerr)
+        .context("subscribing to parameter sets")?;
+    let stop_sub = session
+        .declare_subscriber(keys.robot_stop(id))
+        .await
+        .map_err(zerr)
+        .context("subscribing to stop")?;
+    let end_sub = session
+        .declare_subscriber(keys.world_end())
+        .await
+        .map_err(zerr)
+        .context("subscribing to the run end")?;
+
+    // The ROS graph sees the node once its subscriptions and publisher exist.
+    let mut tokens = Vec::new();
+    for e in [&g.node, &g.cmd_vel, &g.odom, &g.scan] {
+        let t = e.token()?;
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(&t)
+                .await
+                .map_err(zerr)
+                .with_context(|| format!("declaring liveliness token {t}"))?,
+        );
+    }
+    let _alive = session
+        .liveliness()
+        .declare_token(keys.robot_alive(id))
+        .await
+        .map_err(zerr)
+        .context("declaring the robot's liveliness token")?;
+    tracing::info!(
+        id,
+        zid = %zid,
+        node = %g.node.token()?,
+        cmd_vel = %topic_key(&g.cmd_vel),
+        odom = %topic_key(&g.odom),
+        scan = %topic_key(&g.scan),
+        "field robot joined; zero Twist until odometry and scan arrive"
+    );
+
+    let FieldSetup {
+        mut brain,
+        dt,
+        sensing_radius,
+    } = setup;
+    let stale = Duration::from_millis(args.field.stale_ms);
+    let mut inputs = FieldInputs::new(id, stale, dt);
+    let mut sensing_radius = sensing_radius;
+    let mut last_pose: Option<(Odom, f64)> = None;
+    let mut not_ready: Option<NotReady> = Some(NotReady::Waiting("odometry"));
+    let start = Instant::now();
+    let mut tick: u64 = 0;
+    let mut timer = tokio::time::interval(dt);
+    timer.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let stop = shutdown.recv();
+    tokio::pin!(stop);
+    let why = loop {
+        tokio::select! {
+            _ = &mut stop => break "shutdown requested".to_owned(),
+            s = odom_sub.recv_async() => {
+                let s = s.map_err(|e| anyhow!("odometry subscription closed: {e}"))?;
+                let got = if args.field.pose_topic {
+                    ros::<PoseStamped>(&s, "pose", rejects).and_then(|p| {
+                        odom_of_pose(&p, last_pose)
+                            .map_err(|e| rejects.reject("pose", e.kind(), &e))
+                            .ok()
+                    }).map(|(o, t)| { last_pose = Some((o, t)); o })
+                } else {
+                    ros::<Odometry>(&s, "odom", rejects).and_then(|o| {
+                        odom_of(&o).map_err(|e| rejects.reject("odom", e.kind(), &e)).ok()
+                    })
+                };
+                if let Some(o) = got {
+                    inputs.odometry(o, Instant::now());
+                }
+            }
+            s = scan_sub.recv_async() => {
+                let s = s.map_err(|e| anyhow!("scan subscription closed: {e}"))?;
+                if let Some(scan) = ros::<LaserScan>(&s, "scan", rejects) {
+                    inputs.scan(scan, Instant::now());
+                }
+            }
+            s = field_sub.recv_async() => {
+                let s = s.map_err(|e| anyhow!("field subscription closed: {e}"))?;
+                match keys.robot_id(s.key_expr().as_str()) {
+                    Some(from) if from == id => {}
+                    Some(from) => match decode_payload::<FieldBroadcast>(s.payload()) {
+                        Ok(b) if b.id == from => { inputs.heard(b, Instant::now()); }
+                        Ok(b) => rejects.reject("field", "wrong_id", &format!("robot {}'s broadcast on robot {from}'s key", b.id)),
+                        Err(e) => rejects.reject("field", e.kind(), &e),
+                    },
+                    None => rejects.reject("field", "key", &s.key_expr()),
+                }
+            }
+            s = params_sub.recv_async() => {
+                let s = s.map_err(|e| anyhow!("parameter subscription closed: {e}"))?;
+                match decode_payload::<ParamSet>(s.payload()) {
+                    Ok(set) => match brain.apply_params(&set) {
+                        Ok(true) => {
+                            sensing_radius = brain.controller().params().sensing_radius;
+                            tracing::info!(to = %set.stamp(), "applied parameter set");
+                        }
+                        Ok(false) => {}
+                        Err(e) => rejects.reject("params", "refused", &e),
+                    },
+                    Err(e) => rejects.reject("params", e.kind(), &e),
+                }
+            }
+            s = stop_sub.recv_async() => {
+                let s = s.map_err(|e| anyhow!("stop subscription closed: {e}"))?;
+                match decode_payload::<Stop>(s.payload()) {
+                    Ok(st) if st.id == id => break format!("told to stop: {}", st.reason),
+                    Ok(st) => rejects.reject("stop", "wrong_id", &format!("stop for robot {} on robot {id}'s key", st.id)),
+                    Err(e) => rejects.reject("stop", e.kind(), &e),
+                }
+            }
+            s = end_sub.recv_async() => {
+                let s = s.map_err(|e| anyhow!("run-end subscription closed: {e}"))?;
+                match decode_payload::<RunEnd>(s.payload()) {
+                    Ok(end) => break format!("run ended: {}", end.reason),
+                    Err(e) => rejects.reject("end", e.kind(), &e),
+                }
+            }
+            _ = timer.tick() => {
+                let now = Instant::now();
+                let time = now.duration_since(start).as_secs_f64();
+                match inputs.frame(tick, time, sensing_radius, now) {
+                    Ok(frame) => {
+                        if let Some(why) = not_ready.take() {
+                            tracing::info!(tick, "inputs ready ({why} before): driving");
+                        }
+                        let Some(out) = brain.on_frame(&frame) else {
+                            cmd.stop().await;
+                            continue;
+                        };
+                        // A unicycle brain always answers wheels; none would be a bug: stop.
+                        cmd.send(out.wheels.unwrap_or_default()).await;
+                        let b = FieldBroadcast::new(id, unix_now().as_secs_f64(), frame.position, frame.velocity, out.broadcast);
+                        if let Err(e) = field_pub.put(encode(&b)).await {
+                            rejects.reject("field", "publish", &e);
+                        }
+                    }
+                    Err(why) => {
+                        if not_ready != Some(why) {
+                            tracing::warn!("{why}: zero Twist");
+                            not_ready = Some(why);
+                        }
+                        cmd.stop().await;
+                    }
+                }
+                tick += 1;
+            }
+        }
+    };
+    drop(tokens);
+    Ok(why)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn topic_names_and_namespaces() {
+        assert_eq!(qualified("/", "cmd_vel"), "/cmd_vel");
+        assert_eq!(qualified("/tb3_0", "odom"), "/tb3_0/odom");
+        assert_eq!(namespace(None).ok().as_deref(), Some("/"));
+        assert_eq!(namespace(Some("tb3_0")).ok().as_deref(), Some("/tb3_0"));
+        assert_eq!(namespace(Some("/a/b/")).ok().as_deref(), Some("/a/b"));
+        for bad in ["/a b", "/a//b", "/a*", "/a%b"] {
+            assert!(namespace(Some(bad)).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn odometry_gives_wheels_from_its_body_twist() {
+        let mut o = Odometry::default();
+        o.pose.pose.position.x = 2.0;
+        o.twist.twist.linear.x = 0.3;
+        o.twist.twist.angular.z = -0.4;
+        let od = odom_of(&o).expect("valid");
+        assert_eq!((od.x, od.y, od.heading), (2.0, 0.0, 0.0));
+        assert_eq!(
+            od.wheels,
+            Wheels {
+                v: 0.3,
+                omega: -0.4
+            }
+        );
+        o.pose.pose.orientation = fluidswarm_ros2::msg::Quaternion {
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            w: 0.0,
+        };
+        assert!(odom_of(&o).is_err());
+    }
+
+    #[test]
+    fn poses_give_wheels_by_difference() {
+        let mut p = PoseStamped::default();
+        p.header.stamp = Time {
+            sec: 10,
+            nanosec: 0,
+        };
+        let (first, t) = odom_of_pose(&p, None).expect("valid");
+        assert_eq!(first.wheels, Wheels::default());
+        p.header.stamp = Time {
+            sec: 10,
+            nanosec: 500_000_000,
+        };
+        p.pose.position.x = 0.1;
+        p.pose.orientation = fluidswarm_ros2::msg::Quaternion::from_yaw(0.2);
+        let (next, _) = odom_of_pose(&p, Some((first, t))).expect("valid");
+        assert!((next.wheels.omega - 0.4).abs() < 1e-9, "{next:?}");
+        assert!(
+            (next.wheels.v - 0.2 * 0.2f64.cos()).abs() < 1e-9,
+            "{next:?}"
+        );
+    }
+}

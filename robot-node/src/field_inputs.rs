@@ -1,0 +1,340 @@
+//! The pure half of field mode (`robot-node --ros2`): the latest odometry, scan and
+//! neighbour broadcasts, and the [`SensorFrame`] a control tick builds from them. No
+//! bus, no clock: every call is given `now`, so the rules are tested by value.
+//!
+//! The rules, in order:
+//! 1. No frame until odometry and a scan have both arrived, and none while either is
+//!    older than the stale timeout: the process then commands a zero Twist.
+//! 2. The frame holds the odometry position, heading and wheels (v, ω), and velocity
+//!    v·h of the axle centre (as world-sim's frames do for a unicycle).
+//! 3. The scan's beams become world-frame points within R_s at the current pose
+//!    (fluidswarm_ros2::scan_obstacles), then range and world bearing from the robot,
+//!    the nearest [`MAX_OBSTACLE_POINTS`] kept. The laser is taken to sit at the
+//!    base's origin, facing forward.
+//! 4. A neighbour is a robot whose last [`FieldBroadcast`] arrived within
+//!    [`FieldInputs::fresh`] and whose position is within its broadcast's R_c of ours:
+//!    rel_pos = its position − ours, rel_vel = its broadcast v_j − our velocity (as
+//!    world-sim computes them). The nearest [`MAX_NEIGHBORS`] are kept, sorted by id.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use fluidswarm_fdl::{Neighbor, ObstaclePoint};
+use fluidswarm_protocol::{
+    DriveReading, FieldBroadcast, SensorFrame, Wheels, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS,
+    PROTOCOL_VERSION,
+};
+use fluidswarm_ros2::{LaserScan, Pose2};
+use nalgebra::Vector2;
+
+/// The robot's planar odometry: pose and wheel speeds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Odom {
+    /// [m], shared frame.
+    pub x: f64,
+    pub y: f64,
+    /// θ [rad].
+    pub heading: f64,
+    /// Forward speed v [m/s] and turn rate ω [rad/s].
+    pub wheels: Wheels,
+}
+
+/// Why no frame can be built now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NotReady {
+    /// Nothing heard yet on this input.
+    Waiting(&'static str),
+    /// This input is older than the stale timeout.
+    Stale(&'static str),
+}
+
+impl std::fmt::Display for NotReady {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NotReady::Waiting(what) => write!(f, "waiting for the first {what}"),
+            NotReady::Stale(what) => write!(f, "{what} is stale"),
+        }
+    }
+}
+
+/// The latest inputs of one field robot.
+#[derive(Debug, Clone)]
+pub struct FieldInputs {
+    id: u32,
+    /// Input timeout (`--stale-ms`).
+    stale: Duration,
+    /// How long a neighbour's broadcast counts as heard.
+    fresh: Duration,
+    odom: Option<(Odom, Instant)>,
+    scan: Option<(LaserScan, Instant)>,
+    heard: BTreeMap<u32, (FieldBroadcast, Instant)>,
+}
+
+impl FieldInputs {
+    /// Inputs of robot `id`, stale after `stale`; a neighbour's broadcast is heard for
+    /// three control periods `dt` (a lost packet or two is no departure).
+    pub fn new(id: u32, stale: Duration, dt: Duration) -> FieldInputs {
+        FieldInputs {
+            id,
+            stale,
+            fresh: dt * 3,
+            odom: None,
+            scan: None,
+            heard: BTreeMap::new(),
+        }
+    }
+
+    /// How long a neighbour's broadcast counts as heard.
+    pub fn fresh(&self) -> Duration {
+        self.fresh
+    }
+
+    pub fn odometry(&mut self, odom: Odom, now: Instant) {
+        self.odom = Some((odom, now));
+    }
+
+    pub fn latest_odometry(&self) -> Option<Odom> {
+        self.odom.map(|(o, _)| o)
+    }
+
+    pub fn scan(&mut self, scan: LaserScan, now: Instant) {
+        self.scan = Some((scan, now));
+    }
+
+    /// Keep `b` as its sender's latest unless it is ours or older than the one held.
+    /// Returns whether it was adopted.
+    pub fn heard(&mut self, b: FieldBroadcast, now: Instant) -> bool {
+        if b.id == self.id {
+            return false;
+        }
+        if self.heard.get(&b.id).is_some_and(|(h, _)| b.time < h.time) {
+            return false;
+        }
+        self.heard.insert(b.id, (b, now));
+        true
+    }
+
+    /// The frame of control tick `tick` at `time` [s], or why there is none.
+    pub fn frame(
+        &mut self,
+        tick: u64,
+        time: f64,
+        sensing_radius: f64,
+        now: Instant,
+    ) -> Result<SensorFrame, NotReady> {
+        let (odom, at) = self.odom.ok_or(NotReady::Waiting("odometry"))?;
+        let (scan, scan_at) = self.scan.as_ref().ok_or(NotReady::Waiting("scan"))?;
+        if now.saturating_duration_since(at) > self.stale {
+            return Err(NotReady::Stale("odometry"));
+        }
+        if now.saturating_duration_since(*scan_at) > self.stale {
+            return Err(NotReady::Stale("scan"));
+        }
+        let here = [odom.x, odom.y];
+        let h = [odom.heading.cos(), odom.heading.sin()];
+        let velocity = [odom.wheels.v * h[0], odom.wheels.v * h[1]];
+        let pose = Pose2 {
+            x: odom.x,
+            y: odom.y,
+            heading: odom.heading,
+        };
+        let mut obstacles: Vec<ObstaclePoint> =
+            fluidswarm_ros2::scan_obstacles(scan, pose, sensing_radius)
+                .into_iter()
+                .map(|p| {
+                    let (dx, dy) = (p[0] - here[0], p[1] - here[1]);
+                    ObstaclePoint {
+                        range: dx.hypot(dy),
+                        bearing: dy.atan2(dx),
+                    }
+                })
+                .filter(|o| o.range.is_finite() && o.bearing.is_finite())
+                .collect();
+        obstacles.sort_by(|a, b| a.range.total_cmp(&b.range));
+        obstacles.truncate(MAX_OBSTACLE_POINTS);
+
+        // Forget senders not heard for long, so the table holds only the living.
+        let fresh = self.fresh;
+        self.heard
+            .retain(|_, (_, t)| now.saturating_duration_since(*t) <= fresh);
+        let mut neighbors: Vec<(f64, Neighbor)> = self
+            .heard
+            .values()
+            .filter_map(|(b, _)| {
+                let rel = Vector2::new(b.position[0] - here[0], b.position[1] - here[1]);
+                let r = rel.norm();
+                (r.is_finite() && r <= b.broadcast.comm_radius).then(|| {
+                    let v = b.broadcast.velocity;
+                    (
+                        r,
+                        Neighbor {
+                            id: b.id,
+                            rel_pos: rel,
+                            rel_vel: Vector2::new(v[0] - velocity[0], v[1] - velocity[1]),
+                            flow: b.broadcast.flow,
+                            mass: b.broadcast.mass,
+                            viscosity: b.broadcast.viscosity,
+                            smoothing_length: b.broadcast.smoothing_length,
+                        },
+                    )
+                })
+            })
+            .collect();
+        neighbors.sort_by(|a, b| a.0.total_cmp(&b.0));
+        neighbors.truncate(MAX_NEIGHBORS);
+        let mut neighbors: Vec<Neighbor> = neighbors.into_iter().map(|(_, n)| n).collect();
+        neighbors.sort_by_key(|n| n.id);
+
+        Ok(SensorFrame {
+            version: PROTOCOL_VERSION,
+            id: self.id,
+            tick,
+            time,
+            position: here,
+            z: 0.0,
+            velocity,
+            obstacles,
+            neighbors,
+            params: None,
+            drive: Some(DriveReading {
+                heading: odom.heading,
+                wheels: odom.wheels,
+            }),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fluidswarm_fdl::FlowVars;
+    use fluidswarm_protocol::Broadcast;
+
+    const STALE: Duration = Duration::from_millis(500);
+    const DT: Duration = Duration::from_millis(50);
+
+    fn odom(x: f64, y: f64) -> Odom {
+        Odom {
+            x,
+            y,
+            heading: 0.0,
+            wheels: Wheels { v: 0.5, omega: 0.0 },
+        }
+    }
+
+    fn empty_scan() -> LaserScan {
+        LaserScan {
+            angle_min: -1.0,
+            angle_max: 1.0,
+            angle_increment: 0.5,
+            range_min: 0.1,
+            range_max: 5.0,
+            ranges: vec![f32::INFINITY; 5],
+            ..LaserScan::default()
+        }
+    }
+
+    fn bc(id: u32, time: f64, position: [f64; 2]) -> FieldBroadcast {
+        FieldBroadcast::new(
+            id,
+            time,
+            position,
+            [0.0, 0.0],
+            Broadcast {
+                flow: FlowVars::default(),
+                velocity: [0.0, 0.25],
+                mass: 1.0,
+                viscosity: 0.0,
+                smoothing_length: 0.8,
+                comm_radius: 2.4,
+                param_version: 0,
+                param_epoch: 0,
+            },
+        )
+    }
+
+    #[test]
+    fn no_frame_until_both_inputs_and_none_once_one_is_stale() {
+        let t0 = Instant::now();
+        let mut f = FieldInputs::new(1, STALE, DT);
+        assert_eq!(f.frame(0, 0.0, 0.8, t0), Err(NotReady::Waiting("odometry")));
+        f.odometry(odom(0.0, 0.0), t0);
+        assert_eq!(f.frame(0, 0.0, 0.8, t0), Err(NotReady::Waiting("scan")));
+        f.scan(empty_scan(), t0);
+        assert!(f.frame(0, 0.0, 0.8, t0).is_ok());
+        // At the timeout still fresh; past it stale.
+        assert!(f.frame(1, 0.0, 0.8, t0 + STALE).is_ok());
+        let late = t0 + STALE + Duration::from_millis(1);
+        assert_eq!(f.frame(2, 0.0, 0.8, late), Err(NotReady::Stale("odometry")));
+        f.odometry(odom(0.0, 0.0), late);
+        assert_eq!(f.frame(2, 0.0, 0.8, late), Err(NotReady::Stale("scan")));
+        f.scan(empty_scan(), late);
+        assert!(f.frame(3, 0.0, 0.8, late).is_ok());
+    }
+
+    #[test]
+    fn odometry_gives_position_heading_wheels_and_axle_velocity() {
+        let t0 = Instant::now();
+        let mut f = FieldInputs::new(1, STALE, DT);
+        let mut o = odom(1.0, 2.0);
+        o.heading = std::f64::consts::FRAC_PI_2;
+        f.odometry(o, t0);
+        f.scan(empty_scan(), t0);
+        let fr = f.frame(7, 0.35, 0.8, t0).expect("ready");
+        assert_eq!((fr.id, fr.tick, fr.position), (1, 7, [1.0, 2.0]));
+        assert!(fr.velocity[0].abs() < 1e-12 && (fr.velocity[1] - 0.5).abs() < 1e-12);
+        assert_eq!(fr.drive.map(|d| d.wheels), Some(o.wheels));
+        assert!(fr.obstacles.is_empty());
+        assert!(fluidswarm_protocol::Message::validate(&fr).is_ok());
+    }
+
+    #[test]
+    fn beams_within_sensing_range_become_world_bearings() {
+        let t0 = Instant::now();
+        let mut f = FieldInputs::new(1, STALE, DT);
+        let mut o = odom(1.0, 1.0);
+        o.heading = std::f64::consts::FRAC_PI_2;
+        f.odometry(o, t0);
+        let mut s = empty_scan();
+        // Beam 2 (straight ahead, +y in the world) at 0.5 m; beam 3 at 2 m, past R_s.
+        s.ranges[2] = 0.5;
+        s.ranges[3] = 2.0;
+        f.scan(s, t0);
+        let fr = f.frame(0, 0.0, 0.8, t0).expect("ready");
+        assert_eq!(fr.obstacles.len(), 1, "{:?}", fr.obstacles);
+        let o = fr.obstacles[0];
+        assert!((o.range - 0.5).abs() < 1e-6);
+        assert!((o.bearing - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
+        // Control: with R_s past 2 m the far beam is kept too.
+        assert_eq!(f.frame(1, 0.0, 2.5, t0).map(|f| f.obstacles.len()), Ok(2));
+    }
+
+    #[test]
+    fn neighbours_are_the_fresh_ones_within_their_comm_radius() {
+        let t0 = Instant::now();
+        let mut f = FieldInputs::new(1, STALE, DT);
+        f.odometry(odom(1.0, 0.0), t0);
+        f.scan(empty_scan(), t0);
+        assert!(f.heard(bc(4, 10.0, [1.0, 2.0]), t0));
+        assert!(f.heard(bc(2, 10.0, [3.0, 0.0]), t0));
+        // Beyond R_c = 2.4 of us: heard on the bus, not a neighbour.
+        assert!(f.heard(bc(3, 10.0, [5.0, 0.0]), t0));
+        // Our own echo and an older broadcast of a sender are not adopted.
+        assert!(!f.heard(bc(1, 11.0, [1.0, 0.5]), t0));
+        assert!(!f.heard(bc(2, 9.0, [1.5, 0.0]), t0));
+        let fr = f.frame(0, 0.0, 0.8, t0).expect("ready");
+        let ids: Vec<u32> = fr.neighbors.iter().map(|n| n.id).collect();
+        assert_eq!(ids, vec![2, 4]);
+        assert_eq!(fr.neighbors[0].rel_pos, Vector2::new(2.0, 0.0));
+        assert_eq!(fr.neighbors[1].rel_pos, Vector2::new(0.0, 2.0));
+        // v_j (0, 0.25) − our (0.5, 0).
+        assert_eq!(fr.neighbors[0].rel_vel, Vector2::new(-0.5, 0.25));
+        // Three control periods later they are gone unless heard again.
+        let later = t0 + DT * 3 + Duration::from_millis(1);
+        assert!(f.heard(bc(4, 10.1, [1.0, 2.0]), later));
+        f.odometry(odom(1.0, 0.0), later);
+        let fr = f.frame(1, 0.0, 0.8, later).expect("ready");
+        let ids: Vec<u32> = fr.neighbors.iter().map(|n| n.id).collect();
+        assert_eq!(ids, vec![4]);
+    }
+}
