@@ -1,0 +1,291 @@
+//! Field mode (`robot-node --ros2`) against software nobody here wrote:
+//! `tests/python/ros2_robot.py` plays two ROS 2 robots on rmw_zenoh with eclipse-zenoh
+//! and rosbags (a zenoh router, as rmw_zenohd is; Odometry and LaserScan on the exact
+//! rmw_zenoh keys; the Twist each robot-node sends read back with its attachment). Two
+//! robot-nodes drive them and hear each other's `robot/<id>/field` broadcasts.
+//!
+//! Checked: (a) zero Twists before any input; (b) a wall on the front left turns robot A
+//! right, and without the wall it does not turn; (c) with B moved to A's left inside R_d
+//! (a liquid, tests/scenarios/field.toml) A turns left toward B and B right toward A;
+//! (d) a zero Twist within the stale timeout once A's odometry stops, and driving again
+//! when it resumes; (e) the liveliness tokens parse with fluidswarm_ros2 and are
+//! rmw_zenoh's NN, MP and MS with the right topics, types, hashes and session id; and
+//! the last Twist after SIGTERM is zero.
+//!
+//! It fails, never skips, without python3 or the packages: `.ci/run` installs them
+//! (`python3 -m pip install rosbags==0.11.0 eclipse-zenoh==1.10.2`).
+
+use std::time::{Duration, Instant};
+
+use fluidswarm_ros2::{Entity, EntityKind, LaserScan, Odometry, Ros2Message, Twist};
+use fluidswarm_tests::{bin, free_port, listening, scratch, serial, signal, workspace, Procs};
+use serde_json::Value;
+
+const STALE_MS: u64 = 500;
+
+fn nums(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .map(|a| a.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    assert!(!v.is_empty(), "no commands in the window");
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The `zid=…` robot-node logged when it joined.
+fn logged_zid(log: &str) -> Option<String> {
+    let at = log.find("zid=")? + 4;
+    Some(
+        log[at..]
+            .chars()
+            .take_while(|c| c.is_ascii_hexdigit())
+            .collect(),
+    )
+}
+
+#[test]
+fn field_robots_drive_ros2_bases_on_rmw_zenoh() {
+    let _serial = serial();
+    // Fail, not skip: CI and this machine must have them.
+    for (module, pip) in [
+        ("zenoh", "python3 -m pip install 'eclipse-zenoh==1.10.2'"),
+        ("rosbags", "python3 -m pip install 'rosbags==0.11.0'"),
+    ] {
+        assert!(
+            fluidswarm_tests::python_has(module),
+            "python3 cannot import {module}: {pip}"
+        );
+    }
+    // Build the binaries first: the script's phases run on its own clock.
+    let robot_node = bin("robot-node");
+    let dir = scratch("field");
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let run = format!("field{}", std::process::id());
+    let (ns_a, ns_b) = ("/tb3_0", "/tb3_1");
+    let mut procs = Procs::default();
+    let script = workspace().join("tests/python/ros2_robot.py");
+    procs.spawn(
+        "python",
+        std::path::Path::new("python3"),
+        &[
+            script.display().to_string(),
+            endpoint.clone(),
+            "0".into(),
+            ns_a.into(),
+            ns_b.into(),
+            dir.display().to_string(),
+            STALE_MS.to_string(),
+        ],
+        &dir.join("python.log"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !listening(port) {
+        assert!(
+            Instant::now() < deadline && procs.running().contains(&"python".to_string()),
+            "the python router never listened: {}",
+            std::fs::read_to_string(dir.join("python.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let scenario = workspace().join("tests/scenarios/field.toml");
+    for (id, ns) in [(0, ns_a), (1, ns_b)] {
+        procs.spawn(
+            &format!("robot-{id}"),
+            &robot_node,
+            &[
+                "--id".into(),
+                id.to_string(),
+                "--ros2".into(),
+                "--namespace".into(),
+                ns.into(),
+                "--stale-ms".into(),
+                STALE_MS.to_string(),
+                "--scenario".into(),
+                scenario.display().to_string(),
+                "--run".into(),
+                run.clone(),
+                "--connect".into(),
+                endpoint.clone(),
+            ],
+            &dir.join(format!("robot-{id}.log")),
+        );
+    }
+    // The script asks for robot A's SIGTERM once it is driving.
+    let deadline = Instant::now() + Duration::from_secs(120);
+    while !dir.join("term").exists() {
+        assert!(
+            Instant::now() < deadline && procs.running().contains(&"python".to_string()),
+            "the script never reached its last phase: {}",
+            std::fs::read_to_string(dir.join("python.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    signal(&procs, "robot-0", "-TERM");
+    let a_exit = procs.wait("robot-0", Duration::from_secs(15));
+    let status = procs.wait("python", Duration::from_secs(60));
+    let py_log = std::fs::read_to_string(dir.join("python.log")).unwrap_or_default();
+    let log_a = std::fs::read_to_string(dir.join("robot-0.log")).unwrap_or_default();
+    assert!(
+        a_exit.is_some_and(|s| s.success()),
+        "robot-0 on SIGTERM: {a_exit:?}\n{log_a}"
+    );
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "python: {status:?}\n{py_log}"
+    );
+    let r: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("result.json")).expect("result.json"),
+    )
+    .expect("result.json is JSON");
+
+    // (a) Zero before any input, from both nodes.
+    for who in ["a", "b"] {
+        let q = &r["quiet"][who];
+        assert!(q["n"].as_u64() >= Some(5), "{who}: {q}");
+        let all_zero = nums(&q["v"])
+            .iter()
+            .chain(&nums(&q["omega"]))
+            .all(|x| *x == 0.0);
+        assert!(all_zero, "{who} moved before any input: {q}");
+    }
+
+    // (b) The wall on the front left turns A right; without it A does not turn.
+    let nowall = median(nums(&r["nowall"]["omega"]));
+    let wall = median(nums(&r["wall"]["omega"]));
+    assert!(nowall.abs() < 1e-6, "A turned with no wall: ω {nowall}");
+    assert!(wall < -0.1, "A did not turn away from the wall: ω {wall}");
+    // Control: B is heard (beyond R_d: no force), so only the wall moves A.
+    assert!(r["nowall"]["n"].as_u64() > Some(10), "{}", r["nowall"]);
+    assert!(
+        median(nums(&r["wall"]["v"])) < -0.01,
+        "A did not back off the wall: {}",
+        r["wall"]
+    );
+
+    // (c) B to A's left: each turns toward the other.
+    let pa = median(nums(&r["pair"]["a"]["omega"]));
+    let pb = median(nums(&r["pair"]["b"]["omega"]));
+    assert!(pa > 0.1, "A did not turn toward B on its left: ω {pa}");
+    assert!(pb < -0.1, "B did not turn toward A on its right: ω {pb}");
+
+    // (d) Stale odometry: zero within the timeout (plus two ticks and delivery), and
+    // zero from then on; driving before and again after.
+    assert!(
+        median(nums(&r["stale_before"]["omega"])) > 0.1,
+        "{}",
+        r["stale_before"]
+    );
+    let first = r["stale"]["first_zero_s"]
+        .as_f64()
+        .expect("no zero Twist after the odometry stopped");
+    let bound = STALE_MS as f64 / 1000.0 + 0.25;
+    assert!(
+        first <= bound,
+        "zero only {first} s after odometry stopped (bound {bound} s)"
+    );
+    let tail = &r["stale"]["tail"];
+    assert!(tail["n"].as_u64() > Some(3), "{tail}");
+    assert!(
+        nums(&tail["v"])
+            .iter()
+            .chain(&nums(&tail["omega"]))
+            .all(|x| *x == 0.0),
+        "A moved on stale odometry: {tail}"
+    );
+    assert!(
+        median(nums(&r["resumed"]["omega"])) > 0.1,
+        "A did not resume: {}",
+        r["resumed"]
+    );
+
+    // Shutdown: A was driving when told to stop; its last command is zero.
+    let term = &r["term"];
+    let (v, w) = (nums(&term["v"]), nums(&term["omega"]));
+    assert!(v.len() > 2, "{term}");
+    assert!(
+        w[..w.len() - 1].iter().any(|x| *x != 0.0),
+        "A was not driving: {term}"
+    );
+    assert_eq!((v[v.len() - 1], w[w.len() - 1]), (0.0, 0.0), "{term}");
+
+    // Attachments: rmw_zenoh's 33 bytes, seq from 1 increasing by one, one gid per
+    // publisher, a timestamp near now; only linear.x and angular.z set.
+    for ns in [ns_a, ns_b] {
+        let at = &r["attachments"][ns];
+        assert_eq!(at["bad"], 0, "{ns}: {at}");
+        assert_eq!(at["others_zero"], true, "{ns}");
+        let seq = nums(&at["seq"]);
+        assert!(seq.len() > 10, "{ns}");
+        assert!(seq.windows(2).all(|w| w[1] == w[0] + 1.0), "{ns}: {seq:?}");
+        assert_eq!(at["gid"].as_array().map(Vec::len), Some(1), "{ns}");
+        let ts = nums(&at["ts"]);
+        let now_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as f64)
+            .unwrap_or_default();
+        assert!(ts.iter().all(|t| (now_ns - t).abs() < 600e9), "{ns}");
+    }
+
+    // (e) The tokens: rmw_zenoh's form, parsed by fluidswarm_ros2, with each node's zid.
+    let tokens: Vec<Entity> = r["tokens"]
+        .as_array()
+        .expect("tokens")
+        .iter()
+        .filter_map(Value::as_str)
+        .map(|t| Entity::parse(t).unwrap_or_else(|e| panic!("{t}: {e}")))
+        .collect();
+    for (id, ns) in [(0, ns_a), (1, ns_b)] {
+        let log = std::fs::read_to_string(dir.join(format!("robot-{id}.log"))).unwrap_or_default();
+        let zid = logged_zid(&log).unwrap_or_else(|| panic!("robot-{id} logged no zid:\n{log}"));
+        let mine: Vec<&Entity> = tokens.iter().filter(|e| e.zid == zid).collect();
+        assert_eq!(mine.len(), 4, "robot-{id} ({zid}): {mine:?}");
+        let node = mine
+            .iter()
+            .find(|e| e.kind == EntityKind::Node)
+            .expect("NN");
+        assert_eq!(node.node.namespace, ns);
+        assert_eq!(node.node.name, format!("fluidswarm_robot_{id}"));
+        assert_eq!((node.node.domain, node.node.enclave.as_str()), (0, "/"));
+        let topic = |kind: EntityKind, name: &str| {
+            mine.iter()
+                .find(|e| {
+                    e.kind == kind
+                        && e.topic
+                            .as_ref()
+                            .is_some_and(|t| t.name == format!("{ns}/{name}"))
+                })
+                .and_then(|e| e.topic.clone())
+                .unwrap_or_else(|| panic!("robot-{id}: no {kind} on {ns}/{name}: {mine:?}"))
+        };
+        let check = |t: fluidswarm_ros2::TopicInfo, dds: String, ty: &str| {
+            assert_eq!(t.dds_type, dds);
+            assert_eq!(Some(t.type_hash), fluidswarm_ros2::type_hash(ty));
+        };
+        check(
+            topic(EntityKind::Publisher, "cmd_vel"),
+            Twist::dds_type_name(),
+            Twist::TYPE_NAME,
+        );
+        check(
+            topic(EntityKind::Subscription, "odom"),
+            Odometry::dds_type_name(),
+            Odometry::TYPE_NAME,
+        );
+        check(
+            topic(EntityKind::Subscription, "scan"),
+            LaserScan::dds_type_name(),
+            LaserScan::TYPE_NAME,
+        );
+        for e in &mine {
+            assert_eq!(e.node_id, node.node_id);
+            assert_eq!(e.node, node.node);
+        }
+    }
+    // Control for the filter above: the router's own session holds no token.
+    let router = r["zid"].as_str().unwrap_or_default();
+    assert!(tokens.iter().all(|e| e.zid != router), "{router}");
+}
