@@ -15,7 +15,8 @@ at (-2, 0) (heard, beyond R_d), both facing +x. Phases:
   nowall  both robots, empty scans (control for "wall")
   wall    A's scan shows a wall on its front left
   pair    B moves to A's left at (0, 1.2)
-  stale   A's odometry stops (its scan goes on); then resumes
+  stale   A's odometry stops (its scan goes on) and only bad odometry comes (garbage
+          CDR, a zero quaternion): none may be adopted; then valid odometry resumes
   term    OUT_DIR/term is written: the test SIGTERMs A; A's last command is read
 
 Writes OUT_DIR/result.json (the test asserts on it). Exit 0: done; 1: a check failed;
@@ -113,6 +114,7 @@ class Robot:
         self.pose = (0.0, 0.0, 0.0)
         self.wall = False
         self.odom_on = True
+        self.bad_odom = False
         self.attach_bad = 0
 
     def on_cmd(self, sample):
@@ -136,6 +138,11 @@ class Robot:
         x, y, yaw = self.pose
         if self.odom_on:
             self.odom.put(bytes(TS.serialize_cdr(odometry(t, x, y, yaw), "nav_msgs/msg/Odometry")))
+        elif self.bad_odom:
+            self.odom.put(b"\x00\x01\x00\x00" + b"\xff" * 7)
+            o = odometry(t, x, y, yaw)
+            o.pose.pose.orientation = T("geometry_msgs/msg/Quaternion")(x=0.0, y=0.0, z=0.0, w=0.0)
+            self.odom.put(bytes(TS.serialize_cdr(o, "nav_msgs/msg/Odometry")))
         self.scan.put(bytes(TS.serialize_cdr(scan(t, self.wall), "sensor_msgs/msg/LaserScan")))
 
     def since(self, t0, t1=None):
@@ -217,6 +224,7 @@ def main():
     run_for([a, b], 0.5)
     result["stale_before"] = summary(a.since(before))
     a.odom_on = False
+    a.bad_odom = True
     stopped = time.time()
     run_for([a, b], 1.5 + float(stale_ms) / 1000.0)
     cmds = a.since(stopped)
@@ -227,6 +235,7 @@ def main():
         "tail": summary([c for c in cmds if c[0] > stopped + float(stale_ms) / 1000.0 + 0.3]),
     }
     a.odom_on = True
+    a.bad_odom = False
     run_for([a, b], 1.0)
     t0 = time.time()
     run_for([a, b], 1.0)

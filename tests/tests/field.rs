@@ -201,6 +201,14 @@ fn field_robots_drive_ros2_bases_on_rmw_zenoh() {
         "A did not resume: {}",
         r["resumed"]
     );
+    // Only bad odometry came while it was stale (garbage CDR, a zero quaternion): each
+    // was counted and logged, none adopted (else the zero above would not have come).
+    for kind in ["on odom (malformed)", "on odom (invalid)"] {
+        assert!(
+            log_a.contains(kind),
+            "robot-0 logged no rejection {kind}:\n{log_a}"
+        );
+    }
 
     // Shutdown: A was driving when told to stop; its last command is zero.
     let term = &r["term"];
