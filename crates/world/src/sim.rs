@@ -13,8 +13,12 @@
 //!    body whose robot has never answered, which keeps its entry velocity); the body
 //!    moves straight to p + v·Δt unless that move crosses an obstacle or leaves the
 //!    walled bounds, in which case it stays where it was with v = 0 and `collisions`
-//!    grows by one — a body never enters an obstacle. Then each output's broadcast is
-//!    handed to the radio, and the tick becomes k + 1.
+//!    grows by one — a body never enters an obstacle. A unicycle body (`robots.model`)
+//!    instead takes the output's wheel command and moves by `Unicycle::step`, its disc
+//!    kept off obstacles (docs/model.md §8); its frame carries its heading and wheel
+//!    odometry, and with `sensing.model = "scan"` its obstacle points come from a noisy
+//!    laser scan turned with it. Then each output's broadcast is handed to the radio, and
+//!    the tick becomes k + 1.
 //!
 //! ## The radio
 //!
