@@ -263,6 +263,7 @@ pub fn decode_decision(data: &[u8]) {
             obstacles: Vec::new(),
             neighbors: Vec::new(),
             params: Some(d.params),
+            drive: None,
         };
         match decode::<SensorFrame>(&encode(&frame)) {
             Ok(f) => assert_eq!(f.params, Some(d.params), "frame lost the decision's stamp"),

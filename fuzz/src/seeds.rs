@@ -96,6 +96,15 @@ fn frames() -> Vec<Vec<u8>> {
             neighbors: (0..20).map(neighbor).collect(),
             ..base.clone()
         }),
+        // A unicycle body: heading and wheel odometry.
+        encode(&SensorFrame {
+            tick: 7,
+            drive: Some(fluidswarm_protocol::DriveReading {
+                heading: -2.5,
+                wheels: fluidswarm_protocol::Wheels { v: 0.3, omega: 1.2 },
+            }),
+            ..base.clone()
+        }),
         // Lockstep with the CCL: every frame names the set in force.
         encode(&SensorFrame {
             tick: 40,
@@ -127,8 +136,15 @@ fn frames() -> Vec<Vec<u8>> {
 }
 
 fn outputs() -> Vec<Vec<u8>> {
+    // A unicycle robot's answer carries its wheel command.
+    let mut wheeled = RobotOutput::new(2, 5, [0.1, 0.2], broadcast());
+    wheeled.wheels = Some(fluidswarm_protocol::Wheels {
+        v: -0.4,
+        omega: 3.0,
+    });
     vec![
         encode(&RobotOutput::new(1, 0, [0.0, 0.0], broadcast())),
+        encode(&wheeled),
         encode(&RobotOutput::new(
             42,
             987_654,
