@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use fluidswarm_protocol::{
     decode, encode, CclCommand, CclDecision, CclRound, DecodeError, DeployOutcome, DeployReply,
-    DeployRequest, Hello, Message, MetricsSample, ParamSet, RobotOutput, RunEnd, SensorFrame, Stop,
+    DeployRequest, FieldBroadcast, Hello, Message, MetricsSample, ParamSet, RobotOutput, RunEnd, SensorFrame, Stop,
     WorldState, MAX_ADMISSIONS, MAX_COMMAND_BYTES, METRICS_CSV_HEADER, PROTOCOL_VERSION,
 };
 use fluidswarm_scenario::Scenario;
@@ -36,6 +36,8 @@ pub const TARGETS: &[&str] = &[
     "decode_decision",
     "decode_deploy_request",
     "decode_deploy_reply",
+    "decode_field",
+    "ros2_cdr",
     "ccl_command",
     "world_state",
     "metrics_json",
@@ -56,6 +58,8 @@ pub fn check_fn(target: &str) -> Option<fn(&[u8])> {
         "decode_decision" => decode_decision,
         "decode_deploy_request" => decode_deploy_request,
         "decode_deploy_reply" => decode_deploy_reply,
+        "decode_field" => decode_field,
+        "ros2_cdr" => ros2_cdr,
         "ccl_command" => ccl_command,
         "world_state" => world_state,
         "metrics_json" => metrics_json,
@@ -122,6 +126,70 @@ where
     // slipped through is reported by the assertion above or this one.
     assert_eq!(again, m, "{}: round trip changed the value", M::NAME);
     extra(&m);
+}
+
+pub fn decode_field(data: &[u8]) {
+    message::<FieldBroadcast>(data, |b| {
+        if let Err(e) = b.broadcast.validate() {
+            panic!("FieldBroadcast accepted with an invalid broadcast: {e}");
+        }
+    });
+}
+
+/// The CDR decode contract of one ROS 2 message type: never panics; what it accepts
+/// validates, and encodes to bytes that decode to a value encoding to the same bytes
+/// (bytes, not values: a LaserScan range may be NaN, REP 117's "no return").
+fn ros2<M>(data: &[u8])
+where
+    M: fluidswarm_ros2::Ros2Message + Debug,
+{
+    let m = match fluidswarm_ros2::decode::<M>(data) {
+        Ok(m) => m,
+        Err(e) => {
+            let _ = e.kind();
+            let _ = e.to_string();
+            return;
+        }
+    };
+    if let Err(e) = m.validate() {
+        panic!("{}: decode accepted what does not validate: {e}\n{m:?}", M::TYPE_NAME);
+    }
+    let bytes = fluidswarm_ros2::encode(&m);
+    match fluidswarm_ros2::decode::<M>(&bytes) {
+        Ok(again) => assert_eq!(
+            fluidswarm_ros2::encode(&again),
+            bytes,
+            "{}: encoding not stable",
+            M::TYPE_NAME
+        ),
+        Err(e) => panic!("{}: re-encoded message does not decode: {e}\n{m:?}", M::TYPE_NAME),
+    }
+}
+
+/// Every ROS 2 message robot-node or world-sim `--ros2` reads from the bus, tried on the
+/// same bytes (a publisher may put anything on any key).
+pub fn ros2_cdr(data: &[u8]) {
+    use fluidswarm_ros2::{LaserScan, Odometry, PoseStamped, TFMessage, Twist, TwistStamped};
+    ros2::<Twist>(data);
+    ros2::<TwistStamped>(data);
+    ros2::<Odometry>(data);
+    ros2::<PoseStamped>(data);
+    ros2::<LaserScan>(data);
+    ros2::<TFMessage>(data);
+    // What the receivers do next with what they accepted: refuse, never panic.
+    if let Ok(o) = fluidswarm_ros2::decode::<Odometry>(data) {
+        let _ = fluidswarm_ros2::odometry_state(&o);
+    }
+    if let Ok(s) = fluidswarm_ros2::decode::<LaserScan>(data) {
+        let pose = fluidswarm_ros2::Pose2 {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+        };
+        for p in fluidswarm_ros2::scan_obstacles(&s, pose, 10.0) {
+            assert!(p[0].is_finite() && p[1].is_finite(), "scan point {p:?}");
+        }
+    }
 }
 
 pub fn decode_hello(data: &[u8]) {

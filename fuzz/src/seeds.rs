@@ -6,7 +6,7 @@ use fluidswarm_fdl::{
 };
 use fluidswarm_protocol::{
     encode, Admission, BodyState, Broadcast, CclDecision, CclRound, DeployReply, DeployRequest,
-    Hello, MetricsSample, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame,
+    FieldBroadcast, Hello, MetricsSample, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame,
     Stop, WorldState, MAX_ADMISSIONS, PROTOCOL_VERSION,
 };
 
@@ -46,6 +46,59 @@ fn neighbor(id: u32) -> Neighbor {
         viscosity: 0.0,
         smoothing_length: 0.8,
     }
+}
+
+fn fields() -> Vec<Vec<u8>> {
+    vec![
+        encode(&FieldBroadcast::new(0, 0.0, [0.0, 0.0], [0.0, 0.0], broadcast())),
+        encode(&FieldBroadcast::new(
+            9,
+            1.7e9,
+            [-12.5, 3.25],
+            [0.2, -0.1],
+            Broadcast {
+                param_version: 3,
+                param_epoch: 2,
+                ..broadcast()
+            },
+        )),
+    ]
+}
+
+/// ROS 2 messages as rmw_zenoh carries them: CDR behind the 4-byte header.
+fn ros2_messages() -> Vec<Vec<u8>> {
+    use fluidswarm_ros2::msg::Quaternion;
+    use fluidswarm_ros2::{encode as cdr, Header, LaserScan, Odometry, TFMessage, Time};
+    let mut odom = Odometry {
+        header: Header {
+            stamp: Time {
+                sec: 1_700_000_000,
+                nanosec: 5,
+            },
+            frame_id: "odom".into(),
+        },
+        child_frame_id: "base_link".into(),
+        ..Odometry::default()
+    };
+    odom.pose.pose.orientation = Quaternion::from_yaw(0.7);
+    odom.twist.twist.linear.x = 0.2;
+    let scan = LaserScan {
+        header: Header {
+            frame_id: "base_link".into(),
+            ..Header::default()
+        },
+        angle_increment: 0.5,
+        angle_max: 1.0,
+        range_max: 4.0,
+        ranges: vec![1.0, f32::INFINITY, f32::NAN, 0.5],
+        ..LaserScan::default()
+    };
+    vec![
+        cdr(&fluidswarm_ros2::twist(0.3, -1.2)),
+        cdr(&odom),
+        cdr(&scan),
+        cdr(&TFMessage::default()),
+    ]
 }
 
 fn hellos() -> Vec<Vec<u8>> {
@@ -673,6 +726,8 @@ fn scenario_files() -> Vec<Vec<u8>> {
 pub fn seeds(target: &str) -> Vec<Vec<u8>> {
     match target {
         "decode_hello" => hellos(),
+        "decode_field" => fields(),
+        "ros2_cdr" => ros2_messages(),
         "decode_frame" => frames(),
         "decode_output" => outputs(),
         "decode_params" => param_sets(),

@@ -129,6 +129,14 @@ fn seeds_are_accepted_inputs() {
     all::<CclDecision>("decode_decision");
     all::<DeployRequest>("decode_deploy_request");
     all::<DeployReply>("decode_deploy_reply");
+    all::<FieldBroadcast>("decode_field");
+    for (i, s) in seeds("ros2_cdr").iter().enumerate() {
+        let ok = fluidswarm_ros2::decode::<fluidswarm_ros2::Twist>(s).is_ok()
+            || fluidswarm_ros2::decode::<fluidswarm_ros2::Odometry>(s).is_ok()
+            || fluidswarm_ros2::decode::<fluidswarm_ros2::LaserScan>(s).is_ok()
+            || fluidswarm_ros2::decode::<fluidswarm_ros2::TFMessage>(s).is_ok();
+        assert!(ok, "ros2_cdr seed {i} is no message");
+    }
     for (i, s) in seeds("ccl_command").iter().enumerate() {
         if let Err(e) = CclCommand::from_json(s) {
             panic!("ccl_command seed {i} refused: {e}");

@@ -215,6 +215,19 @@ pub enum AccessCommand {
         /// credentials for each agent.
         #[arg(long, value_delimiter = ',', value_name = "NAME,...")]
         hosts: Vec<String>,
+        /// Field robots (`robot-node --ros2`): robot i drives the ROS 2 base in this
+        /// namespace, `{id}` replaced by i (e.g. /tb3_{id}); its role is granted that
+        /// base's cmd_vel, odom, pose, scan and liveliness tokens, nobody else's.
+        #[arg(long = "ros2-namespace", value_name = "NS")]
+        ros2_namespace: Option<String>,
+        /// The bases' ROS_DOMAIN_ID.
+        #[arg(
+            long = "ros2-domain",
+            value_name = "ID",
+            default_value_t = 0,
+            requires = "ros2_namespace"
+        )]
+        ros2_domain: u32,
     },
     /// Write the credentials of some robots only, for the host that runs them.
     Bundle {
@@ -235,6 +248,25 @@ pub enum AccessCommand {
     },
 }
 
+/// Each robot's ROS 2 base by the namespace template (`access init --ros2-namespace`);
+/// none without one.
+fn ros2_bindings(
+    template: Option<&str>,
+    domain: u32,
+    ids: &[u32],
+) -> anyhow::Result<std::collections::BTreeMap<u32, fluidswarm_protocol::Ros2Binding>> {
+    let Some(t) = template else {
+        return Ok(Default::default());
+    };
+    ids.iter()
+        .map(|&id| {
+            let namespace = fluidswarm_ros2::namespace_for(t, id)
+                .map_err(|e| anyhow!("--ros2-namespace: {e}"))?;
+            Ok((id, fluidswarm_protocol::Ros2Binding { domain, namespace }))
+        })
+        .collect()
+}
+
 /// Carry out `swarm-launch access …`; returns what to print.
 pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
     match cmd {
@@ -246,6 +278,8 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
             set,
             zenoh_config,
             hosts,
+            ros2_namespace,
+            ros2_domain,
         } => {
             let hosts = hosts
                 .iter()
@@ -255,6 +289,11 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
             let run = run.unwrap_or_else(|| crate::run_name_for(Path::new(&s.name)));
             let ids = run_ids(&s);
             let n = ids.len();
+            let ros2 = ros2_bindings(ros2_namespace.as_deref(), ros2_domain, &ids)?;
+            let field = match ros2_namespace {
+                Some(t) => format!("; field robots on ROS 2 domain {ros2_domain}, namespaces {t}"),
+                None => String::new(),
+            };
             AccessDir::create(
                 &out,
                 &Plan {
@@ -263,11 +302,11 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
                     robots: ids,
                     hosts,
                     base: zenoh_config,
-                    ros2: Default::default(),
+                    ros2,
                 },
             )?;
             Ok(format!(
-                "{}: run `{run}`, hub {listen}, robots 0-{} ({n} ids), roles world, ccl, console, viewer",
+                "{}: run `{run}`, hub {listen}, robots 0-{} ({n} ids), roles world, ccl, console, viewer{field}",
                 out.display(),
                 n.saturating_sub(1)
             ))
@@ -292,5 +331,72 @@ pub fn command(cmd: AccessCommand) -> anyhow::Result<String> {
                 b.manifest().endpoint
             ))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_namespace_template_binds_every_robot_to_its_own_base() {
+        let b = ros2_bindings(Some("/tb3_{id}"), 7, &[0, 3]).expect("valid");
+        assert_eq!(b.len(), 2);
+        assert_eq!(b[&3].namespace, "/tb3_3");
+        assert_eq!(b[&3].domain, 7);
+        assert!(ros2_bindings(None, 0, &[0, 1]).expect("none").is_empty());
+        let e = ros2_bindings(Some("/tb3"), 0, &[0]).expect_err("no {id}");
+        assert!(e.to_string().contains("{id}"), "{e}");
+        assert!(ros2_bindings(Some("/tb 3_{id}"), 0, &[0]).is_err());
+    }
+
+    #[test]
+    fn access_init_with_ros2_grants_each_field_robot_its_base_in_the_hub_acl() {
+        let dir = std::env::temp_dir().join(format!("fs-access-ros2-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let scenario =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/scenarios/field.toml");
+        let init = |out: &Path, ns: Option<&str>| {
+            command(AccessCommand::Init {
+                scenario: scenario.clone(),
+                out: out.to_path_buf(),
+                run: Some("fieldrun".into()),
+                listen: "tcp/127.0.0.1:7447".into(),
+                set: Vec::new(),
+                zenoh_config: None,
+                hosts: Vec::new(),
+                ros2_namespace: ns.map(str::to_owned),
+                ros2_domain: 0,
+            })
+        };
+        let said = init(&dir.join("field"), Some("/tb3_{id}")).expect("init");
+        assert!(said.contains("namespaces /tb3_{id}"), "{said}");
+        let hub = std::fs::read_to_string(
+            AccessDir::open(&dir.join("field"))
+                .and_then(|a| a.hub())
+                .expect("hub config"),
+        )
+        .expect("read hub");
+        assert!(
+            hub.contains("0/tb3_1/cmd_vel/**"),
+            "robot 1's base is granted"
+        );
+        assert!(
+            hub.contains("%tb3_0/**"),
+            "robot 0's namespace tokens are granted"
+        );
+        // Control: the same init without the flag grants no ROS 2 key.
+        init(&dir.join("plain"), None).expect("init");
+        let plain = std::fs::read_to_string(
+            AccessDir::open(&dir.join("plain"))
+                .and_then(|a| a.hub())
+                .expect("hub config"),
+        )
+        .expect("read hub");
+        assert!(
+            !plain.contains("cmd_vel"),
+            "no ROS 2 grants without --ros2-namespace"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

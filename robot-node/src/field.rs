@@ -41,6 +41,8 @@ struct FieldSetup {
     brain: Brain,
     dt: Duration,
     sensing_radius: f64,
+    /// The base: its ṗ for rel_vel, its radius taken for every robot's in the mask.
+    body: Unicycle,
 }
 
 fn setup(args: &NodeArgs) -> anyhow::Result<FieldSetup> {
@@ -83,6 +85,7 @@ fn setup(args: &NodeArgs) -> anyhow::Result<FieldSetup> {
         brain,
         dt,
         sensing_radius,
+        body,
     })
 }
 
@@ -94,19 +97,8 @@ pub fn qualified(ns: &str, topic: &str) -> String {
 
 /// The namespace as ROS gives it: "/" for none, else with one leading '/'.
 fn namespace(arg: Option<&str>) -> anyhow::Result<String> {
-    let ns = match arg.map(|s| s.trim_end_matches('/')) {
-        None | Some("") => return Ok("/".into()),
-        Some(s) if s.starts_with('/') => s.to_owned(),
-        Some(s) => format!("/{s}"),
-    };
-    let ok = ns[1..]
-        .split('/')
-        .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));
-    anyhow::ensure!(
-        ok,
-        "--namespace `{ns}`: ROS names are '/'-separated [A-Za-z0-9_] tokens"
-    );
-    Ok(ns)
+    fluidswarm_ros2::normalize_namespace(arg.unwrap_or_default())
+        .map_err(|e| anyhow!("--namespace: {e}"))
 }
 
 /// The ROS graph entities this node declares: the node, the cmd_vel publisher, the
@@ -459,9 +451,10 @@ async fn serve(
         mut brain,
         dt,
         sensing_radius,
+        body,
     } = setup;
     let stale = Duration::from_millis(args.field.stale_ms);
-    let mut inputs = FieldInputs::new(id, stale, dt);
+    let mut inputs = FieldInputs::new(id, stale, dt).with_body(body);
     let mut sensing_radius = sensing_radius;
     let mut last_pose: Option<(Odom, f64)> = None;
     let mut not_ready: Option<NotReady> = Some(NotReady::Waiting("odometry"));

@@ -10,15 +10,19 @@
 //! 3. The scan's beams become world-frame points within R_s at the current pose
 //!    (fluidswarm_ros2::scan_obstacles), then range and world bearing from the robot,
 //!    the nearest [`MAX_OBSTACLE_POINTS`] kept. The laser is taken to sit at the
-//!    base's origin, facing forward.
+//!    base's origin, facing forward. A return within [`FieldInputs::mask_radius`] of a
+//!    robot heard (its broadcast position moved on by its velocity for the broadcast's
+//!    age) is that robot, not an obstacle, and is dropped: the fluid already has it as a
+//!    particle, and (41) would push it away twice.
 //! 4. A neighbour is a robot whose last [`FieldBroadcast`] arrived within
 //!    [`FieldInputs::fresh`] and whose position is within its broadcast's R_c of ours:
-//!    rel_pos = its position − ours, rel_vel = its broadcast v_j − our velocity (as
-//!    world-sim computes them). The nearest [`MAX_NEIGHBORS`] are kept, sorted by id.
+//!    rel_pos = its position − ours, rel_vel = its broadcast v_j − our ṗ of (U2) (as
+//!    world-sim computes them for a unicycle). The nearest [`MAX_NEIGHBORS`] are kept, sorted by id.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
+use fluidswarm_drive::Unicycle;
 use fluidswarm_fdl::{Neighbor, ObstaclePoint};
 use fluidswarm_protocol::{
     DriveReading, FieldBroadcast, SensorFrame, Wheels, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS,
@@ -68,7 +72,15 @@ pub struct FieldInputs {
     odom: Option<(Odom, Instant)>,
     scan: Option<(LaserScan, Instant)>,
     heard: BTreeMap<u32, (FieldBroadcast, Instant)>,
+    /// Scan returns this near a heard robot are that robot [m].
+    mask: f64,
+    /// The base, for ṗ of (U2) (rel_vel is measured against the steered point, as
+    /// world-sim measures it); None: the axle centre's v·h.
+    body: Option<Unicycle>,
 }
+
+/// Added to a body's radius for the mask: odometry and timing errors of the two robots.
+pub const MASK_MARGIN: f64 = 0.05;
 
 impl FieldInputs {
     /// Inputs of robot `id`, stale after `stale`; a neighbour's broadcast is heard for
@@ -81,7 +93,25 @@ impl FieldInputs {
             odom: None,
             scan: None,
             heard: BTreeMap::new(),
+            mask: MASK_MARGIN,
+            body: None,
         }
+    }
+
+    /// The base this robot drives. Its ṗ (U2) is the velocity a neighbour's is measured
+    /// against, and the other robots are taken to be discs of its radius (a swarm of one
+    /// kind of base): scan returns within radius + [`MASK_MARGIN`] of one are masked.
+    pub fn with_body(mut self, body: Unicycle) -> FieldInputs {
+        if body.radius.is_finite() && body.radius >= 0.0 {
+            self.mask = body.radius + MASK_MARGIN;
+        }
+        self.body = Some(body);
+        self
+    }
+
+    /// Scan returns within this of a heard robot's position are dropped [m].
+    pub fn mask_radius(&self) -> f64 {
+        self.mask
     }
 
     /// How long a neighbour's broadcast counts as heard.
@@ -133,14 +163,39 @@ impl FieldInputs {
         let here = [odom.x, odom.y];
         let h = [odom.heading.cos(), odom.heading.sin()];
         let velocity = [odom.wheels.v * h[0], odom.wheels.v * h[1]];
+        let own = self
+            .body
+            .map_or(velocity, |b| b.point_velocity(odom.heading, odom.wheels));
         let pose = Pose2 {
             x: odom.x,
             y: odom.y,
             heading: odom.heading,
         };
+        // Forget senders not heard for long, so the table holds only the living.
+        let fresh = self.fresh;
+        self.heard
+            .retain(|_, (_, t)| now.saturating_duration_since(*t) <= fresh);
+        // Where each heard robot is now: its position moved on for the broadcast's age.
+        let bodies: Vec<[f64; 2]> = self
+            .heard
+            .values()
+            .map(|(b, at)| {
+                let age = now.saturating_duration_since(*at).as_secs_f64();
+                [
+                    b.position[0] + b.velocity[0] * age,
+                    b.position[1] + b.velocity[1] * age,
+                ]
+            })
+            .collect();
+        let mask = self.mask;
         let mut obstacles: Vec<ObstaclePoint> =
             fluidswarm_ros2::scan_obstacles(scan, pose, sensing_radius)
                 .into_iter()
+                .filter(|p| {
+                    bodies
+                        .iter()
+                        .all(|q| (p[0] - q[0]).hypot(p[1] - q[1]) > mask)
+                })
                 .map(|p| {
                     let (dx, dy) = (p[0] - here[0], p[1] - here[1]);
                     ObstaclePoint {
@@ -152,11 +207,6 @@ impl FieldInputs {
                 .collect();
         obstacles.sort_by(|a, b| a.range.total_cmp(&b.range));
         obstacles.truncate(MAX_OBSTACLE_POINTS);
-
-        // Forget senders not heard for long, so the table holds only the living.
-        let fresh = self.fresh;
-        self.heard
-            .retain(|_, (_, t)| now.saturating_duration_since(*t) <= fresh);
         let mut neighbors: Vec<(f64, Neighbor)> = self
             .heard
             .values()
@@ -170,7 +220,7 @@ impl FieldInputs {
                         Neighbor {
                             id: b.id,
                             rel_pos: rel,
-                            rel_vel: Vector2::new(v[0] - velocity[0], v[1] - velocity[1]),
+                            rel_vel: Vector2::new(v[0] - own[0], v[1] - own[1]),
                             flow: b.broadcast.flow,
                             mass: b.broadcast.mass,
                             viscosity: b.broadcast.viscosity,
@@ -336,5 +386,48 @@ mod tests {
         let fr = f.frame(1, 0.0, 0.8, later).expect("ready");
         let ids: Vec<u32> = fr.neighbors.iter().map(|n| n.id).collect();
         assert_eq!(ids, vec![4]);
+    }
+
+    #[test]
+    fn scan_returns_on_a_heard_robot_are_masked_and_walls_are_not() {
+        let t0 = Instant::now();
+        let body = Unicycle {
+            radius: 0.1,
+            ..Unicycle::default()
+        };
+        let mut f = FieldInputs::new(1, STALE, DT).with_body(body);
+        assert!((f.mask_radius() - 0.15).abs() < 1e-12);
+        f.odometry(odom(0.0, 0.0), t0);
+        let mut s = empty_scan();
+        // Beam 2 (ahead, +x) returns at 0.5 m: robot 4's rim, robot 4 at 0.6 m.
+        // Beam 4 (+1 rad) returns at 0.4 m: a wall, no robot there.
+        s.ranges[2] = 0.5;
+        s.ranges[4] = 0.4;
+        f.scan(s, t0);
+        // Control first: nobody heard, both are obstacles.
+        assert_eq!(f.frame(0, 0.0, 0.8, t0).map(|f| f.obstacles.len()), Ok(2));
+        let mut b = bc(4, 10.0, [0.6, 0.0]);
+        f.heard(b, t0);
+        let fr = f.frame(1, 0.0, 0.8, t0).expect("ready");
+        assert_eq!(fr.obstacles.len(), 1, "{:?}", fr.obstacles);
+        assert!((fr.obstacles[0].range - 0.4).abs() < 1e-6);
+        assert_eq!(fr.neighbors.len(), 1);
+        // A robot that broadcast from 0.8 m away and moves at 2 m/s toward us is masked
+        // where it is 0.1 s later, not where it said.
+        b.position = [0.8, 0.0];
+        b.velocity = [-2.0, 0.0];
+        b.time = 11.0;
+        f.heard(b, t0);
+        let later = t0 + Duration::from_millis(100);
+        f.odometry(odom(0.0, 0.0), later);
+        let fr = f.frame(2, 0.0, 0.8, later).expect("ready");
+        assert_eq!(fr.obstacles.len(), 1, "{:?}", fr.obstacles);
+        // Without the prediction (the same broadcast, heard just now) it is a wall.
+        b.time = 12.0;
+        f.heard(b, later);
+        assert_eq!(
+            f.frame(3, 0.0, 0.8, later).map(|f| f.obstacles.len()),
+            Ok(2)
+        );
     }
 }

@@ -18,7 +18,10 @@
 use std::time::{Duration, Instant};
 
 use fluidswarm_ros2::{Entity, EntityKind, LaserScan, Odometry, Ros2Message, Twist};
-use fluidswarm_tests::{bin, free_port, listening, scratch, serial, signal, workspace, Procs};
+use fluidswarm_tests::{
+    bin, finish, free_port, listening, scratch, serial, signal, start_swarm, summary, tail,
+    workspace, Csv, Procs,
+};
 use serde_json::Value;
 
 const STALE_MS: u64 = 500;
@@ -296,4 +299,161 @@ fn field_robots_drive_ros2_bases_on_rmw_zenoh() {
     // Control for the filter above: the router's own session holds no token.
     let router = r["zid"].as_str().unwrap_or_default();
     assert!(tokens.iter().all(|e| e.zid != router), "{router}");
+}
+
+/// The real-time Fig. 16 run both ways: the same sets for both.
+const FIG16_SETS: [&str; 2] = ["clock=\"realtime\"", "duration=20"];
+const FIG16_ROBOTS: u32 = 20;
+
+/// world-sim `--ros2` and one field-mode robot-node per body (`/robot_<id>`) on a
+/// fresh port, each with its own credentials (`swarm-launch access init
+/// --ros2-namespace`: a robot is granted its own base's ROS 2 keys only); waits for the
+/// world to end the run and every node to leave.
+fn ros2_run(scenario: &std::path::Path, dir: &std::path::Path) {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let run = format!("ros2world{}", std::process::id());
+    let sets: Vec<String> = FIG16_SETS
+        .iter()
+        .flat_map(|s| ["--set".to_string(), s.to_string()])
+        .collect();
+    let access = dir.join("access");
+    let init = fluidswarm_tests::output_within(
+        std::process::Command::new(bin("swarm-launch"))
+            .args(["access", "init"])
+            .arg(scenario)
+            .args(["--run", &run, "--listen", &endpoint, "--out"])
+            .arg(&access)
+            .args(["--ros2-namespace", "/robot_{id}"])
+            .args(&sets),
+        Duration::from_secs(60),
+    );
+    assert!(
+        init.status.success(),
+        "access init: {}",
+        String::from_utf8_lossy(&init.stderr)
+    );
+    let mut procs = Procs::default();
+    let mut world = vec![
+        "--scenario".to_string(),
+        scenario.display().to_string(),
+        "--out".into(),
+        dir.join("run").display().to_string(),
+        "--run".into(),
+        run.clone(),
+        "--listen".into(),
+        endpoint.clone(),
+        "--ros2".into(),
+        "--zenoh-config".into(),
+        access.join("hub.json5").display().to_string(),
+    ];
+    world.extend(sets.iter().cloned());
+    procs.spawn(
+        "world-sim",
+        &bin("world-sim"),
+        &world,
+        &dir.join("world-sim.log"),
+    );
+    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
+    for id in 0..FIG16_ROBOTS {
+        let mut args = vec![
+            "--id".to_string(),
+            id.to_string(),
+            "--ros2".into(),
+            "--namespace".into(),
+            format!("/robot_{id}"),
+            "--scenario".into(),
+            scenario.display().to_string(),
+            "--run".into(),
+            run.clone(),
+            "--connect".into(),
+            endpoint.clone(),
+            "--zenoh-config".into(),
+            access
+                .join(format!("robots/robot-{id}.json5"))
+                .display()
+                .to_string(),
+        ];
+        args.extend(sets.iter().cloned());
+        procs.spawn(
+            &format!("robot-{id}"),
+            &bin("robot-node"),
+            &args,
+            &dir.join(format!("robot-{id}.log")),
+        );
+    }
+    finish(&mut procs, dir);
+}
+
+/// (first, last) row of `column` in a run's metrics.csv.
+fn first_last(dir: &std::path::Path, column: &str) -> (f64, f64) {
+    let m = Csv::read(&dir.join("run/metrics.csv"));
+    let c = m.column(column);
+    assert!(
+        c.len() >= 2,
+        "{} metrics rows in {}",
+        c.len(),
+        dir.display()
+    );
+    (c[0], c[c.len() - 1])
+}
+
+#[test]
+fn a_swarm_on_ros2_topics_spreads_as_the_native_one_does() {
+    let _serial = serial();
+    let scenario = workspace().join("launch/scenarios/fig16-spread-rd1.6-unicycle.toml");
+    let dir = scratch("ros2-world");
+    let (native, ros2) = (dir.join("native"), dir.join("ros2"));
+    for d in [&native, &ros2] {
+        std::fs::create_dir_all(d).expect("run dir");
+    }
+    let (mut procs, _, _) = start_swarm(&scenario, &native, FIG16_ROBOTS, &FIG16_SETS);
+    finish(&mut procs, &native);
+    ros2_run(&scenario, &ros2);
+
+    let log = std::fs::read_to_string(ros2.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        log.contains("every body has a controller"),
+        "the world started without its controllers:\n{}",
+        tail(&log, 30)
+    );
+    let s = summary(&ros2.join("run"));
+    assert_eq!(s["robots_start"], FIG16_ROBOTS, "{s}");
+    assert_eq!(s["robots_end"], FIG16_ROBOTS, "{s}");
+    // Commands came: most ticks had a fresh one from every body.
+    let ticks = s["ticks"].as_u64().expect("ticks");
+    let fresh = s["answers_on_time"].as_u64().expect("answers");
+    assert!(
+        fresh > ticks * u64::from(FIG16_ROBOTS) * 8 / 10,
+        "{fresh} fresh commands over {ticks} ticks"
+    );
+    // The field broadcasts reached the statistics (the densities of the packed start),
+    // and the world relayed none of them: the robots heard each other directly.
+    let m = Csv::read(&ros2.join("run/metrics.csv"));
+    let density = m.column("mean_density").into_iter().fold(0.0, f64::max);
+    assert!(density > 1.0, "largest mean density {density}");
+    assert_eq!(s["final_metrics"]["delivered"], 0, "{s}");
+
+    // The bands of docs/field.md ("Native and ROS 2 runs agree within these bands").
+    let (n0, n1) = first_last(&native, "nearest_spacing");
+    let (r0, r1) = first_last(&ros2, "nearest_spacing");
+    let (_, nc) = first_last(&native, "coverage_m2");
+    let (_, rc) = first_last(&ros2, "coverage_m2");
+    eprintln!(
+        "nearest spacing native {n0:.3} → {n1:.3}, ROS 2 {r0:.3} → {r1:.3} (ratio {:.3}); \
+         coverage native {nc:.2}, ROS 2 {rc:.2} (ratio {:.3})",
+        r1 / n1,
+        rc / nc
+    );
+    assert!(n1 >= 2.0 * n0 && r1 >= 2.0 * r0, "a run did not spread");
+    assert!(
+        (0.9..=1.1).contains(&(r1 / n1)),
+        "nearest spacing ratio {}",
+        r1 / n1
+    );
+    assert!(
+        (0.9..=1.1).contains(&(rc / nc)),
+        "coverage ratio {}",
+        rc / nc
+    );
 }

@@ -22,9 +22,9 @@
 //! - `lockstep.rs`, `realtime.rs` — the two clocks' tick loops;
 //! - `ccl_link.rs` — the CCL's round in lockstep (`ccl/round`, [`round_due`]);
 //! - `telemetry.rs` — frames, `telemetry/*`, `world/end`, and what each tick records;
-//! - `state.rs` — the `world/state` queryable.
-//!
-//! A new way of serving the robots (ROS 2 topics, say) is one more room beside these.
+//! - `state.rs` — the `world/state` queryable;
+//! - `ros2.rs` — `--ros2`: every body served as a ROS 2 robot on rmw_zenoh (odom, scan,
+//!   tf, cmd_vel) instead of frames, for field-mode robot-nodes or any ROS 2 controller.
 //!
 //! ## Distrust
 //! Every robot id from the bus is checked against [`Scenario::id_bound`] before it keys
@@ -54,6 +54,7 @@ mod events;
 mod lockstep;
 mod membership;
 mod realtime;
+pub mod ros2;
 mod state;
 mod telemetry;
 mod world;
@@ -122,6 +123,8 @@ pub struct WorldArgs {
     #[arg(long)]
     pub no_mcap: bool,
     #[command(flatten)]
+    pub ros2: ros2::Ros2Args,
+    #[command(flatten)]
     pub bus: BusArgs,
     /// Log to this file instead of stderr.
     #[arg(long, value_name = "FILE")]
@@ -149,8 +152,14 @@ pub fn load_scenario(args: &WorldArgs) -> anyhow::Result<Scenario> {
 /// Run world-sim until the scenario's duration is reached or `shutdown` fires.
 pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary> {
     let scenario = load_scenario(&args)?;
+    if args.ros2.ros2 {
+        ros2::check_scenario(&scenario, args.resume)?;
+    }
     let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("--run: {e}"))?;
     let mut sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
+    if args.ros2.ros2 {
+        sim = sim.without_relay();
+    }
     let dir = args
         .out
         .clone()
@@ -205,6 +214,19 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     }
     world.strict_join = !args.resume && world.scenario.clock == ClockMode::Lockstep;
     world.pace = args.pace;
+    if args.ros2.ros2 {
+        world.place_all()?;
+        world.ros2 = Some(
+            ros2::Ros2Served::declare(
+                &session,
+                &world.keys,
+                &args.ros2,
+                &world.sim,
+                world.rejects.clone(),
+            )
+            .await?,
+        );
+    }
     if args.resume {
         world.irreproducible("world-sim was restarted (--resume)".into());
         // The CCL's earlier admissions are not on record: its robots may come back.

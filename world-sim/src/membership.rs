@@ -28,7 +28,9 @@ impl<'s> World<'s> {
             Event::Gone(id) => {
                 self.alive.remove(&id);
                 self.hellos.remove(&id);
-                if self.sim.robot_ids().contains(&id) {
+                // With --ros2 the bodies are the world's: a controller leaving stops
+                // commanding its base (the watchdog), the base stays.
+                if self.ros2.is_none() && self.sim.robot_ids().contains(&id) {
                     info!(robot = id, "node gone: removing its body");
                     self.sim.remove_robot(id);
                     self.frame_pubs.remove(&id);
@@ -39,6 +41,13 @@ impl<'s> World<'s> {
             // Ids are below `id_bound` (checked in `event`), so neither map outgrows it.
             Event::Hello(h) => {
                 self.hellos.insert(h.id, h.spawn);
+            }
+            Event::Output(o) if self.ros2.is_some() => {
+                let why = format!(
+                    "robot {}'s native output: this world serves ROS 2 robots (--ros2)",
+                    o.id
+                );
+                self.rejects.reject("out", "ros2", &why);
             }
             Event::Output(o) => return Some(o),
             Event::Ccl(up) => {
@@ -65,6 +74,10 @@ impl<'s> World<'s> {
 
     /// Give a body to every robot that is alive and said hello, in id order.
     pub(crate) async fn admit(&mut self) {
+        if self.ros2.is_some() {
+            // Every body was placed at the start; a native Hello gets none.
+            return;
+        }
         let ready: Vec<(u32, [f64; 2])> = self
             .hellos
             .iter()

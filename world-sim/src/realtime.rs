@@ -62,12 +62,19 @@ impl<'s> World<'s> {
                 }
             }
             held.retain(&self.sim.robot_ids());
-            let outputs = held.in_force(tick, Instant::now(), WATCHDOG);
+            let outputs = if self.ros2.is_some() {
+                self.ros2_outputs()
+            } else {
+                held.in_force(tick, Instant::now(), WATCHDOG)
+            };
             self.sim.apply(&outputs);
             self.record(recorder).await?;
             self.clock.lap(Part::Apply);
             // After the last tick there is no next one to answer for.
-            if self.sim.tick() < total_ticks {
+            if self.sim.tick() < total_ticks && self.ros2.is_some() {
+                self.publish_ros2().await;
+                self.clock.lap(Part::Publish);
+            } else if self.sim.tick() < total_ticks {
                 let frames = self.sim.frames();
                 self.links = fluidswarm_record::from_sim::heard(&frames);
                 recorder.record_links(&self.sim, &self.links)?;

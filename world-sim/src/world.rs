@@ -96,6 +96,8 @@ pub(crate) struct World<'s> {
     pub(crate) strict_join: bool,
     /// Sim seconds per wall second at most (lockstep); 0 = unpaced.
     pub(crate) pace: f64,
+    /// `--ros2`: the bodies served as ROS 2 robots instead of by frames.
+    pub(crate) ros2: Option<crate::ros2::Ros2Served>,
 }
 
 impl<'s> World<'s> {
@@ -225,11 +227,16 @@ impl<'s> World<'s> {
             clock: TickClock::default(),
             strict_join: false,
             pace: 0.0,
+            ros2: None,
         })
     }
 
     pub(crate) async fn run(mut self, mut recorder: Recorder) -> anyhow::Result<Summary> {
-        self.join().await;
+        if self.ros2.is_some() {
+            self.join_ros2().await;
+        } else {
+            self.join().await;
+        }
         let robots_start = self.sim.robot_ids().len() as u32;
         // A lockstep run is a reproducible experiment of `expect` robots: one that did
         // not come (its session refused, its process dead) fails the run rather than

@@ -503,6 +503,36 @@ impl Entity {
 }
 
 /// [`Entity::gid`] of a token string.
+/// A ROS namespace as given on a command line, normalised as rcl does: "/" for none,
+/// else one leading '/' and no trailing one. Its tokens must be [A-Za-z0-9_]: anything
+/// else would be refused by ROS or mean something in a key expression.
+pub fn normalize_namespace(s: &str) -> Result<String, Ros2Error> {
+    let trimmed = s.trim_matches('/');
+    if trimmed.is_empty() {
+        return Ok("/".into());
+    }
+    let ok = trimmed
+        .split('/')
+        .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'));
+    if !ok {
+        return Err(Ros2Error::Key(format!(
+            "namespace `{s}`: ROS names are '/'-separated [A-Za-z0-9_] tokens"
+        )));
+    }
+    Ok(format!("/{trimmed}"))
+}
+
+/// The namespace of robot `id` by `template`, which must hold `{id}` (every robot needs
+/// its own): `/robot_{id}` → `/robot_3`.
+pub fn namespace_for(template: &str, id: u32) -> Result<String, Ros2Error> {
+    if !template.contains("{id}") {
+        return Err(Ros2Error::Key(format!(
+            "namespace template `{template}` must contain {{id}}: every robot needs its own"
+        )));
+    }
+    normalize_namespace(&template.replace("{id}", &id.to_string()))
+}
+
 pub fn gid_of_token(token: &str) -> [u8; 16] {
     xxhash_rust::xxh3::xxh3_128(token.as_bytes()).to_le_bytes()
 }
@@ -721,5 +751,29 @@ mod tests {
         let mut other = p.clone();
         other.id = 11;
         assert_ne!(other.gid(), p.gid());
+    }
+
+    #[test]
+    fn namespaces_are_normalised_and_templates_need_the_id() {
+        assert_eq!(normalize_namespace("").ok().as_deref(), Some("/"));
+        assert_eq!(
+            normalize_namespace("tb3_0/").ok().as_deref(),
+            Some("/tb3_0")
+        );
+        assert_eq!(normalize_namespace("/a/b").ok().as_deref(), Some("/a/b"));
+        for bad in ["/a b", "/a//b", "/a*", "/a%b"] {
+            assert!(normalize_namespace(bad).is_err(), "{bad}");
+        }
+        assert_eq!(
+            namespace_for("/robot_{id}", 3).ok().as_deref(),
+            Some("/robot_3")
+        );
+        assert_eq!(
+            namespace_for("x/r{id}/", 12).ok().as_deref(),
+            Some("/x/r12")
+        );
+        assert!(namespace_for("/robot", 1).is_err());
+        assert!(namespace_for("/{id}", 1).is_ok());
+        assert!(namespace_for("/r {id}", 1).is_err());
     }
 }

@@ -48,7 +48,8 @@ pub use cdr::{decode, encode, CDR_BE, CDR_LE, MAX_PAYLOAD_BYTES};
 pub use convert::{odometry_state, scan_obstacles, twist, PlanarState, Pose2};
 pub use error::Ros2Error;
 pub use keys::{
-    dds_type_name, topic_key, zid_string, Entity, EntityKind, NodeInfo, Qos, TopicInfo,
+    dds_type_name, namespace_for, normalize_namespace, topic_key, zid_string, Entity, EntityKind,
+    NodeInfo, Qos, TopicInfo,
 };
 pub use msg::{
     Header, LaserScan, Odometry, PoseStamped, Ros2Message, TFMessage, Time, Twist, TwistStamped,

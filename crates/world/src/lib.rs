@@ -33,5 +33,5 @@ pub mod terrain;
 pub use error::WorldError;
 pub use occupancy::Occupancy;
 pub use radio::Radio;
-pub use sim::{EventOutcome, Sim};
+pub use sim::{BodyReading, EventOutcome, Sim};
 pub use terrain::Terrain;

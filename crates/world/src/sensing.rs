@@ -74,3 +74,116 @@ pub fn scan(occ: &Occupancy, s: &ScanSpec, noise: impl Fn(u32) -> f64) -> Vec<Ob
         })
         .collect()
 }
+
+/// A disc another body occupies, as a laser sees it: centre [m] and radius [m].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disc {
+    pub centre: [f64; 2],
+    pub radius: f64,
+}
+
+/// Distance along `o + t·u` (u a unit vector) to where the ray enters `d`, if it does
+/// ahead of `o`. A ray starting inside the disc hits it at 0.
+pub fn ray_disc(o: [f64; 2], u: [f64; 2], d: &Disc) -> Option<f64> {
+    let (fx, fy) = (o[0] - d.centre[0], o[1] - d.centre[1]);
+    let b = fx * u[0] + fy * u[1];
+    let c = fx * fx + fy * fy - d.radius * d.radius;
+    if c <= 0.0 {
+        return Some(0.0);
+    }
+    let disc = b * b - c;
+    if disc < 0.0 {
+        return None;
+    }
+    let t = -b - disc.sqrt();
+    (t >= 0.0).then_some(t)
+}
+
+/// A full laser scan as a ROS 2 `LaserScan` carries it: one range per beam of `s`
+/// (beam k at `s.heading + 2πk/beams`), the first hit of an obstacle or of one of
+/// `others` within `s.max_range`, with `noise(beam)` added (kept ≥ 0), and
+/// `f64::INFINITY` for a beam that hits nothing (REP 117). `s.keep_within` is not
+/// applied: a real scanner reports its whole reach, and the robot cuts at R_s itself.
+pub fn laser_ranges(
+    occ: &Occupancy,
+    s: &ScanSpec,
+    others: &[Disc],
+    noise: impl Fn(u32) -> f64,
+) -> Vec<f64> {
+    let reach = s.max_range;
+    if !(reach.is_finite() && reach > 0.0) {
+        return vec![f64::INFINITY; s.beams as usize];
+    }
+    let p = s.origin;
+    let near = occ.shapes_near(&[p[0] - reach, p[1] - reach, p[0] + reach, p[1] + reach]);
+    (0..s.beams)
+        .map(|k| {
+            let bearing = s.heading + ray_bearing(k, s.beams);
+            let u = [bearing.cos(), bearing.sin()];
+            let wall = occ.ray(p, u, reach, &near).unwrap_or(f64::INFINITY);
+            let hit = others
+                .iter()
+                .filter_map(|d| ray_disc(p, u, d))
+                .fold(wall, f64::min);
+            if hit <= reach {
+                (hit + noise(k)).max(0.0)
+            } else {
+                f64::INFINITY
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn open() -> Occupancy {
+        Occupancy::new([0.0, 0.0, 10.0, 10.0], true, None, 50.0, vec![]).expect("valid")
+    }
+
+    #[test]
+    fn a_ray_enters_a_disc_ahead_and_misses_one_behind_or_aside() {
+        let d = Disc {
+            centre: [3.0, 0.0],
+            radius: 0.5,
+        };
+        let hit = ray_disc([0.0, 0.0], [1.0, 0.0], &d).expect("ahead");
+        assert!((hit - 2.5).abs() < 1e-12, "{hit}");
+        assert_eq!(ray_disc([0.0, 0.0], [-1.0, 0.0], &d), None, "behind");
+        assert_eq!(ray_disc([0.0, 0.0], [0.0, 1.0], &d), None, "aside");
+        assert_eq!(ray_disc([3.1, 0.0], [0.0, 1.0], &d), Some(0.0), "inside");
+    }
+
+    #[test]
+    fn a_laser_sees_walls_and_other_bodies_and_reports_no_return_as_infinite() {
+        let occ = open();
+        let s = ScanSpec {
+            origin: [5.0, 5.0],
+            heading: 0.0,
+            beams: 4,
+            max_range: 3.0,
+            keep_within: 3.0,
+        };
+        let other = Disc {
+            centre: [5.0, 6.0],
+            radius: 0.1,
+        };
+        // Beam 1 points along +y at the other body; nothing else is within 3 m.
+        let r = laser_ranges(&occ, &s, &[other], |_| 0.0);
+        assert_eq!(r.len(), 4);
+        assert!((r[1] - 0.9).abs() < 1e-9, "{r:?}");
+        assert!(r[0].is_infinite() && r[2].is_infinite() && r[3].is_infinite());
+        // Near the east wall beam 0 hits it; without the body beam 1 returns nothing.
+        let s = ScanSpec {
+            origin: [8.0, 5.0],
+            ..s
+        };
+        let r = laser_ranges(&occ, &s, &[], |_| 0.0);
+        assert!((r[0] - 2.0).abs() < 1e-9, "{r:?}");
+        assert!(r[1].is_infinite(), "{r:?}");
+        // Noise moves a return, never below 0.
+        let r = laser_ranges(&occ, &s, &[], |_| -5.0);
+        assert_eq!(r[0], 0.0);
+    }
+}

@@ -72,6 +72,9 @@ use crate::sensing::{scan, sense, ScanSpec};
 use crate::spatial::SpatialIndex;
 use crate::terrain::Terrain;
 
+mod laser;
+pub use laser::BodyReading;
+
 /// One robot's body.
 #[derive(Debug, Clone, PartialEq)]
 struct Body {
@@ -145,6 +148,8 @@ pub struct Sim {
     /// A unicycle's start heading [rad].
     start_heading: f64,
     sensor: Sensor,
+    /// Whether the radio relays the broadcasts ([`Sim::without_relay`]).
+    relay: bool,
 }
 
 /// The obstacle sensor of `[sensing]`.
@@ -326,6 +331,7 @@ impl Sim {
                         .unwrap_or(scenario.fluid.sensing_radius),
                 },
             },
+            relay: true,
             pending: {
                 let mut ev: Vec<(u64, EventSpec)> = scenario
                     .events
@@ -337,6 +343,15 @@ impl Sim {
                 ev.into()
             },
         })
+    }
+
+    /// A world whose radio relays nothing: the robots hear each other on a network of
+    /// their own (world-sim `--ros2`). Their broadcasts still give each body's R_c and
+    /// density to the statistics; `delivered` and `dropped` stay 0 and every frame's
+    /// neighbour list is empty.
+    pub fn without_relay(mut self) -> Sim {
+        self.relay = false;
+        self
     }
 
     /// Apply the scenario events due at the current tick (those whose tick ≤ now), in
@@ -730,6 +745,9 @@ impl Sim {
             slot.from.push(from);
             if let Some(body) = self.bodies.get_mut(&sender) {
                 body.last = Some(b);
+            }
+            if !self.relay {
+                continue;
             }
             for r in index.within(from, b.comm_radius) {
                 let receiver = ids[r];

@@ -172,3 +172,69 @@ fn a_short_scanner_loses_the_far_returns() {
     assert!(f[0].obstacles.len() < 11, "{:?}", f[0].obstacles);
     assert!(f[0].obstacles.iter().all(|o| o.range <= 0.52));
 }
+
+#[test]
+fn a_ros2_reading_gives_pose_odometry_and_a_scan_that_sees_the_other_bodies() {
+    // Robot 0 faces +y; robot 1 sits 1 m ahead of it, robot 2 (a point) 0.5 m to its
+    // right. R_s = 0.8 (the arena's default fan): the laser reaches 0.8 m.
+    let s = arena(
+        10.0,
+        10.0,
+        &[[5.0, 5.0], [5.0, 5.7], [5.5, 5.0]],
+        "model = \"unicycle\"\nheading = 1.5707963267948966\n\
+         [[robots.bodies]]\nids = [2]\nmodel = \"point\"\n",
+    );
+    let mut sim = Sim::new(&s).expect("sim");
+    for (id, p) in [(0, [5.0, 5.0]), (1, [5.0, 5.7]), (2, [5.5, 5.0])] {
+        sim.add_robot(id, p).expect("spawn");
+    }
+    let r = sim.readings();
+    assert_eq!(r.iter().map(|b| b.id).collect::<Vec<_>>(), vec![0, 1, 2]);
+    let r0 = &r[0];
+    assert_eq!(r0.position, [5.0, 5.0]);
+    assert!((r0.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    let beams = sim.laser_beams() as usize;
+    assert_eq!(r0.ranges.len(), beams);
+    // Beam 0 looks along the heading, at robot 1's rim 0.6 m away (radius 0.1).
+    assert!((r0.ranges[0] - 0.6).abs() < 1e-9, "{:?}", &r0.ranges[..3]);
+    // A point body has no disc: the beam toward robot 2 (3/4 of a turn on) is empty,
+    // as is every beam that meets neither a body nor a wall within reach.
+    assert!(r0.ranges[3 * beams / 4].is_infinite());
+    let returns = r0.ranges.iter().filter(|x| x.is_finite()).count();
+    assert!(returns >= 1 && returns < beams / 4, "{returns} returns");
+    // The frames' obstacle points stay the thesis's: no body is an obstacle there.
+    assert!(sim.frames()[0].obstacles.is_empty());
+}
+
+#[test]
+fn a_world_without_relay_keeps_the_broadcasts_for_the_statistics_only() {
+    let s = arena(
+        10.0,
+        10.0,
+        &[[5.0, 5.0], [6.0, 5.0]],
+        "model = \"unicycle\"\n",
+    );
+    let run = |sim: Sim| {
+        let mut sim = sim;
+        sim.add_robot(0, [5.0, 5.0]).expect("spawn");
+        sim.add_robot(1, [6.0, 5.0]).expect("spawn");
+        let w = Wheels { v: 0.0, omega: 0.0 };
+        let mut a = with_wheels(0, 0, w);
+        a.broadcast = broadcast(3.0, [0.0, 0.0], 2.4);
+        let mut b = with_wheels(1, 0, w);
+        b.broadcast = broadcast(5.0, [0.0, 0.0], 2.4);
+        sim.apply(&[a, b]);
+        sim
+    };
+    // Control: the simulated radio delivers each to the other.
+    let relayed = run(Sim::new(&s).expect("sim"));
+    assert_eq!(relayed.frames()[0].neighbors.len(), 1);
+    assert_eq!(relayed.metrics().delivered, 2);
+    let direct = run(Sim::new(&s).expect("sim").without_relay());
+    assert!(direct.frames().iter().all(|f| f.neighbors.is_empty()));
+    let m = direct.metrics();
+    assert_eq!((m.delivered, m.dropped), (0, 0));
+    // The densities the robots broadcast (3 and 5) are the statistics' either way.
+    assert_eq!(m.mean_density, relayed.metrics().mean_density);
+    assert!((m.mean_density - 4.0).abs() < 1e-12, "{}", m.mean_density);
+}

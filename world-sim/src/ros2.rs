@@ -1,0 +1,737 @@
+//! Serving the bodies as ROS 2 robots (`world-sim --ros2`, real time only). Every body of
+//! the scenario is a differential-drive base in its own namespace (`/robot_<id>` by
+//! default), on rmw_zenoh's wire (fluidswarm_ros2) — what a TurtleBot's driver gives:
+//!
+//! - `<ns>/odom` (nav_msgs/Odometry): pose in the shared `odom` frame, (v, ω) in
+//!   `base_link`, each tick;
+//! - `<ns>/scan` (sensor_msgs/LaserScan): `sensing.rays` beams over 360° from the
+//!   heading out to the laser's reach, seeing walls, obstacles and the other bodies
+//!   ([`fluidswarm_world::Sim::readings`]), each tick;
+//! - `<ns>/tf` (tf2_msgs/TFMessage): odom → base_link, each tick;
+//! - `<ns>/cmd_vel` (geometry_msgs/Twist, or TwistStamped): the wheel command, held
+//!   until the next and dropped after [`WATCHDOG`] (the base stops, as the realtime
+//!   clock's motor watchdog stops a native body);
+//! - the rmw_zenoh liveliness tokens of one node `fluidswarm_world` per namespace.
+//!
+//! A controller here is anything that publishes on a body's `cmd_vel` (field-mode
+//! robot-nodes, or any ROS 2 node): the world waits for one per body (from the ROS graph's
+//! tokens, up to `join_timeout_s`) before its first tick, publishing the bodies' odometry
+//! and scans meanwhile so that controllers can start. The field robots' own
+//! [`FieldBroadcast`]s (`robot/<id>/field`) are read only for the statistics (each body's
+//! R_c and density, as native broadcasts are); the robots hear each other directly, so
+//! the world relays nothing and records no radio links.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, bail, Context};
+use fluidswarm_bus::{decode_payload, RejectLog};
+use fluidswarm_protocol::{Broadcast, FieldBroadcast, Keys, RobotOutput, Wheels};
+use fluidswarm_ros2::keys::Reliability;
+use fluidswarm_ros2::msg::{
+    Point, Pose, PoseWithCovariance, Quaternion, Transform, TransformStamped, TwistWithCovariance,
+    Vector3,
+};
+use fluidswarm_ros2::{
+    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, Qos,
+    Ros2Message, TFMessage, Time, TopicInfo, Twist, TwistStamped,
+};
+use fluidswarm_scenario::{ClockMode, Scenario};
+use fluidswarm_world::{BodyReading, Sim};
+use tracing::{info, warn};
+use zenoh::bytes::ZBytes;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::Session;
+
+use crate::world::World;
+use crate::{zerr, WATCHDOG};
+
+/// The ROS node each namespace holds.
+const NODE_NAME: &str = "fluidswarm_world";
+
+/// `world-sim --ros2 …`.
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct Ros2Args {
+    /// Serve every body as a ROS 2 robot on rmw_zenoh (odom, scan, tf out; cmd_vel in)
+    /// instead of sending frames; real time only, unicycle bodies only.
+    #[arg(long)]
+    pub ros2: bool,
+    /// ROS_DOMAIN_ID of the served robots.
+    #[arg(
+        long = "ros2-domain",
+        value_name = "ID",
+        default_value_t = 0,
+        requires = "ros2"
+    )]
+    pub domain: u32,
+    /// Namespace of body i: this with `{id}` replaced by i.
+    #[arg(
+        long = "ros2-namespace",
+        value_name = "NS",
+        default_value = "/robot_{id}",
+        requires = "ros2"
+    )]
+    pub namespace: String,
+    /// Read geometry_msgs/TwistStamped on cmd_vel instead of Twist (as
+    /// `robot-node --twist-stamped`).
+    #[arg(long = "ros2-twist-stamped", requires = "ros2")]
+    pub twist_stamped: bool,
+}
+
+impl Ros2Args {
+    /// The namespace of body `id` ([`fluidswarm_ros2::namespace_for`]).
+    pub fn namespace_of(&self, id: u32) -> anyhow::Result<String> {
+        fluidswarm_ros2::namespace_for(&self.namespace, id)
+            .map_err(|e| anyhow!("--ros2-namespace: {e}"))
+    }
+}
+
+/// Why this scenario cannot be served as ROS 2 robots, if it cannot.
+pub fn check_scenario(s: &Scenario, resume: bool) -> anyhow::Result<()> {
+    if s.clock != ClockMode::Realtime {
+        bail!("world-sim --ros2 runs in real time: ROS 2 robots keep their own clock (set clock = \"realtime\"); the lockstep oracle is the native path");
+    }
+    if resume {
+        bail!("world-sim --ros2 cannot --resume: the bodies start from the scenario");
+    }
+    if let Some(id) = (0..s.robots.count).find(|&id| s.body_of(id).is_none()) {
+        bail!("world-sim --ros2 serves differential-drive bases: robot {id} is a point (set robots.model = \"unicycle\")");
+    }
+    Ok(())
+}
+
+fn unix_now() -> Duration {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+}
+
+fn stamp(now: Duration) -> Time {
+    Time {
+        sec: i32::try_from(now.as_secs()).unwrap_or(i32::MAX),
+        nanosec: now.subsec_nanos(),
+    }
+}
+
+/// One topic this world publishes: the zenoh publisher, its gid and sequence number.
+struct RosPub {
+    publisher: Publisher<'static>,
+    gid: [u8; 16],
+    seq: i64,
+}
+
+impl RosPub {
+    async fn put(&mut self, payload: Vec<u8>, now: Duration, rejects: &RejectLog) {
+        self.seq += 1;
+        let a = Attachment {
+            sequence_number: self.seq,
+            source_timestamp: i64::try_from(now.as_nanos()).unwrap_or(i64::MAX),
+            source_gid: self.gid,
+        };
+        let put = self
+            .publisher
+            .put(payload)
+            .attachment(ZBytes::from(a.encode()));
+        if let Err(e) = put.await {
+            rejects.reject("ros2", "publish", &e);
+        }
+    }
+}
+
+/// One body's ROS 2 side.
+struct Base {
+    odom: RosPub,
+    scan: RosPub,
+    tf: RosPub,
+    _cmd_vel: Subscriber<()>,
+}
+
+/// What a body whose robot broadcast nothing yet sends: invalid (R_c = NaN), so the
+/// world neither relays it nor takes it for the statistics.
+fn unheard() -> Broadcast {
+    Broadcast {
+        flow: Default::default(),
+        velocity: [0.0, 0.0],
+        mass: 0.0,
+        viscosity: 0.0,
+        smoothing_length: 0.0,
+        comm_radius: f64::NAN,
+        param_version: 0,
+        param_epoch: 0,
+    }
+}
+
+/// The latest command of each body and when it came.
+type Commands = Arc<Mutex<BTreeMap<u32, (Wheels, Instant)>>>;
+
+/// The ROS 2 robots this world serves.
+pub(crate) struct Ros2Served {
+    bases: BTreeMap<u32, Base>,
+    commands: Commands,
+    /// Each field robot's latest broadcast (for the statistics only) and its send time.
+    broadcasts: Arc<Mutex<BTreeMap<u32, (Broadcast, f64)>>>,
+    /// Per body, the cmd_vel publishers the ROS graph shows (their tokens).
+    controllers: Arc<Mutex<BTreeMap<u32, BTreeSet<String>>>>,
+    _field_sub: Subscriber<()>,
+    _graph_sub: Subscriber<()>,
+    _tokens: Vec<LivelinessToken>,
+    dt: f64,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn topic<M: Ros2Message>(name: String, qos: Qos) -> anyhow::Result<TopicInfo> {
+    topic_info::<M>(&name, qos).with_context(|| format!("no type hash for {}", M::TYPE_NAME))
+}
+
+/// rclcpp's sensor-data profile: best effort, depth 5.
+fn sensor_qos() -> Qos {
+    Qos {
+        reliability: Reliability::BestEffort,
+        depth: 5,
+        ..Qos::default()
+    }
+}
+
+/// A command of the wire decoded and validated into (v, ω); the other components of a
+/// Twist mean nothing to a differential drive and are ignored.
+fn wheels_of(payload: &[u8], stamped: bool) -> Result<Wheels, fluidswarm_ros2::Ros2Error> {
+    let t = if stamped {
+        fluidswarm_ros2::decode::<TwistStamped>(payload)?.twist
+    } else {
+        fluidswarm_ros2::decode::<Twist>(payload)?
+    };
+    Ok(Wheels {
+        v: t.linear.x,
+        omega: t.angular.z,
+    })
+}
+
+/// The field broadcast on `key`, from a robot the world has a body for, whose key names it.
+fn field_of(
+    keys: &Keys,
+    bodies: &BTreeSet<u32>,
+    key: &str,
+    payload: &ZBytes,
+) -> Result<FieldBroadcast, (&'static str, String)> {
+    let id = keys
+        .robot_id(key)
+        .ok_or_else(|| ("key", format!("unexpected key {key}")))?;
+    if !bodies.contains(&id) {
+        return Err((
+            "unknown",
+            format!("field broadcast of robot {id}, which has no body"),
+        ));
+    }
+    let b = decode_payload::<FieldBroadcast>(payload).map_err(|e| (e.kind(), e.to_string()))?;
+    if b.id != id {
+        return Err((
+            "id",
+            format!("robot {}'s broadcast on robot {id}'s key", b.id),
+        ));
+    }
+    Ok(b)
+}
+
+impl Ros2Served {
+    /// Declare every body's topics, subscriptions and graph tokens.
+    pub(crate) async fn declare(
+        session: &Session,
+        keys: &Keys,
+        args: &Ros2Args,
+        sim: &Sim,
+        rejects: Arc<RejectLog>,
+    ) -> anyhow::Result<Ros2Served> {
+        let zid = session.zid().to_string();
+        let ids: BTreeSet<u32> = sim.robot_ids().into_iter().collect();
+        let commands: Commands = Arc::default();
+        let controllers: Arc<Mutex<BTreeMap<u32, BTreeSet<String>>>> = Arc::default();
+        let mut by_cmd_topic = BTreeMap::new();
+        let mut bases = BTreeMap::new();
+        let mut tokens = Vec::new();
+        for &id in &ids {
+            let ns = args.namespace_of(id)?;
+            let node = Entity::node(
+                &zid,
+                u64::from(id),
+                NodeInfo {
+                    domain: args.domain,
+                    enclave: "/".into(),
+                    namespace: ns.clone(),
+                    name: NODE_NAME.into(),
+                },
+            );
+            let q = |t: &str| format!("{ns}/{t}");
+            let cmd_topic = if args.twist_stamped {
+                topic::<TwistStamped>(q("cmd_vel"), Qos::keep_last(10))?
+            } else {
+                topic::<Twist>(q("cmd_vel"), Qos::keep_last(10))?
+            };
+            by_cmd_topic.insert(cmd_topic.name.clone(), id);
+            let entities = [
+                (
+                    EntityKind::Publisher,
+                    topic::<Odometry>(q("odom"), Qos::keep_last(10))?,
+                ),
+                (
+                    EntityKind::Publisher,
+                    topic::<LaserScan>(q("scan"), sensor_qos())?,
+                ),
+                (
+                    EntityKind::Publisher,
+                    topic::<TFMessage>(q("tf"), Qos::keep_last(100))?,
+                ),
+                (EntityKind::Subscription, cmd_topic),
+            ]
+            .into_iter()
+            .enumerate()
+            .map(|(k, (kind, t))| Entity {
+                // Entity ids are unique within the session: the node's, then its four.
+                id: 1_000_000 + 4 * u64::from(id) + k as u64,
+                kind,
+                topic: Some(t),
+                ..node.clone()
+            })
+            .collect::<Vec<_>>();
+            let mut pubs = Vec::new();
+            for e in &entities[..3] {
+                let key = e
+                    .topic
+                    .as_ref()
+                    .map(|t| t.key(args.domain))
+                    .unwrap_or_default();
+                let publisher = session
+                    .declare_publisher(key.clone())
+                    .congestion_control(CongestionControl::Drop)
+                    .await
+                    .map_err(zerr)
+                    .with_context(|| format!("declaring {key}"))?;
+                pubs.push(RosPub {
+                    publisher,
+                    gid: e.gid()?,
+                    seq: 0,
+                });
+            }
+            let cmd_key = entities[3]
+                .topic
+                .as_ref()
+                .map(|t| t.key(args.domain))
+                .unwrap_or_default();
+            let cmd_vel = {
+                let (commands, rejects, stamped) =
+                    (commands.clone(), rejects.clone(), args.twist_stamped);
+                session
+                    .declare_subscriber(cmd_key.clone())
+                    .callback(move |s: Sample| {
+                        let payload = s.payload().to_bytes();
+                        if payload.len() > fluidswarm_ros2::MAX_PAYLOAD_BYTES {
+                            rejects.reject("cmd_vel", "too_large", &payload.len());
+                            return;
+                        }
+                        match wheels_of(&payload, stamped) {
+                            Ok(w) => {
+                                lock(&commands).insert(id, (w, Instant::now()));
+                            }
+                            Err(e) => rejects.reject("cmd_vel", e.kind(), &e),
+                        }
+                    })
+                    .await
+                    .map_err(zerr)
+                    .with_context(|| format!("subscribing to {cmd_key}"))?
+            };
+            for e in std::iter::once(&node).chain(&entities) {
+                let t = e.token()?;
+                tokens.push(
+                    session
+                        .liveliness()
+                        .declare_token(t.clone())
+                        .await
+                        .map_err(zerr)
+                        .with_context(|| format!("declaring {t}"))?,
+                );
+            }
+            let mut pubs = pubs.into_iter();
+            let (Some(odom), Some(scan), Some(tf)) = (pubs.next(), pubs.next(), pubs.next()) else {
+                bail!("three publishers were declared");
+            };
+            bases.insert(
+                id,
+                Base {
+                    odom,
+                    scan,
+                    tf,
+                    _cmd_vel: cmd_vel,
+                },
+            );
+        }
+        // The ROS graph: a publisher on a body's cmd_vel is its controller.
+        let graph_sub = {
+            let (controllers, rejects) = (controllers.clone(), rejects.clone());
+            session
+                .liveliness()
+                .declare_subscriber(format!("@ros2_lv/{}/**", args.domain))
+                .history(true)
+                .callback(move |s: Sample| {
+                    let token = s.key_expr().as_str();
+                    let e = match Entity::parse(token) {
+                        Ok(e) => e,
+                        Err(e) => return rejects.reject("ros2_graph", e.kind(), &e),
+                    };
+                    let Some(t) = e.topic.filter(|_| e.kind == EntityKind::Publisher) else {
+                        return;
+                    };
+                    if let Some(&id) = by_cmd_topic.get(&t.name) {
+                        let mut c = lock(&controllers);
+                        let set = c.entry(id).or_default();
+                        match s.kind() {
+                            SampleKind::Put => set.insert(token.to_owned()),
+                            SampleKind::Delete => set.remove(token),
+                        };
+                    }
+                })
+                .await
+                .map_err(zerr)
+                .context("watching the ROS graph")?
+        };
+        let broadcasts: Arc<Mutex<BTreeMap<u32, (Broadcast, f64)>>> = Arc::default();
+        let field_sub = {
+            let (keys, broadcasts, rejects, ids) = (keys.clone(), broadcasts.clone(), rejects, ids);
+            session
+                .declare_subscriber(keys.all_field())
+                .callback(move |s: Sample| {
+                    match field_of(&keys, &ids, s.key_expr().as_str(), s.payload()) {
+                        Ok(b) => {
+                            let mut m = lock(&broadcasts);
+                            // The newest by its sender's clock: a reordered older one is not adopted.
+                            if m.get(&b.id).is_none_or(|(_, t)| b.time >= *t) {
+                                m.insert(b.id, (b.broadcast, b.time));
+                            }
+                        }
+                        Err((kind, why)) => rejects.reject("field", kind, &why),
+                    }
+                })
+                .await
+                .map_err(zerr)
+                .context("subscribing to the field broadcasts")?
+        };
+        info!(
+            bodies = bases.len(),
+            domain = args.domain,
+            first = %args.namespace_of(*bases.keys().next().unwrap_or(&0))?,
+            "serving the bodies as ROS 2 robots (odom, scan, tf, cmd_vel)"
+        );
+        Ok(Ros2Served {
+            bases,
+            commands,
+            broadcasts,
+            controllers,
+            _field_sub: field_sub,
+            _graph_sub: graph_sub,
+            _tokens: tokens,
+            dt: sim.dt(),
+        })
+    }
+
+    /// Bodies without a cmd_vel publisher in the ROS graph.
+    fn uncontrolled(&self) -> Vec<u32> {
+        let c = lock(&self.controllers);
+        self.bases
+            .keys()
+            .copied()
+            .filter(|id| c.get(id).is_none_or(BTreeSet::is_empty))
+            .collect()
+    }
+
+    /// Each body's output for `tick`: its last command if it came within [`WATCHDOG`],
+    /// else zero (the base stops), and its robot's latest broadcast for the statistics.
+    /// Returns the outputs and how many commands were fresh.
+    fn outputs(&self, tick: u64, now: Instant) -> (Vec<RobotOutput>, u64) {
+        let commands = lock(&self.commands);
+        let broadcasts = lock(&self.broadcasts);
+        let mut fresh = 0;
+        let outputs = self
+            .bases
+            .keys()
+            .map(|&id| {
+                let wheels = match commands.get(&id) {
+                    Some((w, at)) if now.saturating_duration_since(*at) <= WATCHDOG => {
+                        fresh += 1;
+                        *w
+                    }
+                    _ => Wheels::default(),
+                };
+                // No broadcast heard: one the radio does not carry (R_c = 0) and the
+                // statistics skip, so the body keeps the scenario's R_c there.
+                let broadcast = broadcasts.get(&id).map_or_else(unheard, |(b, _)| *b);
+                let mut o = RobotOutput::new(id, tick, [0.0, 0.0], broadcast);
+                o.wheels = Some(wheels);
+                o
+            })
+            .collect();
+        (outputs, fresh)
+    }
+
+    /// Publish every body's odometry, scan and transform of the current tick.
+    async fn publish(&mut self, readings: &[BodyReading], reach: f64, rejects: &RejectLog) {
+        let now = unix_now();
+        let header = |frame: &str| Header {
+            stamp: stamp(now),
+            frame_id: frame.into(),
+        };
+        for r in readings {
+            let Some(base) = self.bases.get_mut(&r.id) else {
+                continue;
+            };
+            let rotation = Quaternion::from_yaw(r.heading);
+            let odom = Odometry {
+                header: header("odom"),
+                child_frame_id: "base_link".into(),
+                pose: PoseWithCovariance {
+                    pose: Pose {
+                        position: Point {
+                            x: r.position[0],
+                            y: r.position[1],
+                            z: 0.0,
+                        },
+                        orientation: rotation,
+                    },
+                    ..Default::default()
+                },
+                twist: TwistWithCovariance {
+                    twist: fluidswarm_ros2::twist(r.wheels.v, r.wheels.omega),
+                    ..Default::default()
+                },
+            };
+            base.odom
+                .put(fluidswarm_ros2::encode(&odom), now, rejects)
+                .await;
+            let beams = r.ranges.len().max(1) as f64;
+            let inc = std::f64::consts::TAU / beams;
+            let scan = LaserScan {
+                // The laser sits at the base's origin, beam 0 forward.
+                header: header("base_link"),
+                angle_min: 0.0,
+                angle_max: (inc * (beams - 1.0)) as f32,
+                angle_increment: inc as f32,
+                time_increment: 0.0,
+                scan_time: self.dt as f32,
+                range_min: 0.0,
+                range_max: reach as f32,
+                ranges: r.ranges.iter().map(|&x| x as f32).collect(),
+                intensities: Vec::new(),
+            };
+            base.scan
+                .put(fluidswarm_ros2::encode(&scan), now, rejects)
+                .await;
+            let tf = TFMessage {
+                transforms: vec![TransformStamped {
+                    header: header("odom"),
+                    child_frame_id: "base_link".into(),
+                    transform: Transform {
+                        translation: Vector3 {
+                            x: r.position[0],
+                            y: r.position[1],
+                            z: 0.0,
+                        },
+                        rotation,
+                    },
+                }],
+            };
+            base.tf
+                .put(fluidswarm_ros2::encode(&tf), now, rejects)
+                .await;
+        }
+    }
+}
+
+impl<'s> World<'s> {
+    /// Give every robot of the scenario its body at its start position (`--ros2`: the
+    /// bodies are the world's, whoever drives them).
+    pub(crate) fn place_all(&mut self) -> anyhow::Result<()> {
+        let spawns = self.scenario.spawn_positions();
+        for (id, p) in (0..self.scenario.robots.count).zip(spawns) {
+            self.sim
+                .add_robot(id, p)
+                .map_err(|e| anyhow!("placing robot {id}: {e}"))?;
+        }
+        Ok(())
+    }
+
+    /// Publish the bodies' ROS 2 topics of the current tick.
+    pub(crate) async fn publish_ros2(&mut self) {
+        let Some(r) = self.ros2.as_mut() else {
+            return;
+        };
+        let readings = self.sim.readings();
+        r.publish(&readings, self.sim.laser_reach(), &self.rejects)
+            .await;
+    }
+
+    /// The ROS 2 outputs in force at this tick (see [`Ros2Served::outputs`]).
+    pub(crate) fn ros2_outputs(&mut self) -> Vec<RobotOutput> {
+        let Some(r) = self.ros2.as_ref() else {
+            return Vec::new();
+        };
+        let (outputs, fresh) = r.outputs(self.sim.tick(), Instant::now());
+        self.answers_on_time += fresh;
+        outputs
+    }
+
+    /// Before the first tick: publish the bodies' topics every Δt until every body has a
+    /// controller in the ROS graph, or the join timeout passes.
+    pub(crate) async fn join_ros2(&mut self) {
+        let period = Duration::from_secs_f64(self.scenario.dt);
+        let deadline = tokio::time::Instant::now()
+            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
+        info!("waiting for robots: a cmd_vel publisher on every body");
+        loop {
+            let missing = self
+                .ros2
+                .as_ref()
+                .map(Ros2Served::uncontrolled)
+                .unwrap_or_default();
+            if missing.is_empty() {
+                break;
+            }
+            if tokio::time::Instant::now() >= deadline {
+                warn!(
+                    missing = ?missing,
+                    "join timeout: {} of {} bodies have no controller",
+                    missing.len(),
+                    self.sim.robot_count()
+                );
+                self.irreproducible(format!("{} bodies had no controller", missing.len()));
+                break;
+            }
+            self.publish_ros2().await;
+            tokio::select! {
+                _ = self.shutdown.recv() => return,
+                _ = tokio::time::sleep(period) => {}
+            }
+            // Drain the native subscribers meanwhile (tokens of the field robots).
+            let mut ignored = Vec::new();
+            self.drain(&mut ignored).await;
+        }
+        info!("every body has a controller: starting");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn args(ns: &str) -> Ros2Args {
+        Ros2Args {
+            ros2: true,
+            domain: 0,
+            namespace: ns.into(),
+            twist_stamped: false,
+        }
+    }
+
+    #[test]
+    fn each_body_gets_its_own_namespace() {
+        assert_eq!(
+            args("/robot_{id}").namespace_of(3).ok().as_deref(),
+            Some("/robot_3")
+        );
+        assert_eq!(
+            args("tb3_{id}/").namespace_of(0).ok().as_deref(),
+            Some("/tb3_0")
+        );
+        assert_eq!(
+            args("/a/r{id}").namespace_of(12).ok().as_deref(),
+            Some("/a/r12")
+        );
+        for bad in ["/robot", "/r {id}", "/r//{id}", "/r*{id}"] {
+            assert!(args(bad).namespace_of(1).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_command_is_v_and_omega_of_a_valid_twist_only() {
+        let t = fluidswarm_ros2::twist(0.3, -0.5);
+        let w = wheels_of(&fluidswarm_ros2::encode(&t), false).expect("valid");
+        assert_eq!(
+            w,
+            Wheels {
+                v: 0.3,
+                omega: -0.5
+            }
+        );
+        let mut bad = t;
+        bad.linear.x = f64::NAN;
+        assert!(wheels_of(&fluidswarm_ros2::encode(&bad), false).is_err());
+        assert!(wheels_of(&[0, 1, 0, 0, 9], false).is_err());
+        // A Twist where a TwistStamped is expected is refused, not misread.
+        assert!(wheels_of(&fluidswarm_ros2::encode(&t), true).is_err());
+    }
+
+    #[test]
+    fn a_field_broadcast_is_taken_only_from_a_body_its_key_names() {
+        let keys = Keys::new("r").expect("valid");
+        let bodies: BTreeSet<u32> = [0, 1].into();
+        let b = |id| {
+            ZBytes::from(fluidswarm_protocol::encode(&FieldBroadcast::new(
+                id,
+                1.0,
+                [0.0, 0.0],
+                [0.0, 0.0],
+                Broadcast {
+                    comm_radius: 2.0,
+                    mass: 1.0,
+                    smoothing_length: 1.0,
+                    ..unheard()
+                },
+            )))
+        };
+        let got = field_of(&keys, &bodies, &keys.robot_field(1), &b(1));
+        assert_eq!(got.map(|f| f.id), Ok(1));
+        let kind = |key: &str, p: &ZBytes| {
+            field_of(&keys, &bodies, key, p)
+                .map(|_| ())
+                .map_err(|e| e.0)
+        };
+        assert_eq!(kind(&keys.robot_field(1), &b(0)), Err("id"));
+        assert_eq!(kind(&keys.robot_field(7), &b(7)), Err("unknown"));
+        assert_eq!(kind("fluidswarm/r/robot/x/field", &b(0)), Err("key"));
+        assert_eq!(
+            kind(&keys.robot_field(0), &ZBytes::from(vec![1u8])),
+            Err("version")
+        );
+    }
+
+    #[test]
+    fn point_bodies_lockstep_and_resume_are_refused_with_the_reason() {
+        let text = |extra: &str| {
+            format!(
+                "name = \"t\"\nduration = 1.0\ndt = 0.05\nclock = \"realtime\"\n\
+                 [world]\nbounds = [0.0, 0.0, 10.0, 10.0]\n\
+                 [robots]\ncount = 2\nplacement = {{ kind = \"list\", points = [[1.0, 1.0], [2.0, 2.0]] }}\n{extra}"
+            )
+        };
+        let s = |extra: &str| {
+            Scenario::from_toml_str(&text(extra), std::path::Path::new("."), "test", &[])
+                .expect("valid")
+        };
+        let ok = s("model = \"unicycle\"\n");
+        assert!(check_scenario(&ok, false).is_ok());
+        let e = check_scenario(&s(""), false)
+            .expect_err("points")
+            .to_string();
+        assert!(e.contains("robot 0 is a point"), "{e}");
+        assert!(check_scenario(&ok, true).is_err());
+        let mut lock = ok.clone();
+        lock.clock = ClockMode::Lockstep;
+        assert!(check_scenario(&lock, false)
+            .expect_err("lockstep")
+            .to_string()
+            .contains("real time"));
+    }
+}
