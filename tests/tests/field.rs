@@ -310,10 +310,23 @@ const FIG16_ROBOTS: u32 = 20;
 /// --ros2-namespace`: a robot is granted its own base's ROS 2 keys only); waits for the
 /// world to end the run and every node to leave.
 fn ros2_run(scenario: &std::path::Path, dir: &std::path::Path) {
+    ros2_run_with(scenario, dir, FIG16_ROBOTS, &FIG16_SETS, &[], &[]);
+}
+
+/// [`ros2_run`] of `robots` bodies with `sets`, world-sim's and every robot-node's
+/// extra flags.
+fn ros2_run_with(
+    scenario: &std::path::Path,
+    dir: &std::path::Path,
+    robots: u32,
+    sets: &[&str],
+    world_flags: &[&str],
+    node_flags: &[&str],
+) {
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let run = format!("ros2world{}", std::process::id());
-    let sets: Vec<String> = FIG16_SETS
+    let sets: Vec<String> = sets
         .iter()
         .flat_map(|s| ["--set".to_string(), s.to_string()])
         .collect();
@@ -347,6 +360,7 @@ fn ros2_run(scenario: &std::path::Path, dir: &std::path::Path) {
         "--zenoh-config".into(),
         access.join("hub.json5").display().to_string(),
     ];
+    world.extend(world_flags.iter().map(|f| f.to_string()));
     world.extend(sets.iter().cloned());
     procs.spawn(
         "world-sim",
@@ -355,7 +369,7 @@ fn ros2_run(scenario: &std::path::Path, dir: &std::path::Path) {
         &dir.join("world-sim.log"),
     );
     procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
-    for id in 0..FIG16_ROBOTS {
+    for id in 0..robots {
         let mut args = vec![
             "--id".to_string(),
             id.to_string(),
@@ -375,6 +389,7 @@ fn ros2_run(scenario: &std::path::Path, dir: &std::path::Path) {
                 .to_string(),
         ];
         args.extend(sets.iter().cloned());
+        args.extend(node_flags.iter().map(|f| f.to_string()));
         procs.spawn(
             &format!("robot-{id}"),
             &bin("robot-node"),
@@ -456,4 +471,58 @@ fn a_swarm_on_ros2_topics_spreads_as_the_native_one_does() {
         "coverage ratio {}",
         rc / nc
     );
+}
+
+#[test]
+fn stamped_commands_and_localiser_poses_drive_the_bodies_and_a_type_mismatch_does_not() {
+    let _serial = serial();
+    let scenario = workspace().join("launch/scenarios/fig16-spread-rd1.6-unicycle.toml");
+    let dir = scratch("ros2-flags");
+    let sets = [
+        "clock=\"realtime\"",
+        "duration=4",
+        "robots.count=4",
+        "join_timeout_s=3",
+    ];
+    let stamped = dir.join("stamped");
+    std::fs::create_dir_all(&stamped).expect("dir");
+    ros2_run_with(
+        &scenario,
+        &stamped,
+        4,
+        &sets,
+        &["--ros2-twist-stamped"],
+        &["--twist-stamped", "--pose-topic"],
+    );
+    let s = summary(&stamped.join("run"));
+    let ticks = s["ticks"].as_u64().expect("ticks");
+    let fresh = s["answers_on_time"].as_u64().expect("answers");
+    assert!(
+        fresh > ticks * 4 * 8 / 10,
+        "{fresh} fresh commands over {ticks} ticks"
+    );
+    let (a, b) = first_last(&stamped, "nearest_spacing");
+    assert!(b > a + 0.2, "the gas did not spread: {a} → {b}");
+    // A node driving from poses takes v and ω by difference: it logs no stale pose.
+    let log = std::fs::read_to_string(stamped.join("robot-0.log")).unwrap_or_default();
+    assert!(log.contains("inputs ready"), "{}", tail(&log, 20));
+
+    // Control: the world reads Twist, the nodes send TwistStamped (another key). No body
+    // has a controller of its type, the world starts after the join timeout, and
+    // nothing moves.
+    let mismatch = dir.join("mismatch");
+    std::fs::create_dir_all(&mismatch).expect("dir");
+    ros2_run_with(&scenario, &mismatch, 4, &sets, &[], &["--twist-stamped"]);
+    let s = summary(&mismatch.join("run"));
+    assert_eq!(s["answers_on_time"], 0, "{s}");
+    let why = s["irreproducible"].to_string();
+    assert!(why.contains("4 bodies had no controller"), "{why}");
+    let log = std::fs::read_to_string(mismatch.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        !log.contains("every body has a controller"),
+        "{}",
+        tail(&log, 20)
+    );
+    let (a, b) = first_last(&mismatch, "nearest_spacing");
+    assert_eq!(a, b, "a body moved without a command");
 }

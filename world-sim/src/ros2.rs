@@ -8,6 +8,8 @@
 //!   heading out to the laser's reach, seeing walls, obstacles and the other bodies
 //!   ([`fluidswarm_world::Sim::readings`]), each tick;
 //! - `<ns>/tf` (tf2_msgs/TFMessage): odom → base_link, each tick;
+//! - `<ns>/pose` (geometry_msgs/PoseStamped): the same pose, as a localiser gives it
+//!   (`robot-node --pose-topic`), each tick;
 //! - `<ns>/cmd_vel` (geometry_msgs/Twist, or TwistStamped): the wheel command, held
 //!   until the next and dropped after [`WATCHDOG`] (the base stops, as the realtime
 //!   clock's motor watchdog stops a native body);
@@ -34,8 +36,8 @@ use fluidswarm_ros2::msg::{
     Vector3,
 };
 use fluidswarm_ros2::{
-    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, Qos,
-    Ros2Message, TFMessage, Time, TopicInfo, Twist, TwistStamped,
+    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, PoseStamped,
+    Qos, Ros2Message, TFMessage, Time, TopicInfo, Twist, TwistStamped,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::{BodyReading, Sim};
@@ -147,6 +149,7 @@ struct Base {
     odom: RosPub,
     scan: RosPub,
     tf: RosPub,
+    pose: RosPub,
     _cmd_vel: Subscriber<()>,
 }
 
@@ -273,7 +276,10 @@ impl Ros2Served {
             } else {
                 topic::<Twist>(q("cmd_vel"), Qos::keep_last(10))?
             };
-            by_cmd_topic.insert(cmd_topic.name.clone(), id);
+            by_cmd_topic.insert(
+                cmd_topic.name.clone(),
+                (id, cmd_topic.dds_type.clone(), cmd_topic.type_hash.clone()),
+            );
             let entities = [
                 (
                     EntityKind::Publisher,
@@ -287,20 +293,25 @@ impl Ros2Served {
                     EntityKind::Publisher,
                     topic::<TFMessage>(q("tf"), Qos::keep_last(100))?,
                 ),
+                (
+                    EntityKind::Publisher,
+                    topic::<PoseStamped>(q("pose"), Qos::keep_last(10))?,
+                ),
                 (EntityKind::Subscription, cmd_topic),
             ]
             .into_iter()
             .enumerate()
             .map(|(k, (kind, t))| Entity {
-                // Entity ids are unique within the session: the node's, then its four.
-                id: 1_000_000 + 4 * u64::from(id) + k as u64,
+                // Entity ids are unique within the session: the node's, then its five.
+                id: 1_000_000 + 5 * u64::from(id) + k as u64,
                 kind,
                 topic: Some(t),
                 ..node.clone()
             })
             .collect::<Vec<_>>();
             let mut pubs = Vec::new();
-            for e in &entities[..3] {
+            let (published, subscribed) = entities.split_at(4);
+            for e in published {
                 let key = e
                     .topic
                     .as_ref()
@@ -318,7 +329,7 @@ impl Ros2Served {
                     seq: 0,
                 });
             }
-            let cmd_key = entities[3]
+            let cmd_key = subscribed[0]
                 .topic
                 .as_ref()
                 .map(|t| t.key(args.domain))
@@ -357,8 +368,10 @@ impl Ros2Served {
                 );
             }
             let mut pubs = pubs.into_iter();
-            let (Some(odom), Some(scan), Some(tf)) = (pubs.next(), pubs.next(), pubs.next()) else {
-                bail!("three publishers were declared");
+            let (Some(odom), Some(scan), Some(tf), Some(pose)) =
+                (pubs.next(), pubs.next(), pubs.next(), pubs.next())
+            else {
+                bail!("four publishers were declared");
             };
             bases.insert(
                 id,
@@ -366,6 +379,7 @@ impl Ros2Served {
                     odom,
                     scan,
                     tf,
+                    pose,
                     _cmd_vel: cmd_vel,
                 },
             );
@@ -386,7 +400,12 @@ impl Ros2Served {
                     let Some(t) = e.topic.filter(|_| e.kind == EntityKind::Publisher) else {
                         return;
                     };
-                    if let Some(&id) = by_cmd_topic.get(&t.name) {
+                    // Only a publisher of the type this world reads: rmw_zenoh keys carry
+                    // the type, so a TwistStamped publisher never reaches a Twist reader.
+                    let read = by_cmd_topic
+                        .get(&t.name)
+                        .filter(|(_, ty, hash)| *ty == t.dds_type && *hash == t.type_hash);
+                    if let Some(&(id, _, _)) = read {
                         let mut c = lock(&controllers);
                         let set = c.entry(id).or_default();
                         match s.kind() {
@@ -438,7 +457,7 @@ impl Ros2Served {
         })
     }
 
-    /// Bodies without a cmd_vel publisher in the ROS graph.
+    /// Bodies without a cmd_vel publisher, of the type this world reads, in the ROS graph.
     fn uncontrolled(&self) -> Vec<u32> {
         let c = lock(&self.controllers);
         self.bases
@@ -546,6 +565,14 @@ impl Ros2Served {
             base.tf
                 .put(fluidswarm_ros2::encode(&tf), now, rejects)
                 .await;
+            // What a localiser (or motion capture) would give: `robot-node --pose-topic`.
+            let pose = PoseStamped {
+                header: header("odom"),
+                pose: odom.pose.pose,
+            };
+            base.pose
+                .put(fluidswarm_ros2::encode(&pose), now, rejects)
+                .await;
         }
     }
 }
@@ -597,12 +624,13 @@ impl<'s> World<'s> {
                 .map(Ros2Served::uncontrolled)
                 .unwrap_or_default();
             if missing.is_empty() {
-                break;
+                info!("every body has a controller: starting");
+                return;
             }
             if tokio::time::Instant::now() >= deadline {
                 warn!(
                     missing = ?missing,
-                    "join timeout: {} of {} bodies have no controller",
+                    "join timeout: {} of {} bodies have no controller; starting without",
                     missing.len(),
                     self.sim.robot_count()
                 );
@@ -618,7 +646,6 @@ impl<'s> World<'s> {
             let mut ignored = Vec::new();
             self.drain(&mut ignored).await;
         }
-        info!("every body has a controller: starting");
     }
 }
 
