@@ -526,3 +526,174 @@ fn stamped_commands_and_localiser_poses_drive_the_bodies_and_a_type_mismatch_doe
     let (a, b) = first_last(&mismatch, "nearest_spacing");
     assert_eq!(a, b, "a body moved without a command");
 }
+
+#[test]
+fn a_ros2_controller_nobody_here_wrote_drives_a_world_sim_body() {
+    let _serial = serial();
+    for (module, pip) in [
+        ("zenoh", "python3 -m pip install 'eclipse-zenoh==1.10.2'"),
+        ("rosbags", "python3 -m pip install 'rosbags==0.11.0'"),
+    ] {
+        assert!(
+            fluidswarm_tests::python_has(module),
+            "python3 cannot import {module}: {pip}"
+        );
+    }
+    let dir = scratch("ros2-controller");
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let scenario = workspace().join("tests/scenarios/ros2-world.toml");
+    let mut procs = Procs::default();
+    let world: Vec<String> = [
+        "--scenario",
+        &scenario.display().to_string(),
+        "--out",
+        &dir.join("run").display().to_string(),
+        "--run",
+        &format!("ros2ctl{}", std::process::id()),
+        "--listen",
+        &endpoint,
+        "--ros2",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    procs.spawn(
+        "world-sim",
+        &bin("world-sim"),
+        &world,
+        &dir.join("world-sim.log"),
+    );
+    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
+    let script = workspace().join("tests/python/ros2_controller.py");
+    procs.spawn(
+        "python",
+        std::path::Path::new("python3"),
+        &[
+            script.display().to_string(),
+            endpoint.clone(),
+            dir.display().to_string(),
+        ],
+        &dir.join("python.log"),
+    );
+    let status = procs.wait("python", Duration::from_secs(90));
+    let py_log = std::fs::read_to_string(dir.join("python.log")).unwrap_or_default();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "python: {status:?}\n{py_log}"
+    );
+    let world_status = procs.wait("world-sim", Duration::from_secs(60));
+    let log = std::fs::read_to_string(dir.join("world-sim.log")).unwrap_or_default();
+    assert!(
+        world_status.is_some_and(|s| s.success()),
+        "world-sim: {world_status:?}\n{}",
+        tail(&log, 30)
+    );
+    let r: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("result.json")).expect("result.json"),
+    )
+    .expect("result.json is JSON");
+    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+
+    // Odometry while the world waits: the start pose in the shared odom frame.
+    let b = &r["before"];
+    assert_eq!(
+        (f(&b["x"]), f(&b["y"]), f(&b["yaw"])),
+        (2.0, 5.0, 0.0),
+        "{b}"
+    );
+    assert_eq!(
+        (b["frame"].as_str(), b["child"].as_str()),
+        (Some("odom"), Some("base_link"))
+    );
+    // The scan: 36 beams from the heading out to 1.5 m; beam 0 meets robot 1's disc at
+    // 0.5 m; straight back (beam 18) the wall is 2 m away, past the reach: no return.
+    let s = &r["scan"];
+    assert_eq!(s["n"], 36, "{s}");
+    assert!((f(&s["range_max"]) - 1.5).abs() < 1e-6, "{s}");
+    assert!((f(&s["angle_increment"]) - std::f64::consts::TAU / 36.0).abs() < 1e-6);
+    assert_eq!(f(&s["angle_min"]), 0.0);
+    let ranges = s["ranges"].as_array().expect("ranges");
+    assert!((f(&ranges[0]) - 0.5).abs() < 1e-3, "beam 0: {}", ranges[0]);
+    assert!(ranges[18].is_null(), "beam 18: {}", ranges[18]);
+    // The graph: the node and its four publishers and one subscription, rmw_zenoh's form.
+    let tokens: Vec<Entity> = r["tokens"]
+        .as_array()
+        .expect("tokens")
+        .iter()
+        .filter_map(|t| Entity::parse(t.as_str()?).ok())
+        .collect();
+    let kinds = |k: EntityKind| tokens.iter().filter(|e| e.kind == k).count();
+    assert_eq!(
+        (
+            kinds(EntityKind::Node),
+            kinds(EntityKind::Publisher),
+            kinds(EntityKind::Subscription)
+        ),
+        (1, 4, 1),
+        "{}",
+        r["tokens"]
+    );
+    let sub = tokens
+        .iter()
+        .find(|e| e.kind == EntityKind::Subscription)
+        .and_then(|e| e.topic.clone())
+        .expect("the cmd_vel subscription");
+    assert_eq!(sub.name, "/robot_0/cmd_vel");
+    assert_eq!(
+        sub.type_hash,
+        fluidswarm_ros2::type_hash(Twist::TYPE_NAME).expect("hash")
+    );
+
+    // Zero until both bodies had a controller; then backward at 0.3 m/s for 2 s (within
+    // a_max = 1 m/s²: about 0.55 m), without turning.
+    let start = f(&r["start"]["x"]);
+    assert!(
+        (start - 2.0).abs() < 1e-9,
+        "moved before a command: {}",
+        r["start"]
+    );
+    let back = &r["back"];
+    assert!((f(&back["v"]) + 0.3).abs() < 1e-6, "{back}");
+    let moved = start - f(&back["x"]);
+    assert!((0.35..=0.65).contains(&moved), "backed {moved} m: {back}");
+    assert!(f(&back["yaw"]).abs() < 1e-9, "{back}");
+    // Turning in place at 1 rad/s for 1.5 s; tf and pose say the same pose.
+    let turn = &r["turn"];
+    assert!((f(&turn["omega"]) - 1.0).abs() < 1e-6, "{turn}");
+    assert!((1.0..=1.6).contains(&f(&turn["yaw"])), "{turn}");
+    for other in ["tf", "pose"] {
+        let o = &r[other];
+        assert!(
+            (f(&o["x"]) - f(&turn["x"])).abs() < 1e-6,
+            "{other}: {o} vs {turn}"
+        );
+        assert!(
+            (f(&o["yaw"]) - f(&turn["yaw"])).abs() < 0.15,
+            "{other}: {o} vs {turn}"
+        );
+    }
+    assert_eq!(r["tf"]["child"], "base_link");
+    // Silence: the watchdog stops the base; garbage and a NaN Twist change nothing.
+    for phase in ["silent", "bad"] {
+        let p = &r[phase];
+        assert_eq!((f(&p["v"]), f(&p["omega"])), (0.0, 0.0), "{phase}: {p}");
+    }
+    let rejected = summary(&dir.join("run"))["rejected"].to_string();
+    for kind in ["malformed", "invalid"] {
+        assert!(
+            rejected.contains("cmd_vel") && rejected.contains(kind),
+            "world-sim did not count a {kind} cmd_vel: {rejected}"
+        );
+    }
+    // Each odometry carries rmw_zenoh's attachment, its sequence numbers one apart.
+    let seqs: Vec<u64> = r["seqs"]["odom"]
+        .as_array()
+        .expect("seqs")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    assert!(seqs.len() > 50, "{} odometry messages", seqs.len());
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "{seqs:?}");
+    assert_eq!(r["seqs"]["odom_bad_attachments"], 0);
+}
