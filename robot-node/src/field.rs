@@ -194,10 +194,7 @@ impl CmdVel {
         let payload = if self.stamped {
             fluidswarm_ros2::encode(&TwistStamped {
                 header: Header {
-                    stamp: Time {
-                        sec: i32::try_from(now.as_secs()).unwrap_or(i32::MAX),
-                        nanosec: now.subsec_nanos(),
-                    },
+                    stamp: Time::from_unix(now),
                     frame_id: "base_link".into(),
                 },
                 twist,
@@ -205,11 +202,7 @@ impl CmdVel {
         } else {
             fluidswarm_ros2::encode(&twist)
         };
-        let attachment = Attachment {
-            sequence_number: self.seq,
-            source_timestamp: i64::try_from(now.as_nanos()).unwrap_or(i64::MAX),
-            source_gid: self.gid,
-        };
+        let attachment = Attachment::at(self.seq, now, self.gid);
         let put = self
             .publisher
             .put(payload)

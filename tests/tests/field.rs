@@ -49,10 +49,8 @@ fn logged_zid(log: &str) -> Option<String> {
     )
 }
 
-#[test]
-fn field_robots_drive_ros2_bases_on_rmw_zenoh() {
-    let _serial = serial();
-    // Fail, not skip: CI and this machine must have them.
+/// Fail, not skip: CI and this machine must have them (`.ci/run` installs them).
+fn require_python_packages() {
     for (module, pip) in [
         ("zenoh", "python3 -m pip install 'eclipse-zenoh==1.10.2'"),
         ("rosbags", "python3 -m pip install 'rosbags==0.11.0'"),
@@ -62,6 +60,12 @@ fn field_robots_drive_ros2_bases_on_rmw_zenoh() {
             "python3 cannot import {module}: {pip}"
         );
     }
+}
+
+#[test]
+fn field_robots_drive_ros2_bases_on_rmw_zenoh() {
+    let _serial = serial();
+    require_python_packages();
     // Build the binaries first: the script's phases run on its own clock.
     let robot_node = bin("robot-node");
     let dir = scratch("field");
@@ -530,15 +534,7 @@ fn stamped_commands_and_localiser_poses_drive_the_bodies_and_a_type_mismatch_doe
 #[test]
 fn a_ros2_controller_nobody_here_wrote_drives_a_world_sim_body() {
     let _serial = serial();
-    for (module, pip) in [
-        ("zenoh", "python3 -m pip install 'eclipse-zenoh==1.10.2'"),
-        ("rosbags", "python3 -m pip install 'rosbags==0.11.0'"),
-    ] {
-        assert!(
-            fluidswarm_tests::python_has(module),
-            "python3 cannot import {module}: {pip}"
-        );
-    }
+    require_python_packages();
     let dir = scratch("ros2-controller");
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");

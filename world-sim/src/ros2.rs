@@ -112,13 +112,6 @@ fn unix_now() -> Duration {
         .unwrap_or_default()
 }
 
-fn stamp(now: Duration) -> Time {
-    Time {
-        sec: i32::try_from(now.as_secs()).unwrap_or(i32::MAX),
-        nanosec: now.subsec_nanos(),
-    }
-}
-
 /// One topic this world publishes: the zenoh publisher, its gid and sequence number.
 struct RosPub {
     publisher: Publisher<'static>,
@@ -129,11 +122,7 @@ struct RosPub {
 impl RosPub {
     async fn put(&mut self, payload: Vec<u8>, now: Duration, rejects: &RejectLog) {
         self.seq += 1;
-        let a = Attachment {
-            sequence_number: self.seq,
-            source_timestamp: i64::try_from(now.as_nanos()).unwrap_or(i64::MAX),
-            source_gid: self.gid,
-        };
+        let a = Attachment::at(self.seq, now, self.gid);
         let put = self
             .publisher
             .put(payload)
@@ -500,7 +489,7 @@ impl Ros2Served {
     async fn publish(&mut self, readings: &[BodyReading], reach: f64, rejects: &RejectLog) {
         let now = unix_now();
         let header = |frame: &str| Header {
-            stamp: stamp(now),
+            stamp: Time::from_unix(now),
             frame_id: frame.into(),
         };
         for r in readings {

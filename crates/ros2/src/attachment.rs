@@ -30,6 +30,16 @@ pub struct Attachment {
 }
 
 impl Attachment {
+    /// The attachment of publication `sequence_number` of the publisher `gid`, stamped
+    /// `since_epoch` (its system time; a time past 2262 saturates).
+    pub fn at(sequence_number: i64, since_epoch: std::time::Duration, gid: [u8; 16]) -> Attachment {
+        Attachment {
+            sequence_number,
+            source_timestamp: i64::try_from(since_epoch.as_nanos()).unwrap_or(i64::MAX),
+            source_gid: gid,
+        }
+    }
+
     /// The bytes rmw_zenoh writes.
     pub fn encode(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(ATTACHMENT_LEN);
@@ -108,6 +118,21 @@ mod tests {
         assert_eq!(b[17], 0xa0);
         assert_eq!(b[32], 0xaf);
         assert_eq!(Attachment::decode(&b), Ok(sample()));
+    }
+
+    #[test]
+    fn a_stamp_is_nanoseconds_since_the_epoch_and_saturates() {
+        use std::time::Duration;
+        let a = Attachment::at(3, Duration::new(1_700_000_000, 25), [9; 16]);
+        assert_eq!(a.source_timestamp, 1_700_000_000_000_000_025);
+        assert_eq!((a.sequence_number, a.source_gid), (3, [9; 16]));
+        assert_eq!(
+            Attachment::at(1, Duration::MAX, [0; 16]).source_timestamp,
+            i64::MAX
+        );
+        let t = crate::Time::from_unix(Duration::new(1_700_000_000, 25));
+        assert_eq!((t.sec, t.nanosec), (1_700_000_000, 25));
+        assert_eq!(crate::Time::from_unix(Duration::MAX).sec, i32::MAX);
     }
 
     #[test]

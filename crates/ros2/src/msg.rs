@@ -41,6 +41,15 @@ pub struct Time {
 }
 
 impl Time {
+    /// The stamp of `since_epoch` (system time; seconds past 2038 saturate, as an i32
+    /// `sec` must).
+    pub fn from_unix(since_epoch: std::time::Duration) -> Time {
+        Time {
+            sec: i32::try_from(since_epoch.as_secs()).unwrap_or(i32::MAX),
+            nanosec: since_epoch.subsec_nanos(),
+        }
+    }
+
     fn validate(&self) -> Result<(), Ros2Error> {
         check(self.nanosec < 1_000_000_000, || {
             format!("stamp.nanosec {} is not below 1e9", self.nanosec)
