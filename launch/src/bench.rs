@@ -11,6 +11,8 @@
 //!   client and waits for every reply, round after round.
 //! - **lockstep** — ticks per second of `swarm-launch run` in lockstep, and where
 //!   world-sim's time goes per tick.
+//! - **in-process** — the oracle's tick at 1 000–50 000 robots on one thread and on
+//!   every core, and a region border's exchange (`bench_inprocess`).
 //!
 //! Ping and pong are sized from the bench scenario itself: the mean `encode()` length of
 //! its first frames, and of the robots' answers to them.
@@ -35,7 +37,13 @@ use crate::supervisor::{clock_ticks_per_second, proc_usage, spawn, Children};
 use world_sim::{Summary, TickTime};
 
 /// Every part of the bench, in the order it runs.
-pub const PARTS: [&str; 4] = ["echo", "realtime", "echo-lockstep", "lockstep"];
+pub const PARTS: [&str; 5] = [
+    "echo",
+    "realtime",
+    "echo-lockstep",
+    "lockstep",
+    "in-process",
+];
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
@@ -55,6 +63,13 @@ pub struct BenchArgs {
     /// Ticks of each lockstep measurement.
     #[arg(long, default_value_t = 600)]
     pub lockstep_ticks: u64,
+    /// Robot counts for the in-process series (the oracle's tick, no bus), each on one
+    /// thread and on every core.
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000,50000")]
+    pub in_process: Vec<u32>,
+    /// Ticks of each in-process measurement.
+    #[arg(long, default_value_t = 40)]
+    pub in_process_ticks: u64,
     /// Only these parts (echo, realtime, echo-lockstep, lockstep); default all.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
@@ -173,6 +188,8 @@ pub struct BenchReport {
     pub realtime: Vec<ScaleRow>,
     pub echo_lockstep: Vec<LockstepRow>,
     pub lockstep: Vec<LockstepRow>,
+    pub in_process: Vec<crate::bench_inprocess::InProcessRow>,
+    pub border: Option<crate::bench_inprocess::BorderRow>,
 }
 
 impl BenchReport {
@@ -497,20 +514,33 @@ fn pct(part: u64, whole: u64) -> f64 {
 
 /// The bench scenario for `n` robots: a gas in an open arena, R_c = 2.4 m, spacing 1.2 m
 /// (8–12 neighbours at the start, fewer as it spreads).
-fn bench_scenario(dir: &Path, n: u32, clock: &str, duration: f64) -> anyhow::Result<PathBuf> {
-    let side = ((n as f64).sqrt().ceil() * 1.2 + 10.0).max(20.0);
+pub(crate) fn bench_scenario(
+    dir: &Path,
+    n: u32,
+    clock: &str,
+    duration: f64,
+) -> anyhow::Result<PathBuf> {
+    let side = bench_side(n);
     let text = format!(
         "name = \"bench-{clock}-{n}\"\nduration = {duration}\ndt = 0.05\nseed = 1\n\
          clock = \"{clock}\"\nmetrics_every = 1.0\nlockstep_timeout_ms = 30000\n\
          join_timeout_s = 300.0\n\n[world]\nbounds = [0.0, 0.0, {side}, {side}]\n\n\
          [robots]\ncount = {n}\nplacement = {{ kind = \"block\", center = [{c}, {c}], spacing = 1.2 }}\n\n\
          [fluid]\ncommunication_radius = 2.4\ndeployment_radius = 1.6\ngas_constant = 0.5\n",
-        c = side / 2.0
+        c = side / 2.0,
+        // A scenario file holds at most MAX_ROBOTS; the in-process bench places more
+        // bodies itself (bench_inprocess::populate) in the same block.
+        n = n.min(fluidswarm_scenario::MAX_ROBOTS)
     );
     std::fs::create_dir_all(dir)?;
     let path = dir.join(format!("bench-{clock}-{n}.toml"));
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
+}
+
+/// Side of the bench world for `n` robots [m]: their 1.2 m block and 5 m around it.
+pub(crate) fn bench_side(n: u32) -> f64 {
+    ((n as f64).sqrt().ceil() * 1.2 + 10.0).max(20.0)
 }
 
 /// Ticks the probe runs before measuring: the first frames carry no neighbours (nothing
@@ -752,9 +782,16 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
             bail!("--only {part}: the parts are {}", PARTS.join(", "));
         }
     }
-    // The runs need these next to swarm-launch (or in --bin-dir): say so before starting.
-    for bin in ["world-sim", "robot-node", "ccl-operator"] {
-        crate::setup::find_binary(&args.bin_dir, bin)?;
+    // The bus runs need these next to swarm-launch (or in --bin-dir): say so before
+    // starting. The in-process part runs in this process.
+    let bus_parts = PARTS.iter().filter(|p| **p != "in-process");
+    if bus_parts
+        .clone()
+        .any(|p| args.only.is_empty() || args.only.iter().any(|o| o == p))
+    {
+        for bin in ["world-sim", "robot-node", "ccl-operator"] {
+            crate::setup::find_binary(&args.bin_dir, bin)?;
+        }
     }
     std::fs::create_dir_all(&args.out)?;
     let want = |part: &str| args.only.is_empty() || args.only.iter().any(|p| p == part);
@@ -829,11 +866,47 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
             }
         }
     }
+    if want("in-process") && !shutdown.is_triggered() {
+        in_process(&args, &mut report)?;
+    }
     let path = args.out.join("bench.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", markdown(&report, args.on_time_floor));
     Ok(report)
+}
+
+/// The in-process series: each size on one thread, then on every core; the border
+/// exchange at the largest size.
+fn in_process(args: &BenchArgs, report: &mut BenchReport) -> anyhow::Result<()> {
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    let dir = args.out.join("in-process");
+    for &n in &args.in_process {
+        let scenario = bench_scenario(&dir, n, "lockstep", 3600.0)?;
+        let mut threads = vec![1];
+        if cores > 1 {
+            threads.push(cores);
+        }
+        for t in threads {
+            let row =
+                crate::bench_inprocess::in_process_size(&scenario, n, args.in_process_ticks, t)?;
+            eprintln!(
+                "   in-process {n:>5} on {t} thread(s): {:.1} ticks/s (frames {:.2}, brains {:.2}, apply {:.2}, statistics {:.2} ms a tick)",
+                row.ticks_per_second, row.frames_ms, row.brains_ms, row.apply_ms, row.metrics_ms
+            );
+            report.in_process.push(row);
+        }
+    }
+    if let Some(&n) = args.in_process.iter().max() {
+        let scenario = bench_scenario(&dir, n, "lockstep", 3600.0)?;
+        let b = crate::bench_inprocess::border_exchange(&scenario, n, 3)?;
+        eprintln!(
+            "  border {n}: {} bodies in a {:.2} m halo, {} bytes; select {:.0} µs, encode {:.0} µs, decode {:.0} µs",
+            b.bodies, b.halo_m, b.bytes, b.select_us, b.encode_us, b.decode_us
+        );
+        report.border = Some(b);
+    }
+    Ok(())
 }
 
 /// The report as Markdown tables (docs/performance.md).
@@ -899,6 +972,34 @@ pub fn markdown(r: &BenchReport, floor: f64) -> String {
             "| {n} | {} | {} | {ratio} | {breakdown} |\n",
             f(bare),
             f(robots)
+        ));
+    }
+    if !r.in_process.is_empty() {
+        s.push_str("\n| in-process robots | threads | ticks/s | ÷ one thread | frames / brains / apply / statistics [ms per tick] |\n");
+        s.push_str("| ---: | ---: | ---: | ---: | ---: |\n");
+        for row in &r.in_process {
+            let one = r
+                .in_process
+                .iter()
+                .find(|x| x.robots == row.robots && x.threads == 1)
+                .map_or(f64::NAN, |x| x.ticks_per_second);
+            s.push_str(&format!(
+                "| {} | {} | {:.1} | {:.2} | {:.2} / {:.2} / {:.2} / {:.2} |\n",
+                row.robots,
+                row.threads,
+                row.ticks_per_second,
+                row.ticks_per_second / one,
+                row.frames_ms,
+                row.brains_ms,
+                row.apply_ms,
+                row.metrics_ms
+            ));
+        }
+    }
+    if let Some(b) = &r.border {
+        s.push_str(&format!(
+            "\nRegion border at {} robots: {} bodies in a {:.2} m halo, {} bytes; select {:.0} µs, encode {:.0} µs, decode {:.0} µs\n",
+            b.robots, b.bodies, b.halo_m, b.bytes, b.select_us, b.encode_us, b.decode_us
         ));
     }
     s

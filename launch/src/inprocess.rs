@@ -8,6 +8,10 @@
 //! the set its brain ran in a tick whenever that changed, logged after the tick, where a
 //! bus run logs the robot's `Applied` report at the first tick after it came: the same
 //! sets, at the same or a later tick.
+//!
+//! A tick's brains, like the world's frames and moves, run in parallel on rayon's pool
+//! (`RAYON_NUM_THREADS` threads, default one per core); the run directory is byte for
+//! byte the same for any number of threads.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -15,10 +19,15 @@ use std::time::Instant;
 
 use anyhow::{anyhow, bail};
 use ccl_operator::rounds::{Ccl, CclState};
+use fluidswarm_protocol::{RobotOutput, SensorFrame};
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
+use rayon::prelude::*;
 use robot_node::Brain;
 use world_sim::{Recorder, Summary};
+
+/// Brains run per parallel task at least (fewer cost more to hand out than to run).
+const BRAINS_PER_TASK: usize = 16;
 
 /// What the oracle cannot run, or `Ok`.
 pub fn supported(scenario: &Scenario) -> anyhow::Result<()> {
@@ -94,17 +103,32 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
         recorder.record_params(&sim, stamp)?;
         recorder.record_links(&sim, &fluidswarm_record::from_sim::heard(&frames))?;
         frames_sent += frames.len() as u64;
-        let mut outputs = Vec::with_capacity(frames.len());
+        // Every brain sees only its own frame: they run in parallel, and the outputs
+        // (and the first refusal, by id) come back in id order, as one thread gives them.
+        let mut pairs: Vec<(&mut SensorFrame, &mut Brain)> = Vec::with_capacity(frames.len());
+        let mut by_id = brains.iter_mut().peekable();
         for f in &mut frames {
             f.params = Some(stamp);
-            let Some(b) = brains.get_mut(&f.id) else {
-                continue;
-            };
-            if b.needs(f).is_some() {
-                b.apply_params(&set)
-                    .map_err(|e| anyhow!("robot {} refused the CCL's set {stamp}: {e}", f.id))?;
+            while by_id.next_if(|(id, _)| **id < f.id).is_some() {}
+            if let Some((_, b)) = by_id.next_if(|(id, _)| **id == f.id) {
+                pairs.push((f, b));
             }
-            outputs.extend(b.on_frame(f));
+        }
+        let answered: Vec<anyhow::Result<Option<RobotOutput>>> = pairs
+            .into_par_iter()
+            .with_min_len(BRAINS_PER_TASK)
+            .map(|(f, b)| {
+                if b.needs(f).is_some() {
+                    b.apply_params(&set).map_err(|e| {
+                        anyhow!("robot {} refused the CCL's set {stamp}: {e}", f.id)
+                    })?;
+                }
+                Ok(b.on_frame(f))
+            })
+            .collect();
+        let mut outputs = Vec::with_capacity(answered.len());
+        for a in answered {
+            outputs.extend(a?);
         }
         answers += outputs.len() as u64;
         sim.apply(&outputs);
@@ -151,4 +175,55 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
         tick_time: None,
     };
     recorder.finish(summary, &sim)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The oracle of `scenario` on a pool of `threads`, into `dir`.
+    fn run_on(threads: usize, scenario: &Scenario, dir: &Path) {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        pool.install(|| {
+            assert_eq!(rayon::current_num_threads(), threads);
+            run(scenario, "par", dir, false).expect("oracle run");
+        });
+    }
+
+    #[test]
+    fn any_number_of_threads_writes_the_one_thread_run_byte_for_byte() {
+        // 300 robots: several tiles of bodies (64) and brains (16) per tick; a lossy,
+        // noisy radio and the CCL, so every draw and every round is in the comparison
+        // (metrics.csv counts the deliveries and losses).
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/fig16-spread-rd1.6.toml");
+        let sets = [
+            "robots.count=300",
+            "duration=1",
+            "world.bounds=[0.0, 0.0, 60.0, 60.0]",
+            "robots.placement={ kind = \"block\", center = [30.0, 30.0], spacing = 0.4 }",
+            "radio.loss=0.2",
+            "radio.noise_std=0.02",
+        ]
+        .map(String::from);
+        let scenario = Scenario::load(&path, &sets).expect("scenario");
+        let tmp = tempfile::tempdir().expect("tmp");
+        let one = tmp.path().join("one");
+        run_on(1, &scenario, &one);
+        let poses = std::fs::read_to_string(one.join("poses.csv")).expect("poses");
+        // 300 robots × 21 rows (t = 0 … 1 s) and a header.
+        assert_eq!(poses.lines().count(), 300 * 21 + 1);
+        for threads in [2, 5] {
+            let many = tmp.path().join(format!("t{threads}"));
+            run_on(threads, &scenario, &many);
+            for f in ["poses.csv", "metrics.csv"] {
+                let (a, b) = (one.join(f), many.join(f));
+                let a = std::fs::read(&a).unwrap_or_else(|e| panic!("{f}: {e}"));
+                let b = std::fs::read(&b).unwrap_or_else(|e| panic!("{f}: {e}"));
+                assert!(a == b, "{f} differs with {threads} threads");
+            }
+        }
+    }
 }

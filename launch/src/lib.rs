@@ -24,6 +24,7 @@ pub mod access;
 pub mod animate;
 pub mod batch;
 pub mod bench;
+pub mod bench_inprocess;
 pub mod experiments;
 pub mod faults;
 pub mod host_agent;

@@ -1,5 +1,11 @@
 //! `swarm-launch`: thin wiring around the library.
 
+// The oracle's tick runs on several threads (rayon): with glibc's allocator its small
+// allocations waited on arena locks, and two threads ran slower than one
+// (docs/performance.md, "Ten thousand robots in one process").
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::future::Future;
 use std::process::ExitCode;
 

@@ -1,5 +1,10 @@
 //! `world-sim`: thin wiring around the library.
 
+// The tick's frames and moves run on several threads (rayon); glibc's allocator makes
+// their small allocations wait on each other's arena locks.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use clap::Parser;
 use fluidswarm_bus::{init_tracing, Shutdown};
 use world_sim::WorldArgs;

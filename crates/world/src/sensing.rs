@@ -25,14 +25,33 @@ pub fn ray_bearing(k: u32, rays: u32) -> f64 {
 /// The obstacle points robot at `p` senses within `radius`, one per ray that hits, in ray
 /// order. Only the shapes whose box meets the sensing disc's box are tried.
 pub fn sense(occ: &Occupancy, p: [f64; 2], radius: f64, rays: u32) -> Vec<ObstaclePoint> {
-    if !(radius.is_finite() && radius > 0.0) || rays == 0 {
+    sense_fan(occ, p, radius, &fan(rays))
+}
+
+/// The fan's rays: (bearing, unit vector) of each, in ray order. The same for every robot
+/// and tick, so a world computes it once.
+pub fn fan(rays: u32) -> Vec<(f64, [f64; 2])> {
+    (0..rays)
+        .map(|k| {
+            let bearing = ray_bearing(k, rays);
+            (bearing, [bearing.cos(), bearing.sin()])
+        })
+        .collect()
+}
+
+/// [`sense`] with the rays of [`fan`] given.
+pub fn sense_fan(
+    occ: &Occupancy,
+    p: [f64; 2],
+    radius: f64,
+    fan: &[(f64, [f64; 2])],
+) -> Vec<ObstaclePoint> {
+    if !(radius.is_finite() && radius > 0.0) || fan.is_empty() {
         return Vec::new();
     }
     let near = occ.shapes_near(&[p[0] - radius, p[1] - radius, p[0] + radius, p[1] + radius]);
-    (0..rays)
-        .filter_map(|k| {
-            let bearing = ray_bearing(k, rays);
-            let u = [bearing.cos(), bearing.sin()];
+    fan.iter()
+        .filter_map(|&(bearing, u)| {
             occ.ray(p, u, radius, &near)
                 .map(|range| ObstaclePoint { range, bearing })
         })

@@ -62,13 +62,14 @@ use fluidswarm_protocol::{
 };
 use fluidswarm_scenario::{EventSpec, RobotsSpec, Scenario, SensorModel};
 use nalgebra::Vector2;
+use rayon::prelude::*;
 
 use crate::error::WorldError;
 use crate::geometry::Shape;
 use crate::metrics::{coverage_m2, radio_graph};
 use crate::occupancy::Occupancy;
 use crate::radio::Radio;
-use crate::sensing::{scan, sense, ScanSpec};
+use crate::sensing::{fan, scan, sense_fan, ScanSpec};
 use crate::spatial::SpatialIndex;
 use crate::terrain::Terrain;
 
@@ -148,6 +149,8 @@ pub struct Sim {
     /// A unicycle's start heading [rad].
     start_heading: f64,
     sensor: Sensor,
+    /// The fan's rays ([`crate::sensing::fan`] of `rays`), computed once.
+    fan: Vec<(f64, [f64; 2])>,
     /// Whether the radio relays the broadcasts ([`Sim::without_relay`]).
     relay: bool,
 }
@@ -173,6 +176,45 @@ pub struct EventOutcome {
     pub destroyed: Vec<u32>,
     /// Human-readable account for the log.
     pub detail: String,
+}
+
+/// (receiver, sender, index of the broadcast in its slot).
+type Delivery = (u32, u32, usize);
+
+/// Tiles of fewer bodies than this are not split further across threads: below it the
+/// hand-off costs more than the work.
+const PAR_MIN: usize = 64;
+
+/// Move one body by its robot's output of this tick (`None`: it sent none). Returns
+/// false for a blocked move. A body whose robot never answered keeps its entry velocity
+/// and does not move by it; a unicycle given no wheel command brakes.
+fn move_body(occ: &Occupancy, dt: f64, body: &mut Body, out: Option<&RobotOutput>) -> bool {
+    if !body.commanded && out.is_none() {
+        return true;
+    }
+    body.commanded = true;
+    if let Some(drive) = body.drive {
+        let cmd = out.and_then(|o| o.wheels).unwrap_or_default();
+        return move_unicycle(occ, dt, body, drive, cmd);
+    }
+    let cmd = out
+        .map(|o| o.velocity)
+        .filter(|v| finite2(*v))
+        .unwrap_or([0.0, 0.0]);
+    if cmd == [0.0, 0.0] {
+        body.velocity = cmd;
+        return true;
+    }
+    let p = body.position;
+    let q = [p[0] + cmd[0] * dt, p[1] + cmd[1] * dt];
+    if occ.move_is_free(p, q) {
+        body.position = q;
+        body.velocity = cmd;
+        true
+    } else {
+        body.velocity = [0.0, 0.0];
+        false
+    }
 }
 
 /// One tick of a unicycle body under `cmd` ([`Unicycle::step`]). Returns false for a
@@ -332,6 +374,7 @@ impl Sim {
                 },
             },
             relay: true,
+            fan: fan(scenario.sensing.rays),
             pending: {
                 let mut ev: Vec<(u64, EventSpec)> = scenario
                     .events
@@ -607,9 +650,13 @@ impl Sim {
     pub fn frames(&self) -> Vec<SensorFrame> {
         let time = self.time();
         let slot = self.in_flight.iter().find(|s| s.tick == self.tick);
-        self.bodies
-            .iter()
-            .map(|(&id, body)| {
+        // In parallel over the bodies (each frame reads the world, writes nothing), in id
+        // order: the result is the sequential one for any thread count.
+        let bodies: Vec<(&u32, &Body)> = self.bodies.iter().collect();
+        bodies
+            .par_iter()
+            .with_min_len(PAR_MIN)
+            .map(|&(&id, body)| {
                 let heard = slot.map_or(&[][..], |s| {
                     let lo = s.deliveries.partition_point(|d| d.0 < id);
                     let hi = s.deliveries.partition_point(|d| d.0 <= id);
@@ -679,43 +726,16 @@ impl Sim {
         let ids: Vec<u32> = self.bodies.keys().copied().collect();
         let positions: Vec<[f64; 2]> = self.bodies.values().map(|b| b.position).collect();
 
-        for (id, body) in self.bodies.iter_mut() {
-            if let Some(drive) = body.drive {
-                let out = by_id.get(id);
-                if !body.commanded && out.is_none() {
-                    continue;
-                }
-                body.commanded = true;
-                let cmd = out.and_then(|o| o.wheels).unwrap_or_default();
-                if !move_unicycle(&self.occupancy, self.dt, body, drive, cmd) {
-                    self.collisions += 1;
-                }
-                continue;
-            }
-            let cmd = by_id
-                .get(id)
-                .map(|o| o.velocity)
-                .filter(|v| finite2(*v))
-                .unwrap_or([0.0, 0.0]);
-            if !body.commanded && !by_id.contains_key(id) {
-                // No controller output yet: it keeps its entry velocity for its first tick.
-                continue;
-            }
-            body.commanded = true;
-            if cmd == [0.0, 0.0] {
-                body.velocity = cmd;
-                continue;
-            }
-            let p = body.position;
-            let q = [p[0] + cmd[0] * self.dt, p[1] + cmd[1] * self.dt];
-            if self.occupancy.move_is_free(p, q) {
-                body.position = q;
-                body.velocity = cmd;
-            } else {
-                body.velocity = [0.0, 0.0];
-                self.collisions += 1;
-            }
-        }
+        // Each body moves on its own against the obstacles (no body blocks another), so
+        // the moves run in parallel; the count of blocked ones is a sum.
+        let (occ, dt) = (&self.occupancy, self.dt);
+        let mut bodies: Vec<(&u32, &mut Body)> = self.bodies.iter_mut().collect();
+        let blocked: u64 = bodies
+            .par_iter_mut()
+            .with_min_len(PAR_MIN)
+            .map(|(id, body)| u64::from(!move_body(occ, dt, body, by_id.get(*id).copied())))
+            .sum();
+        self.collisions += blocked;
 
         let max_rc = by_id
             .values()
@@ -739,34 +759,47 @@ impl Sim {
             let Ok(k) = ids.binary_search(&sender) else {
                 continue;
             };
-            let from = positions[k];
-            let bidx = slot.broadcasts.len();
             slot.broadcasts.push((sender, b));
-            slot.from.push(from);
+            slot.from.push(positions[k]);
             if let Some(body) = self.bodies.get_mut(&sender) {
                 body.last = Some(b);
             }
-            if !self.relay {
-                continue;
-            }
-            for r in index.within(from, b.comm_radius) {
-                let receiver = ids[r];
-                if receiver == sender {
-                    continue;
-                }
-                let d = (positions[r][0] - from[0]).hypot(positions[r][1] - from[1]);
-                if self
-                    .radio
-                    .delivered(self.tick, sender, receiver, d, b.comm_radius)
-                {
-                    slot.deliveries.push((receiver, sender, bidx));
-                    self.delivered += 1;
-                } else {
-                    self.dropped += 1;
-                }
+        }
+        if self.relay {
+            // Every loss draw is a function of (tick, sender, receiver): the senders are
+            // taken in parallel, their deliveries joined in sender order, then sorted.
+            let (radio, tick) = (&self.radio, self.tick);
+            let per_sender: Vec<(Vec<Delivery>, u64)> = slot
+                .broadcasts
+                .par_iter()
+                .zip(slot.from.par_iter())
+                .enumerate()
+                .with_min_len(PAR_MIN)
+                .map(|(bidx, (&(sender, b), &from))| {
+                    let mut got = Vec::new();
+                    let mut lost = 0;
+                    for r in index.within(from, b.comm_radius) {
+                        let receiver = ids[r];
+                        if receiver == sender {
+                            continue;
+                        }
+                        let d = (positions[r][0] - from[0]).hypot(positions[r][1] - from[1]);
+                        if radio.delivered(tick, sender, receiver, d, b.comm_radius) {
+                            got.push((receiver, sender, bidx));
+                        } else {
+                            lost += 1;
+                        }
+                    }
+                    (got, lost)
+                })
+                .collect();
+            for (got, lost) in per_sender {
+                self.delivered += got.len() as u64;
+                self.dropped += lost;
+                slot.deliveries.extend(got);
             }
         }
-        slot.deliveries.sort_unstable();
+        slot.deliveries.par_sort_unstable();
         // This tick's deliveries were in this tick's frames; drop them.
         while self.in_flight.front().is_some_and(|s| s.tick <= self.tick) {
             self.in_flight.pop_front();
@@ -778,11 +811,11 @@ impl Sim {
     /// The obstacle points robot `id` senses from `body` in this tick's frame.
     fn sense(&self, id: u32, body: &Body) -> Vec<fluidswarm_fdl::ObstaclePoint> {
         match self.sensor {
-            Sensor::Fan => sense(
+            Sensor::Fan => sense_fan(
                 &self.occupancy,
                 body.position,
                 self.sensing_radius,
-                self.rays,
+                &self.fan,
             ),
             Sensor::Scan {
                 range_noise,
@@ -799,6 +832,14 @@ impl Sim {
                 |beam| self.radio.range_noise(self.tick, id, beam, range_noise),
             ),
         }
+    }
+
+    /// Each body's last broadcast, by id (none for a robot that has not sent one).
+    pub fn last_broadcasts(&self) -> Vec<(u32, Broadcast)> {
+        self.bodies
+            .iter()
+            .filter_map(|(&id, b)| b.last.map(|l| (id, l)))
+            .collect()
     }
 
     /// Each unicycle body's heading [rad], by id (no entry for a point body).
