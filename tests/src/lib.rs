@@ -353,6 +353,29 @@ pub fn corridor() -> PathBuf {
     workspace().join("tests/scenarios/corridor.toml")
 }
 
+/// What every test's world-sim is told: the scenario, the run directory `dir/run`, the
+/// run name and the endpoint it listens on.
+pub fn world_args(scenario: &Path, dir: &Path, run: &str, endpoint: &str) -> Vec<String> {
+    vec![
+        "--scenario".to_string(),
+        scenario.display().to_string(),
+        "--out".into(),
+        dir.join("run").display().to_string(),
+        "--run".into(),
+        run.to_owned(),
+        "--listen".into(),
+        endpoint.to_owned(),
+    ]
+}
+
+/// Start world-sim with `args`, logging to `dir/world-sim.log`, and wait until it
+/// listens on loopback `port`.
+pub fn spawn_world(procs: &mut Procs, dir: &Path, port: u16, args: &[String]) {
+    let log = dir.join("world-sim.log");
+    procs.spawn("world-sim", &bin("world-sim"), args, &log);
+    procs.await_listening("world-sim", port, &log);
+}
+
 /// Start world-sim and `n` robot nodes of `scenario` on a fresh port and run name;
 /// returns the processes, the run name and the endpoint.
 pub fn start_swarm(scenario: &Path, dir: &Path, n: u32, extra: &[&str]) -> (Procs, String, String) {
@@ -369,24 +392,9 @@ pub fn start_swarm(scenario: &Path, dir: &Path, n: u32, extra: &[&str]) -> (Proc
         sets.push(s.to_string());
     }
     let mut procs = Procs::default();
-    let mut world_args = vec![
-        "--scenario".to_string(),
-        scenario.display().to_string(),
-        "--out".into(),
-        dir.join("run").display().to_string(),
-        "--run".into(),
-        run.clone(),
-        "--listen".into(),
-        endpoint.clone(),
-    ];
-    world_args.extend(sets.iter().cloned());
-    procs.spawn(
-        "world-sim",
-        &bin("world-sim"),
-        &world_args,
-        &dir.join("world-sim.log"),
-    );
-    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
+    let mut args = world_args(scenario, dir, &run, &endpoint);
+    args.extend(sets.iter().cloned());
+    spawn_world(&mut procs, dir, port, &args);
     for id in 0..n {
         let mut args = vec![
             "--id".to_string(),

@@ -19,8 +19,8 @@ use std::time::{Duration, Instant};
 
 use fluidswarm_ros2::{Entity, EntityKind, LaserScan, Odometry, Ros2Message, Twist};
 use fluidswarm_tests::{
-    bin, finish, free_port, listening, scratch, serial, signal, start_swarm, summary, tail,
-    workspace, Csv, Procs,
+    bin, finish, free_port, listening, scratch, serial, signal, spawn_world, start_swarm, summary,
+    tail, workspace, world_args, Csv, Procs,
 };
 use serde_json::Value;
 
@@ -351,28 +351,15 @@ fn ros2_run_with(
         String::from_utf8_lossy(&init.stderr)
     );
     let mut procs = Procs::default();
-    let mut world = vec![
-        "--scenario".to_string(),
-        scenario.display().to_string(),
-        "--out".into(),
-        dir.join("run").display().to_string(),
-        "--run".into(),
-        run.clone(),
-        "--listen".into(),
-        endpoint.clone(),
-        "--ros2".into(),
+    let mut world = world_args(scenario, dir, &run, &endpoint);
+    world.extend([
+        "--ros2".to_string(),
         "--zenoh-config".into(),
         access.join("hub.json5").display().to_string(),
-    ];
+    ]);
     world.extend(world_flags.iter().map(|f| f.to_string()));
     world.extend(sets.iter().cloned());
-    procs.spawn(
-        "world-sim",
-        &bin("world-sim"),
-        &world,
-        &dir.join("world-sim.log"),
-    );
-    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
+    spawn_world(&mut procs, dir, port, &world);
     for id in 0..robots {
         let mut args = vec![
             "--id".to_string(),
@@ -540,27 +527,10 @@ fn a_ros2_controller_nobody_here_wrote_drives_a_world_sim_body() {
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let scenario = workspace().join("tests/scenarios/ros2-world.toml");
     let mut procs = Procs::default();
-    let world: Vec<String> = [
-        "--scenario",
-        &scenario.display().to_string(),
-        "--out",
-        &dir.join("run").display().to_string(),
-        "--run",
-        &format!("ros2ctl{}", std::process::id()),
-        "--listen",
-        &endpoint,
-        "--ros2",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    procs.spawn(
-        "world-sim",
-        &bin("world-sim"),
-        &world,
-        &dir.join("world-sim.log"),
-    );
-    procs.await_listening("world-sim", port, &dir.join("world-sim.log"));
+    let run = format!("ros2ctl{}", std::process::id());
+    let mut world = world_args(&scenario, &dir, &run, &endpoint);
+    world.push("--ros2".into());
+    spawn_world(&mut procs, &dir, port, &world);
     let script = workspace().join("tests/python/ros2_controller.py");
     procs.spawn(
         "python",
