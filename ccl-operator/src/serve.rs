@@ -695,6 +695,16 @@ impl Operator {
             (None, None) => {}
         }
         args.extend(["--log-file".to_string(), log.display().to_string()]);
+        // An injected robot has the deployment's join timeout to reach the hub.
+        args.extend([
+            "--start-budget-s".to_string(),
+            self.scenario
+                .ccl
+                .deployment
+                .join_timeout_s
+                .min(fluidswarm_bus::MAX_START_BUDGET_S)
+                .to_string(),
+        ]);
         match self.spawner.spawn(&self.node_bin, args, &log).await {
             Ok(child) => {
                 tracing::info!(

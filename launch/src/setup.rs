@@ -84,6 +84,12 @@ impl Setup {
         extra.extend([
             "--log-file".to_string(),
             self.robot_log(id).display().to_string(),
+            // A robot keeps trying to reach its hub as long as the world waits for it.
+            "--start-budget-s".to_string(),
+            self.scenario
+                .join_timeout_s
+                .min(fluidswarm_bus::MAX_START_BUDGET_S)
+                .to_string(),
         ]);
         self.common(&extra)
     }

@@ -12,7 +12,7 @@
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{anyhow, Context};
-use fluidswarm_bus::{decode_payload, RejectLog, Role, Shutdown};
+use fluidswarm_bus::{decode_payload, RejectLog, Shutdown};
 use fluidswarm_drive::Unicycle;
 use fluidswarm_protocol::{encode, FieldBroadcast, Keys, ParamSet, RunEnd, Stop, Wheels};
 use fluidswarm_ros2::{
@@ -306,9 +306,7 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let keys =
         Keys::new(&args.bus.run).map_err(|e| anyhow!("invalid --run `{}`: {e}", args.bus.run))?;
     let setup = setup(&args)?;
-    let mut config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
-    fluidswarm_bus::lean_client(&mut config)?;
-    let session = fluidswarm_bus::open_configured(&args.bus, config).await?;
+    let session = args.open_session().await?;
     let zid = session.zid().to_string();
     let result = match graph(&args, &zid) {
         Ok(g) => drive(&session, &keys, &args, setup, &g, shutdown).await,

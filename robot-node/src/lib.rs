@@ -49,6 +49,11 @@ pub struct NodeArgs {
     pub set: Vec<String>,
     #[command(flatten)]
     pub bus: BusArgs,
+    /// How long to keep trying to reach the hub at start [s], 0 to 3600: a hub busy
+    /// accepting a thousand robots, or not up yet, is waited for (zenoh's connect retry);
+    /// 0 tries once. swarm-launch passes the scenario's `join_timeout_s`.
+    #[arg(long, value_name = "S", default_value_t = DEFAULT_START_BUDGET_S, value_parser = parse_budget)]
+    pub start_budget_s: f64,
     #[command(flatten)]
     pub field: FieldArgs,
     /// Log to this file instead of stderr.
@@ -77,6 +82,50 @@ pub struct FieldArgs {
     /// Command a zero Twist when odometry or scan is older than this [ms].
     #[arg(long, value_name = "MS", default_value_t = 500, requires = "ros2")]
     pub stale_ms: u64,
+}
+
+/// The start-up budget when none is given [s]: the scenario format's default
+/// `join_timeout_s`, as long as a world waits for its robots.
+pub const DEFAULT_START_BUDGET_S: f64 = 30.0;
+
+fn parse_budget(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|e| format!("`{s}`: {e}"))?;
+    let max = fluidswarm_bus::MAX_START_BUDGET_S;
+    if v.is_finite() && (0.0..=max).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!(
+            "must be a number of seconds from 0 to {max}, got {s}"
+        ))
+    }
+}
+
+impl NodeArgs {
+    /// The session configuration of a robot: a lean client that keeps trying to reach
+    /// its hub for `--start-budget-s`.
+    pub fn session_config(&self) -> anyhow::Result<zenoh::Config> {
+        let mut config = fluidswarm_bus::session_config(&self.bus, fluidswarm_bus::Role::Member)?;
+        fluidswarm_bus::lean_client(&mut config)?;
+        fluidswarm_bus::start_budget(
+            &mut config,
+            std::time::Duration::from_secs_f64(self.start_budget_s),
+        )?;
+        Ok(config)
+    }
+
+    /// Open the robot's session ([`NodeArgs::session_config`]), saying in the error how
+    /// long it tried.
+    pub async fn open_session(&self) -> anyhow::Result<zenoh::Session> {
+        let config = self.session_config()?;
+        fluidswarm_bus::open_configured(&self.bus, config)
+            .await
+            .with_context(|| {
+                format!(
+                    "the hub did not take this robot within its start-up budget of {} s (--start-budget-s)",
+                    self.start_budget_s
+                )
+            })
+    }
 }
 
 /// Parse `x,y` into a finite point (shared with the operator console).

@@ -44,9 +44,7 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         .context("the initial parameters or guidance are invalid")?
         .with_body(setup.body);
     check_credentials(&args)?;
-    let mut config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
-    fluidswarm_bus::lean_client(&mut config)?;
-    let session = fluidswarm_bus::open_configured(&args.bus, config).await?;
+    let session = args.open_session().await?;
     let result = serve(&session, &keys, brain, setup.spawn, shutdown).await;
     // Close explicitly so our liveliness token disappears now, not at a transport timeout.
     if let Err(e) = session.close().await {

@@ -97,9 +97,13 @@ fn robots_join_with_their_own_credentials_only() {
     let mut v: serde_json::Value = serde_json::from_str(&text).expect("json");
     v["transport"]["auth"]["usrpwd"]["password"] = "guess".into();
     std::fs::write(&wrong, v.to_string()).expect("wrong password file");
+    // Each keeps trying for its start-up budget (3 s here), refused every time, then
+    // exits naming the budget.
     for (name, config) in [("anonymous", None), ("wrong", Some(wrong.as_path()))] {
         let log = dir.join(format!("{name}.log"));
-        procs.spawn(name, &bin("robot-node"), &node_args(0, config), &log);
+        let mut a = node_args(0, config);
+        a.extend(["--start-budget-s".to_string(), "3".to_string()]);
+        procs.spawn(name, &bin("robot-node"), &a, &log);
         let status = procs.wait(name, Duration::from_secs(30));
         let text = std::fs::read_to_string(&log).unwrap_or_default();
         assert!(
@@ -109,6 +113,15 @@ fn robots_join_with_their_own_credentials_only() {
         assert!(
             refused_at_handshake(&text),
             "{name} was not refused by the hub's authentication:\n{text}"
+        );
+        let attempts = text.matches("Received a close message").count();
+        assert!(
+            attempts >= 2,
+            "{name} tried {attempts} time(s) within its budget:\n{text}"
+        );
+        assert!(
+            text.contains("start-up budget of 3 s"),
+            "{name}'s error does not name its budget:\n{text}"
         );
     }
 

@@ -12,7 +12,7 @@ use std::str::FromStr;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, Context};
+use anyhow::{anyhow, bail, Context};
 use tokio::sync::watch;
 
 mod redact;
@@ -247,6 +247,40 @@ pub fn lean_client(config: &mut zenoh::Config) -> anyhow::Result<()> {
         ("transport/link/tx/batch_size", batch.as_str()),
         ("transport/link/rx/buffer_size", batch.as_str()),
         ("transport/link/tx/queue/size", queue),
+    ] {
+        if is_default(config, key) {
+            config
+                .insert_json5(key, value)
+                .map_err(|e| anyhow!("setting zenoh config `{key}` to {value}: {e}"))?;
+        }
+    }
+    Ok(())
+}
+
+/// The longest start-up budget a member takes [s]: an hour. A robot that has not reached
+/// its hub by then has a configuration problem, not a slow hub.
+pub const MAX_START_BUDGET_S: f64 = 3600.0;
+
+/// Keep trying to reach the hub for `budget` at start instead of giving up after one
+/// attempt (zenoh's client default, `connect/timeout_ms` 0), with zenoh's own connect
+/// retry: the first retry after 250 ms, doubling up to 2 s. A hub busy with a thousand
+/// handshakes, or not listening yet, is then waited for; one that keeps refusing (a wrong
+/// password) is tried until the budget is spent and the session fails to open, with
+/// every refusal in the log. A zero budget keeps zenoh's single attempt. Settings the
+/// config file gave are kept.
+pub fn start_budget(config: &mut zenoh::Config, budget: Duration) -> anyhow::Result<()> {
+    let s = budget.as_secs_f64();
+    if s > MAX_START_BUDGET_S {
+        bail!("a start-up budget of {s} s is longer than {MAX_START_BUDGET_S} s");
+    }
+    let ms = budget.as_millis().to_string();
+    for (key, value) in [
+        ("connect/timeout_ms", ms.as_str()),
+        ("connect/exit_on_failure", "true"),
+        (
+            "connect/retry",
+            "{ period_init_ms: 250, period_max_ms: 2000, period_increase_factor: 2 }",
+        ),
     ] {
         if is_default(config, key) {
             config
@@ -630,6 +664,35 @@ mod tests {
                 .map_err(|e| anyhow!("{e}"))?,
             "4096"
         );
+        Ok(())
+    }
+
+    #[test]
+    fn a_start_budget_turns_on_zenohs_connect_retry_unless_the_file_says_otherwise(
+    ) -> anyhow::Result<()> {
+        let get = |c: &zenoh::Config, k: &str| c.get_json(k).map_err(|e| anyhow!("{e}"));
+        let mut c = session_config(&BusArgs::default(), Role::Member)?;
+        assert_ne!(
+            get(&c, "connect/timeout_ms")?,
+            "30000",
+            "zenoh's default differs"
+        );
+        start_budget(&mut c, Duration::from_secs(30))?;
+        assert_eq!(get(&c, "connect/timeout_ms")?, "30000");
+        assert_eq!(get(&c, "connect/exit_on_failure")?, "true");
+        let retry: serde_json::Value = serde_json::from_str(&get(&c, "connect/retry")?)?;
+        assert_eq!(retry["period_init_ms"], 250, "{retry}");
+        assert_eq!(retry["period_max_ms"], 2000, "{retry}");
+        let mut file = zenoh::Config::default();
+        file.insert_json5("connect/timeout_ms", "5")
+            .map_err(|e| anyhow!("{e}"))?;
+        start_budget(&mut file, Duration::from_secs(30))?;
+        assert_eq!(get(&file, "connect/timeout_ms")?, "5");
+        let e = start_budget(&mut c, Duration::from_secs(7200))
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("7200"), "{e}");
         Ok(())
     }
 

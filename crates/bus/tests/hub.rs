@@ -115,3 +115,96 @@ async fn members_talk_through_the_hub() -> Result<()> {
     .await
     .map_err(|_| anyhow!("over the 30 s budget"))?
 }
+
+/// A member whose hub is not listening yet: with a start-up budget it keeps trying and
+/// joins once the hub comes; with none (zenoh's client default) the same start fails.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_member_with_a_start_budget_waits_for_a_hub_that_comes_late() -> Result<()> {
+    timeout(Duration::from_secs(60), async {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let member = BusArgs {
+            connect: vec![endpoint.clone()],
+            ..Default::default()
+        };
+        let open_member = |budget: Duration| {
+            let member = member.clone();
+            async move {
+                let mut config = fluidswarm_bus::session_config(&member, Role::Member)?;
+                fluidswarm_bus::start_budget(&mut config, budget)?;
+                fluidswarm_bus::open_configured(&member, config).await
+            }
+        };
+
+        // The control: no budget, no hub: refused at once.
+        let started = std::time::Instant::now();
+        ensure!(
+            open_member(Duration::ZERO).await.is_err(),
+            "a member joined a hub that is not there"
+        );
+        ensure!(started.elapsed() < Duration::from_secs(5));
+
+        // A budget, and the hub comes 1.5 s after the member started trying.
+        let early = tokio::spawn(open_member(Duration::from_secs(20)));
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        ensure!(
+            !early.is_finished(),
+            "the member gave up before the hub came"
+        );
+        let hub = open_session(
+            &BusArgs {
+                listen: vec![endpoint.clone()],
+                ..Default::default()
+            },
+            Role::Hub,
+        )
+        .await?;
+        let member = timeout(Duration::from_secs(15), early)
+            .await
+            .map_err(|_| anyhow!("the member did not join within 15 s of the hub"))??;
+        let member = member?;
+        // Joined for real: the hub sees its publication.
+        let sub = hub.declare_subscriber("bustest/late").await.map_err(z)?;
+        let mut got = false;
+        for _ in 0..50 {
+            member.put("bustest/late", "here").await.map_err(z)?;
+            if timeout(Duration::from_millis(200), sub.recv_async())
+                .await
+                .is_ok()
+            {
+                got = true;
+                break;
+            }
+        }
+        ensure!(got, "the late member's publication never reached the hub");
+
+        // A budget spent against a hub that is gone again: the open fails, after it.
+        let port2 = std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port();
+        let lonely = BusArgs {
+            connect: vec![format!("tcp/127.0.0.1:{port2}")],
+            ..Default::default()
+        };
+        let mut config = fluidswarm_bus::session_config(&lonely, Role::Member)?;
+        fluidswarm_bus::start_budget(&mut config, Duration::from_secs(2))?;
+        let started = std::time::Instant::now();
+        ensure!(fluidswarm_bus::open_configured(&lonely, config)
+            .await
+            .is_err());
+        let spent = started.elapsed();
+        ensure!(
+            spent >= Duration::from_millis(1900) && spent < Duration::from_secs(10),
+            "the budget of 2 s was spent in {spent:?}"
+        );
+
+        for s in [member, hub] {
+            s.close().await.map_err(z)?;
+        }
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("over the 60 s budget"))?
+}
