@@ -51,7 +51,7 @@ pub(crate) use setup::run_name_for;
 use setup::Setup;
 use supervisor::{spawn, Children};
 use world_side::Hub;
-use world_sim::Summary;
+use world_sim::{Summary, JOIN_FILE};
 
 /// Where world-sim listens unless `--listen` says otherwise.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
@@ -191,8 +191,53 @@ pub struct RunArgs {
     /// The view turns clicks and parameter edits into CCL commands (console role).
     #[arg(long, requires = "view")]
     pub commands: bool,
+    /// Robots started and not yet joined at most [1, 10000]: the launcher starts the next
+    /// as the world reports joins (`join.json`), so a hub busy with handshakes is not
+    /// handed a thousand at once.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_START_WINDOW,
+          value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub start_window: u32,
     #[command(flatten)]
     pub access: access::AccessArgs,
+}
+
+/// Robots in flight at the start when `--start-window` is not given. Measured in
+/// docs/performance.md (start under load).
+pub const DEFAULT_START_WINDOW: u32 = 64;
+
+/// Starts a run's robots in id order, at most a window of them started and not yet
+/// joined, as world-sim's `join.json` counts them.
+struct Pacer {
+    next: u32,
+    count: u32,
+    window: u32,
+    join_file: PathBuf,
+}
+
+impl Pacer {
+    /// How many the world has admitted so far (0 until it says).
+    fn joined(&self) -> u32 {
+        let text = std::fs::read_to_string(&self.join_file).unwrap_or_default();
+        serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v.get("joined")?.as_u64())
+            .map_or(0, |n| n.min(u64::from(u32::MAX)) as u32)
+    }
+
+    /// The ids to start now.
+    fn due(&mut self) -> std::ops::Range<u32> {
+        let from = self.next;
+        if from < self.count {
+            let in_flight = from.saturating_sub(self.joined());
+            let room = self.window.saturating_sub(in_flight);
+            self.next = (from + room).min(self.count);
+        }
+        from..self.next
+    }
+
+    fn done(&self) -> bool {
+        self.next >= self.count
+    }
 }
 
 /// Draw the report of a finished run; a failure to draw is a warning, the run itself
@@ -286,6 +331,8 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     if args.no_mcap {
         extra.world.push("--no-mcap".into());
     }
+    // The pacing reads this world's joins, not an earlier run's in the same directory.
+    let _ = std::fs::remove_file(dir.join(JOIN_FILE));
     let side =
         world_side::start(&setup, &hub, &access, &args.bin_dir, &extra, &mut children).await?;
 
@@ -322,19 +369,12 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     let mut robot_index = std::collections::BTreeMap::new();
     let mut robot_args = std::collections::BTreeMap::new();
     let connect = [args.listen.clone()];
-    for id in 0..scenario.robots.count {
-        robot_index.insert(id, children.procs.len());
-        let log = setup.robot_log(id);
-        let mut node_args = setup.robot_args(id, &connect);
-        node_args.extend(access.robot(id)?);
-        children.push(spawn(
-            &format!("robot-node {id}"),
-            &node_bin,
-            &node_args,
-            &log,
-        )?);
-        robot_args.insert(id, (node_args, log));
-    }
+    let mut pacer = Pacer {
+        next: 0,
+        count: scenario.robots.count,
+        window: args.start_window,
+        join_file: dir.join(JOIN_FILE),
+    };
 
     let bar = (!args.quiet).then(|| {
         let bar = indicatif::ProgressBar::new((scenario.duration * 1000.0).round() as u64);
@@ -373,6 +413,19 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
                 }
                 url_unshown = false;
             }
+        }
+        for id in pacer.due() {
+            robot_index.insert(id, children.procs.len());
+            let log = setup.robot_log(id);
+            let mut node_args = setup.robot_args(id, &connect);
+            node_args.extend(access.robot(id)?);
+            children.push(spawn(
+                &format!("robot-node {id}"),
+                &node_bin,
+                &node_args,
+                &log,
+            )?);
+            robot_args.insert(id, (node_args, log));
         }
         if let Some(status) = children.procs[world_side::WORLD].poll() {
             if !world_down {
@@ -466,8 +519,10 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             }
             bar.tick();
         }
+        // While robots are still to start, look at the joins more often.
+        let nap = if pacer.done() { 200 } else { 20 };
         tokio::select! {
-            _ = tokio::time::sleep(Duration::from_millis(200)) => {}
+            _ = tokio::time::sleep(Duration::from_millis(nap)) => {}
             _ = shutdown.recv() => {}
         }
     };
@@ -511,4 +566,39 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     }
     end_report(&dir);
     Ok((dir, summary))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pacer_keeps_at_most_a_window_in_flight_and_starts_every_robot() {
+        let dir = std::env::temp_dir().join(format!("fluidswarm-pacer-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let join_file = dir.join(JOIN_FILE);
+        let _ = std::fs::remove_file(&join_file);
+        let mut p = Pacer {
+            next: 0,
+            count: 10,
+            window: 4,
+            join_file: join_file.clone(),
+        };
+        // Nothing joined yet (no file): one window.
+        assert_eq!(p.due(), 0..4);
+        assert_eq!(p.due(), 4..4);
+        let joined = |n: u32| {
+            std::fs::write(&join_file, format!(r#"{{"joined":{n},"expect":10}}"#)).expect("write")
+        };
+        joined(3);
+        assert_eq!(p.due(), 4..7);
+        // A torn or foreign file counts as nothing joined: no robot more.
+        std::fs::write(&join_file, "{\"joi").expect("write");
+        assert_eq!(p.due(), 7..7);
+        joined(7);
+        assert_eq!(p.due(), 7..10);
+        assert!(p.done());
+        assert_eq!(p.due(), 10..10);
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
 }

@@ -327,6 +327,7 @@ pub async fn run(args: SoakArgs, shutdown: Shutdown) -> anyhow::Result<SoakRepor
         no_mcap: false,
         at: Vec::new(),
         animate: false,
+        start_window: crate::DEFAULT_START_WINDOW,
         view: false,
         view_port: fluidswarm_viewer::DEFAULT_PORT,
         commands: false,

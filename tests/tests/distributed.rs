@@ -453,3 +453,92 @@ fn realtime_holds_the_rate_and_the_watchdog_stops_a_frozen_robot() {
         .fold(0.0, f64::max);
     assert!(after > 0.0, "robot 4 moves again after SIGCONT");
 }
+
+/// `swarm-launch run --start-window N` starts the next robot only as the world reports
+/// joins: with world-sim frozen mid-join, no more than the joined robots and a window
+/// are started; thawed, every robot is started and the run completes with all of them.
+#[test]
+fn the_launcher_starts_robots_a_window_ahead_of_the_joins() {
+    let _serial = serial();
+    let dir = scratch("paced");
+    let run = dir.join("run");
+    let (n, window) = (30, 2);
+    let mut launcher = std::process::Command::new(bin("swarm-launch"))
+        .args(fluidswarm_tests::launch_args(
+            &workspace().join("launch/scenarios/spread.toml"),
+            &run,
+            &[
+                "--no-report",
+                "--no-mcap",
+                "--start-window",
+                &window.to_string(),
+                "--listen",
+                &format!("tcp/127.0.0.1:{}", free_port()),
+            ],
+            &[&format!("robots.count={n}"), "duration=1"],
+        ))
+        .stdin(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("swarm-launch");
+    let joined = || -> u32 {
+        std::fs::read_to_string(run.join("join.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["joined"].as_u64())
+            .unwrap_or(0) as u32
+    };
+    let started = || -> u32 {
+        std::fs::read_dir(run.join("logs"))
+            .map(|d| {
+                d.filter_map(|e| e.ok())
+                    .filter(|e| e.file_name().to_string_lossy().starts_with("robot-"))
+                    .count() as u32
+            })
+            .unwrap_or(0)
+    };
+    // The first join reported, then the world frozen.
+    let t0 = Instant::now();
+    while joined() == 0 && t0.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let world = pids_with(&format!("--out {}", run.display()))
+        .into_iter()
+        .find(|pid| {
+            std::fs::read_to_string(format!("/proc/{pid}/comm"))
+                .is_ok_and(|c| c.trim() == "world-sim")
+        })
+        .expect("world-sim's pid");
+    let kill = |sig: &str| {
+        let s = std::process::Command::new("kill")
+            .args([sig, &world.to_string()])
+            .status()
+            .expect("kill");
+        assert!(s.success());
+    };
+    kill("-STOP");
+    std::thread::sleep(Duration::from_millis(1500));
+    let (j, s) = (joined(), started());
+    kill("-CONT");
+    assert!(j >= 1 && j < n - window, "joined when frozen: {j}");
+    assert!(
+        s >= j && s <= j + window,
+        "{s} robots started with {j} joined and a window of {window}"
+    );
+    // Thawed: the rest start, and the run has them all.
+    let deadline = Instant::now() + RUN_TIMEOUT;
+    let status = loop {
+        if let Some(st) = launcher.try_wait().expect("try_wait") {
+            break Some(st);
+        }
+        if Instant::now() > deadline {
+            let _ = launcher.kill();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    assert!(status.is_some_and(|s| s.success()), "the run: {status:?}");
+    assert_eq!(started(), n);
+    let sum = summary(&run);
+    assert_eq!(sum["robots_start"], n, "{sum}");
+}

@@ -72,6 +72,7 @@ use tracing::{info, warn};
 
 pub use ccl_link::round_due;
 use ccl_link::CclLink;
+pub use membership::JOIN_FILE;
 pub use recorder::{Recorder, Resumed, Summary, TickTime};
 use world::World;
 

@@ -8,7 +8,8 @@
 //! `--ccl`), up to `join_timeout_s`.
 
 use std::collections::BTreeSet;
-use std::time::Duration;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::RobotOutput;
 use fluidswarm_scenario::ClockMode;
@@ -133,8 +134,9 @@ impl<'s> World<'s> {
             || self.deployed.contains(&id)
     }
 
-    /// Wait until `expect` robots are admitted, or the join timeout passes.
-    pub(crate) async fn join(&mut self) {
+    /// Wait until `expect` robots are admitted, or the join timeout passes. How many have
+    /// joined is kept in `dir`/[`JOIN_FILE`] meanwhile, for a launcher pacing its starts.
+    pub(crate) async fn join(&mut self, dir: Option<&Path>) {
         let deadline = tokio::time::Instant::now()
             + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
         info!(
@@ -142,18 +144,31 @@ impl<'s> World<'s> {
             ccl = self.ccl.is_some(),
             "waiting for robots"
         );
+        let mut progress = dir.map(|d| JoinProgress::new(d, self.expect));
         while (self.sim.robot_ids().len() as u32) < self.expect
             || self.ccl.as_ref().is_some_and(|l| !l.alive)
         {
-            match self.next_event(deadline).await {
+            if let Some(p) = &mut progress {
+                p.update(self.sim.robot_ids().len(), false);
+            }
+            // Woken at least every JoinProgress::PERIOD to write what changed.
+            let wake = tokio::time::Instant::now() + JoinProgress::PERIOD;
+            match self.next_event(deadline.min(wake)).await {
                 Some(e) => {
                     self.on_membership(e);
                 }
+                // Woken only to write the progress: wait on. (Shut down, timed out or a
+                // closed subscriber: stop.)
+                None if !self.shutdown.is_triggered()
+                    && (wake..deadline).contains(&tokio::time::Instant::now()) => {}
                 None => break,
             }
             self.admit().await;
         }
         let n = self.sim.robot_ids().len();
+        if let Some(p) = &mut progress {
+            p.update(n, true);
+        }
         if (n as u32) < self.expect && !self.shutdown.is_triggered() {
             warn!(
                 joined = n,
@@ -183,5 +198,49 @@ impl<'s> World<'s> {
             self.scenario.join_timeout_s,
             list.join(", ")
         )
+    }
+}
+
+/// The run directory's file saying how many robots have joined while the world waits for
+/// them: `{"joined": n, "expect": m}`, replaced whole (written aside, then renamed) so
+/// a reader never sees half of it. swarm-launch paces its robot starts by it.
+pub const JOIN_FILE: &str = "join.json";
+
+/// Writes [`JOIN_FILE`] when the count changed, at most every [`JoinProgress::PERIOD`].
+struct JoinProgress {
+    path: PathBuf,
+    expect: u32,
+    written: Option<usize>,
+    last: Option<Instant>,
+}
+
+impl JoinProgress {
+    const PERIOD: Duration = Duration::from_millis(100);
+
+    fn new(dir: &Path, expect: u32) -> Self {
+        JoinProgress {
+            path: dir.join(JOIN_FILE),
+            expect,
+            written: None,
+            last: None,
+        }
+    }
+
+    fn update(&mut self, joined: usize, last: bool) {
+        let due = self.last.is_none_or(|t| t.elapsed() >= Self::PERIOD);
+        if self.written == Some(joined) || !(due || last) {
+            return;
+        }
+        let text = serde_json::json!({ "joined": joined, "expect": self.expect }).to_string();
+        let aside = self.path.with_extension("json.part");
+        let wrote = std::fs::write(&aside, text).and_then(|_| std::fs::rename(&aside, &self.path));
+        match wrote {
+            Ok(()) => {
+                self.written = Some(joined);
+                self.last = Some(Instant::now());
+            }
+            // Only pacing reads it: the run goes on without.
+            Err(e) => warn!("writing {}: {e}", self.path.display()),
+        }
     }
 }

@@ -235,7 +235,7 @@ impl<'s> World<'s> {
         if self.ros2.is_some() {
             self.join_ros2().await;
         } else {
-            self.join().await;
+            self.join(Some(recorder.dir())).await;
         }
         let robots_start = self.sim.robot_ids().len() as u32;
         // A lockstep run is a reproducible experiment of `expect` robots: one that did
