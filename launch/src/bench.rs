@@ -11,6 +11,8 @@
 //!   client and waits for every reply, round after round.
 //! - **lockstep** — ticks per second of `swarm-launch run` in lockstep, and where
 //!   world-sim's time goes per tick.
+//! - **start** — N robot processes started in lockstep beside spinning threads, paced by
+//!   the world's joins and all at once (`bench_start`).
 //! - **in-process** — the oracle's tick at 1 000–50 000 robots on one thread and on
 //!   every core, and a region border's exchange (`bench_inprocess`).
 //!
@@ -37,11 +39,12 @@ use crate::supervisor::{clock_ticks_per_second, proc_usage, spawn, Children};
 use world_sim::{Summary, TickTime};
 
 /// Every part of the bench, in the order it runs.
-pub const PARTS: [&str; 5] = [
+pub const PARTS: [&str; 6] = [
     "echo",
     "realtime",
     "echo-lockstep",
     "lockstep",
+    "start",
     "in-process",
 ];
 
@@ -70,7 +73,18 @@ pub struct BenchArgs {
     /// Ticks of each in-process measurement.
     #[arg(long, default_value_t = 40)]
     pub in_process_ticks: u64,
-    /// Only these parts (echo, realtime, echo-lockstep, lockstep); default all.
+    /// Ping size of the bare-bus series [bytes] instead of the bench scenario's mean
+    /// frame: what a smaller frame would buy the bus, measured before changing the wire.
+    #[arg(long, value_name = "BYTES", value_parser = clap::value_parser!(u32).range(8..=65536))]
+    pub ping_bytes: Option<u32>,
+    /// Robot counts for the start series (each started paced, then all at once).
+    #[arg(long, value_delimiter = ',', default_value = "1000")]
+    pub start: Vec<u32>,
+    /// Spinning threads beside each start of the start series.
+    #[arg(long, default_value_t = 2)]
+    pub start_load: u32,
+    /// Only these parts (echo, realtime, echo-lockstep, lockstep, start, in-process);
+    /// default all.
     #[arg(long, value_delimiter = ',')]
     pub only: Vec<String>,
     /// Stop a scale series at the first size whose on-time share falls below this.
@@ -184,10 +198,14 @@ pub struct BenchReport {
     /// to it: the sizes of the echo series' ping and pong.
     pub frame_bytes: usize,
     pub answer_bytes: usize,
+    /// The bare-bus series' ping size when `--ping-bytes` set it apart from the frame.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ping_bytes: Option<usize>,
     pub echo: Vec<ScaleRow>,
     pub realtime: Vec<ScaleRow>,
     pub echo_lockstep: Vec<LockstepRow>,
     pub lockstep: Vec<LockstepRow>,
+    pub start: Vec<crate::bench_start::StartRow>,
     pub in_process: Vec<crate::bench_inprocess::InProcessRow>,
     pub border: Option<crate::bench_inprocess::BorderRow>,
 }
@@ -392,7 +410,7 @@ impl EchoHub {
         payload[..8].copy_from_slice(&k.to_le_bytes());
         let mut sent = 0;
         for p in &self.pubs {
-            if p.put(payload.to_vec()).await.is_ok() {
+            if p.put(payload.to_vec()).wait().is_ok() {
                 sent += 1;
             }
         }
@@ -636,13 +654,23 @@ fn sim_time(run_dir: &Path) -> f64 {
 }
 
 /// A whole `swarm-launch run` of a bench scenario, as an operator starts it.
-struct SwarmRun {
+pub(crate) struct SwarmRun {
     children: Children,
-    dir: PathBuf,
+    pub(crate) dir: PathBuf,
 }
 
 impl SwarmRun {
     fn start(args: &BenchArgs, scenario: &Path, tag: &str) -> anyhow::Result<SwarmRun> {
+        Self::start_with(args, scenario, tag, &[])
+    }
+
+    /// [`SwarmRun::start`] with more `swarm-launch run` flags.
+    pub(crate) fn start_with(
+        args: &BenchArgs,
+        scenario: &Path,
+        tag: &str,
+        extra: &[String],
+    ) -> anyhow::Result<SwarmRun> {
         let me = std::env::current_exe()?;
         let dir = args.out.join(tag);
         if dir.exists() {
@@ -661,6 +689,7 @@ impl SwarmRun {
         if let Some(b) = &args.bin_dir {
             a.extend(["--bin-dir".to_string(), b.display().to_string()]);
         }
+        a.extend_from_slice(extra);
         let mut children = Children::default();
         std::fs::create_dir_all(&args.out)?;
         children.push(spawn(
@@ -672,7 +701,7 @@ impl SwarmRun {
         Ok(SwarmRun { children, dir })
     }
 
-    fn exited(&mut self) -> bool {
+    pub(crate) fn exited(&mut self) -> bool {
         self.children.procs[0].poll().is_some()
     }
 
@@ -689,7 +718,7 @@ impl SwarmRun {
     }
 
     /// The run's summary once the launcher exits (at most `limit`).
-    async fn finish(mut self, limit: Duration) -> anyhow::Result<Summary> {
+    pub(crate) async fn finish(mut self, limit: Duration) -> anyhow::Result<Summary> {
         if !self.children.wait_one(0, limit).await {
             self.children.stop_all(Duration::from_secs(5)).await;
             bail!(
@@ -811,6 +840,11 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
         ..Default::default()
     };
     eprintln!("frame {} bytes, answer {} bytes", sizes.0, sizes.1);
+    if let Some(b) = args.ping_bytes {
+        eprintln!("bare-bus pings of {b} bytes (--ping-bytes)");
+        report.ping_bytes = Some(b as usize);
+    }
+    let sizes = (args.ping_bytes.map_or(sizes.0, |b| b as usize), sizes.1);
     let mut ended: BTreeSet<&str> = BTreeSet::new();
     for &n in &args.sizes {
         for part in ["echo", "realtime"] {
@@ -866,6 +900,26 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
             }
         }
     }
+    if want("start") {
+        for &n in &args.start {
+            // Paced as `run` starts by default, then every robot at once.
+            for window in [crate::DEFAULT_START_WINDOW, n.max(1)] {
+                if shutdown.is_triggered() {
+                    break;
+                }
+                let row = crate::bench_start::start_size(&args, n, window).await?;
+                eprintln!(
+                    "        start {n:>4}: window {window}, {} load threads: {} joined{}, {}",
+                    row.load_threads,
+                    row.joined,
+                    row.join_s
+                        .map_or(String::new(), |s| format!(" in {s:.1} s")),
+                    row.result
+                );
+                report.start.push(row);
+            }
+        }
+    }
     if want("in-process") && !shutdown.is_triggered() {
         in_process(&args, &mut report)?;
     }
@@ -915,6 +969,11 @@ pub fn markdown(r: &BenchReport, floor: f64) -> String {
         "Machine: {}; frame {} bytes, answer {} bytes\n\n",
         r.machine, r.frame_bytes, r.answer_bytes
     );
+    if let Some(p) = r.ping_bytes {
+        s.push_str(&format!(
+            "The bare bus's pings: {p} bytes (--ping-bytes).\n\n"
+        ));
+    }
     s.push_str("| part | processes | connected | on time | CPU (% of one core) | RSS / PSS / private per process | hub RSS |\n");
     s.push_str("| --- | ---: | ---: | ---: | ---: | ---: | ---: |\n");
     for row in r.echo.iter().chain(&r.realtime) {
@@ -973,6 +1032,22 @@ pub fn markdown(r: &BenchReport, floor: f64) -> String {
             f(bare),
             f(robots)
         ));
+    }
+    if !r.start.is_empty() {
+        s.push_str("\n| start: robots | load threads | start window | joined | all joined after | robots at the first tick | result |\n");
+        s.push_str("| ---: | ---: | ---: | ---: | ---: | ---: | --- |\n");
+        for row in &r.start {
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                row.robots,
+                row.load_threads,
+                row.window,
+                row.joined,
+                row.join_s.map_or("—".to_string(), |s| format!("{s:.1} s")),
+                row.robots_start,
+                row.result
+            ));
+        }
     }
     if !r.in_process.is_empty() {
         s.push_str("\n| in-process robots | threads | ticks/s | ÷ one thread | frames / brains / apply / statistics [ms per tick] |\n");

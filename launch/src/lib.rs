@@ -25,6 +25,7 @@ pub mod animate;
 pub mod batch;
 pub mod bench;
 pub mod bench_inprocess;
+pub mod bench_start;
 pub mod experiments;
 pub mod faults;
 pub mod host_agent;

@@ -17,7 +17,15 @@ fn bench_writes_every_series_with_sized_messages() {
     let dir = scratch("bench");
     let mut cmd = Command::new(bin("swarm-launch"));
     cmd.args(["bench", "--sizes", "4", "--seconds", "2", "--lockstep", "4"])
-        .args(["--lockstep-ticks", "40", "--out"])
+        .args([
+            "--lockstep-ticks",
+            "40",
+            "--start",
+            "4",
+            "--start-load",
+            "1",
+        ])
+        .args(["--in-process", "200", "--in-process-ticks", "5", "--out"])
         .arg(&dir);
     let o = output_within(&mut cmd, Duration::from_secs(240));
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -57,6 +65,35 @@ fn bench_writes_every_series_with_sized_messages() {
         );
         assert!(rss > private && private > 0.0, "{part}: memory {mem}");
         assert!(row["cpu_pct"].as_f64().unwrap_or(0.0) > 0.0, "{part}: CPU");
+    }
+    // The start series: paced by the joins (the default window), then all at once,
+    // each beside a spinning thread; every robot joined and was there at the first tick.
+    let starts = r["start"]
+        .as_array()
+        .unwrap_or_else(|| panic!("start in {text}"));
+    let windows: Vec<u64> = starts.iter().filter_map(|s| s["window"].as_u64()).collect();
+    assert_eq!(windows, [64, 4], "{text}");
+    for s in starts {
+        assert_eq!(s["robots"], 4, "{s}");
+        assert_eq!(s["load_threads"], 1, "{s}");
+        assert_eq!(s["joined"], 4, "{s}");
+        assert_eq!(s["robots_start"], 4, "{s}");
+        assert_eq!(s["result"], "ok", "{s}");
+        let join = s["join_s"].as_f64().unwrap_or(0.0);
+        assert!(join > 0.0 && join < 60.0, "{s}");
+    }
+    // The in-process series: the size on one thread, then on every core.
+    let inproc = r["in_process"]
+        .as_array()
+        .unwrap_or_else(|| panic!("in_process in {text}"));
+    assert!(!inproc.is_empty(), "{text}");
+    assert_eq!(inproc[0]["threads"], 1, "{text}");
+    for row in inproc {
+        assert_eq!(row["robots"], 200, "{row}");
+        assert!(
+            row["ticks_per_second"].as_f64().unwrap_or(0.0) > 0.0,
+            "{row}"
+        );
     }
     for part in ["echo_lockstep", "lockstep"] {
         let rows = r[part]

@@ -73,7 +73,7 @@ impl<'s> World<'s> {
                 .filter(|id| !self.failed.contains(id))
                 .collect();
             self.clock.lap(Part::Frames);
-            self.publish_frames(&frames).await;
+            self.publish_frames(&frames);
             self.clock.lap(Part::Publish);
             let mut outputs: Vec<RobotOutput> = Vec::with_capacity(frames.len());
             // Drained before this tick's frames went out: none can answer them.

@@ -79,7 +79,7 @@ impl<'s> World<'s> {
                 self.links = fluidswarm_record::from_sim::heard(&frames);
                 recorder.record_links(&self.sim, &self.links)?;
                 self.clock.lap(Part::Frames);
-                self.publish_frames(&frames).await;
+                self.publish_frames(&frames);
                 self.clock.lap(Part::Publish);
             }
             self.clock.tick();

@@ -7,24 +7,28 @@
 
 use std::time::Instant;
 
+use fluidswarm_bus::put_each;
 use fluidswarm_protocol::{
     encode, MetricsSample, PoseEntry, RunEnd, SensorFrame, Stop, TelemetryEvent, TelemetryPoses,
 };
 use tracing::{info, warn};
 use zenoh::qos::{CongestionControl, Priority};
+use zenoh::Wait;
 
 use crate::world::World;
 use crate::{Recorder, POSES_EVERY, POSES_SLACK};
 
 impl<'s> World<'s> {
-    pub(crate) async fn publish_frames(&mut self, frames: &[SensorFrame]) {
-        for f in frames {
-            if let Some(p) = self.frame_pubs.get(&f.id) {
-                match p.put(encode(f)).await {
-                    Ok(()) => self.frames_sent += 1,
-                    Err(e) => warn!(robot = f.id, "publishing frame: {e}"),
-                }
-            }
+    /// Each frame to its robot, encoded and put from every core ([`put_each`]).
+    pub(crate) fn publish_frames(&mut self, frames: &[SensorFrame]) {
+        let pubs = &self.frame_pubs;
+        let (sent, failed) = put_each(frames, |f| {
+            let p = pubs.get(&f.id)?;
+            Some(p.put(encode(f)).wait())
+        });
+        self.frames_sent += sent;
+        for (i, e) in failed {
+            warn!(robot = frames[i].id, "publishing frame: {e}");
         }
     }
 

@@ -313,6 +313,46 @@ pub async fn open_configured(
         .with_context(|| format!("opening zenoh session ({what}{file})"))
 }
 
+/// Messages [`put_each`] hands to one thread at a time: enough to pay for the hand-over,
+/// few enough that both cores get work at a hundred robots.
+const PUT_CHUNK: usize = 16;
+
+/// Put one message per item from every thread of rayon's pool (`RAYON_NUM_THREADS`):
+/// `put` encodes the item's message and puts it (`None`: nothing to put for it). A tick's
+/// frames go to a thousand links; one thread encoding and routing them all while the
+/// other core idles was most of world-sim's share of a lockstep tick. Which robot gets
+/// its message first changes nothing a robot computes. Returns how many were put, and
+/// the failed items' indices with their errors.
+pub fn put_each<T, F>(items: &[T], put: F) -> (u64, Vec<(usize, zenoh::Error)>)
+where
+    T: Sync,
+    F: Fn(&T) -> Option<zenoh::Result<()>> + Sync,
+{
+    use rayon::prelude::*;
+    items
+        .par_chunks(PUT_CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut sent = 0;
+            let mut failed = Vec::new();
+            for (i, item) in chunk.iter().enumerate() {
+                match put(item) {
+                    Some(Ok(())) => sent += 1,
+                    Some(Err(e)) => failed.push((c * PUT_CHUNK + i, e)),
+                    None => {}
+                }
+            }
+            (sent, failed)
+        })
+        .reduce(
+            || (0, Vec::new()),
+            |(a, mut fa), (b, fb)| {
+                fa.extend(fb);
+                (a + b, fa)
+            },
+        )
+}
+
 /// A payload's bytes if it is at most `max` long. The length is checked first: a
 /// fragmented payload is only copied into one buffer once it is known to fit.
 pub fn payload_within(

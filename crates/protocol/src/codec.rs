@@ -118,23 +118,24 @@ pub(crate) fn check(ok: bool, why: impl FnOnce() -> String) -> Result<(), Decode
     }
 }
 
-pub(crate) fn finite(name: &str, v: f64) -> Result<(), DecodeError> {
+/// Names are formatted only for an error: validation runs on every message of a tick.
+pub(crate) fn finite(name: impl std::fmt::Display, v: f64) -> Result<(), DecodeError> {
     check(v.is_finite(), || {
         format!("`{name}` must be finite, got {v}")
     })
 }
 
-pub(crate) fn finite2(name: &str, v: &[f64; 2]) -> Result<(), DecodeError> {
-    finite(name, v[0])?;
-    finite(name, v[1])
+pub(crate) fn finite2(name: impl std::fmt::Display, v: &[f64; 2]) -> Result<(), DecodeError> {
+    finite(&name, v[0])?;
+    finite(&name, v[1])
 }
 
-pub(crate) fn non_negative(name: &str, v: f64) -> Result<(), DecodeError> {
-    finite(name, v)?;
+pub(crate) fn non_negative(name: impl std::fmt::Display, v: f64) -> Result<(), DecodeError> {
+    finite(&name, v)?;
     check(v >= 0.0, || format!("`{name}` must be >= 0, got {v}"))
 }
 
-pub(crate) fn positive(name: &str, v: f64) -> Result<(), DecodeError> {
-    finite(name, v)?;
+pub(crate) fn positive(name: impl std::fmt::Display, v: f64) -> Result<(), DecodeError> {
+    finite(&name, v)?;
     check(v > 0.0, || format!("`{name}` must be > 0, got {v}"))
 }

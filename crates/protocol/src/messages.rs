@@ -226,13 +226,22 @@ pub struct RunEnd {
     pub reason: String,
 }
 
+/// `what.field`, formatted only if a check fails.
+struct Field<'a>(&'a str, &'static str);
+
+impl std::fmt::Display for Field<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}.{}", self.0, self.1)
+    }
+}
+
 fn flow_ok(what: &str, f: &FlowVars) -> Result<(), DecodeError> {
-    finite(&format!("{what}.flow.pressure"), f.pressure)?;
-    non_negative(&format!("{what}.flow.density"), f.density)?;
-    finite(&format!("{what}.flow.strain.xx"), f.strain.xx)?;
-    finite(&format!("{what}.flow.strain.xy"), f.strain.xy)?;
-    finite(&format!("{what}.flow.strain.yy"), f.strain.yy)?;
-    non_negative(&format!("{what}.flow.temperature"), f.temperature)
+    finite(Field(what, "flow.pressure"), f.pressure)?;
+    non_negative(Field(what, "flow.density"), f.density)?;
+    finite(Field(what, "flow.strain.xx"), f.strain.xx)?;
+    finite(Field(what, "flow.strain.xy"), f.strain.xy)?;
+    finite(Field(what, "flow.strain.yy"), f.strain.yy)?;
+    non_negative(Field(what, "flow.temperature"), f.temperature)
 }
 
 fn params_ok(what: &str, p: &FluidParams) -> Result<(), DecodeError> {
