@@ -492,8 +492,11 @@ fn stamped_commands_and_localiser_poses_drive_the_bodies_and_a_type_mismatch_doe
         fresh > ticks * 4 * 8 / 10,
         "{fresh} fresh commands over {ticks} ticks"
     );
-    let (a, b) = first_last(&stamped, "nearest_spacing");
-    assert!(b > a + 0.2, "the gas did not spread: {a} → {b}");
+    // Spread measured by the area covered: four unicycles split the radio network within
+    // 2 s on every run (the catalog's unicycle rows split too), and once no robot has a
+    // neighbour the nearest spacing among neighbours is 0.
+    let (a, b) = first_last(&stamped, "coverage_m2");
+    assert!(b > 1.5 * a, "the gas did not spread: coverage {a} → {b} m²");
     // A node driving from poses takes v and ω by difference: it logs no stale pose.
     let log = std::fs::read_to_string(stamped.join("robot-0.log")).unwrap_or_default();
     assert!(log.contains("inputs ready"), "{}", tail(&log, 20));
@@ -514,6 +517,8 @@ fn stamped_commands_and_localiser_poses_drive_the_bodies_and_a_type_mismatch_doe
         "{}",
         tail(&log, 20)
     );
+    let (a, b) = first_last(&mismatch, "coverage_m2");
+    assert_eq!(a, b, "a body moved without a command");
     let (a, b) = first_last(&mismatch, "nearest_spacing");
     assert_eq!(a, b, "a body moved without a command");
 }
