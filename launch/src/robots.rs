@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail};
 use fluidswarm_access::{parse_ids, AccessDir};
-use fluidswarm_bus::{decode_payload, open_session, BusArgs, RejectLog, Role as BusRole, Shutdown};
+use fluidswarm_bus::{decode_payload, BusArgs, RejectLog, Role as BusRole, Shutdown};
 use fluidswarm_protocol::{encode, DeployReply, DeployRequest, HostName, Keys, Role, RunEnd};
 
 use crate::access::AccessArgs;
@@ -252,7 +252,20 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
                 zenoh_config: creds.agent(name)?,
                 ..BusArgs::default()
             };
-            let session = open_session(&bus, BusRole::Member).await?;
+            // Reconnected on the robots' schedule (their start-up budget and zenoh's
+            // connect retry): an agent back later than its robots after a lost link can
+            // miss `world/end` and wait for ever.
+            let mut config = fluidswarm_bus::session_config(&bus, BusRole::Member)?;
+            fluidswarm_bus::start_budget(
+                &mut config,
+                Duration::from_secs_f64(
+                    setup
+                        .scenario
+                        .join_timeout_s
+                        .min(fluidswarm_bus::MAX_START_BUDGET_S),
+                ),
+            )?;
+            let session = fluidswarm_bus::open_configured(&bus, config).await?;
             let keys = Keys::new(&setup.run).map_err(|e| anyhow!("{e}"))?;
             let deploy = session
                 .declare_queryable(keys.host_deploy(name))
