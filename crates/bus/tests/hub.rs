@@ -14,6 +14,18 @@ fn z(e: zenoh::Error) -> anyhow::Error {
     anyhow!("{e}")
 }
 
+/// A hub listening on `endpoint`.
+async fn hub_at(endpoint: &str) -> Result<zenoh::Session> {
+    open_session(
+        &BusArgs {
+            listen: vec![endpoint.to_string()],
+            ..Default::default()
+        },
+        Role::Hub,
+    )
+    .await
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn members_talk_through_the_hub() -> Result<()> {
     timeout(Duration::from_secs(30), async {
@@ -21,14 +33,7 @@ async fn members_talk_through_the_hub() -> Result<()> {
             .local_addr()?
             .port();
         let endpoint = format!("tcp/127.0.0.1:{port}");
-        let hub = open_session(
-            &BusArgs {
-                listen: vec![endpoint.clone()],
-                ..Default::default()
-            },
-            Role::Hub,
-        )
-        .await?;
+        let hub = hub_at(&endpoint).await?;
         let member = BusArgs {
             connect: vec![endpoint.clone()],
             ..Default::default()
@@ -153,14 +158,7 @@ async fn a_member_with_a_start_budget_waits_for_a_hub_that_comes_late() -> Resul
             !early.is_finished(),
             "the member gave up before the hub came"
         );
-        let hub = open_session(
-            &BusArgs {
-                listen: vec![endpoint.clone()],
-                ..Default::default()
-            },
-            Role::Hub,
-        )
-        .await?;
+        let hub = hub_at(&endpoint).await?;
         let member = timeout(Duration::from_secs(15), early)
             .await
             .map_err(|_| anyhow!("the member did not join within 15 s of the hub"))??;
