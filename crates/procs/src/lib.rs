@@ -1,12 +1,17 @@
-//! # fluidswarm-procs — the few process calls the standard library lacks
+//! # fluidswarm-procs — the few process and file calls the standard library lacks
 //!
 //! swarm-launch and ccl-operator both start robot processes that must never outlive
-//! them. The unsafe calls that takes live here, once:
+//! them, and every process of a run writes into its run directory. The unsafe calls
+//! that takes live here, once:
 //!
 //! - [`die_with_parent`] — the child gets SIGKILL when the thread that forked it dies.
 //! - [`signal`] — SIGTERM / SIGSTOP / SIGCONT a child (SIGKILL is `Child::kill`).
 //! - [`proc_usage`], [`clock_ticks_per_second`] — CPU time and RSS from /proc.
+//! - [`private`] — the run directory and its files: 0700 and 0600, this user's alone,
+//!   never opened through a link or blocked on by a FIFO.
 #![allow(unsafe_code)]
+
+pub mod private;
 
 use std::os::unix::process::CommandExt;
 use std::process::Command;
