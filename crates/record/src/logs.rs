@@ -37,6 +37,9 @@ pub enum MergeError {
     Read { path: PathBuf, why: String },
     #[error("writing {path}: {why}")]
     Write { path: PathBuf, why: String },
+    /// A file that could not be opened, with its path and why.
+    #[error("{0}")]
+    File(String),
 }
 
 /// Nanoseconds since the epoch of a `YYYY-MM-DDTHH:MM:SS[.fraction]Z` timestamp (the
@@ -182,7 +185,9 @@ pub fn merge(path: &Path, lines: &[LogLine]) -> Result<usize, MergeError> {
         path: tmp.clone(),
         why,
     };
-    let file = std::fs::File::create(&tmp).map_err(|e| write_err(e.to_string()))?;
+    // Never through a link; 0600 as the recording it replaces.
+    let file = fluidswarm_procs::private::create_fresh(&tmp)
+        .map_err(|e| MergeError::File(e.to_string()))?;
     let options = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .chunk_size(Some(crate::mcap::CHUNK_BYTES));

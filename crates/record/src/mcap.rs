@@ -51,6 +51,9 @@ pub mod topics {
 /// What went wrong creating or closing a recording.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
+    /// The file itself (it says which, and why: e.g. a link in its place).
+    #[error("{0}")]
+    File(std::io::Error),
     #[error("creating {path}: {source}")]
     Create {
         path: PathBuf,
@@ -169,8 +172,9 @@ impl std::fmt::Debug for Recording {
 }
 
 impl Recording {
-    /// Create the MCAP file at `path` (which must not exist) with every channel, the
-    /// metrics channel carrying `metric_fields` (metrics.csv's columns).
+    /// Create the MCAP file at `path` (which must not exist: nor a link there; 0600, as
+    /// every file of a run directory, [`fluidswarm_procs::private`]) with every channel,
+    /// the metrics channel carrying `metric_fields` (metrics.csv's columns).
     pub fn create(
         path: &Path,
         facts: RunFacts,
@@ -180,9 +184,10 @@ impl Recording {
         let options = McapWriteOptions::new()
             .compression(Some(McapCompression::Zstd))
             .chunk_size(Some(CHUNK_BYTES));
+        let file = fluidswarm_procs::private::create_new(path).map_err(RecordError::File)?;
         let writer = McapWriter::with_options(options)
             .context(&ctx)
-            .create_new_buffered_file(path)
+            .create(BufWriter::new(file))
             .map_err(|source| RecordError::Create {
                 path: path.to_path_buf(),
                 source,
