@@ -607,10 +607,12 @@ impl Operator {
         // The set goes out before the answer: a robot that misses it asks `ccl/params`.
         self.publish(publisher).await;
         self.carry_out(&d).await;
+        // Unanswered, the world counts a missed round and runs on its last set.
+        let Some(set) = self.param_set() else { return };
         let reply = CclDecision {
             version: fluidswarm_protocol::PROTOCOL_VERSION,
             tick: d.tick,
-            params: d.params,
+            set,
             admit: d.admit.clone(),
             next_round: d.next_round,
         };

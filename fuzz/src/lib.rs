@@ -17,8 +17,9 @@ use serde::Serialize;
 
 use fluidswarm_protocol::{
     decode, encode, CclCommand, CclDecision, CclRound, DecodeError, DeployOutcome, DeployReply,
-    DeployRequest, FieldBroadcast, Hello, Message, MetricsSample, ParamSet, RobotOutput, RunEnd, SensorFrame, Stop,
-    WorldState, MAX_ADMISSIONS, MAX_COMMAND_BYTES, METRICS_CSV_HEADER, PROTOCOL_VERSION,
+    DeployRequest, FieldBroadcast, Hello, Message, MetricsSample, ParamSet, RobotOutput, RunEnd,
+    SensorFrame, Stop, WorldState, MAX_ADMISSIONS, MAX_COMMAND_BYTES, METRICS_CSV_HEADER,
+    PROTOCOL_VERSION,
 };
 use fluidswarm_scenario::Scenario;
 
@@ -152,7 +153,10 @@ where
         }
     };
     if let Err(e) = m.validate() {
-        panic!("{}: decode accepted what does not validate: {e}\n{m:?}", M::TYPE_NAME);
+        panic!(
+            "{}: decode accepted what does not validate: {e}\n{m:?}",
+            M::TYPE_NAME
+        );
     }
     let bytes = fluidswarm_ros2::encode(&m);
     match fluidswarm_ros2::decode::<M>(&bytes) {
@@ -162,7 +166,10 @@ where
             "{}: encoding not stable",
             M::TYPE_NAME
         ),
-        Err(e) => panic!("{}: re-encoded message does not decode: {e}\n{m:?}", M::TYPE_NAME),
+        Err(e) => panic!(
+            "{}: re-encoded message does not decode: {e}\n{m:?}",
+            M::TYPE_NAME
+        ),
     }
 }
 
@@ -319,7 +326,15 @@ pub fn decode_decision(data: &[u8]) {
             assert!(n > d.tick, "next_round {n} not after tick {}", d.tick);
         }
         // World-sim stamps the decision's set into every frame of the tick: a frame
-        // carrying it must still be accepted.
+        // carrying it must still be accepted. The set itself is one the robots take, and
+        // the world's authority over the radio can be built from it.
+        let stamp = d.set.stamp();
+        assert!(
+            d.set.validate().is_ok(),
+            "CclDecision accepted with a bad set"
+        );
+        let authority = fluidswarm_protocol::Authority::from_set(&d.set);
+        assert!(authority.max_comm_radius() > 0.0 && authority.max_comm_radius().is_finite());
         let frame = SensorFrame {
             version: PROTOCOL_VERSION,
             id: 0,
@@ -330,15 +345,12 @@ pub fn decode_decision(data: &[u8]) {
             velocity: [0.0, 0.0],
             obstacles: Vec::new(),
             neighbors: Vec::new(),
-            params: Some(d.params),
+            params: Some(stamp),
             drive: None,
         };
         match decode::<SensorFrame>(&encode(&frame)) {
-            Ok(f) => assert_eq!(f.params, Some(d.params), "frame lost the decision's stamp"),
-            Err(e) => panic!(
-                "a frame naming the decision's set {} is refused: {e}",
-                d.params
-            ),
+            Ok(f) => assert_eq!(f.params, Some(stamp), "frame lost the decision's stamp"),
+            Err(e) => panic!("a frame naming the decision's set {stamp} is refused: {e}"),
         }
     });
 }

@@ -6,8 +6,8 @@ use fluidswarm_fdl::{
 };
 use fluidswarm_protocol::{
     encode, Admission, BodyState, Broadcast, CclDecision, CclRound, DeployReply, DeployRequest,
-    FieldBroadcast, Hello, MetricsSample, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd, SensorFrame,
-    Stop, WorldState, MAX_ADMISSIONS, PROTOCOL_VERSION,
+    FieldBroadcast, Hello, MetricsSample, ParamSet, ParamStamp, RobotOutput, RobotOverride, RunEnd,
+    SensorFrame, Stop, WorldState, MAX_ADMISSIONS, PROTOCOL_VERSION,
 };
 
 fn flow() -> FlowVars {
@@ -50,7 +50,13 @@ fn neighbor(id: u32) -> Neighbor {
 
 fn fields() -> Vec<Vec<u8>> {
     vec![
-        encode(&FieldBroadcast::new(0, 0.0, [0.0, 0.0], [0.0, 0.0], broadcast())),
+        encode(&FieldBroadcast::new(
+            0,
+            0.0,
+            [0.0, 0.0],
+            [0.0, 0.0],
+            broadcast(),
+        )),
         encode(&FieldBroadcast::new(
             9,
             1.7e9,
@@ -378,12 +384,16 @@ fn rounds() -> Vec<Vec<u8>> {
 fn decisions() -> Vec<Vec<u8>> {
     let stamp = |epoch, version| ParamStamp { epoch, version };
     let admit = |id, spawn| Admission { id, spawn };
-    let d = |tick, params, admit, next_round| CclDecision {
-        version: PROTOCOL_VERSION,
-        tick,
-        params,
-        admit,
-        next_round,
+    let d = |tick, params: ParamStamp, admit, next_round| {
+        let mut set = ParamSet::new(params.version, FluidParams::default(), Guidance::None);
+        set.epoch = params.epoch;
+        CclDecision {
+            version: PROTOCOL_VERSION,
+            tick,
+            set,
+            admit,
+            next_round,
+        }
     };
     vec![
         // Nothing to admit and nothing scheduled.

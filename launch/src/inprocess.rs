@@ -19,7 +19,7 @@ use std::time::Instant;
 
 use anyhow::{anyhow, bail};
 use ccl_operator::rounds::{Ccl, CclState};
-use fluidswarm_protocol::{RobotOutput, SensorFrame};
+use fluidswarm_protocol::{Authority, RobotOutput, SensorFrame};
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use rayon::prelude::*;
@@ -92,6 +92,7 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
             last_round = Some(tick);
             next_round = d.next_round;
             set = ccl.param_set().map_err(|e| anyhow!("the CCL's set: {e}"))?;
+            sim.set_authority(Authority::from_set(&set));
             for a in &d.admit {
                 sim.add_robot(a.id, a.spawn)
                     .map_err(|e| anyhow!("injecting robot {}: {e}", a.id))?;
@@ -171,6 +172,8 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
         reproducible: true,
         irreproducible: Vec::new(),
         ccl_missed_rounds: Vec::new(),
+        claims_refused: sim.refusals().by_sender().clone(),
+        limited_commands: sim.limited_commands(),
         final_metrics: None,
         tick_time: None,
     };

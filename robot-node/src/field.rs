@@ -14,7 +14,9 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{anyhow, Context};
 use fluidswarm_bus::{decode_payload, RejectLog, Shutdown};
 use fluidswarm_drive::Unicycle;
-use fluidswarm_protocol::{encode, FieldBroadcast, Keys, ParamSet, RunEnd, Stop, Wheels};
+use fluidswarm_protocol::{
+    encode, Authority, FieldBroadcast, Keys, ParamSet, RunEnd, Stop, Wheels,
+};
 use fluidswarm_ros2::{
     topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, PoseStamped,
     Qos, Ros2Message, Time, TopicInfo, Twist, TwistStamped,
@@ -24,7 +26,7 @@ use zenoh::bytes::ZBytes;
 use zenoh::qos::CongestionControl;
 use zenoh::Session;
 
-use crate::field_inputs::{FieldInputs, NotReady, Odom};
+use crate::field_inputs::{FieldInputs, Known, NotReady, Odom};
 use crate::{Brain, NodeArgs};
 
 /// How long the last zero Twist is given to leave before the session closes.
@@ -43,20 +45,41 @@ struct FieldSetup {
     sensing_radius: f64,
     /// The base: its ṗ for rel_vel, its radius taken for every robot's in the mask.
     body: Unicycle,
+    /// What the robot checks the others' broadcasts against.
+    known: Known,
 }
 
 fn setup(args: &NodeArgs) -> anyhow::Result<FieldSetup> {
-    let (params, guidance, body) = match &args.scenario {
+    let (params, guidance, body, robots, bounds) = match &args.scenario {
         Some(path) => {
             let s = fluidswarm_scenario::Scenario::load(path, &args.set)
                 .with_context(|| format!("loading scenario {}", path.display()))?;
-            (s.robot_params(args.id), s.guidance(), s.body_of(args.id))
+            let bounds = s.resolved_bounds().ok();
+            (
+                s.robot_params(args.id),
+                s.guidance(),
+                s.body_of(args.id),
+                Some(s.robots.count),
+                bounds,
+            )
         }
-        None => (
-            fluidswarm_fdl::FluidParams::default(),
-            fluidswarm_fdl::Guidance::None,
-            None,
-        ),
+        None => {
+            tracing::warn!(
+                "no --scenario: any robot id with credentials is taken as a neighbour, anywhere"
+            );
+            (
+                fluidswarm_fdl::FluidParams::default(),
+                fluidswarm_fdl::Guidance::None,
+                None,
+                None,
+                None,
+            )
+        }
+    };
+    let known = Known {
+        authority: Authority::new(params.clone()),
+        robots,
+        bounds,
     };
     // A ROS 2 base is differential drive whatever the scenario's robots were.
     let body = match body {
@@ -86,6 +109,7 @@ fn setup(args: &NodeArgs) -> anyhow::Result<FieldSetup> {
         dt,
         sensing_radius,
         body,
+        known,
     })
 }
 
@@ -443,9 +467,12 @@ async fn serve(
         dt,
         sensing_radius,
         body,
+        known,
     } = setup;
     let stale = Duration::from_millis(args.field.stale_ms);
-    let mut inputs = FieldInputs::new(id, stale, dt).with_body(body);
+    let mut inputs = FieldInputs::new(id, stale, dt)
+        .with_body(body)
+        .with_known(known);
     let mut sensing_radius = sensing_radius;
     let mut last_pose: Option<(Odom, f64)> = None;
     let mut not_ready: Option<NotReady> = Some(NotReady::Waiting("odometry"));
@@ -486,7 +513,13 @@ async fn serve(
                 match keys.robot_id(s.key_expr().as_str()) {
                     Some(from) if from == id => {}
                     Some(from) => match decode_payload::<FieldBroadcast>(s.payload()) {
-                        Ok(b) if b.id == from => { inputs.heard(b, Instant::now()); }
+                        Ok(b) if b.id == from => {
+                            if let Err(r) = inputs.heard(b, Instant::now()) {
+                                if r.first {
+                                    tracing::warn!(robot = from, "broadcast refused, not a neighbour: {} (counted from now on, logged once)", r.why);
+                                }
+                            }
+                        }
                         Ok(b) => rejects.reject("field", "wrong_id", &format!("robot {}'s broadcast on robot {from}'s key", b.id)),
                         Err(e) => rejects.reject("field", e.kind(), &e),
                     },
@@ -499,6 +532,7 @@ async fn serve(
                     Ok(set) => match brain.apply_params(&set) {
                         Ok(true) => {
                             sensing_radius = brain.controller().params().sensing_radius;
+                            inputs.set_authority(Authority::from_set(&set));
                             tracing::info!(to = %set.stamp(), "applied parameter set");
                         }
                         Ok(false) => {}
@@ -554,6 +588,9 @@ async fn serve(
         }
     };
     drop(tokens);
+    if inputs.refusals().total() > 0 {
+        tracing::warn!(by_sender = ?inputs.refusals().by_sender(), "refused broadcasts");
+    }
     Ok(why)
 }
 

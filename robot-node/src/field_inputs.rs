@@ -14,8 +14,14 @@
 //!    robot heard (its broadcast position moved on by its velocity for the broadcast's
 //!    age) is that robot, not an obstacle, and is dropped: the fluid already has it as a
 //!    particle, and (41) would push it away twice.
-//! 4. A neighbour is a robot whose last [`FieldBroadcast`] arrived within
-//!    [`FieldInputs::fresh`] and whose position is within its broadcast's R_c of ours:
+//! 4. A broadcast is a claim, checked against what the robot knows before it is kept
+//!    ([`FieldInputs::heard`]): its sender must be one of the run's robots (the
+//!    scenario's `robots.count`: a spare credential with no base is nobody's neighbour),
+//!    its position inside the world's bounds, and its flow variables and radii those the
+//!    parameter set allows the sender ([`Authority::adopt`]); what is kept carries the
+//!    set's R_c, h, m and μ, never the claimed ones. Refusals are counted per sender.
+//! 5. A neighbour is a robot whose last [`FieldBroadcast`] arrived within
+//!    [`FieldInputs::fresh`] and whose position is within its R_c in the set of ours:
 //!    rel_pos = its position − ours, rel_vel = its broadcast v_j − our ṗ of (U2) (as
 //!    world-sim computes them for a unicycle). The nearest [`MAX_NEIGHBORS`] are kept, sorted by id.
 
@@ -25,8 +31,8 @@ use std::time::{Duration, Instant};
 use fluidswarm_drive::Unicycle;
 use fluidswarm_fdl::{Neighbor, ObstaclePoint};
 use fluidswarm_protocol::{
-    DriveReading, FieldBroadcast, SensorFrame, Wheels, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS,
-    PROTOCOL_VERSION,
+    Authority, DriveReading, FieldBroadcast, Refusal, RefusalTally, SensorFrame, Wheels,
+    MAX_NEIGHBORS, MAX_OBSTACLE_POINTS, PROTOCOL_VERSION,
 };
 use fluidswarm_ros2::{LaserScan, Pose2};
 use nalgebra::Vector2;
@@ -61,6 +67,26 @@ impl std::fmt::Display for NotReady {
     }
 }
 
+/// A broadcast [`FieldInputs::heard`] did not keep: why, and whether it is its sender's
+/// first refusal (the one to log).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refused {
+    pub why: Refusal,
+    pub first: bool,
+}
+
+/// What a field robot knows of the others, to check their claims against.
+#[derive(Debug, Clone)]
+pub struct Known {
+    /// Every robot's parameters: the CCL's set in force, or the scenario's.
+    pub authority: Authority,
+    /// The run's robots are ids below this (`robots.count`); `None`: not known (no
+    /// scenario), any id is taken.
+    pub robots: Option<u32>,
+    /// The world's bounds [x_min, y_min, x_max, y_max] [m], if known.
+    pub bounds: Option<[f64; 4]>,
+}
+
 /// The latest inputs of one field robot.
 #[derive(Debug, Clone)]
 pub struct FieldInputs {
@@ -77,6 +103,8 @@ pub struct FieldInputs {
     /// The base, for ṗ of (U2) (rel_vel is measured against the steered point, as
     /// world-sim measures it); None: the axle centre's v·h.
     body: Option<Unicycle>,
+    known: Known,
+    refusals: RefusalTally,
 }
 
 /// Added to a body's radius for the mask: odometry and timing errors of the two robots.
@@ -95,7 +123,29 @@ impl FieldInputs {
             heard: BTreeMap::new(),
             mask: MASK_MARGIN,
             body: None,
+            known: Known {
+                authority: Authority::new(fluidswarm_fdl::FluidParams::default()),
+                robots: None,
+                bounds: None,
+            },
+            refusals: RefusalTally::default(),
         }
+    }
+
+    /// What the robot knows of the others (module doc, rule 4).
+    pub fn with_known(mut self, known: Known) -> FieldInputs {
+        self.known = known;
+        self
+    }
+
+    /// Check the others against a new parameter set from now on (the CCL's, applied).
+    pub fn set_authority(&mut self, authority: Authority) {
+        self.known.authority = authority;
+    }
+
+    /// Broadcasts refused so far, per sender.
+    pub fn refusals(&self) -> &RefusalTally {
+        &self.refusals
     }
 
     /// The base this robot drives. Its ṗ (U2) is the velocity a neighbour's is measured
@@ -131,17 +181,50 @@ impl FieldInputs {
         self.scan = Some((scan, now));
     }
 
-    /// Keep `b` as its sender's latest unless it is ours or older than the one held.
-    /// Returns whether it was adopted.
-    pub fn heard(&mut self, b: FieldBroadcast, now: Instant) -> bool {
+    /// Keep `b` as its sender's latest unless it is ours or older than the one held, and
+    /// if its claims pass (module doc, rule 4). `Ok`: whether it was kept.
+    pub fn heard(&mut self, b: FieldBroadcast, now: Instant) -> Result<bool, Refused> {
         if b.id == self.id {
-            return false;
+            return Ok(false);
         }
+        let adopted = self.check(&b).map_err(|why| Refused {
+            first: self.refusals.note(b.id),
+            why,
+        })?;
         if self.heard.get(&b.id).is_some_and(|(h, _)| b.time < h.time) {
-            return false;
+            return Ok(false);
         }
-        self.heard.insert(b.id, (b, now));
-        true
+        self.heard.insert(
+            b.id,
+            (
+                FieldBroadcast {
+                    broadcast: adopted,
+                    ..b
+                },
+                now,
+            ),
+        );
+        Ok(true)
+    }
+
+    /// `b`'s broadcast as this robot adopts it, or why not.
+    fn check(&self, b: &FieldBroadcast) -> Result<fluidswarm_protocol::Broadcast, Refusal> {
+        if let Some(n) = self.known.robots.filter(|&n| b.id >= n) {
+            return Err(Refusal {
+                field: "id",
+                detail: format!("robot {} is none of the run's robots 0..{n}", b.id),
+            });
+        }
+        if let Some([x0, y0, x1, y1]) = self.known.bounds {
+            let [x, y] = b.position;
+            if !(x0..=x1).contains(&x) || !(y0..=y1).contains(&y) {
+                return Err(Refusal {
+                    field: "position",
+                    detail: format!("({x}, {y}) is outside the world [{x0}, {y0}, {x1}, {y1}]"),
+                });
+            }
+        }
+        self.known.authority.adopt(b.id, &b.broadcast)
     }
 
     /// The frame of control tick `tick` at `time` [s], or why there is none.
@@ -213,6 +296,7 @@ impl FieldInputs {
             .filter_map(|(b, _)| {
                 let rel = Vector2::new(b.position[0] - here[0], b.position[1] - here[1]);
                 let r = rel.norm();
+                // The set's R_c (what `heard` kept), never a claimed one.
                 (r.is_finite() && r <= b.broadcast.comm_radius).then(|| {
                     let v = b.broadcast.velocity;
                     (
@@ -291,7 +375,11 @@ mod tests {
             position,
             [0.0, 0.0],
             Broadcast {
-                flow: FlowVars::default(),
+                // Nobody within R_d: ρ = 0, p = ρRT = 0 at T = T_amb.
+                flow: FlowVars {
+                    temperature: 1.0,
+                    ..FlowVars::default()
+                },
                 velocity: [0.0, 0.25],
                 mass: 1.0,
                 viscosity: 0.0,
@@ -365,13 +453,13 @@ mod tests {
         let mut f = FieldInputs::new(1, STALE, DT);
         f.odometry(odom(1.0, 0.0), t0);
         f.scan(empty_scan(), t0);
-        assert!(f.heard(bc(4, 10.0, [1.0, 2.0]), t0));
-        assert!(f.heard(bc(2, 10.0, [3.0, 0.0]), t0));
+        assert_eq!(Ok(true), f.heard(bc(4, 10.0, [1.0, 2.0]), t0));
+        assert_eq!(Ok(true), f.heard(bc(2, 10.0, [3.0, 0.0]), t0));
         // Beyond R_c = 2.4 of us: heard on the bus, not a neighbour.
-        assert!(f.heard(bc(3, 10.0, [5.0, 0.0]), t0));
+        assert_eq!(Ok(true), f.heard(bc(3, 10.0, [5.0, 0.0]), t0));
         // Our own echo and an older broadcast of a sender are not adopted.
-        assert!(!f.heard(bc(1, 11.0, [1.0, 0.5]), t0));
-        assert!(!f.heard(bc(2, 9.0, [1.5, 0.0]), t0));
+        assert_eq!(Ok(false), f.heard(bc(1, 11.0, [1.0, 0.5]), t0));
+        assert_eq!(Ok(false), f.heard(bc(2, 9.0, [1.5, 0.0]), t0));
         let fr = f.frame(0, 0.0, 0.8, t0).expect("ready");
         let ids: Vec<u32> = fr.neighbors.iter().map(|n| n.id).collect();
         assert_eq!(ids, vec![2, 4]);
@@ -381,11 +469,89 @@ mod tests {
         assert_eq!(fr.neighbors[0].rel_vel, Vector2::new(-0.5, 0.25));
         // Three control periods later they are gone unless heard again.
         let later = t0 + DT * 3 + Duration::from_millis(1);
-        assert!(f.heard(bc(4, 10.1, [1.0, 2.0]), later));
+        assert_eq!(Ok(true), f.heard(bc(4, 10.1, [1.0, 2.0]), later));
         f.odometry(odom(1.0, 0.0), later);
         let fr = f.frame(1, 0.0, 0.8, later).expect("ready");
         let ids: Vec<u32> = fr.neighbors.iter().map(|n| n.id).collect();
         assert_eq!(ids, vec![4]);
+    }
+
+    /// Robot 1 of a run of 6 robots in a 20 m world, on the default parameters.
+    fn knowing() -> FieldInputs {
+        FieldInputs::new(1, STALE, DT).with_known(Known {
+            authority: Authority::new(fluidswarm_fdl::FluidParams::default()),
+            robots: Some(6),
+            bounds: Some([0.0, 0.0, 20.0, 20.0]),
+        })
+    }
+
+    #[test]
+    fn a_ghost_far_away_with_a_huge_range_is_refused_and_an_honest_neighbour_is_kept() {
+        let t0 = Instant::now();
+        let mut f = knowing();
+        f.odometry(odom(1.0, 0.0), t0);
+        f.scan(empty_scan(), t0);
+        // F6: a spare id (7, no base) at (1000, 1000) claiming R_c = 1e300.
+        let mut ghost = bc(7, 10.0, [1000.0, 1000.0]);
+        ghost.broadcast.comm_radius = 1e300;
+        let e = f.heard(ghost, t0).expect_err("a spare id");
+        assert_eq!((e.why.field, e.first), ("id", true));
+        assert_eq!(f.heard(ghost, t0).map_err(|e| e.first), Err(false));
+        // A run robot's id at the ghost's place: outside the world.
+        ghost.id = 5;
+        assert_eq!(
+            f.heard(ghost, t0).expect_err("outside").why.field,
+            "position"
+        );
+        // In the world, at a run robot's id, naming the set: its R_c is the set's or it
+        // is refused.
+        ghost.position = [3.0, 0.0];
+        assert_eq!(
+            f.heard(ghost, t0).expect_err("R_c").why.field,
+            "comm_radius"
+        );
+        assert_eq!(f.refusals().by_sender().get(&7), Some(&2));
+        assert_eq!(f.refusals().total(), 4);
+        // Control: the honest robot 2 beside us is a neighbour.
+        assert_eq!(f.heard(bc(2, 10.0, [3.0, 0.0]), t0), Ok(true));
+        let fr = f.frame(0, 0.0, 0.8, t0).expect("ready");
+        let ids: Vec<u32> = fr.neighbors.iter().map(|n| n.id).collect();
+        assert_eq!(ids, vec![2]);
+    }
+
+    #[test]
+    fn a_pull_by_negative_pressure_is_refused_and_a_sender_mid_change_gets_the_sets_radii() {
+        let t0 = Instant::now();
+        let mut f = knowing();
+        f.odometry(odom(1.0, 1.0), t0);
+        f.scan(empty_scan(), t0);
+        // F7: robot 3's credentials 0.4 m from us claiming p = −1e6.
+        let mut pull = bc(3, 10.0, [1.4, 1.0]);
+        pull.broadcast.flow.pressure = -1e6;
+        assert_eq!(f.heard(pull, t0).expect_err("p < 0").why.field, "pressure");
+        assert!(f
+            .frame(0, 0.0, 0.8, t0)
+            .expect("ready")
+            .neighbors
+            .is_empty());
+        // A sender still on another set claims R_c = 1000: kept with the set's 2.4, so
+        // from 5 m away it is no neighbour.
+        let mut old = bc(4, 10.0, [6.0, 1.0]);
+        old.broadcast.param_version = 3;
+        old.broadcast.comm_radius = 1000.0;
+        assert_eq!(f.heard(old, t0), Ok(true));
+        assert!(f
+            .frame(1, 0.0, 0.8, t0)
+            .expect("ready")
+            .neighbors
+            .is_empty());
+        // Control: the same sender 2 m away is one.
+        old.position = [3.0, 1.0];
+        old.time = 11.0;
+        assert_eq!(f.heard(old, t0), Ok(true));
+        let fr = f.frame(2, 0.0, 0.8, t0).expect("ready");
+        assert_eq!(fr.neighbors.len(), 1);
+        assert_eq!(fr.neighbors[0].id, 4);
     }
 
     #[test]
@@ -407,7 +573,7 @@ mod tests {
         // Control first: nobody heard, both are obstacles.
         assert_eq!(f.frame(0, 0.0, 0.8, t0).map(|f| f.obstacles.len()), Ok(2));
         let mut b = bc(4, 10.0, [0.6, 0.0]);
-        f.heard(b, t0);
+        assert_eq!(f.heard(b, t0), Ok(true));
         let fr = f.frame(1, 0.0, 0.8, t0).expect("ready");
         assert_eq!(fr.obstacles.len(), 1, "{:?}", fr.obstacles);
         assert!((fr.obstacles[0].range - 0.4).abs() < 1e-6);
@@ -417,14 +583,14 @@ mod tests {
         b.position = [0.8, 0.0];
         b.velocity = [-2.0, 0.0];
         b.time = 11.0;
-        f.heard(b, t0);
+        assert_eq!(f.heard(b, t0), Ok(true));
         let later = t0 + Duration::from_millis(100);
         f.odometry(odom(0.0, 0.0), later);
         let fr = f.frame(2, 0.0, 0.8, later).expect("ready");
         assert_eq!(fr.obstacles.len(), 1, "{:?}", fr.obstacles);
         // Without the prediction (the same broadcast, heard just now) it is a wall.
         b.time = 12.0;
-        f.heard(b, later);
+        assert_eq!(f.heard(b, later), Ok(true));
         assert_eq!(
             f.frame(3, 0.0, 0.8, later).map(|f| f.obstacles.len()),
             Ok(2)

@@ -8,7 +8,7 @@
 
 use std::time::{Duration, Instant};
 
-use fluidswarm_protocol::{decode, encode, CclDecision, CclRound, Keys, ParamStamp};
+use fluidswarm_protocol::{decode, encode, CclDecision, CclRound, Keys, ParamSet};
 use fluidswarm_tests::*;
 use zenoh::Wait;
 
@@ -16,6 +16,20 @@ use zenoh::Wait;
 const ANSWER_AFTER: Duration = Duration::from_millis(1500);
 /// Sessions flooding at once: more than zenoh's receive threads on the hub.
 const FLOODERS: u32 = 4;
+
+/// A stand-in CCL's answer at `tick`: nothing admitted, no next round, and the default
+/// parameters at stamp (0, 0), the one the robots start on.
+fn stand_in_decision(tick: u64) -> CclDecision {
+    let mut set = ParamSet::new(0, Default::default(), Default::default());
+    set.epoch = 0;
+    CclDecision {
+        version: fluidswarm_protocol::PROTOCOL_VERSION,
+        tick,
+        set,
+        admit: Vec::new(),
+        next_round: None,
+    }
+}
 
 /// world-sim on `port` with `--ccl` and the corridor scenario with `sets`, until it listens.
 fn start_world(procs: &mut Procs, dir: &std::path::Path, run: &str, port: u16, sets: &[&str]) {
@@ -153,13 +167,7 @@ fn a_flood_while_the_world_waits_for_the_round_does_not_hold_back_the_ccls_answe
         for f in floods {
             flooded += f.await.expect("flood task");
         }
-        let decision = CclDecision {
-            version: fluidswarm_protocol::PROTOCOL_VERSION,
-            tick: round.state.tick,
-            params: ParamStamp::default(),
-            admit: Vec::new(),
-            next_round: None,
-        };
+        let decision = stand_in_decision(round.state.tick);
         query
             .reply(keys.ccl_round(), encode(&decision))
             .await
@@ -272,13 +280,7 @@ fn a_ccl_that_missed_a_round_is_asked_again_at_the_next_round() {
             .expect("round queryable");
         let round = decode_round(&second);
         asked.push(round.state.tick);
-        let decision = CclDecision {
-            version: fluidswarm_protocol::PROTOCOL_VERSION,
-            tick: round.state.tick,
-            params: ParamStamp::default(),
-            admit: Vec::new(),
-            next_round: None,
-        };
+        let decision = stand_in_decision(round.state.tick);
         second
             .reply(keys.ccl_round(), encode(&decision))
             .await

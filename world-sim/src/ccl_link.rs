@@ -12,7 +12,7 @@
 use std::time::Duration;
 
 use fluidswarm_bus::decode_payload;
-use fluidswarm_protocol::{encode, CclDecision, CclRound, RobotOutput};
+use fluidswarm_protocol::{encode, Authority, CclDecision, CclRound, RobotOutput};
 
 use crate::answer::{classify, Answer};
 use crate::world::World;
@@ -88,7 +88,9 @@ impl<'s> World<'s> {
         };
         link.last_round = Some(tick);
         link.next_round = d.next_round;
-        self.in_force = Some(d.params);
+        self.in_force = Some(d.set.stamp());
+        // The world holds every body to the set in force from this tick on.
+        self.sim.set_authority(Authority::from_set(&d.set));
         if d.admit.is_empty() {
             return;
         }

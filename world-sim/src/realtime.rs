@@ -67,6 +67,7 @@ impl<'s> World<'s> {
             } else {
                 held.in_force(tick, Instant::now(), WATCHDOG)
             };
+            self.take_published();
             self.sim.apply(&outputs);
             self.record(recorder).await?;
             self.clock.lap(Part::Apply);

@@ -74,6 +74,13 @@ pub struct Summary {
     /// [`MAX_MISSED_ROUNDS`]); world-sim asked it again at the next round each time.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub ccl_missed_rounds: Vec<u64>,
+    /// Broadcasts the world refused to relay, by sender: claims outside what the set in
+    /// force allows the sender (`fluidswarm_protocol::Authority::adopt`).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub claims_refused: std::collections::BTreeMap<u32, u64>,
+    /// Point-body commands the world cut to V_max or to a_max·Δt of speed gain.
+    #[serde(default)]
+    pub limited_commands: u64,
     pub final_metrics: Option<MetricsSample>,
     /// Where the tick loop's wall time went (bus runs; absent in-process).
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -92,6 +92,14 @@ impl<'s> World<'s> {
         for (id, stamp) in reported {
             recorder.record_applied(&self.sim, id, stamp)?;
         }
+        // Once per sender: a robot whose claims the world refuses keeps being counted
+        // (`summary.json` `claims_refused`), not logged every tick.
+        for (id, why) in self.sim.take_first_refusals() {
+            warn!(
+                robot = id,
+                "broadcast refused, not relayed: {why} (counted from now on, logged once)"
+            );
+        }
         Ok(())
     }
 

@@ -9,8 +9,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use fluidswarm_bus::decode_payload;
 use fluidswarm_bus::{RejectLog, Shutdown};
-use fluidswarm_protocol::{Keys, ParamStamp, WorldState};
+use fluidswarm_protocol::{Authority, Keys, ParamSet, ParamStamp, WorldState};
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use tracing::{info, warn};
@@ -54,6 +55,10 @@ pub(crate) struct World<'s> {
     pub(crate) applied: Arc<Mutex<BTreeMap<u32, ParamStamp>>>,
     /// The CCL in the lockstep round (`--ccl`).
     pub(crate) ccl: Option<CclLink>,
+    /// In real time, the newest set the CCL published on `ccl/params` and the world has
+    /// not taken yet (in lockstep each round's decision carries its set).
+    pub(crate) published: Arc<Mutex<Option<ParamSet>>>,
+    pub(crate) _params_sub: Option<zenoh::pubsub::Subscriber<()>>,
     /// The parameter set in force, named in every frame (lockstep with the CCL).
     pub(crate) in_force: Option<ParamStamp>,
     /// Why the run is not reproducible, if it is not.
@@ -188,6 +193,29 @@ impl<'s> World<'s> {
                 .map_err(zerr)
                 .context("subscribing to the robots' applied sets")?
         };
+        let published = Arc::new(Mutex::new(None::<ParamSet>));
+        let _params_sub = if scenario.clock == ClockMode::Realtime {
+            let (rejects, published) = (rejects.clone(), published.clone());
+            let sub = session
+                .declare_subscriber(keys.ccl_params())
+                .callback(
+                    move |s: Sample| match decode_payload::<ParamSet>(s.payload()) {
+                        Ok(set) => {
+                            let mut p = published.lock().unwrap_or_else(|p| p.into_inner());
+                            if p.as_ref().is_none_or(|held| set.stamp() > held.stamp()) {
+                                *p = Some(set);
+                            }
+                        }
+                        Err(e) => rejects.reject("params", e.kind(), &e),
+                    },
+                )
+                .await
+                .map_err(zerr)
+                .context("subscribing to the CCL's parameter sets")?;
+            Some(sub)
+        } else {
+            None
+        };
         Ok(World {
             session,
             keys,
@@ -204,6 +232,8 @@ impl<'s> World<'s> {
             _applied_sub,
             applied,
             ccl: None,
+            published,
+            _params_sub,
             in_force: None,
             reasons: Vec::new(),
             ccl_missed: Vec::new(),
@@ -283,10 +313,26 @@ impl<'s> World<'s> {
             reproducible: self.scenario.clock == ClockMode::Lockstep && self.reasons.is_empty(),
             irreproducible: self.reasons.clone(),
             ccl_missed_rounds: self.ccl_missed.clone(),
+            claims_refused: self.sim.refusals().by_sender().clone(),
+            limited_commands: self.sim.limited_commands(),
             final_metrics: None,
             tick_time: Some(self.clock.mean()),
         };
         recorder.finish(summary, &self.sim)
+    }
+
+    /// Real time: hold the bodies to the newest set the CCL published, if it is newer
+    /// than the one the world holds.
+    pub(crate) fn take_published(&mut self) {
+        let set = self
+            .published
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .take();
+        if let Some(set) = set.filter(|s| s.stamp() > self.sim.authority().stamp()) {
+            info!(set = %set.stamp(), "holding the bodies to the CCL's set");
+            self.sim.set_authority(Authority::from_set(&set));
+        }
     }
 
     /// Note that this run can no longer be replayed bit for bit, and why.

@@ -135,6 +135,8 @@ impl Keys {
                 (Watch, self.all_alive()),
                 (Watch, self.ccl_alive()),
                 (Query, self.ccl_round()),
+                // In real time the set in force, which the world holds the bodies to.
+                (Subscribe, self.ccl_params()),
                 (Serve, self.world_state()),
             ],
             Role::Ccl => vec![

@@ -20,6 +20,7 @@
 
 mod access;
 mod ccl;
+mod claims;
 mod codec;
 mod field;
 mod guidance_wire;
@@ -38,6 +39,7 @@ pub use ccl::{
     group_name_ok, BodyState, CclCommand, WorldState, MAX_COMMAND_BYTES, MAX_COMMAND_ROBOTS,
     MAX_GROUP_NAME,
 };
+pub use claims::{Authority, Refusal, RefusalTally, MAX_TALLIED_SENDERS};
 pub use codec::{
     decode, encode, DecodeError, Message, MAX_BUS_MESSAGE_BYTES, MAX_IDS_PER_OVERRIDE,
     MAX_MESSAGE_BYTES, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
@@ -85,4 +87,8 @@ pub use telemetry::{
 /// `RobotOutput::wheels` (the (v, ω) command) and the headings in `TelemetryPoses`;
 /// `FieldBroadcast` on `robot/<id>/field`, field robots' broadcasts to each other
 /// (`robot-node --ros2`).
-pub const PROTOCOL_VERSION: u16 = 8;
+///
+/// 9: `CclDecision::set`, the whole parameter set in force instead of its stamp: the
+/// world relays each broadcast over the sender's R_c in that set and limits each body's
+/// speed by it ([`Authority`]), never by what the robot claims.
+pub const PROTOCOL_VERSION: u16 = 9;

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ccl::{BodyState, WorldState};
 use crate::codec::{check, finite2, non_negative, positive, DecodeError, Message};
-use crate::messages::ParamStamp;
+use crate::messages::ParamSet;
 
 /// Most robots one [`CclDecision`] may admit at once.
 pub const MAX_ADMISSIONS: usize = 256;
@@ -35,8 +35,10 @@ pub struct CclDecision {
     pub version: u16,
     /// The round's tick (a reply for another tick is refused).
     pub tick: u64,
-    /// The parameter set in force from this tick; every frame of it names this set.
-    pub params: ParamStamp,
+    /// The parameter set in force from this tick, whole: every frame of it names this
+    /// set's stamp, and the world relays and moves every body by it (the radio's R_c
+    /// and the speed limits are the set's, never what a robot claims).
+    pub set: ParamSet,
     /// Robots to admit at this tick, in id order; the world waits for their processes.
     pub admit: Vec<Admission>,
     /// The next tick at which the CCL decides (> `tick`), or `None`: no more rounds.
@@ -85,6 +87,15 @@ impl Message for CclDecision {
         for a in &self.admit {
             finite2("admit.spawn", &a.spawn)?;
         }
+        check(self.set.version == self.version, || {
+            format!(
+                "set of version {} in a decision of version {}",
+                self.set.version, self.version
+            )
+        })?;
+        self.set
+            .validate()
+            .map_err(|e| DecodeError::Invalid(format!("set: {e}")))?;
         check(self.next_round.is_none_or(|n| n > self.tick), || {
             format!(
                 "next_round {:?} must come after tick {}",
@@ -100,13 +111,12 @@ mod tests {
     use crate::{decode, encode};
 
     fn decision() -> CclDecision {
+        let mut set = ParamSet::new(3, Default::default(), Default::default());
+        set.epoch = 1;
         CclDecision {
             version: crate::PROTOCOL_VERSION,
             tick: 40,
-            params: ParamStamp {
-                epoch: 1,
-                version: 3,
-            },
+            set,
             admit: vec![
                 Admission {
                     id: 20,
@@ -152,6 +162,13 @@ mod tests {
         d.admit[0].spawn[1] = f64::NAN;
         let e = decode::<CclDecision>(&encode(&d)).unwrap_err().to_string();
         assert!(e.contains("admit.spawn"), "{e}");
+        let mut d = decision();
+        d.set.global.communication_radius = -1.0;
+        let e = decode::<CclDecision>(&encode(&d)).unwrap_err().to_string();
+        assert!(
+            e.contains("set:") && e.contains("communication_radius"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -13,7 +13,11 @@
 //!    body whose robot has never answered, which keeps its entry velocity); the body
 //!    moves straight to p + v·Δt unless that move crosses an obstacle or leaves the
 //!    walled bounds, in which case it stays where it was with v = 0 and `collisions`
-//!    grows by one — a body never enters an obstacle. A unicycle body (`robots.model`)
+//!    grows by one — a body never enters an obstacle. The world is the physics authority:
+//!    a point body carries out its command no faster than V_max of its robot's
+//!    parameters in the set the world holds ([`Sim::set_authority`]), and gains at most
+//!    a_max·Δt of speed per tick over the faster of its own speed and its last command
+//!    (braking is not bounded: (48) stops a robot in one tick). A unicycle body (`robots.model`)
 //!    instead takes the output's wheel command and moves by `Unicycle::step`, its disc
 //!    kept off obstacles (docs/model.md §8); its frame carries its heading and wheel
 //!    odometry, and with `sensing.model = "scan"` its obstacle points come from a noisy
@@ -22,8 +26,12 @@
 //!
 //! ## The radio
 //!
-//! A broadcast sent with the output of tick k goes to every *other* live robot within the
-//! sender's `comm_radius` at send time (positions of tick k, before the move), and for
+//! A broadcast is first checked against the set the world holds
+//! ([`fluidswarm_protocol::Authority::adopt`]): flow variables outside the sender's
+//! ranges, or radii other than the set's, and it is not relayed at all (counted per
+//! sender, [`Sim::refusals`]); otherwise it is relayed with the set's R_c, h, m and μ
+//! for the sender, never the ones it claims. A broadcast sent with the output of tick k
+//! goes to every *other* live robot within the sender's R_c at send time (positions of tick k, before the move), and for
 //! each such receiver the loss draw of (k, sender, receiver) decides whether it arrives
 //! (`delivered` / `dropped` count these decisions). An arriving broadcast appears in the
 //! frame of tick k + 1 + `latency_ticks`. In that frame, receiver i gets from sender j:
@@ -57,8 +65,8 @@ use std::collections::{BTreeMap, VecDeque};
 use fluidswarm_drive::{wrap_angle, Unicycle, UnicycleState, Wheels};
 use fluidswarm_fdl::Neighbor;
 use fluidswarm_protocol::{
-    BodyState, Broadcast, DriveReading, MetricsSample, RobotOutput, SensorFrame, WorldState,
-    MAX_NEIGHBORS, PROTOCOL_VERSION,
+    Authority, BodyState, Broadcast, DriveReading, MetricsSample, Refusal, RefusalTally,
+    RobotOutput, SensorFrame, WorldState, MAX_NEIGHBORS, PROTOCOL_VERSION,
 };
 use fluidswarm_scenario::{EventSpec, RobotsSpec, Scenario, SensorModel};
 use nalgebra::Vector2;
@@ -89,6 +97,9 @@ struct Body {
     commanded: bool,
     /// A unicycle body's limits, heading and wheel speeds; `None` for a point.
     drive: Option<Drive>,
+    /// Speed of the last command a point body carried out [m/s]: with its own speed, the
+    /// base its next command may exceed by a_max·Δt at most.
+    last_speed: f64,
 }
 
 /// A unicycle body ([`fluidswarm_drive`]): `position` is its axle centre and `velocity`
@@ -153,6 +164,14 @@ pub struct Sim {
     fan: Vec<(f64, [f64; 2])>,
     /// Whether the radio relays the broadcasts ([`Sim::without_relay`]).
     relay: bool,
+    /// The parameters the world holds every robot to ([`Sim::set_authority`]).
+    authority: Authority,
+    /// Broadcasts refused by [`Authority::adopt`], per sender.
+    refusals: RefusalTally,
+    /// Each sender's first refusal, until [`Sim::take_first_refusals`].
+    first_refusals: Vec<(u32, Refusal)>,
+    /// Point-body commands cut to the speed or acceleration limit.
+    limited_commands: u64,
 }
 
 /// The obstacle sensor of `[sensing]`.
@@ -185,17 +204,36 @@ type Delivery = (u32, u32, usize);
 /// hand-off costs more than the work.
 const PAR_MIN: usize = 64;
 
-/// Move one body by its robot's output of this tick (`None`: it sent none). Returns
-/// false for a blocked move. A body whose robot never answered keeps its entry velocity
-/// and does not move by it; a unicycle given no wheel command brakes.
-fn move_body(occ: &Occupancy, dt: f64, body: &mut Body, out: Option<&RobotOutput>) -> bool {
+/// What moving one body did.
+#[derive(Debug, Clone, Copy, Default)]
+struct Moved {
+    blocked: bool,
+    /// The command was cut to the body's limits ([`Authority::limit_command`]).
+    limited: bool,
+}
+
+/// Move body `id` by its robot's output of this tick (`None`: it sent none). A body
+/// whose robot never answered keeps its entry velocity and does not move by it; a
+/// unicycle given no wheel command brakes. A point body's command is carried out within
+/// the limits of `authority`: no faster than V_max, gaining at most a_max·Δt of speed.
+fn move_body(
+    occ: &Occupancy,
+    authority: &Authority,
+    dt: f64,
+    id: u32,
+    body: &mut Body,
+    out: Option<&RobotOutput>,
+) -> Moved {
     if !body.commanded && out.is_none() {
-        return true;
+        return Moved::default();
     }
     body.commanded = true;
     if let Some(drive) = body.drive {
         let cmd = out.and_then(|o| o.wheels).unwrap_or_default();
-        return move_unicycle(occ, dt, body, drive, cmd);
+        return Moved {
+            blocked: !move_unicycle(occ, dt, body, drive, cmd),
+            limited: false,
+        };
     }
     let cmd = out
         .map(|o| o.velocity)
@@ -203,8 +241,22 @@ fn move_body(occ: &Occupancy, dt: f64, body: &mut Body, out: Option<&RobotOutput
         .unwrap_or([0.0, 0.0]);
     if cmd == [0.0, 0.0] {
         body.velocity = cmd;
-        return true;
+        body.last_speed = 0.0;
+        return Moved::default();
     }
+    let speed = body.velocity[0]
+        .hypot(body.velocity[1])
+        .max(body.last_speed);
+    let (cmd, limited) = authority.limit_command(id, cmd, speed, dt);
+    body.last_speed = cmd[0].hypot(cmd[1]);
+    Moved {
+        blocked: !move_point(occ, dt, body, cmd),
+        limited,
+    }
+}
+
+/// A point body's straight move by `cmd` over Δt; false (and v = 0) if blocked.
+fn move_point(occ: &Occupancy, dt: f64, body: &mut Body, cmd: [f64; 2]) -> bool {
     let p = body.position;
     let q = [p[0] + cmd[0] * dt, p[1] + cmd[1] * dt];
     if occ.move_is_free(p, q) {
@@ -374,6 +426,10 @@ impl Sim {
                 },
             },
             relay: true,
+            authority: Authority::new(scenario.robot_params(0)),
+            refusals: RefusalTally::default(),
+            first_refusals: Vec::new(),
+            limited_commands: 0,
             fan: fan(scenario.sensing.rays),
             pending: {
                 let mut ev: Vec<(u64, EventSpec)> = scenario
@@ -552,6 +608,7 @@ impl Sim {
                 last: None,
                 commanded: false,
                 drive,
+                last_speed: 0.0,
             },
         );
         if let Some(slot) = self.in_flight.iter_mut().find(|s| s.tick == self.tick) {
@@ -727,22 +784,20 @@ impl Sim {
         let positions: Vec<[f64; 2]> = self.bodies.values().map(|b| b.position).collect();
 
         // Each body moves on its own against the obstacles (no body blocks another), so
-        // the moves run in parallel; the count of blocked ones is a sum.
-        let (occ, dt) = (&self.occupancy, self.dt);
+        // the moves run in parallel; the counts of blocked and limited ones are sums.
+        let (occ, dt, authority) = (&self.occupancy, self.dt, &self.authority);
         let mut bodies: Vec<(&u32, &mut Body)> = self.bodies.iter_mut().collect();
-        let blocked: u64 = bodies
+        let (blocked, limited): (u64, u64) = bodies
             .par_iter_mut()
             .with_min_len(PAR_MIN)
-            .map(|(id, body)| u64::from(!move_body(occ, dt, body, by_id.get(*id).copied())))
-            .sum();
+            .map(|(id, body)| {
+                let m = move_body(occ, authority, dt, **id, body, by_id.get(*id).copied());
+                (u64::from(m.blocked), u64::from(m.limited))
+            })
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
         self.collisions += blocked;
+        self.limited_commands += limited;
 
-        let max_rc = by_id
-            .values()
-            .map(|o| o.broadcast.comm_radius)
-            .filter(|r| r.is_finite())
-            .fold(0.0, f64::max);
-        let index = SpatialIndex::new(&positions, max_rc.max(1e-6));
         let mut slot = Slot {
             tick: self
                 .tick
@@ -752,12 +807,22 @@ impl Sim {
             ..Slot::default()
         };
         for (&sender, out) in &by_id {
-            let b = out.broadcast;
-            if b.validate().is_err() {
+            if out.broadcast.validate().is_err() {
                 continue;
             }
             let Ok(k) = ids.binary_search(&sender) else {
                 continue;
+            };
+            // Relayed as the world knows the sender: over its R_c in the set, with its
+            // flow variables in their ranges, never as it claims.
+            let b = match self.authority.adopt(sender, &out.broadcast) {
+                Ok(b) => b,
+                Err(why) => {
+                    if self.refusals.note(sender) {
+                        self.first_refusals.push((sender, why));
+                    }
+                    continue;
+                }
             };
             slot.broadcasts.push((sender, b));
             slot.from.push(positions[k]);
@@ -765,6 +830,12 @@ impl Sim {
                 body.last = Some(b);
             }
         }
+        let max_rc = slot
+            .broadcasts
+            .iter()
+            .map(|(_, b)| b.comm_radius)
+            .fold(0.0, f64::max);
+        let index = SpatialIndex::new(&positions, max_rc.max(1e-6));
         if self.relay {
             // Every loss draw is a function of (tick, sender, receiver): the senders are
             // taken in parallel, their deliveries joined in sender order, then sorted.
@@ -860,6 +931,33 @@ impl Sim {
         }
         self.late_frames = self.late_frames.saturating_add(1);
         true
+    }
+
+    /// Hold every robot to the parameters of `authority` from the next [`Sim::apply`]
+    /// on: the CCL's set in force (world-sim takes it from each round's decision, or
+    /// from `ccl/params` in real time). Until then, the scenario's.
+    pub fn set_authority(&mut self, authority: Authority) {
+        self.authority = authority;
+    }
+
+    /// The parameters the world holds the robots to.
+    pub fn authority(&self) -> &Authority {
+        &self.authority
+    }
+
+    /// Broadcasts the world refused to relay, per sender ([`Authority::adopt`]).
+    pub fn refusals(&self) -> &RefusalTally {
+        &self.refusals
+    }
+
+    /// The first refusal of each sender refused since the last call (to log once).
+    pub fn take_first_refusals(&mut self) -> Vec<(u32, Refusal)> {
+        std::mem::take(&mut self.first_refusals)
+    }
+
+    /// Point-body commands cut to the speed or acceleration limit so far.
+    pub fn limited_commands(&self) -> u64 {
+        self.limited_commands
     }
 
     /// Lower the neighbours per frame below [`MAX_NEIGHBORS`] (tests of the cut).

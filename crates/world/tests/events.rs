@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{arena, broadcast, output, scenario_in, temp_dir, write_gray};
+use common::{arena, broadcast, lenient, output, scenario_in, temp_dir, write_gray};
 use fluidswarm_world::Sim;
 
 fn sim_with(points: &[[f64; 2]], extra: &str) -> Sim {
@@ -18,7 +18,7 @@ fn step(sim: &mut Sim, velocities: &[(u32, [f64; 2])]) {
     let tick = sim.tick();
     let outs: Vec<_> = velocities
         .iter()
-        .map(|&(id, v)| output(id, tick, v, broadcast(0.0, v, 2.0)))
+        .map(|&(id, v)| output(id, tick, v, broadcast(0.0, v, 2.4)))
         .collect();
     sim.apply(&outs);
 }
@@ -51,6 +51,7 @@ fn removing_and_adding_an_obstacle_changes_sensing_and_collisions() {
                  [[events]]\nt = 0.05\naction = \"add_obstacle\"\n\
                  obstacle = { shape = \"segment\", from = [5.2, 4.0], to = [5.2, 6.0] }\n";
     let mut sim = sim_with(&[[5.0, 5.0]], extra);
+    lenient(&mut sim);
     let before = sim.frames()[0].obstacles.len();
     assert!(before > 0, "the disc is sensed before the event");
     let done = sim.apply_due_events();

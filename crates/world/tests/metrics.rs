@@ -4,7 +4,7 @@ mod common;
 
 use std::f64::consts::PI;
 
-use common::{arena, broadcast, output};
+use common::{arena, broadcast, lenient, output};
 use fluidswarm_world::metrics::{coverage_m2, radio_graph};
 use fluidswarm_world::{Occupancy, Sim};
 
@@ -86,6 +86,7 @@ fn components_of_the_radio_graph() {
 fn sim_metrics_sample() {
     let pts = [[1.0, 1.0], [2.0, 1.0], [8.0, 8.0]];
     let mut sim = Sim::new(&arena(10.0, 10.0, &pts, "")).expect("sim");
+    lenient(&mut sim);
     for (k, p) in pts.iter().enumerate() {
         sim.add_robot(k as u32, *p).expect("spawn");
     }

@@ -4,7 +4,7 @@ mod common;
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use common::{arena, broadcast, output};
+use common::{arena, broadcast, lenient, output};
 use fluidswarm_world::Sim;
 
 #[test]
@@ -72,6 +72,7 @@ fn moves_into_walls_are_blocked_and_counted() {
         "[[world.obstacles]]\nshape = \"segment\"\nfrom = [3.0, 0.0]\nto = [3.0, 10.0]\n",
     );
     let mut sim = Sim::new(&s).expect("sim");
+    lenient(&mut sim);
     sim.add_robot(0, [9.95, 5.0]).expect("spawn");
     sim.add_robot(1, [2.98, 5.0]).expect("spawn");
     sim.add_robot(2, [5.0, 5.0]).expect("spawn");

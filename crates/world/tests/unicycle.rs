@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{arena, broadcast, output};
+use common::{arena, broadcast, lenient, output};
 use fluidswarm_protocol::Wheels;
 use fluidswarm_world::Sim;
 
@@ -47,8 +47,9 @@ fn a_unicycle_drives_along_its_heading_within_its_acceleration_limit() {
         f[0].position
     );
     assert!(f[0].velocity[0].abs() < 1e-12 && (f[0].velocity[1] - 0.1).abs() < 1e-12);
-    // The point took its velocity at once.
-    assert_eq!(f[1].velocity, [1.0, 0.0]);
+    // The point is held to the same a_max by the world (its command cut, and counted).
+    assert!((f[1].velocity[0] - 0.1).abs() < 1e-12 && f[1].velocity[1] == 0.0);
+    assert_eq!(sim.limited_commands(), 1);
     assert_eq!(sim.headings().len(), 1);
 }
 
@@ -114,6 +115,7 @@ fn a_point_world_is_unchanged_by_the_unicycle_code() {
     // Without robots.model the frame has no drive reading and the body moves as before.
     let s = arena(10.0, 10.0, &[[2.0, 5.0]], "");
     let mut sim = Sim::new(&s).expect("sim");
+    lenient(&mut sim);
     sim.add_robot(0, [2.0, 5.0]).expect("spawn");
     assert_eq!(sim.frames()[0].drive, None);
     sim.apply(&[output(0, 0, [1.0, 0.5], broadcast(0.0, [1.0, 0.5], 2.4))]);

@@ -4,9 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use fluidswarm_fdl::{FlowVars, Strain};
-use fluidswarm_protocol::{Broadcast, RobotOutput};
+use fluidswarm_fdl::{FlowVars, FluidParams, Strain};
+use fluidswarm_protocol::{Authority, Broadcast, RobotOutput};
 use fluidswarm_scenario::Scenario;
+use fluidswarm_world::Sim;
 
 /// A fresh empty directory under the system temp dir.
 pub fn temp_dir(tag: &str) -> PathBuf {
@@ -60,14 +61,16 @@ pub fn arena(w: f64, h: f64, points: &[[f64; 2]], extra: &str) -> Scenario {
     ))
 }
 
-/// A broadcast whose density carries `marker`.
+/// A broadcast whose density carries `marker`: an honest one of the default parameters
+/// (p = ρRT at T = T_amb), so the world relays it.
 pub fn broadcast(marker: f64, velocity: [f64; 2], comm_radius: f64) -> Broadcast {
+    let p = FluidParams::default();
     Broadcast {
         flow: FlowVars {
             density: marker,
-            pressure: 0.5,
+            pressure: fluidswarm_fdl::sph::pressure(&p, marker, p.ambient_temperature),
             strain: Strain::default(),
-            temperature: 1.0,
+            temperature: p.ambient_temperature,
         },
         velocity,
         mass: 1.0,
@@ -77,6 +80,16 @@ pub fn broadcast(marker: f64, velocity: [f64; 2], comm_radius: f64) -> Broadcast
         param_version: 0,
         param_epoch: 0,
     }
+}
+
+/// Let the bodies of `sim` move as the tests command them: V_max and a_max at the top of
+/// their ranges (100 m/s, 1000 m/s²), so that a test of the world's mechanics can jump a
+/// body to a speed in one tick. Radii stay the scenario's.
+pub fn lenient(sim: &mut Sim) {
+    let mut p = sim.authority().params(0).clone();
+    p.max_speed = 100.0;
+    p.max_accel = 1000.0;
+    sim.set_authority(Authority::new(p));
 }
 
 /// An output of robot `id` at `tick`.
