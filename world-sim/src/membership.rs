@@ -202,8 +202,9 @@ impl<'s> World<'s> {
 }
 
 /// The run directory's file saying how many robots have joined while the world waits for
-/// them: `{"joined": n, "expect": m}`, replaced whole (written aside, then renamed) so
-/// a reader never sees half of it. swarm-launch paces its robot starts by it.
+/// them: `{"joined": n, "expect": m}`, replaced whole (written aside to `join.json.part`,
+/// then renamed) so a reader never sees half of it. swarm-launch paces its robot starts
+/// by it.
 pub const JOIN_FILE: &str = "join.json";
 
 /// Writes [`JOIN_FILE`] when the count changed, at most every [`JoinProgress::PERIOD`].
@@ -212,6 +213,8 @@ struct JoinProgress {
     expect: u32,
     written: Option<usize>,
     last: Option<Instant>,
+    /// A failure to write it was logged (once: it is retried every period).
+    warned: bool,
 }
 
 impl JoinProgress {
@@ -223,6 +226,7 @@ impl JoinProgress {
             expect,
             written: None,
             last: None,
+            warned: false,
         }
     }
 
@@ -232,15 +236,59 @@ impl JoinProgress {
             return;
         }
         let text = serde_json::json!({ "joined": joined, "expect": self.expect }).to_string();
-        let aside = self.path.with_extension("json.part");
-        let wrote = std::fs::write(&aside, text).and_then(|_| std::fs::rename(&aside, &self.path));
-        match wrote {
+        // Through `join.json.part`, created O_EXCL and never through a link.
+        match fluidswarm_procs::private::replace(&self.path, text) {
             Ok(()) => {
                 self.written = Some(joined);
                 self.last = Some(Instant::now());
             }
-            // Only pacing reads it: the run goes on without.
-            Err(e) => warn!("writing {}: {e}", self.path.display()),
+            // Only pacing reads it: the run goes on without (the error names the file).
+            Err(e) if !self.warned => {
+                warn!("{e}");
+                self.warned = true;
+            }
+            Err(_) => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_link_planted_at_the_part_file_is_not_written_through() {
+        let base = std::env::temp_dir().join(format!("join-part-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        let run = base.join("run");
+        fluidswarm_procs::private::dir(&run).expect("run dir");
+        let target = base.join("operator-secret");
+        std::fs::write(&target, "secret\n").expect("target");
+        let part = run.join("join.json.part");
+        std::os::unix::fs::symlink(&target, &part).expect("symlink");
+        let mut p = JoinProgress::new(&run, 4);
+        p.update(1, true);
+        assert_eq!(
+            std::fs::read_to_string(&target).expect("target"),
+            "secret\n"
+        );
+        assert!(
+            !run.join(JOIN_FILE).exists(),
+            "nothing written through the link"
+        );
+
+        // Control: without the link the count is written whole, 0600, and no .part stays.
+        std::fs::remove_file(&part).expect("rm");
+        p.update(2, true);
+        let text = std::fs::read_to_string(run.join(JOIN_FILE)).expect("join.json");
+        assert_eq!(text, r#"{"expect":4,"joined":2}"#);
+        use std::os::unix::fs::PermissionsExt;
+        let mode = std::fs::metadata(run.join(JOIN_FILE))
+            .expect("stat")
+            .permissions()
+            .mode();
+        assert_eq!(mode & 0o777, 0o600);
+        assert!(!part.exists());
+        std::fs::remove_dir_all(&base).expect("cleanup");
     }
 }

@@ -5,6 +5,10 @@
 //! Every CSV is flushed after each tick's rows, so a world-sim that is killed loses at
 //! most the tick it was writing; [`Recorder::resume`] takes the directory up again.
 //!
+//! The directory is its user's alone ([`fluidswarm_procs::private`]): made 0700, or
+//! refused if it exists and is not a private directory of this user's; every file is
+//! 0600 and opened without following a link, so nothing planted there is written through.
+//!
 //! `run.mcap` ([`fluidswarm_record`]) holds the same run for Foxglove: the scene after
 //! every tick, the radio links of every tick's frames, obstacles and terrain, the
 //! metrics rows, events, the parameter sets in force and the set each robot runs. The CSV files stay the record
@@ -19,6 +23,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use fluidswarm_procs::private;
 use fluidswarm_protocol::{
     EventLevel, MetricsSample, ParamStamp, TelemetryEvent, METRICS_CSV_HEADER,
 };
@@ -147,10 +152,11 @@ const GAPS: cut::Table<'static> = cut::Table {
 
 /// The robots destroyed by the events recorded in `events.csv` (none if it is missing).
 fn destroyed_in(path: &Path) -> anyhow::Result<BTreeSet<u32>> {
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
+    let text = match private::read_regular(path, u64::MAX) {
+        Ok(t) => String::from_utf8(t)
+            .with_context(|| format!("reading {}: not UTF-8", path.display()))?,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(BTreeSet::new()),
-        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        Err(e) => return Err(e.into()),
     };
     let mut ids = BTreeSet::new();
     for (n, line) in text.lines().enumerate().skip(1) {
@@ -219,18 +225,17 @@ enum Mcap {
     },
 }
 
+/// A CSV of the run directory, written from its start (0600, never through a link).
 fn create(path: &Path) -> anyhow::Result<BufWriter<File>> {
-    let f = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    Ok(BufWriter::new(f))
+    Ok(BufWriter::new(private::create(path)?))
 }
 
 impl Recorder {
-    /// Create `dir` (and parents) and write the resolved scenario into it.
+    /// Create `dir` (and parents; `dir` itself 0700, or an existing private directory
+    /// of this user's, [`private::dir`]) and write the resolved scenario into it.
     pub fn create(dir: &Path, scenario: &Scenario) -> anyhow::Result<Recorder> {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("creating run directory {}", dir.display()))?;
-        std::fs::write(dir.join("scenario.toml"), scenario.to_toml_string())
-            .with_context(|| format!("writing {}", dir.join("scenario.toml").display()))?;
+        private::dir(dir)?;
+        private::write(&dir.join("scenario.toml"), scenario.to_toml_string())?;
         let mut metrics = create(&dir.join("metrics.csv"))?;
         writeln!(metrics, "{METRICS_CSV_HEADER}")?;
         let mut poses = create(&dir.join("poses.csv"))?;
@@ -257,6 +262,7 @@ impl Recorder {
     /// is cut, so a resume that is killed half-way is taken up again at the same K.
     pub fn resume(dir: &Path, scenario: &Scenario) -> anyhow::Result<Resumed> {
         let dt = scenario.dt;
+        private::check_dir(dir)?;
         let poses_path = dir.join("poses.csv");
         if !poses_path.is_file() {
             anyhow::bail!(
@@ -494,7 +500,7 @@ impl Recorder {
         }
         let path = self.dir.join("summary.json");
         let json = serde_json::to_string_pretty(&summary)?;
-        std::fs::write(&path, json).with_context(|| format!("writing {}", path.display()))?;
+        private::write(&path, json)?;
         Ok(summary)
     }
 }
@@ -536,7 +542,7 @@ mod tests {
     fn run_dir(name: &str, ticks: u64, tail: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("recorder-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("dir");
+        private::dir(&dir).expect("dir");
         let mut poses = format!("{POSES_HEADER}\n");
         let mut metrics = format!("{METRICS_CSV_HEADER}\n");
         for k in 0..ticks {
@@ -681,6 +687,125 @@ mod tests {
             "the torn gap row is dropped: {gaps}"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A scratch directory for the run directory tests, and nothing in it.
+    fn base(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("recorder-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("base");
+        d
+    }
+
+    fn mode(p: &Path) -> u32 {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::symlink_metadata(p)
+            .expect("stat")
+            .permissions()
+            .mode()
+            & 0o7777
+    }
+
+    #[test]
+    fn a_run_directory_open_to_others_is_refused_and_a_fresh_one_is_private() {
+        use std::os::unix::fs::PermissionsExt;
+        let base = base("private");
+        let open = base.join("open");
+        std::fs::create_dir(&open).expect("dir");
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).expect("chmod");
+        let e = format!(
+            "{:#}",
+            Recorder::create(&open, &scenario(&open)).expect_err("refused")
+        );
+        assert!(
+            e.contains(&open.display().to_string()) && e.contains("mode 777"),
+            "{e}"
+        );
+        assert_eq!(
+            std::fs::read_dir(&open).expect("ls").count(),
+            0,
+            "nothing written"
+        );
+
+        // Control: a path that does not exist yet is made private, and so is every file.
+        let fresh = base.join("runs/fresh");
+        let s = scenario(&fresh);
+        let mut rec = Recorder::create(&fresh, &s).expect("fresh");
+        let mut sim = Sim::new(&s).expect("sim");
+        sim.apply(&[]);
+        rec.record(&sim).expect("tick");
+        let o = EventOutcome {
+            tick: 1,
+            action: "radio",
+            destroyed: vec![],
+            detail: "loss 0.5".into(),
+        };
+        rec.record_events(&sim, &[o]).expect("events");
+        let summary: Summary = serde_json::from_value(serde_json::json!({
+            "run": "t", "scenario": "t", "clock": "lockstep", "seed": 1, "ticks": 1,
+            "sim_time": 0.5, "wall_time": 0.0, "ticks_per_second": 0.0, "robots_start": 2,
+            "robots_end": 2, "failed": [], "departed": [], "rejected": {},
+            "end_reason": "duration", "final_metrics": null,
+        }))
+        .expect("summary");
+        rec.finish(summary, &sim).expect("finish");
+        assert_eq!(mode(&fresh), 0o700);
+        let mut names = Vec::new();
+        for entry in std::fs::read_dir(&fresh).expect("ls") {
+            let entry = entry.expect("entry");
+            let name = entry.file_name().to_string_lossy().into_owned();
+            assert_eq!(mode(&entry.path()), 0o600, "{name}");
+            names.push(name);
+        }
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "events.csv",
+                "metrics.csv",
+                "poses.csv",
+                "run.mcap",
+                "scenario.toml",
+                "summary.json"
+            ]
+        );
+        let _ = std::fs::remove_dir_all(&base);
+    }
+
+    #[test]
+    fn a_link_planted_at_a_run_file_is_not_written_through_and_is_named() {
+        let base = base("link");
+        let target = base.join("operator-secret");
+        std::fs::write(&target, "secret\n").expect("target");
+        let run = base.join("run");
+        private::dir(&run).expect("run dir");
+        let metrics = run.join("metrics.csv");
+        std::os::unix::fs::symlink(&target, &metrics).expect("symlink");
+        let e = format!(
+            "{:#}",
+            Recorder::create(&run, &scenario(&run)).expect_err("refused")
+        );
+        assert!(e.contains(&metrics.display().to_string()), "{e}");
+        assert_eq!(
+            std::fs::read_to_string(&target).expect("target"),
+            "secret\n"
+        );
+
+        // A resume does not cut through one either (gaps.csv is the first it opens).
+        let dir = run_dir("link-resume", 4, "");
+        let gaps = dir.join("gaps.csv");
+        std::os::unix::fs::symlink(&target, &gaps).expect("symlink");
+        let e = format!(
+            "{:#}",
+            Recorder::resume(&dir, &scenario(&dir)).expect_err("refused")
+        );
+        assert!(e.contains(&gaps.display().to_string()), "{e}");
+        assert_eq!(
+            std::fs::read_to_string(&target).expect("target"),
+            "secret\n"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(&base);
     }
 
     #[test]

@@ -11,11 +11,12 @@
 //! resume costs the rows it looks at (the last tick or two), not the size of the file.
 //! The scan itself is a pure function of a window of bytes ([`find_cut`], [`last_tick`]).
 
-use std::fs::{File, OpenOptions};
+use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use anyhow::{bail, Context};
+use fluidswarm_procs::private;
 
 /// The first window read from a file's end; it grows ×4 until the scan has its answer.
 const FIRST_WINDOW: u64 = 64 * 1024;
@@ -182,22 +183,17 @@ fn scan_back<T>(
 
 /// The tick of the last well-formed row of the file at `path` (`None`: no row).
 pub fn last_tick_of(path: &Path, table: &Table<'_>) -> anyhow::Result<Option<u64>> {
-    let mut f = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    let mut f = private::open_regular(path)?;
     scan_back(&mut f, |w| Ok(last_tick(w, table)))
         .with_context(|| format!("reading {}", path.display()))
 }
 
 /// Cut the file at `path` after its last well-formed row of a tick before `before`,
 /// sync it, and return it open at its new end for appending. A file that is missing or
-/// has no complete header is (re)started with the header.
+/// has no complete header is (re)started with the header. It is opened as every file of
+/// the run directory is ([`private::open_rw`]: 0600, never through a link).
 pub fn cut_in_place(path: &Path, table: &Table<'_>, before: u64) -> anyhow::Result<File> {
-    let mut f = OpenOptions::new()
-        .read(true)
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(path)
-        .with_context(|| format!("opening {}", path.display()))?;
+    let mut f = private::open_rw(path)?;
     let cut = scan_back(&mut f, |w| find_cut(w, table, before))
         .with_context(|| format!("resuming {}", path.display()))?;
     let len = f.metadata()?.len();
