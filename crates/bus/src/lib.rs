@@ -518,18 +518,10 @@ impl Shutdown {
 
 /// Open `path` for appending log lines, created owner-only (0600): a log can name
 /// hosts, ids and keys an outsider has no business reading. An existing file is
-/// narrowed to 0600 too.
+/// narrowed to 0600 too; a link, a FIFO or another user's file in its place is refused
+/// ([`fluidswarm_procs::private::append`]).
 pub fn open_log(path: &Path) -> anyhow::Result<std::fs::File> {
-    use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .mode(0o600)
-        .open(path)
-        .with_context(|| format!("opening log file {}", path.display()))?;
-    file.set_permissions(std::fs::Permissions::from_mode(0o600))
-        .with_context(|| format!("making log file {} private", path.display()))?;
-    Ok(file)
+    fluidswarm_procs::private::append(path).context("the log file")
 }
 
 /// Log to stderr, or to `log_file` (appending, 0600: [`open_log`]), filtered by
@@ -733,6 +725,30 @@ mod tests {
             .map(|e| e.to_string())
             .unwrap_or_default();
         assert!(e.contains("7200"), "{e}");
+        Ok(())
+    }
+
+    #[test]
+    fn a_log_is_private_and_never_written_through_a_link() -> anyhow::Result<()> {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = std::env::temp_dir().join(format!("fluidswarm-bus-log-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)?;
+        let target = dir.join("operator-secret");
+        std::fs::write(&target, "secret\n")?;
+        let log = dir.join("world-sim.log");
+        std::os::unix::fs::symlink(&target, &log)?;
+        let e = format!("{:#}", open_log(&log).err().context("a link is refused")?);
+        assert!(e.contains(&log.display().to_string()), "{e}");
+        assert_eq!(std::fs::read_to_string(&target)?, "secret\n");
+        // Control: a plain path is a 0600 log, an old wider one narrowed.
+        std::fs::remove_file(&log)?;
+        std::fs::write(&log, "old\n")?;
+        std::fs::set_permissions(&log, std::fs::Permissions::from_mode(0o644))?;
+        std::io::Write::write_all(&mut open_log(&log)?, b"new\n")?;
+        assert_eq!(std::fs::read_to_string(&log)?, "old\nnew\n");
+        assert_eq!(std::fs::metadata(&log)?.permissions().mode() & 0o777, 0o600);
+        std::fs::remove_dir_all(&dir)?;
         Ok(())
     }
 
