@@ -229,4 +229,35 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn honest_swarms_are_never_refused_nor_held_back_by_the_world() {
+        // The world's checks (crates/protocol claims) bind only on lies: every model, state
+        // equation, body and CCL path below runs with no broadcast refused and no command
+        // cut, so the catalog's runs are the ones they were before the checks.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let tmp = tempfile::tempdir().expect("tmp");
+        for (name, seconds) in [
+            ("spread", 10.0),
+            ("fig20-incompressible-corridor", 15.0),
+            ("b1.5-circular-D10", 20.0),
+            ("fig24-leader", 10.0),
+            ("fig16-spread-rd1.6-unicycle", 10.0),
+            ("b1.10-adaptive", 40.0),
+            ("sim1.1-deployment", 30.0),
+            ("fig19-point-force-viscous", 3.0),
+        ] {
+            let sets = [format!("duration={seconds}")];
+            let scenario = Scenario::load(&dir.join(format!("{name}.toml")), &sets)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            let s = run(&scenario, name, &tmp.path().join(name), false).expect("oracle run");
+            assert!(s.ticks > 0 && s.answers_on_time > 0, "{name}: {s:?}");
+            assert!(
+                s.claims_refused.is_empty(),
+                "{name}: {:?}",
+                s.claims_refused
+            );
+            assert_eq!(s.limited_commands, 0, "{name}");
+        }
+    }
 }
