@@ -493,8 +493,9 @@ pub fn animate(dir: &Path, opts: &Options) -> anyhow::Result<Animation> {
             .with_context(|| format!("creating {}", parent.display()))?;
     }
     // Written aside and renamed at the end: a failure leaves no half animation behind.
+    // Private as the run directory it is drawn from, and never through a link.
     let part = out.with_extension("gif.part");
-    let file = File::create(&part).with_context(|| format!("writing {}", part.display()))?;
+    let file = fluidswarm_procs::private::create_fresh(&part)?;
     let gif = GifWriter::new(
         BufWriter::new(file),
         layout.width as u16,
