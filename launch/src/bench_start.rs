@@ -67,10 +67,11 @@ impl Drop for Load {
     }
 }
 
+/// The world's count of joins (read on an async loop: a regular file only).
 fn joined(dir: &Path) -> u32 {
-    std::fs::read_to_string(dir.join(world_sim::JOIN_FILE))
+    fluidswarm_procs::private::read_regular(&dir.join(world_sim::JOIN_FILE), 4096)
         .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|t| serde_json::from_slice::<serde_json::Value>(&t).ok())
         .and_then(|v| v["joined"].as_u64())
         .map_or(0, |n| n as u32)
 }

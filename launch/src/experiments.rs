@@ -182,6 +182,13 @@ fn doc_animation(out: PathBuf) -> fluidswarm_animate::Options {
     }
 }
 
+/// A figure of the docs is for everyone: readable by all (a run's own files are 0600).
+fn public(path: &Path) -> anyhow::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o644))
+        .with_context(|| format!("making {} readable", path.display()))
+}
+
 fn write_docs(args: &ExperimentsArgs, doc: &Path, outcome: &Outcome) -> anyhow::Result<()> {
     let seed = outcome.seeds[0];
     let img = doc.parent().unwrap_or(Path::new(".")).join("img");
@@ -201,8 +208,9 @@ fn write_docs(args: &ExperimentsArgs, doc: &Path, outcome: &Outcome) -> anyhow::
             let to = img.join(f.name);
             if f.file == ANIMATION {
                 let dir = args.dir(f.scenario, seed);
-                fluidswarm_animate::animate(&dir, &doc_animation(to))
+                fluidswarm_animate::animate(&dir, &doc_animation(to.clone()))
                     .with_context(|| format!("animating {}", f.scenario))?;
+                public(&to)?;
                 continue;
             }
             let report = args.dir(f.scenario, seed).join("report");
@@ -213,6 +221,7 @@ fn write_docs(args: &ExperimentsArgs, doc: &Path, outcome: &Outcome) -> anyhow::
             };
             std::fs::copy(&from, &to)
                 .with_context(|| format!("copying {} to {}", from.display(), to.display()))?;
+            public(&to)?;
         }
     }
     let text =

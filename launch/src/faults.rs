@@ -10,7 +10,6 @@ use std::io::{BufWriter, Write};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use fluidswarm_scenario::{FaultSpec, Service};
 use rand::seq::index::sample;
 use rand::SeedableRng;
@@ -80,9 +79,7 @@ impl Injector {
         pending.sort_by(|a, b| a.t().total_cmp(&b.t()));
         let log = match dir {
             Some(d) if !faults.is_empty() => {
-                let path = d.join("faults.csv");
-                let f =
-                    File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+                let f = fluidswarm_procs::private::create(&d.join("faults.csv"))?;
                 let mut w = BufWriter::new(f);
                 writeln!(w, "wall_s,sim_t,action,detail")?;
                 Some(w)

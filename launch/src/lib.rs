@@ -46,6 +46,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail};
 use fluidswarm_bus::Shutdown;
+use fluidswarm_procs::private;
 use fluidswarm_scenario::{Scenario, Service};
 use fluidswarm_world::Sim;
 pub(crate) use setup::run_name_for;
@@ -206,6 +207,9 @@ pub struct RunArgs {
 /// docs/performance.md (start under load).
 pub const DEFAULT_START_WINDOW: u32 = 64;
 
+/// world-sim's `join.json` is one short line; more is not read.
+const JOIN_FILE_MAX: u64 = 4096;
+
 /// Starts a run's robots in id order, at most a window of them started and not yet
 /// joined, as world-sim's `join.json` counts them.
 struct Pacer {
@@ -216,10 +220,12 @@ struct Pacer {
 }
 
 impl Pacer {
-    /// How many the world has admitted so far (0 until it says).
+    /// How many the world has admitted so far (0 until it says). Read on the run's async
+    /// loop, so only a regular file is read (a FIFO or a link there counts as nothing:
+    /// [`fluidswarm_procs::private::read_regular`]).
     fn joined(&self) -> u32 {
-        let text = std::fs::read_to_string(&self.join_file).unwrap_or_default();
-        serde_json::from_str::<serde_json::Value>(&text)
+        let bytes = private::read_regular(&self.join_file, JOIN_FILE_MAX).unwrap_or_default();
+        serde_json::from_slice::<serde_json::Value>(&bytes)
             .ok()
             .and_then(|v| v.get("joined")?.as_u64())
             .map_or(0, |n| n.min(u64::from(u32::MAX)) as u32)
@@ -273,10 +279,16 @@ pub fn check(scenario: &Path, set: &[String]) -> anyhow::Result<Scenario> {
     Ok(s)
 }
 
-/// Sim time and robot count from the last row of `metrics.csv`.
+/// Sim time and robot count from the last row of `metrics.csv` (its last 4 KiB, and only
+/// if it is a regular file: this runs on the run's async loop).
 fn progress(dir: &Path) -> Option<(f64, u32, f64)> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).ok()?;
-    let last = text.lines().last()?;
+    use std::io::{Read, Seek, SeekFrom};
+    let mut f = private::open_regular(&dir.join("metrics.csv")).ok()?;
+    let len = f.metadata().ok()?.len();
+    f.seek(SeekFrom::Start(len.saturating_sub(4096))).ok()?;
+    let mut tail = String::new();
+    f.take(4096).read_to_string(&mut tail).ok()?;
+    let last = tail.lines().last()?;
     let mut cols = last.split(',');
     let t = cols.next()?.parse().ok()?;
     let _tick = cols.next()?;
@@ -294,6 +306,9 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         args.run.clone(),
         access::RunAccess::run_name_of(&args.access)?,
     )?;
+    // The run directory first: one that is not ours alone is refused before anything
+    // starts or is written.
+    setup.create_dir()?;
     let (scenario, dir) = (&setup.scenario, setup.dir.clone());
     let end_report = |dir: &Path| {
         if !args.no_report {
@@ -403,7 +418,8 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     let mut url_unshown = args.view;
     let world_status = loop {
         if let Some(bar) = bar.as_ref().filter(|_| url_unshown) {
-            let url = std::fs::read_to_string(&view_url).unwrap_or_default();
+            let url = private::read_regular(&view_url, 4096).unwrap_or_default();
+            let url = String::from_utf8_lossy(&url);
             if url.ends_with('\n') {
                 let line = format!("live view: {}", url.trim_end());
                 // A hidden bar (stderr not a terminal) prints nothing itself.
@@ -601,5 +617,129 @@ mod tests {
         assert!(p.done());
         assert_eq!(p.due(), 10..10);
         std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    #[test]
+    fn a_fifo_at_the_join_file_does_not_hang_the_pacer() {
+        let dir =
+            std::env::temp_dir().join(format!("fluidswarm-pacer-fifo-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let join_file = dir.join(JOIN_FILE);
+        let made = std::process::Command::new("mkfifo")
+            .arg(&join_file)
+            .status()
+            .expect("mkfifo");
+        assert!(made.success(), "mkfifo {}", join_file.display());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let file = join_file.clone();
+        std::thread::spawn(move || {
+            let mut p = Pacer {
+                next: 0,
+                count: 10,
+                window: 4,
+                join_file: file,
+            };
+            let first = p.due();
+            let _ = tx.send((first, p.joined()));
+        });
+        // A FIFO is no count: nothing joined, one window, at once.
+        let (first, joined) = rx
+            .recv_timeout(Duration::from_secs(5))
+            .expect("the pacer returned within 5 s");
+        assert_eq!((first, joined), (0..4, 0));
+        // Control: the same path as world-sim writes it is read.
+        std::fs::remove_file(&join_file).expect("rm fifo");
+        fluidswarm_procs::private::replace(&join_file, r#"{"joined":3,"expect":10}"#)
+            .expect("write");
+        let p = Pacer {
+            next: 4,
+            count: 10,
+            window: 4,
+            join_file,
+        };
+        assert_eq!(p.joined(), 3);
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+
+    #[test]
+    fn a_run_directory_open_to_others_is_refused_before_anything_starts() {
+        use std::os::unix::fs::PermissionsExt;
+        let base = std::env::temp_dir().join(format!("fluidswarm-run-dir-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        let (open, bins) = (base.join("open"), base.join("bin"));
+        std::fs::create_dir_all(&open).expect("dir");
+        std::fs::create_dir_all(&bins).expect("bins");
+        std::fs::set_permissions(&open, std::fs::Permissions::from_mode(0o777)).expect("chmod");
+        let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/spread.toml");
+        let args = |out: &Path, more: &[&str]| {
+            let mut a = vec![
+                "swarm-launch".to_string(),
+                "run".into(),
+                scenario.display().to_string(),
+                "--quiet".into(),
+                "--no-report".into(),
+                "--out".into(),
+                out.display().to_string(),
+                "--bin-dir".into(),
+                bins.display().to_string(),
+                "--set".into(),
+                "duration=0.5".into(),
+            ];
+            a.extend(more.iter().map(|m| m.to_string()));
+            match <Cli as clap::Parser>::try_parse_from(a)
+                .expect("arguments")
+                .command
+            {
+                Command::Run(r) => r,
+                c => panic!("{c:?}"),
+            }
+        };
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .expect("runtime");
+        let e = runtime
+            .block_on(run(args(&open, &[]), Shutdown::new()))
+            .err()
+            .map(|e| format!("{e:#}"))
+            .unwrap_or_default();
+        assert!(
+            e.contains(&open.display().to_string()) && e.contains("mode 777"),
+            "refused, naming the directory: {e}"
+        );
+        assert_eq!(
+            std::fs::read_dir(&open).expect("ls").count(),
+            0,
+            "nothing was written (no logs/, no access/)"
+        );
+
+        // Control: a fresh path is made 0700, and every file of the run is 0600.
+        let fresh = base.join("runs/fresh");
+        let (dir, summary) = runtime
+            .block_on(run(args(&fresh, &["--in-process"]), Shutdown::new()))
+            .expect("an in-process run");
+        assert_eq!(dir, fresh);
+        assert!(summary.ticks > 0);
+        let mode = |p: &Path| {
+            std::fs::symlink_metadata(p)
+                .expect("stat")
+                .permissions()
+                .mode()
+                & 0o7777
+        };
+        assert_eq!(mode(&fresh), 0o700);
+        let files: Vec<_> = std::fs::read_dir(&fresh)
+            .expect("ls")
+            .map(|e| e.expect("entry").path())
+            .collect();
+        assert!(files.len() >= 4, "{files:?}");
+        for f in &files {
+            assert_eq!(mode(f), 0o600, "{}", f.display());
+        }
+        let setup = Setup::new(&scenario, vec![], Some(fresh.clone()), None, None).expect("setup");
+        setup.create_logs().expect("logs");
+        assert_eq!(mode(&fresh.join("logs")), 0o700);
+        std::fs::remove_dir_all(&base).expect("cleanup");
     }
 }

@@ -74,10 +74,20 @@ fn range_of(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo, hi)
 }
 
-/// Encode an RGB buffer as PNG.
+/// Encode an RGB buffer as PNG, into a file opened as every file of a run directory is
+/// (0600, never through a link: [`fluidswarm_procs::private::create`]).
 fn save_png(path: &Path, buf: &[u8], size: (u32, u32)) -> anyhow::Result<()> {
-    image::save_buffer(path, buf, size.0, size.1, image::ExtendedColorType::Rgb8)
-        .with_context(|| format!("writing {}", path.display()))
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::write_buffer_with_format(
+        &mut png,
+        buf,
+        size.0,
+        size.1,
+        image::ExtendedColorType::Rgb8,
+        image::ImageFormat::Png,
+    )
+    .with_context(|| format!("encoding {}", path.display()))?;
+    Ok(fluidswarm_procs::private::write(path, png.into_inner())?)
 }
 
 fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
@@ -297,7 +307,8 @@ pub fn report(dir: &Path, at: &[f64]) -> anyhow::Result<Written> {
     }
     let m = Table::read(&metrics_path)?;
     let out = dir.join("report");
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    // Inside the run directory, and as private.
+    fluidswarm_procs::private::dir(&out)?;
     let mut written = Written::default();
     let t = m.column("t")?;
     let col = |name: &str| -> anyhow::Result<Vec<(f64, f64)>> {

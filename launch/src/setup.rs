@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
+use fluidswarm_procs::private;
 use fluidswarm_protocol::Keys;
 use fluidswarm_scenario::Scenario;
 
@@ -52,12 +53,19 @@ impl Setup {
         })
     }
 
-    /// Create `logs/` (and the run directory).
+    /// Create the run directory 0700, or take up an existing one only if it is this
+    /// user's and private ([`fluidswarm_procs::private::dir`]: a directory someone else
+    /// can write to, or a link, is refused with its path and what is wrong).
+    pub fn create_dir(&self) -> anyhow::Result<()> {
+        private::dir(&self.dir).context("the run directory")
+    }
+
+    /// Create `logs/` (and the run directory), owner-only like every file in it
+    /// (fluidswarm_bus::open_log).
     pub fn create_logs(&self) -> anyhow::Result<()> {
-        std::fs::create_dir_all(&self.logs)
-            .with_context(|| format!("creating {}", self.logs.display()))?;
-        // Owner-only, like every file in it (fluidswarm_bus::open_log).
-        fluidswarm_access::private_dir(&self.logs)
+        self.create_dir()?;
+        private::dir(&self.logs)?;
+        Ok(())
     }
 
     /// `--scenario`, every `--set`, `--run`, then `extra`: what every process takes.

@@ -11,7 +11,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, Context};
+use anyhow::anyhow;
 use fluidswarm_bus::Shutdown;
 use fluidswarm_scenario::{EventSpec, FaultSpec, Scenario, Service};
 use rand::{Rng, SeedableRng};
@@ -376,8 +376,8 @@ pub async fn run(args: SoakArgs, shutdown: Shutdown) -> anyhow::Result<SoakRepor
         rss,
     };
     let json = serde_json::to_string_pretty(&report)?;
-    std::fs::write(dir.join("soak.json"), json).context("writing soak.json")?;
-    std::fs::write(dir.join("soak.md"), markdown(&report)).context("writing soak.md")?;
+    fluidswarm_procs::private::write(&dir.join("soak.json"), json)?;
+    fluidswarm_procs::private::write(&dir.join("soak.md"), markdown(&report))?;
     if !args.quiet {
         println!("{}", markdown(&report));
     }

@@ -103,14 +103,15 @@ impl RssLog {
         }
     }
 
-    /// `processes.csv`: `name,pid_start,rss_start_kb,pid_end,rss_end_kb`.
+    /// `processes.csv`: `name,pid_start,rss_start_kb,pid_end,rss_end_kb` (0600, never
+    /// through a link, as every file of the run directory).
     pub fn write(&self, path: &Path) -> anyhow::Result<()> {
         let mut out = String::from("name,pid_start,rss_start_kb,pid_end,rss_end_kb\n");
         for (name, &(pid1, kb1)) in &self.last {
             let (pid0, kb0) = self.first.get(name).copied().unwrap_or((pid1, kb1));
             out.push_str(&format!("{name},{pid0},{kb0},{pid1},{kb1}\n"));
         }
-        std::fs::write(path, out).with_context(|| format!("writing {}", path.display()))
+        Ok(fluidswarm_procs::private::write(path, out)?)
     }
 
     /// (start, end) RSS in kB of each process name.
