@@ -271,7 +271,11 @@ fn set_flags(sets: &[&str]) -> Vec<String> {
 
 /// Start the world side on A and the robots on B and C for the run directory `out`.
 fn start_run(net: &Net, procs: &mut Procs, dir: &Path, out: &Path, sets: &[String]) {
-    std::fs::create_dir_all(out).expect("run directory");
+    // Private, as swarm-launch requires of a run directory that exists already (the
+    // processes' output goes into it).
+    std::os::unix::fs::DirBuilderExt::mode(&mut std::fs::DirBuilder::new(), 0o700)
+        .create(out)
+        .expect("run directory");
     let mut world = vec![
         "world".to_string(),
         corridor().display().to_string(),
