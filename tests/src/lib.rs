@@ -417,6 +417,97 @@ pub fn start_swarm(scenario: &Path, dir: &Path, n: u32, extra: &[&str]) -> (Proc
     (procs, run, endpoint)
 }
 
+/// A ROS 2 swarm under way: its processes, run name, endpoint and access directory.
+#[derive(Debug)]
+pub struct Ros2Swarm {
+    pub procs: Procs,
+    pub run: String,
+    pub endpoint: String,
+    pub access: PathBuf,
+}
+
+/// world-sim `--ros2` and one field-mode robot-node per body (`/robot_<id>`) of
+/// `scenario` with `sets` on a fresh port, each with its own credentials (`swarm-launch
+/// access init --ros2-namespace`: a robot is granted its own base's ROS 2 keys only, and
+/// the spare ids of the budget get credentials too); world-sim's and every robot-node's
+/// extra flags. Returns once world-sim listens.
+pub fn start_ros2_swarm(
+    scenario: &Path,
+    dir: &Path,
+    robots: u32,
+    sets: &[&str],
+    world_flags: &[&str],
+    node_flags: &[&str],
+) -> Ros2Swarm {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let run = format!("ros2world{}", std::process::id());
+    let sets: Vec<String> = sets
+        .iter()
+        .flat_map(|s| ["--set".to_string(), s.to_string()])
+        .collect();
+    let access = dir.join("access");
+    let init = output_within(
+        Command::new(bin("swarm-launch"))
+            .args(["access", "init"])
+            .arg(scenario)
+            .args(["--run", &run, "--listen", &endpoint, "--out"])
+            .arg(&access)
+            .args(["--ros2-namespace", "/robot_{id}"])
+            .args(&sets),
+        Duration::from_secs(60),
+    );
+    assert!(
+        init.status.success(),
+        "access init: {}",
+        String::from_utf8_lossy(&init.stderr)
+    );
+    let mut procs = Procs::default();
+    let mut world = world_args(scenario, dir, &run, &endpoint);
+    world.extend([
+        "--ros2".to_string(),
+        "--zenoh-config".into(),
+        access.join("hub.json5").display().to_string(),
+    ]);
+    world.extend(world_flags.iter().map(|f| f.to_string()));
+    world.extend(sets.iter().cloned());
+    spawn_world(&mut procs, dir, port, &world);
+    for id in 0..robots {
+        let mut args = vec![
+            "--id".to_string(),
+            id.to_string(),
+            "--ros2".into(),
+            "--namespace".into(),
+            format!("/robot_{id}"),
+            "--scenario".into(),
+            scenario.display().to_string(),
+            "--run".into(),
+            run.clone(),
+            "--connect".into(),
+            endpoint.clone(),
+            "--zenoh-config".into(),
+            access
+                .join(format!("robots/robot-{id}.json5"))
+                .display()
+                .to_string(),
+        ];
+        args.extend(sets.iter().cloned());
+        args.extend(node_flags.iter().map(|f| f.to_string()));
+        procs.spawn(
+            &format!("robot-{id}"),
+            &bin("robot-node"),
+            &args,
+            &dir.join(format!("robot-{id}.log")),
+        );
+    }
+    Ros2Swarm {
+        procs,
+        run,
+        endpoint,
+        access,
+    }
+}
+
 /// Wait for world-sim to finish and every node to leave on world/end.
 pub fn finish(procs: &mut Procs, dir: &Path) {
     let status = procs.wait("world-sim", Duration::from_secs(240));

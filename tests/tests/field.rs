@@ -19,8 +19,8 @@ use std::time::{Duration, Instant};
 
 use fluidswarm_ros2::{Entity, EntityKind, LaserScan, Odometry, Ros2Message, Twist};
 use fluidswarm_tests::{
-    bin, finish, free_port, listening, scratch, serial, signal, spawn_world, start_swarm, summary,
-    tail, workspace, world_args, Csv, Procs,
+    bin, finish, free_port, listening, scratch, serial, signal, spawn_world, start_ros2_swarm,
+    start_swarm, summary, tail, workspace, world_args, Csv, Procs,
 };
 use serde_json::Value;
 
@@ -327,68 +327,8 @@ fn ros2_run_with(
     world_flags: &[&str],
     node_flags: &[&str],
 ) {
-    let port = free_port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let run = format!("ros2world{}", std::process::id());
-    let sets: Vec<String> = sets
-        .iter()
-        .flat_map(|s| ["--set".to_string(), s.to_string()])
-        .collect();
-    let access = dir.join("access");
-    let init = fluidswarm_tests::output_within(
-        std::process::Command::new(bin("swarm-launch"))
-            .args(["access", "init"])
-            .arg(scenario)
-            .args(["--run", &run, "--listen", &endpoint, "--out"])
-            .arg(&access)
-            .args(["--ros2-namespace", "/robot_{id}"])
-            .args(&sets),
-        Duration::from_secs(60),
-    );
-    assert!(
-        init.status.success(),
-        "access init: {}",
-        String::from_utf8_lossy(&init.stderr)
-    );
-    let mut procs = Procs::default();
-    let mut world = world_args(scenario, dir, &run, &endpoint);
-    world.extend([
-        "--ros2".to_string(),
-        "--zenoh-config".into(),
-        access.join("hub.json5").display().to_string(),
-    ]);
-    world.extend(world_flags.iter().map(|f| f.to_string()));
-    world.extend(sets.iter().cloned());
-    spawn_world(&mut procs, dir, port, &world);
-    for id in 0..robots {
-        let mut args = vec![
-            "--id".to_string(),
-            id.to_string(),
-            "--ros2".into(),
-            "--namespace".into(),
-            format!("/robot_{id}"),
-            "--scenario".into(),
-            scenario.display().to_string(),
-            "--run".into(),
-            run.clone(),
-            "--connect".into(),
-            endpoint.clone(),
-            "--zenoh-config".into(),
-            access
-                .join(format!("robots/robot-{id}.json5"))
-                .display()
-                .to_string(),
-        ];
-        args.extend(sets.iter().cloned());
-        args.extend(node_flags.iter().map(|f| f.to_string()));
-        procs.spawn(
-            &format!("robot-{id}"),
-            &bin("robot-node"),
-            &args,
-            &dir.join(format!("robot-{id}.log")),
-        );
-    }
-    finish(&mut procs, dir);
+    let mut swarm = start_ros2_swarm(scenario, dir, robots, sets, world_flags, node_flags);
+    finish(&mut swarm.procs, dir);
 }
 
 /// (first, last) row of `column` in a run's metrics.csv.
