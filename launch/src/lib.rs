@@ -146,7 +146,8 @@ pub enum Command {
 pub struct RunArgs {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
-    /// Run directory (default: runs/<scenario name>-<unix time>).
+    /// Run directory (default: runs/<scenario name>-<unix time>), created 0700; an
+    /// existing one must be this user's, private and no link, or the run is refused.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Override a scenario value, `KEY=VALUE` (repeatable).
