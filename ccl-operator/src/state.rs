@@ -718,6 +718,10 @@ mod tests {
         for (json, why) in [
             (r#"{"cmd":"set","param":"mass","value":1e-308}"#, "mass"),
             (
+                r#"{"cmd":"set","param":"rest_density","value":1e-308}"#,
+                "rest_density",
+            ),
+            (
                 r#"{"cmd":"set","param":"max_speed","value":1e308,"robots":[3]}"#,
                 "robot 3",
             ),
@@ -748,6 +752,7 @@ mod tests {
         for json in [
             r#"{"cmd":"set","param":"max_speed","value":100}"#,
             r#"{"cmd":"set","param":"mass","value":0.001}"#,
+            r#"{"cmd":"set","param":"rest_density","value":0.5}"#,
             r#"{"cmd":"waypoints","points":[[1,1],[1e6,-1e6]]}"#,
             r#"{"cmd":"target","point":[1,1],"force_magnitude":1000}"#,
             r#"{"cmd":"body_force","robots":[2],"force":[0,-1000]}"#,

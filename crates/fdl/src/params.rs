@@ -142,7 +142,7 @@ pub struct FluidParams {
     pub boundary_temperature_ratio: f64,
     /// β, stiffness constant of the liquid state equation (37)/(12). ≥ 0. Default 1.
     pub stiffness: f64,
-    /// ρ0, rest (initial) density of the liquid (37). > 0. Default 1.
+    /// ρ0, rest (initial) density of the liquid (37). In [0.001, 1000]. Default 1.
     pub rest_density: f64,
     /// γ of (32)/(37). > 0. Default 7.
     pub gamma: f64,
@@ -373,7 +373,9 @@ pub const RANGES: &[Range] = &[
         100.0,
     ),
     Range::new("stiffness", |p| p.stiffness, "", 0.0, false, 1e4),
-    Range::new("rest_density", |p| p.rest_density, "", 0.0, true, 1e3),
+    // A density of masses m ≥ 0.001: the six decades of `mass`. Below them ρ/ρ0 of any
+    // real neighbourhood overflows (ρ/ρ0)^γ (37) and −βρ0 is no pull at all.
+    Range::new("rest_density", |p| p.rest_density, "", 1e-3, false, 1e3),
     // (ρ/ρ0)^γ: Monaghan's water is 7; past 20 it overflows for ρ/ρ0 of a few.
     Range::new("gamma", |p| p.gamma, "", 0.0, true, 20.0),
     Range::new("viscosity", |p| p.viscosity, "", 0.0, false, 100.0),
@@ -611,6 +613,27 @@ mod tests {
             e.starts_with("parameter `max_speed` must be in (0, 100] m/s, got 1000"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_rest_density_of_1e_308_is_refused_by_name_and_the_corridors_is_kept() {
+        let liquid = |rho0: f64| FluidParams {
+            compressibility: Compressibility::LiquidLinear,
+            rest_density: rho0,
+            ..Default::default()
+        };
+        // Positive controls: fig20-incompressible-corridor's 0.5 and the floor itself.
+        for ok in [0.5, 1e-3, 1e3] {
+            assert!(liquid(ok).validate().is_ok(), "rest_density = {ok}");
+        }
+        for bad in [1e-308, 9.9e-4, 0.0, -1.0] {
+            let e = liquid(bad).validate().expect_err("below the floor");
+            assert!(
+                e.to_string()
+                    .starts_with("parameter `rest_density` must be in [0.001, 1000]"),
+                "{bad}: {e}"
+            );
+        }
     }
 
     #[test]

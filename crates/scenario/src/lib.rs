@@ -31,7 +31,7 @@
 //! join_timeout_s = 30.0
 //!
 //! [world]
-//! bounds = [0.0, 0.0, 50.0, 20.0]         # xmin, ymin, xmax, ymax (m)
+//! bounds = [0.0, 0.0, 50.0, 20.0]         # xmin, ymin, xmax, ymax (m), each within ±1e6
 //! max_inclination_deg = 50.0
 //! walls = true
 //! # [world.terrain]                       # optional height map
@@ -118,7 +118,7 @@ pub mod spec;
 use std::path::{Path, PathBuf};
 
 use fluidswarm_fdl::guidance::{check_force, check_point};
-use fluidswarm_fdl::{FluidParams, Guidance, ParamError};
+use fluidswarm_fdl::{FluidParams, Guidance, ParamError, MAX_COORDINATE};
 use serde::{Deserialize, Serialize};
 
 pub use ccl::{CclSpec, DeploymentMode, DeploymentSpec, InjectionRule, TimedChange};
@@ -590,6 +590,16 @@ impl Scenario {
                 ))
             }
             None => {}
+        }
+        // The terrain's extent counts as the bounds when they were not given.
+        let b = self.resolved_bounds()?;
+        if !b.iter().all(|v| v.abs() <= MAX_COORDINATE) {
+            return Err(ScenarioError::invalid(
+                "world.bounds",
+                format!(
+                    "must lie within ±{MAX_COORDINATE} m on each axis (fluidswarm_fdl::MAX_COORDINATE), got {b:?}"
+                ),
+            ));
         }
         finite("world.max_inclination_deg", w.max_inclination_deg)?;
         if !(w.max_inclination_deg > 0.0 && w.max_inclination_deg <= 90.0) {

@@ -26,9 +26,14 @@ pub enum ClockMode {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WorldSpec {
-    /// `[xmin, ymin, xmax, ymax]` in metres, xmin < xmax and ymin < ymax. Required unless
-    /// `terrain` is given, in which case the loader fills it with the image extent from the
-    /// origin (0, 0): `[0, 0, width·metres_per_pixel, height·metres_per_pixel]`.
+    /// `[xmin, ymin, xmax, ymax]` in metres, xmin < xmax and ymin < ymax, each within
+    /// ±1e6 m ([`fluidswarm_fdl::MAX_COORDINATE`], the farthest point a waypoint may
+    /// name). Required unless `terrain` is given, in which case the loader fills it with
+    /// the image extent from the origin (0, 0):
+    /// `[0, 0, width·metres_per_pixel, height·metres_per_pixel]`. The world's obstacle
+    /// grid also caps the area: at most `fluidswarm_world::occupancy::MAX_GRID_CELLS`
+    /// (64 million) cells of the terrain's pixel, or of 5 cm without a terrain (about
+    /// 400 m × 400 m); `swarm-launch check` and world-sim refuse a larger world.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bounds: Option<[f64; 4]>,
     /// `[world.terrain]`: a height map. Optional; none means flat ground.

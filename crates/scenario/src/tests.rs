@@ -393,6 +393,11 @@ fn values_past_their_physical_range_are_refused_naming_the_key_and_the_range() {
         ("fluid.gamma=1e308", "fluid.gamma", "(0, 20]"),
         ("fluid.mass=1e-308", "fluid.mass", "[0.001, 1000]"),
         (
+            "fluid.rest_density=1e-308",
+            "fluid.rest_density",
+            "[0.001, 1000]",
+        ),
+        (
             "fluid.sensing_radius=1e308",
             "fluid.sensing_radius",
             "(0, 100] m",
@@ -411,9 +416,55 @@ fn values_past_their_physical_range_are_refused_naming_the_key_and_the_range() {
     minimal(&[
         "fluid.max_speed=100",
         "fluid.mass=0.001",
+        "fluid.rest_density=0.001",
         "guidance.force_magnitude=1000",
     ])
     .expect("the ends of the ranges");
+    minimal(&["fluid.rest_density=0.5"]).expect("fig20-incompressible-corridor's ρ0");
+}
+
+#[test]
+fn world_bounds_past_a_million_metres_are_refused_naming_the_key() {
+    for set in [
+        "world.bounds=[-1e300, -1e300, 1e300, 1e300]",
+        "world.bounds=[0.0, 0.0, 1.7976931348623157e308, 10.0]",
+        "world.bounds=[-1000000.5, 0.0, 10.0, 10.0]",
+        "world.bounds=[0.0, 0.0, 10.0, 1e7]",
+    ] {
+        let e = minimal(&[set]).unwrap_err();
+        assert_eq!(e.key(), Some("world.bounds"), "{set}: {e}");
+        assert!(e.to_string().contains("1000000 m"), "{set}: {e}");
+    }
+    // Not a number, inverted, empty: refused as before, by the same key.
+    for set in [
+        "world.bounds=[nan, 0.0, 10.0, 10.0]",
+        "world.bounds=[10.0, 0.0, 0.0, 10.0]",
+        "world.bounds=[0.0, 5.0, 10.0, 5.0]",
+    ] {
+        let e = minimal(&[set]).unwrap_err();
+        assert_eq!(e.key(), Some("world.bounds"), "{set}: {e}");
+    }
+    // Positive controls: the ends of the range (the world's grid caps the area).
+    let s = minimal(&["world.bounds=[-1e6, -1e6, 1e6, 1e6]"]).expect("the range's ends");
+    assert_eq!(s.world.bounds, Some([-1e6, -1e6, 1e6, 1e6]));
+    minimal(&["world.bounds=[-5.0, -5.0, 5.0, 5.0]"]).expect("a small world");
+
+    // A terrain's extent counts as the bounds: 100 px of 10 km reach 1000 km.
+    let dir = full_dir("huge-pixels");
+    let text = std::fs::read_to_string(dir.join("full.toml")).unwrap();
+    let far = ["world.terrain.metres_per_pixel=20000.0"];
+    let e = Scenario::from_toml_str(&text, &dir, "full.toml", &ov(&far)).unwrap_err();
+    assert_eq!(e.key(), Some("world.bounds"), "{e}");
+    let near = ["world.terrain.metres_per_pixel=10000.0"];
+    let e = Scenario::from_toml_str(&text, &dir, "full.toml", &ov(&near)).err();
+    assert!(
+        e.as_ref().is_none_or(|e| e.key() != Some("world.bounds")),
+        "100 px of 10 km are within the range: {e:?}"
+    );
+}
+
+fn ov(sets: &[&str]) -> Vec<String> {
+    sets.iter().map(|s| s.to_string()).collect()
 }
 
 #[test]

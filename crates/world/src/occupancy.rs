@@ -16,14 +16,23 @@
 //! `[i·c, (i+1)·c) × [j·c, (j+1)·c)`), the same lattice as the terrain's pixels
 //! ([`crate::terrain`]).
 
+use fluidswarm_fdl::MAX_COORDINATE;
+
 use crate::error::WorldError;
 use crate::geometry::{aabb_overlap, Aabb, Shape, EPS};
 use crate::terrain::Terrain;
 
 /// Grid cell of a world without terrain [m].
 pub const VECTOR_CELL: f64 = 0.05;
-/// Largest grid accepted (cells); a bigger world needs a coarser terrain.
+/// Largest grid accepted (cells, 64 MB of flags); a bigger world needs a coarser terrain.
+/// A vector-only world at [`VECTOR_CELL`] is at most 400 m × 400 m.
 pub const MAX_GRID_CELLS: usize = 64_000_000;
+/// Largest |coordinate| of the bounds [m]: fdl's [`MAX_COORDINATE`], the farthest point a
+/// target or waypoint may name (1000 km).
+pub const MAX_BOUND: f64 = MAX_COORDINATE;
+/// Largest |lattice index| of the grid's edges: an f64 holds every integer up to 2^53
+/// exactly, so the edges' indices are exact and fit an i64.
+const MAX_LATTICE_INDEX: f64 = 9_007_199_254_740_992.0;
 
 /// The world's obstacles.
 #[derive(Debug, Clone)]
@@ -90,6 +99,48 @@ fn segment_meets_box(p: [f64; 2], q: [f64; 2], b: &Aabb) -> bool {
     true
 }
 
+/// The grid over `bounds` with cells of `cell`: the global index of its lower-left cell
+/// and its size (columns, rows), or why there is none. Every step is in f64 and checked
+/// before it is cast: bounds past [`MAX_BOUND`] (or not finite, or inverted), edges whose
+/// lattice index an f64 does not hold exactly, or more than [`MAX_GRID_CELLS`] cells are
+/// refused, so no cast saturates and no subtraction overflows.
+fn grid_of(bounds: Aabb, cell: f64) -> Result<(i64, i64, usize, usize), WorldError> {
+    if !bounds.iter().all(|v| v.abs() <= MAX_BOUND) {
+        return Err(WorldError::Config(format!(
+            "world.bounds must lie within ±{MAX_BOUND} m on each axis, got {bounds:?}"
+        )));
+    }
+    if !(bounds[0] < bounds[2] && bounds[1] < bounds[3]) {
+        return Err(WorldError::Config(format!(
+            "world.bounds must be [xmin, ymin, xmax, ymax] with xmin < xmax, ymin < ymax, got {bounds:?}"
+        )));
+    }
+    if !(cell.is_finite() && cell > 0.0) {
+        return Err(WorldError::Config(format!(
+            "the obstacle grid's cell must be > 0 m, got {cell}"
+        )));
+    }
+    let edges = [
+        (bounds[0] / cell).floor(),
+        (bounds[1] / cell).floor(),
+        (bounds[2] / cell).ceil(),
+        (bounds[3] / cell).ceil(),
+    ];
+    let nx = (edges[2] - edges[0]).max(1.0);
+    let ny = (edges[3] - edges[1]).max(1.0);
+    // NaN fails every comparison, so it is refused here too.
+    let exact = edges.iter().all(|e| e.abs() <= MAX_LATTICE_INDEX);
+    if !(exact && nx * ny <= MAX_GRID_CELLS as f64) {
+        return Err(WorldError::Config(format!(
+            "world.bounds {bounds:?} need an obstacle grid of {nx}×{ny} cells of {cell} m, \
+             more than {MAX_GRID_CELLS} (a vector-only world is at most 400 m × 400 m; \
+             a larger one needs a terrain with coarser pixels)"
+        )));
+    }
+    // In range: |edges| ≤ 2^53 and nx·ny ≤ MAX_GRID_CELLS, so the casts are exact.
+    Ok((edges[0] as i64, edges[1] as i64, nx as usize, ny as usize))
+}
+
 impl Occupancy {
     /// Build the map of a world with the given bounds (`[xmin, ymin, xmax, ymax]`), whether
     /// its edges are walls, its terrain (slopes steeper than `max_inclination_deg` are
@@ -101,27 +152,13 @@ impl Occupancy {
         max_inclination_deg: f64,
         shapes: Vec<Shape>,
     ) -> Result<Occupancy, WorldError> {
-        if !(bounds.iter().all(|v| v.is_finite()) && bounds[0] < bounds[2] && bounds[1] < bounds[3])
-        {
-            return Err(WorldError::Config(format!(
-                "bounds must be [xmin, ymin, xmax, ymax] with xmin < xmax, ymin < ymax, got {bounds:?}"
-            )));
-        }
         if let Some(bad) = shapes.iter().position(|s| !s.is_valid()) {
             return Err(WorldError::Config(format!(
                 "obstacle {bad} is degenerate or not finite"
             )));
         }
         let cell = terrain.map_or(VECTOR_CELL, Terrain::metres_per_pixel);
-        let i0 = (bounds[0] / cell).floor() as i64;
-        let j0 = (bounds[1] / cell).floor() as i64;
-        let nx = ((bounds[2] / cell).ceil() as i64 - i0).max(1) as usize;
-        let ny = ((bounds[3] / cell).ceil() as i64 - j0).max(1) as usize;
-        if nx.saturating_mul(ny) > MAX_GRID_CELLS {
-            return Err(WorldError::Config(format!(
-                "obstacle grid of {nx}×{ny} cells of {cell} m exceeds {MAX_GRID_CELLS} cells"
-            )));
-        }
+        let (i0, j0, nx, ny) = grid_of(bounds, cell)?;
         let terrain = terrain.map(|t| {
             let blocked = t.slope_obstacles(max_inclination_deg);
             TerrainCells {
@@ -170,10 +207,19 @@ impl Occupancy {
                 continue;
             }
             let c = self.cell;
-            let gi_lo = ((bb[0] / c).floor() as i64 - self.i0).max(0);
-            let gj_lo = ((bb[1] / c).floor() as i64 - self.j0).max(0);
-            let gi_hi = ((bb[2] / c).floor() as i64 - self.i0).min(self.nx as i64 - 1);
-            let gj_hi = ((bb[3] / c).floor() as i64 - self.j0).min(self.ny as i64 - 1);
+            // The grid's cells the box spans, clamped in f64 before the cast: a shape may
+            // lie anywhere a finite number reaches, far past the grid's lattice.
+            let span = |lo: f64, hi: f64, o: i64, n: usize| {
+                let a = ((lo / c).floor() - o as f64).max(0.0);
+                let b = ((hi / c).floor() - o as f64).min(n as f64 - 1.0);
+                (a <= b).then_some((a as i64, b as i64))
+            };
+            let (Some((gi_lo, gi_hi)), Some((gj_lo, gj_hi))) = (
+                span(bb[0], bb[2], self.i0, self.nx),
+                span(bb[1], bb[3], self.j0, self.ny),
+            ) else {
+                continue;
+            };
             for gj in gj_lo..=gj_hi {
                 for gi in gi_lo..=gi_hi {
                     let x0 = (self.i0 + gi) as f64 * c;
