@@ -157,6 +157,25 @@ fn unheard() -> Broadcast {
     }
 }
 
+/// Most cmd_vel publisher tokens kept per body: one is all the world needs to know the
+/// body is controlled, and a holder of the body's credentials may declare any number of
+/// distinct tokens in its namespace.
+pub const MAX_CONTROLLERS: usize = 16;
+
+/// Keep or drop the publisher `token` in a body's `set` by its liveliness sample `kind`;
+/// false when a new token is not kept because the set is full ([`MAX_CONTROLLERS`]).
+fn note_controller(set: &mut BTreeSet<String>, token: &str, kind: SampleKind) -> bool {
+    match kind {
+        SampleKind::Put if set.contains(token) => true,
+        SampleKind::Put if set.len() >= MAX_CONTROLLERS => false,
+        SampleKind::Put => set.insert(token.to_owned()),
+        SampleKind::Delete => {
+            set.remove(token);
+            true
+        }
+    }
+}
+
 /// The latest command of each body and when it came.
 type Commands = Arc<Mutex<BTreeMap<u32, (Wheels, Instant)>>>;
 
@@ -397,10 +416,12 @@ impl Ros2Served {
                     if let Some(&(id, _, _)) = read {
                         let mut c = lock(&controllers);
                         let set = c.entry(id).or_default();
-                        match s.kind() {
-                            SampleKind::Put => set.insert(token.to_owned()),
-                            SampleKind::Delete => set.remove(token),
-                        };
+                        if !note_controller(set, token, s.kind()) {
+                            let why = format!(
+                                "body {id} already has {MAX_CONTROLLERS} cmd_vel publishers: {token} not kept"
+                            );
+                            rejects.reject("ros2_graph", "too_many", &why);
+                        }
                     }
                 })
                 .await
@@ -687,6 +708,26 @@ mod tests {
         assert!(wheels_of(&[0, 1, 0, 0, 9], false).is_err());
         // A Twist where a TwistStamped is expected is refused, not misread.
         assert!(wheels_of(&fluidswarm_ros2::encode(&t), true).is_err());
+    }
+
+    #[test]
+    fn one_credentials_tokens_hold_at_most_the_cap_and_a_departure_makes_room() {
+        let mut set = BTreeSet::new();
+        let token = |i: usize| format!("@ros2_lv/0/zid{i}/0/11/MP/%/%/%robot_0%cmd_vel/t/h/q");
+        for i in 0..MAX_CONTROLLERS {
+            assert!(note_controller(&mut set, &token(i), SampleKind::Put));
+        }
+        // 20 000 more distinct tokens from the same holder: none kept, the set stays.
+        for i in MAX_CONTROLLERS..20_000 {
+            assert!(!note_controller(&mut set, &token(i), SampleKind::Put));
+        }
+        assert_eq!(set.len(), MAX_CONTROLLERS);
+        // A token held again is no new entry; a gone one makes room for the next.
+        assert!(note_controller(&mut set, &token(0), SampleKind::Put));
+        assert!(note_controller(&mut set, &token(3), SampleKind::Delete));
+        assert!(note_controller(&mut set, &token(20_000), SampleKind::Put));
+        assert_eq!(set.len(), MAX_CONTROLLERS);
+        assert!(set.contains(&token(20_000)) && !set.contains(&token(3)));
     }
 
     #[test]
