@@ -206,16 +206,17 @@ impl WorldSide {
         children.procs[WORLD].poll()
     }
 
-    /// The run's `summary.json`, or an error with the end of world-sim's log.
+    /// The run's `summary.json` (a regular file only: read on the run's async loop), or
+    /// an error with the end of world-sim's log.
     pub fn summary(
         &self,
         dir: &Path,
         status: Option<std::process::ExitStatus>,
     ) -> anyhow::Result<Summary> {
         let path = dir.join("summary.json");
-        match std::fs::read_to_string(&path) {
+        match fluidswarm_procs::private::read_regular(&path, u64::MAX) {
             Ok(text) => {
-                serde_json::from_str(&text).with_context(|| format!("reading {}", path.display()))
+                serde_json::from_slice(&text).with_context(|| format!("reading {}", path.display()))
             }
             Err(_) => bail!(
                 "world-sim ended ({}) without writing {}; last lines of its log:\n{}",
@@ -232,7 +233,8 @@ impl WorldSide {
 pub struct WorldArgs {
     /// Scenario file (TOML); every host of the run needs the same one.
     pub scenario: PathBuf,
-    /// Run directory (default: runs/<scenario name>-<unix time>).
+    /// Run directory (default: runs/<scenario name>-<unix time>), created 0700; an
+    /// existing one must be this user's, private and no link, or the run is refused.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Override a scenario value, `KEY=VALUE` (repeatable); every host must pass the same.
