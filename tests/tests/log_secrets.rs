@@ -2,7 +2,8 @@
 //!
 //! A short run at `RUST_LOG=debug`, where zenoh prints each process's whole
 //! configuration (its user-password credentials with it). Every password of the run's
-//! access directory, and the CCL's seal key, must be absent from every log; the dumps
+//! access directory, and the CCL's seal key, must be absent from every log and from
+//! swarm-launch's own stderr and stdout; the dumps
 //! themselves must be there, redacted (so the check is not passed by a quiet log); log
 //! files are 0600 and `logs/` 0700.
 
@@ -21,12 +22,14 @@ fn a_debug_level_run_logs_no_password_and_keeps_its_logs_private() {
     let out = dir.join("run");
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let count = format!("robots.count={ROBOTS}");
-    let args = launch_args(
+    let mut args = launch_args(
         &workspace().join("launch/scenarios/spread.toml"),
         &out,
         &["--no-report", "--listen", &endpoint],
         &[&count, "duration=2"],
     );
+    // Not quiet: swarm-launch's own progress and end of run are part of the check.
+    args.retain(|a| a != "--quiet");
     let o = output_within(
         Command::new(bin("swarm-launch"))
             .args(&args)
@@ -86,6 +89,25 @@ fn a_debug_level_run_logs_no_password_and_keeps_its_logs_private() {
             .filter(|l| l.contains("Config:") && l.contains("<redacted>"))
             .count();
     }
+    // swarm-launch's own output, which an operator's terminal or CI log keeps.
+    let own = [
+        ("stderr", String::from_utf8_lossy(&o.stderr)),
+        ("stdout", String::from_utf8_lossy(&o.stdout)),
+    ];
+    for (what, text) in &own {
+        for s in &secrets {
+            assert!(
+                !text.contains(s.as_str()),
+                "swarm-launch's {what} holds a secret"
+            );
+        }
+    }
+    // It did speak (a silent swarm-launch would pass the check above).
+    assert!(
+        own[1].1.contains(out.to_string_lossy().as_ref()),
+        "swarm-launch's stdout does not name its run directory: {}",
+        own[1].1
+    );
     // zenoh's configuration dump of every process was logged, with its secrets blanked.
     assert!(
         dumps >= ROBOTS + 2,
