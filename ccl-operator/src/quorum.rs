@@ -7,7 +7,26 @@
 //! later set would carry it. So the operator moves past only a stamp that more than half
 //! of the live robots, heard recently, run (or a newer one).
 
+use std::collections::BTreeSet;
+
 use fluidswarm_protocol::ParamStamp;
+
+/// Who votes: the stamps reported (`report`) by the robots `following` (heard recently)
+/// that have a body in the world (`bodies`), and how many of `alive` have one. A live
+/// token on a spare id of the budget is no robot: it neither votes nor counts.
+pub fn voters(
+    bodies: &BTreeSet<u32>,
+    following: &[u32],
+    alive: &BTreeSet<u32>,
+    report: impl Fn(u32) -> Option<ParamStamp>,
+) -> (Vec<ParamStamp>, usize) {
+    let heard = following
+        .iter()
+        .filter(|r| bodies.contains(r))
+        .filter_map(|&r| report(r))
+        .collect();
+    (heard, alive.intersection(bodies).count())
+}
 
 /// The newest stamp that more than half of `alive` robots run, taken from the stamps of
 /// those heard recently (`heard`, one per robot), if it is newer than `ours`.
@@ -29,6 +48,27 @@ mod tests {
 
     fn st(epoch: u32, version: u64) -> ParamStamp {
         ParamStamp { epoch, version }
+    }
+
+    #[test]
+    fn spare_ids_without_a_body_neither_vote_nor_count() {
+        // 8 robots with bodies run the CCL's own e1.v1; 12 spare ids hold live tokens
+        // and report a genuinely sealed e1.v9 (a set of an earlier run).
+        let ours = st(1, 1);
+        let bodies: BTreeSet<u32> = (0..8).collect();
+        let all: Vec<u32> = (0..20).collect();
+        let alive: BTreeSet<u32> = (0..20).collect();
+        let report = |r: u32| Some(if r < 8 { st(1, 1) } else { st(1, 9) });
+        let (heard, n) = voters(&bodies, &all, &alive, report);
+        assert_eq!((heard.len(), n), (8, 8));
+        assert_eq!(majority_past(&heard, n, ours), None);
+        // Control: were they robots with bodies, their 12 of 20 would move the CCL.
+        let (heard, n) = voters(&alive, &all, &alive, report);
+        assert_eq!((heard.len(), n), (20, 20));
+        assert_eq!(majority_past(&heard, n, ours), Some(st(1, 9)));
+        // A robot with a body that was not heard recently does not vote either.
+        let (heard, _) = voters(&bodies, &all[..4], &alive, report);
+        assert_eq!(heard.len(), 4);
     }
 
     #[test]

@@ -528,15 +528,10 @@ impl Operator {
         let Some(world) = &self.mon.world else {
             return tracing::debug!(robot = id, %seen, "a robot runs a newer set; the world's bodies are not known yet");
         };
-        let admitted: BTreeSet<u32> = world.robots.iter().map(|b| b.id).collect();
-        let heard: Vec<ParamStamp> = self
-            .mon
-            .following(now)
-            .iter()
-            .filter(|r| admitted.contains(r))
-            .filter_map(|r| self.mon.applied.get(r).map(|(s, _)| *s))
-            .collect();
-        let alive = self.mon.alive.intersection(&admitted).count();
+        let bodies: BTreeSet<u32> = world.robots.iter().map(|b| b.id).collect();
+        let following = self.mon.following(now);
+        let reports = |r: u32| self.mon.applied.get(&r).map(|(s, _)| *s);
+        let (heard, alive) = crate::quorum::voters(&bodies, &following, &self.mon.alive, reports);
         let ours = self.stamp();
         let Some(past) = majority_past(&heard, alive, ours) else {
             return tracing::debug!(robot = id, %seen, %ours, "a robot runs a newer set; not the majority");
