@@ -17,6 +17,9 @@ use robot_node::Brain;
 /// What the rogue does at a tick, seeing the world as a test (not as a robot) does.
 type Rogue = dyn Fn(&Sim, u64) -> RobotOutput;
 
+/// The honest robots' (position, velocity) after every tick.
+type Trace = Vec<Vec<([f64; 2], [f64; 2])>>;
+
 /// The self-spreading gas of Fig. 16 (20 robots from a 0.4 m block) for `seconds`.
 fn spread(seconds: f64) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/spread.toml");
@@ -49,7 +52,7 @@ fn lone(s: &Scenario) -> Broadcast {
 
 /// Run the scenario's robots with the rogue's body at `at`; returns the world and the
 /// honest robots' (position, velocity) after every tick.
-fn run(s: &Scenario, at: [f64; 2], rogue: &Rogue) -> (Sim, Vec<Vec<([f64; 2], [f64; 2])>>) {
+fn run(s: &Scenario, at: [f64; 2], rogue: &Rogue) -> (Sim, Trace) {
     let mut sim = Sim::new(s).expect("sim");
     let mut brains = BTreeMap::new();
     for (id, spawn) in s.spawn_positions().into_iter().enumerate() {
@@ -88,7 +91,7 @@ fn idle(s: &Scenario) -> impl Fn(&Sim, u64) -> RobotOutput {
 }
 
 /// Mean distance of the honest robots from their centroid at the end [m].
-fn spread_of(trace: &[Vec<([f64; 2], [f64; 2])>]) -> f64 {
+fn spread_of(trace: &Trace) -> f64 {
     let last = trace.last().expect("ticks ran");
     assert!(!last.is_empty(), "no honest robots");
     let n = last.len() as f64;
