@@ -24,7 +24,8 @@ use fluidswarm_protocol::{
     decode, encode, Broadcast, Hello, Keys, ParamSet, RobotOutput, SensorFrame,
 };
 use fluidswarm_tests::{
-    bin, free_port, launch_args, scratch, serial, summary, workspace, Csv, Procs,
+    bin, client_config, finish, free_port, launch_args, scratch, serial, start_swarm, summary,
+    workspace, Csv, Procs,
 };
 use zenoh::Wait;
 
@@ -63,24 +64,42 @@ fn lone(set: &ParamSet) -> Broadcast {
     }
 }
 
-/// The rogue: its body, then one answer per frame until `stop`. Returns the frames it
-/// answered.
-fn rogue(access: &Path, keys: &Keys, attack: Attack, stop: &AtomicBool) -> u64 {
-    let s = zenoh::open(config_from(
-        &access.join(format!("robots/robot-{ROGUE}.json5")),
-    ))
-    .wait()
-    .expect("the spare id's credentials open a session");
-    let set: ParamSet = {
-        let reply = s
-            .get(keys.ccl_params())
-            .timeout(Duration::from_secs(5))
-            .wait()
-            .expect("query")
-            .recv()
-            .expect("the CCL answers ccl/params");
-        decode(&reply.result().expect("a set").payload().to_bytes()).expect("a set")
+/// spread.toml's parameters at stamp e0.v0: what a world without a CCL holds robots to.
+fn scenario_set() -> ParamSet {
+    let global = fluidswarm_fdl::FluidParams {
+        communication_radius: 2.0,
+        deployment_radius: 1.6,
+        sensing_radius: 0.8,
+        gas_constant: 5.0,
+        ..Default::default()
     };
+    let mut set = ParamSet::new(0, global, Default::default());
+    set.epoch = 0;
+    set
+}
+
+/// The rogue on a session of `config`: its body at `spawn`, then one answer per frame
+/// until `stop`, naming the CCL's set (or, without a CCL, the scenario's). Returns the
+/// frames it answered.
+fn rogue(
+    config: zenoh::Config,
+    keys: &Keys,
+    spawn: [f64; 2],
+    attack: Attack,
+    stop: &AtomicBool,
+) -> u64 {
+    let s = zenoh::open(config)
+        .wait()
+        .expect("the rogue opens a session");
+    let set = s
+        .get(keys.ccl_params())
+        .timeout(Duration::from_secs(2))
+        .wait()
+        .expect("query")
+        .recv()
+        .ok()
+        .and_then(|r| r.result().ok().map(|s| s.payload().to_bytes().to_vec()))
+        .map_or_else(scenario_set, |b| decode::<ParamSet>(&b).expect("a set"));
     let frames = s
         .declare_subscriber(keys.robot_frame(ROGUE))
         .wait()
@@ -94,7 +113,7 @@ fn rogue(access: &Path, keys: &Keys, attack: Attack, stop: &AtomicBool) -> u64 {
     let mut hello_due = Instant::now();
     while !stop.load(Ordering::Relaxed) {
         if answered == 0 && Instant::now() >= hello_due {
-            let hello = Hello::new(ROGUE, CORNER, std::process::id());
+            let hello = Hello::new(ROGUE, spawn, std::process::id());
             let _ = s.put(keys.robot_hello(ROGUE), encode(&hello)).wait();
             hello_due = Instant::now() + Duration::from_millis(250);
         }
@@ -165,7 +184,8 @@ fn run(dir: &Path, attack: Attack) -> u64 {
     let stop = Arc::new(AtomicBool::new(false));
     let attacker = {
         let (stop, keys) = (stop.clone(), keys.clone());
-        std::thread::spawn(move || rogue(&access, &keys, attack, &stop))
+        let config = config_from(&key);
+        std::thread::spawn(move || rogue(config, &keys, CORNER, attack, &stop))
     };
     let status = procs.wait("swarm-launch", Duration::from_secs(180));
     stop.store(true, Ordering::Relaxed);
@@ -265,4 +285,88 @@ fn a_spare_robot_neither_freezes_the_swarm_by_its_range_nor_drags_a_robot_away()
     eprintln!("robot 0 from the others' centroid: control {c0:.2} m, pull {p0:.2} m");
     assert!(c0 < 4.0, "control: robot 0 {c0} m from the others");
     assert!((p0 - c0).abs() < 2.0, "pulled {p0} m vs {c0} m");
+}
+
+/// The honest robots' rows of a run's poses.csv, as text.
+fn honest_poses(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("run/poses.csv")).expect("poses.csv");
+    text.lines()
+        .skip(1)
+        .filter(|l| {
+            l.split(',')
+                .nth(1)
+                .and_then(|id| id.parse::<u32>().ok())
+                .is_some_and(|id| id < ROBOTS)
+        })
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn in_lockstep_a_spare_robot_changes_no_honest_robots_path() {
+    // Lockstep: world-sim without a CCL admits any id that says hello, so the rogue gets
+    // a body (with the CCL, only ids its rounds admit). The run replays bit for bit, so
+    // the honest robots' poses must equal those of the same run with no rogue at all.
+    let _serial = serial();
+    let dir = scratch("rogue-lockstep");
+    let scenario = workspace().join("launch/scenarios/spread.toml");
+    let count = format!("robots.count={ROBOTS}");
+    let sets = [count.as_str(), "duration=8"];
+    let run = |name: &str, attack: Option<(Attack, [f64; 2])>| {
+        let d = dir.join(name);
+        std::fs::create_dir_all(&d).expect("run dir");
+        let (mut procs, run, endpoint) = start_swarm(&scenario, &d, ROBOTS, &sets);
+        let stop = Arc::new(AtomicBool::new(false));
+        // The rogue comes once the run is under way, so it is never one of the robots
+        // the world waits for before its first tick.
+        let metrics = d.join("run/metrics.csv");
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while !std::fs::read_to_string(&metrics).is_ok_and(|m| m.lines().count() > 2) {
+            assert!(
+                Instant::now() < deadline,
+                "{name}: the run never got under way"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let attacker = attack.map(|(attack, spawn)| {
+            let (stop, keys) = (stop.clone(), Keys::new(&run).expect("run name"));
+            let config = client_config(&endpoint);
+            std::thread::spawn(move || rogue(config, &keys, spawn, attack, &stop))
+        });
+        finish(&mut procs, &d);
+        stop.store(true, Ordering::Relaxed);
+        let answered = attacker.map_or(0, |a| a.join().expect("attacker"));
+        (d, answered)
+    };
+    let (none, _) = run("none", None);
+    let honest = honest_poses(&none);
+    assert!(
+        honest.len() > 100 * ROBOTS as usize,
+        "{} rows",
+        honest.len()
+    );
+    for (name, attack, spawn) in [
+        ("range", Attack::Range, CORNER),
+        ("pull", Attack::Pull, [10.6, 10.0]),
+    ] {
+        let (d, answered) = run(name, Some((attack, spawn)));
+        let s = summary(&d.join("run"));
+        assert!(
+            answered > 50,
+            "{name}: the rogue answered {answered} frames: {s}"
+        );
+        assert!(
+            s["claims_refused"][ROGUE.to_string()]
+                .as_u64()
+                .is_some_and(|n| n > 50),
+            "{name}: {s}"
+        );
+        assert!(
+            honest_poses(&d) == honest,
+            "{name}: an honest robot moved otherwise"
+        );
+        if attack == Attack::Pull {
+            assert!(s["limited_commands"].as_u64().is_some_and(|n| n > 0), "{s}");
+        }
+    }
 }
