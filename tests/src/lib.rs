@@ -508,6 +508,71 @@ pub fn start_ros2_swarm(
     }
 }
 
+/// A `swarm-launch run` of `scenario` with `sets` under way: it listens on a fresh
+/// loopback port with run name `run` and its access control, logs to `dir/launch.log`,
+/// and has written `out/access/` and its first metrics rows. Returns the processes and the
+/// endpoint.
+pub fn launch_under_way(
+    scenario: &Path,
+    dir: &Path,
+    out: &Path,
+    run: &str,
+    sets: &[&str],
+) -> (Procs, String) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let args = launch_args(
+        scenario,
+        out,
+        &["--no-report", "--listen", &endpoint, "--run", run],
+        sets,
+    );
+    let mut procs = Procs::default();
+    procs.spawn(
+        "swarm-launch",
+        &bin("swarm-launch"),
+        &args,
+        &dir.join("launch.log"),
+    );
+    let console = out.join("access/console.json5");
+    // A header and three samples.
+    let under_way =
+        || std::fs::read_to_string(out.join("metrics.csv")).is_ok_and(|s| s.lines().count() > 3);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !console.is_file() || !under_way() {
+        assert!(Instant::now() < deadline, "the run never got under way");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    (procs, endpoint)
+}
+
+/// Coverage [m²] of the first row at or after `t` [s] of `dir/run/metrics.csv`.
+pub fn coverage_at(dir: &Path, t: f64) -> f64 {
+    let m = Csv::read(&dir.join("run/metrics.csv"));
+    let (ts, c) = (m.column("t"), m.column("coverage_m2"));
+    let i = ts
+        .iter()
+        .position(|&x| x >= t - 1e-9)
+        .unwrap_or_else(|| panic!("no metrics row at {t} s in {}", dir.display()));
+    c[i]
+}
+
+/// Robot 0's distance [m] from the centroid of robots 1..`robots` at the last row of
+/// `dir/run/poses.csv` (other ids, such as a rogue's, are left out).
+pub fn robot0_apart(dir: &Path, robots: u32) -> f64 {
+    let p = Csv::read(&dir.join("run/poses.csv"));
+    let (t, id, x, y) = (p.column("t"), p.column("id"), p.column("x"), p.column("y"));
+    let end = t.iter().copied().fold(f64::MIN, f64::max);
+    let at_end = |i: &usize| t[*i] == end && id[*i] < f64::from(robots);
+    let rows: Vec<usize> = (0..t.len()).filter(at_end).collect();
+    assert_eq!(rows.len(), robots as usize, "robots at t = {end}");
+    let i0 = *rows.iter().find(|&&i| id[i] == 0.0).expect("robot 0");
+    let others: Vec<usize> = rows.into_iter().filter(|&i| id[i] != 0.0).collect();
+    let n = others.len() as f64;
+    let cx = others.iter().map(|&i| x[i]).sum::<f64>() / n;
+    let cy = others.iter().map(|&i| y[i]).sum::<f64>() / n;
+    (x[i0] - cx).hypot(y[i0] - cy)
+}
+
 /// Wait for world-sim to finish and every node to leave on world/end.
 pub fn finish(procs: &mut Procs, dir: &Path) {
     let status = procs.wait("world-sim", Duration::from_secs(240));

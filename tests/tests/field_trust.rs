@@ -20,7 +20,9 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use fluidswarm_fdl::FlowVars;
 use fluidswarm_protocol::{decode, encode, Broadcast, FieldBroadcast, Keys};
-use fluidswarm_tests::{finish, scratch, serial, start_ros2_swarm, workspace, Csv};
+use fluidswarm_tests::{
+    coverage_at, finish, robot0_apart, scratch, serial, start_ros2_swarm, workspace,
+};
 use zenoh::Wait;
 
 const ROBOTS: u32 = 6;
@@ -125,36 +127,6 @@ fn run(dir: &Path, attack: Attack) -> u64 {
     attacker.map_or(0, |a| a.join().expect("attacker thread"))
 }
 
-/// Coverage [m²] of the first metrics row at or after `t` [s].
-fn coverage_at(dir: &Path, t: f64) -> f64 {
-    let m = Csv::read(&dir.join("run/metrics.csv"));
-    let (ts, c) = (m.column("t"), m.column("coverage_m2"));
-    let i = ts
-        .iter()
-        .position(|&x| x >= t - 1e-9)
-        .unwrap_or_else(|| panic!("no metrics row at {t} s in {}", dir.display()));
-    c[i]
-}
-
-/// Robot 0's distance from the centroid of the others at the last pose row [m].
-fn robot0_apart(dir: &Path) -> f64 {
-    let p = Csv::read(&dir.join("run/poses.csv"));
-    let (t, id, x, y) = (p.column("t"), p.column("id"), p.column("x"), p.column("y"));
-    let end = t.iter().copied().fold(f64::MIN, f64::max);
-    let rows: Vec<usize> = (0..t.len()).filter(|&i| t[i] == end).collect();
-    assert_eq!(rows.len(), ROBOTS as usize, "bodies at t = {end}");
-    let (mut cx, mut cy, mut n, mut r0) = (0.0, 0.0, 0.0, None);
-    for i in rows {
-        if id[i] == 0.0 {
-            r0 = Some((x[i], y[i]));
-        } else {
-            (cx, cy, n) = (cx + x[i], cy + y[i], n + 1.0);
-        }
-    }
-    let (x0, y0) = r0.expect("robot 0's pose");
-    (x0 - cx / n).hypot(y0 - cy / n)
-}
-
 /// Whether some robot's log names `id`'s broadcast as refused.
 fn refused_in_logs(dir: &Path, id: u32) -> bool {
     (0..ROBOTS).any(|r| {
@@ -201,7 +173,7 @@ fn spare_ids_neither_freeze_the_field_swarm_nor_pull_a_robot_away() {
     }
 
     // F7: robot 0 stays in the swarm (pulled, it ended ~10 m off at the wall).
-    let (c0, p0) = (robot0_apart(&control), robot0_apart(&pull));
+    let (c0, p0) = (robot0_apart(&control, ROBOTS), robot0_apart(&pull, ROBOTS));
     eprintln!("robot 0 from the others' centroid: control {c0:.2} m, pull {p0:.2} m");
     assert!(c0 < 4.0, "control: robot 0 {c0} m from the others");
     assert!((p0 - c0).abs() < 2.0, "pulled {p0} m vs {c0} m");

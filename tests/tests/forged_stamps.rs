@@ -13,7 +13,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::{decode, encode, Applied, Keys, ParamSet, ParamStamp};
-use fluidswarm_tests::{bin, free_port, launch_args, scratch, serial, workspace, Procs};
+use fluidswarm_tests::{launch_under_way, scratch, serial, workspace};
 use serde_json::Value;
 use zenoh::Wait;
 
@@ -56,33 +56,13 @@ fn spare_ids_reporting_forged_stamps_neither_move_the_epoch_nor_block_a_change()
     let _serial = serial();
     let dir = scratch("forged-stamps");
     let out = dir.join("run");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let run = format!("forged{}", std::process::id());
     let scenario = workspace().join("launch/scenarios/spread.toml");
     let count = format!("robots.count={ROBOTS}");
     let sets = [count.as_str(), "clock=realtime", "duration=30"];
-    let args = launch_args(
-        &scenario,
-        &out,
-        &["--no-report", "--listen", &endpoint, "--run", &run],
-        &sets,
-    );
-    let mut procs = Procs::default();
-    procs.spawn(
-        "swarm-launch",
-        &bin("swarm-launch"),
-        &args,
-        &dir.join("launch.log"),
-    );
+    let (mut procs, _) = launch_under_way(&scenario, &dir, &out, &run, &sets);
     let keys = Keys::new(&run).expect("run name");
     let console = out.join("access/console.json5");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let under_way =
-        || std::fs::read_to_string(out.join("metrics.csv")).is_ok_and(|s| s.lines().count() > 3);
-    while !console.is_file() || !under_way() {
-        assert!(Instant::now() < deadline, "the run never got under way");
-        std::thread::sleep(Duration::from_millis(100));
-    }
     let console = zenoh::open(config_from(&console))
         .wait()
         .expect("the console joins");

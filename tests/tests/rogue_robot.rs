@@ -24,8 +24,8 @@ use fluidswarm_protocol::{
     decode, encode, Broadcast, Hello, Keys, ParamSet, RobotOutput, SensorFrame,
 };
 use fluidswarm_tests::{
-    bin, client_config, finish, free_port, launch_args, scratch, serial, start_swarm, summary,
-    workspace, Csv, Procs,
+    client_config, coverage_at, finish, launch_under_way, robot0_apart, scratch, serial,
+    start_swarm, summary, workspace,
 };
 use zenoh::Wait;
 
@@ -153,34 +153,13 @@ fn rogue(
 /// One real-time run of spread.toml's gas with the rogue; returns the frames it answered.
 fn run(dir: &Path, attack: Attack) -> u64 {
     let out = dir.join("run");
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let run = format!("rogue{}", std::process::id());
     let scenario = workspace().join("launch/scenarios/spread.toml");
     let count = format!("robots.count={ROBOTS}");
     let sets = [count.as_str(), "clock=realtime", "duration=14"];
-    let args = launch_args(
-        &scenario,
-        &out,
-        &["--no-report", "--listen", &endpoint, "--run", &run],
-        &sets,
-    );
-    let mut procs = Procs::default();
-    procs.spawn(
-        "swarm-launch",
-        &bin("swarm-launch"),
-        &args,
-        &dir.join("launch.log"),
-    );
+    let (mut procs, _) = launch_under_way(&scenario, dir, &out, &run, &sets);
     let keys = Keys::new(&run).expect("run name");
-    let access = out.join("access");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let key = access.join(format!("robots/robot-{ROGUE}.json5"));
-    let under_way =
-        || std::fs::read_to_string(out.join("metrics.csv")).is_ok_and(|s| s.lines().count() > 1);
-    while !key.is_file() || !under_way() {
-        assert!(Instant::now() < deadline, "the run never got under way");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    let key = out.join(format!("access/robots/robot-{ROGUE}.json5"));
     let stop = Arc::new(AtomicBool::new(false));
     let attacker = {
         let (stop, keys) = (stop.clone(), keys.clone());
@@ -196,33 +175,6 @@ fn run(dir: &Path, attack: Attack) -> u64 {
         std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default()
     );
     answered
-}
-
-/// Coverage [m²] of the first metrics row at or after `t` [s].
-fn coverage_at(dir: &Path, t: f64) -> f64 {
-    let m = Csv::read(&dir.join("run/metrics.csv"));
-    let (ts, c) = (m.column("t"), m.column("coverage_m2"));
-    let i = ts
-        .iter()
-        .position(|&x| x >= t - 1e-9)
-        .unwrap_or_else(|| panic!("no metrics row at {t} s in {}", dir.display()));
-    c[i]
-}
-
-/// Robot 0's distance from the centroid of the other honest robots at the end [m].
-fn robot0_apart(dir: &Path) -> f64 {
-    let p = Csv::read(&dir.join("run/poses.csv"));
-    let (t, id, x, y) = (p.column("t"), p.column("id"), p.column("x"), p.column("y"));
-    let end = t.iter().copied().fold(f64::MIN, f64::max);
-    let at_end = |i: &usize| t[*i] == end && id[*i] < f64::from(ROBOTS);
-    let rows: Vec<usize> = (0..t.len()).filter(at_end).collect();
-    assert_eq!(rows.len(), ROBOTS as usize, "honest bodies at t = {end}");
-    let i0 = *rows.iter().find(|&&i| id[i] == 0.0).expect("robot 0");
-    let others: Vec<usize> = rows.into_iter().filter(|&i| id[i] != 0.0).collect();
-    let n = others.len() as f64;
-    let cx = others.iter().map(|&i| x[i]).sum::<f64>() / n;
-    let cy = others.iter().map(|&i| y[i]).sum::<f64>() / n;
-    (x[i0] - cx).hypot(y[i0] - cy)
 }
 
 fn refused(dir: &Path) -> u64 {
@@ -281,7 +233,7 @@ fn a_spare_robot_neither_freezes_the_swarm_by_its_range_nor_drags_a_robot_away()
         );
     }
     // F11: robot 0 stays with the swarm (dragged, it ended ~6 m away at the wall).
-    let (c0, p0) = (robot0_apart(&control), robot0_apart(&pull));
+    let (c0, p0) = (robot0_apart(&control, ROBOTS), robot0_apart(&pull, ROBOTS));
     eprintln!("robot 0 from the others' centroid: control {c0:.2} m, pull {p0:.2} m");
     assert!(c0 < 4.0, "control: robot 0 {c0} m from the others");
     assert!((p0 - c0).abs() < 2.0, "pulled {p0} m vs {c0} m");
