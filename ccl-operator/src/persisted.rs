@@ -5,6 +5,11 @@
 //! - Written to `<file>.tmp`, which is synced, then renamed over the file, and the
 //!   directory synced: after a kill (or a power cut once the save returned) the file is
 //!   one complete state.
+//! - Both are the run directory's files ([`fluidswarm_procs::private`]): the temporary
+//!   file is created 0600 and `O_EXCL` after a stale one is removed only if it is a
+//!   regular file of this user's, so a link planted there is refused (and named), never
+//!   written through; the state file is read only if it is a regular file, never
+//!   through a link, and a FIFO in its place is refused at once instead of blocking.
 //! - A file that does not parse, or holds a set the robots would refuse, is moved aside
 //!   to `<file>.corrupt-<unix time>` and the operator starts from the scenario: robots
 //!   that run a newer set then make it start a new epoch past theirs
@@ -15,6 +20,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use fluidswarm_procs::private;
 use serde::{Deserialize, Serialize};
 
 use crate::rounds::CclState;
@@ -57,20 +63,17 @@ impl Persisted {
         }
     }
 
-    /// Read a state file; `Ok(None)` when there is none.
+    /// Read a state file; `Ok(None)` when there is none. Anything but a regular file in
+    /// its place (a link, a FIFO) is an [`LoadError::Io`] naming it, left where it is.
     pub fn load(path: &Path) -> Result<Option<Persisted>, LoadError> {
-        let text = match std::fs::read_to_string(path) {
-            Ok(text) => text,
+        let bytes = match private::read_regular(path, u64::MAX) {
+            Ok(bytes) => bytes,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
-                return Err(LoadError::Corrupt(format!("not UTF-8: {e}")))
-            }
-            Err(e) => {
-                return Err(LoadError::Io(
-                    anyhow::Error::new(e).context(format!("reading {}", path.display())),
-                ))
-            }
+            // The error names the file and what is wrong with it.
+            Err(e) => return Err(LoadError::Io(anyhow::Error::new(e))),
         };
+        let text =
+            String::from_utf8(bytes).map_err(|e| LoadError::Corrupt(format!("not UTF-8: {e}")))?;
         let p: Persisted =
             serde_json::from_str(&text).map_err(|e| LoadError::Corrupt(e.to_string()))?;
         // Rendering the set checks it the way the robots will.
@@ -103,12 +106,12 @@ impl Persisted {
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
         let text = serde_json::to_string_pretty(self).context("serialising the state")?;
         let tmp = path.with_extension("json.tmp");
-        let write = |tmp: &Path| -> std::io::Result<()> {
-            let mut f = File::create(tmp)?;
-            f.write_all(text.as_bytes())?;
-            f.sync_all()
-        };
-        write(&tmp).with_context(|| format!("writing {}", tmp.display()))?;
+        // A link (or anything but a stale regular file of ours) there is refused, named.
+        let mut f = private::create_fresh(&tmp)?;
+        f.write_all(text.as_bytes())
+            .and_then(|()| f.sync_all())
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        drop(f);
         std::fs::rename(&tmp, path)
             .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
         sync_parent(path)
@@ -159,6 +162,7 @@ mod tests {
     use super::*;
     use fluidswarm_fdl::Guidance;
     use fluidswarm_protocol::ParamStamp;
+    use std::os::unix::fs::PermissionsExt;
 
     fn scratch(name: &str) -> PathBuf {
         let dir = std::env::temp_dir().join(format!("ccl-state-{name}-{}", std::process::id()));
@@ -227,6 +231,125 @@ mod tests {
             "{\"run\": \"a\", \"par",
             "its bytes are kept for a post-mortem"
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn mode(p: &Path) -> u32 {
+        std::fs::symlink_metadata(p)
+            .expect("stat")
+            .permissions()
+            .mode()
+            & 0o7777
+    }
+
+    /// An operator's file outside the run directory holding `contents`, and a link to it
+    /// at `at`.
+    fn planted_link(dir: &Path, at: &Path, contents: &str) -> PathBuf {
+        let target = dir.join("elsewhere.json");
+        std::fs::write(&target, contents).expect("target");
+        std::os::unix::fs::symlink(&target, at).expect("symlink");
+        target
+    }
+
+    #[test]
+    fn the_state_file_is_0600_after_a_save() {
+        let dir = scratch("mode");
+        let path = dir.join("ccl-state.json");
+        Persisted::new("run-a", state()).save(&path).expect("save");
+        assert_eq!(mode(&path), 0o600);
+        // An old state file left 0644 is 0600 once saved again.
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).expect("chmod");
+        Persisted::new("run-a", state()).save(&path).expect("save");
+        assert_eq!(mode(&path), 0o600);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_link_at_the_temporary_file_is_not_written_through() {
+        let dir = scratch("tmp-link");
+        let path = dir.join("ccl-state.json");
+        let tmp = path.with_extension("json.tmp");
+        let target = planted_link(&dir, &tmp, "secret\n");
+        let e = Persisted::new("run-a", state())
+            .save(&path)
+            .expect_err("refused");
+        let text = format!("{e:#}");
+        assert!(
+            text.contains(&tmp.display().to_string()) && text.contains("symbolic link"),
+            "{text}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(&target).expect("target"),
+            "secret\n"
+        );
+        assert!(!path.exists(), "no state was saved");
+        // Control: without the link the same save is made.
+        std::fs::remove_file(&tmp).expect("rm link");
+        Persisted::new("run-a", state()).save(&path).expect("save");
+        assert!(Persisted::load(&path).expect("load").is_some());
+        assert_eq!(
+            std::fs::read_to_string(&target).expect("target"),
+            "secret\n"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_link_at_the_state_file_is_not_read_through() {
+        let dir = scratch("state-link");
+        let path = dir.join("ccl-state.json");
+        // A whole, valid state elsewhere: taken up through a link it would be resumed.
+        let text = serde_json::to_string_pretty(&Persisted::new("run-a", state())).expect("json");
+        let target = planted_link(&dir, &path, &text);
+        match Persisted::load(&path) {
+            Err(LoadError::Io(e)) => {
+                let e = format!("{e:#}");
+                assert!(
+                    e.contains(&path.display().to_string()) && e.contains("symbolic link"),
+                    "{e}"
+                );
+            }
+            other => panic!("a link is not read: {other:?}"),
+        }
+        assert!(
+            Persisted::load_or_set_aside(&path).is_err(),
+            "nor set aside"
+        );
+        assert!(std::fs::symlink_metadata(&path)
+            .expect("stat")
+            .file_type()
+            .is_symlink());
+        assert_eq!(std::fs::read_to_string(&target).expect("target"), text);
+        // Control: the same bytes as the state file itself are resumed.
+        std::fs::remove_file(&path).expect("rm link");
+        std::fs::write(&path, &text).expect("state");
+        assert!(Persisted::load(&path).expect("load").is_some());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_fifo_at_the_state_file_is_refused_at_once() {
+        let dir = scratch("fifo");
+        let path = dir.join("ccl-state.json");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&path)
+            .status()
+            .expect("mkfifo");
+        assert!(made.success(), "mkfifo {}", path.display());
+        let (tx, rx) = std::sync::mpsc::channel();
+        let at = path.clone();
+        std::thread::spawn(move || {
+            let _ = tx.send(
+                Persisted::load(&at)
+                    .map(|_| ())
+                    .map_err(|e| format!("{e:?}")),
+            );
+        });
+        let e = rx
+            .recv_timeout(std::time::Duration::from_secs(5))
+            .expect("answered at once, not blocked on the FIFO")
+            .expect_err("a FIFO is no state file");
+        assert!(e.contains("FIFO"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

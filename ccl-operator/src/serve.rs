@@ -14,7 +14,7 @@
 //!   change and resumes from it.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -170,6 +170,22 @@ struct Operator {
     sealer: Arc<Sealer>,
 }
 
+/// The run directory `out`, and the state file's directory when `--state` puts it
+/// elsewhere: each created 0700, or taken up only if it is this user's private directory
+/// ([`fluidswarm_procs::private::dir`]); anything else is refused with its path and what
+/// is wrong, before anything is read, written or started. (swarm-launch has made and
+/// checked `out` already; a `ccl-operator serve` of its own makes it here.)
+fn run_dirs(out: &Path, state: &Path) -> anyhow::Result<()> {
+    fluidswarm_procs::private::dir(out).context("the run directory (--out)")?;
+    if let Some(dir) = state
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty() && *d != out)
+    {
+        fluidswarm_procs::private::dir(dir).context("the state file's directory (--state)")?;
+    }
+    Ok(())
+}
+
 /// Run the service until the run ends or `shutdown` fires.
 pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let keys =
@@ -183,9 +199,7 @@ pub async fn serve(args: ServeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         .state
         .clone()
         .unwrap_or_else(|| out.join("ccl-state.json"));
-    if let Some(dir) = state_path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
+    run_dirs(&out, &state_path)?;
     let logs = out.join("logs");
     let node_bin = match &args.robot_node {
         Some(p) => p.clone(),
@@ -651,8 +665,8 @@ impl Operator {
             }
             return;
         }
-        if let Err(e) = std::fs::create_dir_all(&self.logs) {
-            tracing::error!("creating {}: {e}", self.logs.display());
+        if let Err(e) = fluidswarm_procs::private::dir(&self.logs) {
+            tracing::error!("{e}");
         }
         let log = self.logs.join(format!("robot-{id}.log"));
         let mut args = vec![
