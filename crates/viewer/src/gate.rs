@@ -4,6 +4,11 @@
 //! HTTP handshake. So the SDK's server listens on 127.0.0.1 at an ephemeral port (the
 //! *inner* port), and the view's own address (`--view-host`, `--view-port`) is this relay:
 //!
+//! 0. It holds at most [`MAX_CONNECTIONS`] connections, [`MAX_PER_ADDRESS`] from one
+//!    source address ([`crate::limits`]), and closes one that has not completed its
+//!    handshake within [`HANDSHAKE_WITHIN`]; it reads the request's head itself and
+//!    answers one the WebSocket library would drop unanswered ([`crate::head`]). Every
+//!    refusal is counted and logged in the reject log by kind, never with the token.
 //! 1. At the handshake it refuses, with HTTP 403 and a body that says why, a request whose
 //!    `Origin` is present and not allowed ([`FOXGLOVE_APP`] and each `--allow-origin`): a
 //!    browser always names the page's origin, so a page of another site cannot use the
@@ -11,7 +16,8 @@
 //!    rebinding). A request without `Origin` is not a browser page's and passes this check.
 //! 2. It refuses with 403 a request whose URL does not carry the view's token
 //!    (`?token=…`, compared in constant time): 128 random bits per start, or the contents
-//!    of `--token-file` for a URL that stays the same.
+//!    of `--token-file` for a URL that stays the same. A token holding a character no
+//!    token holds is refused with 400 as malformed, naming what it holds.
 //! 3. It picks the subprotocol the SDK would ([`SUBPROTOCOLS`]), connects to the inner
 //!    port offering only that one, and relays text and binary messages both ways, one at
 //!    a time: a slow client holds up its own connection only, and the SDK drops the
@@ -32,8 +38,8 @@ use foxglove::ws_protocol::server::ServerMessage;
 use futures_util::{SinkExt, StreamExt};
 use rand::RngCore;
 use subtle::ConstantTimeEq;
+use tokio::io::AsyncWriteExt;
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::Semaphore;
 use tokio::task::JoinSet;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::handshake::server::{ErrorResponse, Request, Response};
@@ -43,6 +49,9 @@ use tokio_tungstenite::WebSocketStream;
 use tracing::{debug, info};
 
 use crate::challenge::{Challenges, STATUS_ID_PREFIX};
+use crate::head::{check_line, read_head, token_char, token_problem, Replay};
+use crate::limits::{Slot, Slots};
+pub use crate::limits::{MAX_CONNECTIONS, MAX_PER_ADDRESS};
 
 /// Foxglove's web app, the one browser origin allowed without `--allow-origin`.
 pub const FOXGLOVE_APP: &str = "https://app.foxglove.dev";
@@ -52,10 +61,9 @@ pub const SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1.1", "foxglove.sdk.v1"];
 pub const TOKEN_BYTES: usize = 16;
 /// Shortest token a `--token-file` may hold [characters].
 pub const MIN_TOKEN_CHARS: usize = 32;
-/// Connections through the gate at most, handshakes included; more wait for a slot.
-pub const MAX_CONNECTIONS: usize = 64;
-/// A client that has not finished its handshake by then is dropped.
-pub const HANDSHAKE_WITHIN: Duration = Duration::from_secs(5);
+/// A client that has not sent its request and passed the checks by then is closed, and
+/// its slot given back: a browser on a tunnel needs well under a second.
+pub const HANDSHAKE_WITHIN: Duration = Duration::from_secs(3);
 
 /// What a request must show at the handshake.
 #[derive(Debug)]
@@ -152,6 +160,13 @@ impl Door {
             }
         }
         let given = token_in(req.uri().query()).unwrap_or_default();
+        if let Some(why) = token_problem(given.as_bytes()) {
+            return Err(refuse(
+                400,
+                "token_malformed",
+                format!("fluidswarm live view: {why}\n"),
+            ));
+        }
         // Lengths differ only for a wrong token; the comparison of equal lengths is
         // constant-time, so a guess learns nothing from the time it takes.
         if !bool::from(given.as_bytes().ct_eq(self.token.as_bytes())) {
@@ -200,10 +215,7 @@ fn check_token(t: &str) -> anyhow::Result<()> {
             t.len()
         );
     }
-    if !t
-        .chars()
-        .all(|c| c.is_ascii_alphanumeric() || "-._~".contains(c))
-    {
+    if !t.bytes().all(token_char) {
         bail!("the view's token may hold only A-Z, a-z, 0-9 and -._~");
     }
     Ok(())
@@ -265,15 +277,12 @@ pub struct Gate {
 }
 
 /// Accept on `listener` until `shutdown`; every connection is checked, then relayed.
+/// Accepting never waits: a connection past [`MAX_CONNECTIONS`] or [`MAX_PER_ADDRESS`]
+/// is closed at once (counted and logged), so one that may pass is always reached.
 pub async fn serve(listener: TcpListener, gate: Arc<Gate>, shutdown: Shutdown) {
-    let slots = Arc::new(Semaphore::new(MAX_CONNECTIONS));
+    let slots = Slots::new(MAX_CONNECTIONS, MAX_PER_ADDRESS);
     let mut conns = JoinSet::new();
     loop {
-        let slot = tokio::select! {
-            _ = shutdown.recv() => break,
-            s = slots.clone().acquire_owned() => s,
-        };
-        let Ok(slot) = slot else { break };
         let (stream, peer) = tokio::select! {
             _ = shutdown.recv() => break,
             a = listener.accept() => match a {
@@ -286,12 +295,27 @@ pub async fn serve(listener: TcpListener, gate: Arc<Gate>, shutdown: Shutdown) {
                 }
             },
         };
+        let slot = match slots.take(peer.ip()) {
+            Ok(s) => s,
+            Err(full) => {
+                gate.rejects
+                    .reject("view connection", full.kind(), &full.describe(peer.ip()));
+                // A word for a client that reads, never a wait for one that does not.
+                let busy = Refusal {
+                    status: 503,
+                    kind: full.kind(),
+                    body: "fluidswarm live view: too many connections, try again later\n".into(),
+                };
+                let _ = stream.try_write(response_of(&busy).as_bytes());
+                drop(stream);
+                continue;
+            }
+        };
         let gate = gate.clone();
         conns.spawn(async move {
-            if let Err(e) = connection(&gate, stream).await {
+            if let Err(e) = connection(&gate, stream, peer, slot).await {
                 debug!(%peer, "view connection: {e}");
             }
-            drop(slot);
         });
         // Reap finished connections so the set holds the live ones only.
         while conns.try_join_next().is_some() {}
@@ -299,36 +323,126 @@ pub async fn serve(listener: TcpListener, gate: Arc<Gate>, shutdown: Shutdown) {
     // Dropping the set ends every relay.
 }
 
-/// One connection: the checks at the handshake, the inner connection, the relay.
-async fn connection(gate: &Gate, stream: TcpStream) -> Result<(), String> {
+/// `r` as an HTTP response of its own, for a request the WebSocket library never saw.
+fn response_of(r: &Refusal) -> String {
+    let reason = StatusCode::from_u16(r.status)
+        .ok()
+        .and_then(|c| c.canonical_reason())
+        .unwrap_or("Bad Request");
+    format!(
+        "HTTP/1.1 {} {reason}\r\ncontent-type: text/plain\r\ncontent-length: {}\r\n\
+         connection: close\r\n\r\n{}",
+        r.status,
+        r.body.len(),
+        r.body
+    )
+}
+
+/// Count and log `r`, refused for a connection from `peer`.
+fn count(gate: &Gate, peer: SocketAddr, r: &Refusal) {
+    let detail = format!("from {}: {}", peer.ip(), r.body.trim_end());
+    gate.rejects.reject("view handshake", r.kind, &detail);
+}
+
+/// What went wrong in the WebSocket library's handshake, for the reject log: its kind,
+/// and the library's words where they hold no part of the request (never the URL).
+fn handshake_error(e: &tokio_tungstenite::tungstenite::Error) -> (&'static str, String) {
+    use tokio_tungstenite::tungstenite::Error as E;
+    match e {
+        E::Protocol(p) => ("malformed", format!("not a WebSocket upgrade: {p}")),
+        E::Capacity(c) => ("too_large", format!("the request is too large: {c}")),
+        E::HttpFormat(_) | E::Utf8(_) => (
+            "malformed",
+            "the request's head has characters HTTP does not allow".into(),
+        ),
+        E::Io(e) => ("incomplete", format!("the connection failed: {}", e.kind())),
+        _ => ("malformed", "the handshake failed".into()),
+    }
+}
+
+/// How a handshake ended before the WebSocket library took the connection.
+enum Early {
+    /// Refused by the head's check, and answered.
+    Refused(Refusal),
+    /// The client left, or its socket failed.
+    Left(String),
+}
+
+/// Answer `r` on `stream` (the WebSocket library never saw this request) and close it.
+async fn answer(stream: &mut TcpStream, r: Refusal) -> Early {
+    let _ = stream.write_all(response_of(&r).as_bytes()).await;
+    let _ = stream.shutdown().await;
+    Early::Refused(r)
+}
+
+/// One connection: the checks at the handshake, the inner connection, the relay. The
+/// slot is held for as long as the connection lives.
+async fn connection(
+    gate: &Gate,
+    mut stream: TcpStream,
+    peer: SocketAddr,
+    _slot: Slot,
+) -> Result<(), String> {
     let mut chosen = None;
     let mut refused = None;
-    let accept =
-        tokio_tungstenite::accept_hdr_async(stream, |req: &Request, mut resp: Response| match gate
-            .door
-            .admit(req)
-        {
-            Ok(p) => {
-                resp.headers_mut()
-                    .insert(header::SEC_WEBSOCKET_PROTOCOL, HeaderValue::from_static(p));
-                chosen = Some(p);
-                Ok(resp)
+    let handshake = async {
+        let head = match read_head(&mut stream).await {
+            Ok(h) => h,
+            Err(Ok(r)) => return Err(answer(&mut stream, r).await),
+            Err(Err(e)) => return Err(Early::Left(e)),
+        };
+        if let Err(r) = check_line(&head) {
+            return Err(answer(&mut stream, r).await);
+        }
+        let accept = tokio_tungstenite::accept_hdr_async(
+            Replay::new(head, stream),
+            |req: &Request, mut resp: Response| match gate.door.admit(req) {
+                Ok(p) => {
+                    resp.headers_mut()
+                        .insert(header::SEC_WEBSOCKET_PROTOCOL, HeaderValue::from_static(p));
+                    chosen = Some(p);
+                    Ok(resp)
+                }
+                Err(r) => {
+                    let e = error_response(&r);
+                    refused = Some(r);
+                    Err(e)
+                }
+            },
+        );
+        Ok(accept.await)
+    };
+    let client = match tokio::time::timeout(HANDSHAKE_WITHIN, handshake).await {
+        Err(_) => {
+            let why = format!(
+                "from {}: no complete handshake within {} s, closed",
+                peer.ip(),
+                HANDSHAKE_WITHIN.as_secs()
+            );
+            gate.rejects.reject("view handshake", "timeout", &why);
+            return Err("no handshake in time".into());
+        }
+        Ok(Err(Early::Refused(r))) => {
+            count(gate, peer, &r);
+            return Err(format!("refused: {}", r.body.trim_end()));
+        }
+        // Not a refusal: a port check, or a client that gave up.
+        Ok(Err(Early::Left(e))) => return Err(e),
+        Ok(Ok(Err(e))) => {
+            if let Some(r) = refused {
+                count(gate, peer, &r);
+                return Err(format!("refused: {}", r.body.trim_end()));
             }
-            Err(r) => {
-                let e = error_response(&r);
-                refused = Some(r);
-                Err(e)
-            }
-        });
-    let accepted = tokio::time::timeout(HANDSHAKE_WITHIN, accept).await;
-    if let Some(r) = refused {
-        gate.rejects
-            .reject("view handshake", r.kind, &r.body.trim_end());
-        return Err(format!("refused: {}", r.body.trim_end()));
-    }
-    let client = accepted
-        .map_err(|_| "no handshake in time".to_string())?
-        .map_err(|e| format!("handshake: {e}"))?;
+            let (kind, why) = handshake_error(&e);
+            gate.rejects.reject(
+                "view handshake",
+                kind,
+                &format!("from {}: {why}", peer.ip()),
+            );
+            return Err(why);
+        }
+        Ok(Ok(Ok(ws))) => ws,
+    };
     let protocol = chosen.ok_or("no subprotocol")?;
 
     let mut req = format!("ws://{}/", gate.inner)
@@ -376,7 +490,7 @@ fn challenge_in(text: &str) -> Option<String> {
 
 /// Messages both ways until either side closes; the challenge is confirmed, not passed.
 async fn relay(
-    client: WebSocketStream<TcpStream>,
+    client: WebSocketStream<Replay>,
     upstream: WebSocketStream<TcpStream>,
     challenges: &Challenges,
 ) -> Result<(), String> {
@@ -686,6 +800,99 @@ mod tests {
             }
         }
         out
+    }
+
+    /// What the gate answers `raw`, sent as the whole request, within 2 s.
+    async fn answer_to(addr: SocketAddr, raw: &[u8]) -> String {
+        use tokio::io::AsyncReadExt;
+        let Ok(mut s) = TcpStream::connect(addr).await else {
+            return "no connection".into();
+        };
+        let _ = s.write_all(raw).await;
+        let mut out = Vec::new();
+        let _ = tokio::time::timeout(Duration::from_secs(2), s.read_to_end(&mut out)).await;
+        String::from_utf8_lossy(&out).into_owned()
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn malformed_requests_and_connections_past_the_cap_are_answered_and_counted() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.expect("gate port");
+        let public = listener.local_addr().expect("gate address");
+        let rejects = Arc::new(RejectLog::new());
+        let gate = Arc::new(Gate {
+            door: door(),
+            // Nobody listens there: these requests never get that far.
+            inner: SocketAddr::from(([127, 0, 0, 1], 1)),
+            challenges: Arc::new(Challenges::new()),
+            rejects: rejects.clone(),
+        });
+        let shutdown = Shutdown::new();
+        let task = tokio::spawn(serve(listener, gate, shutdown.clone()));
+        let request = |target: &[u8]| {
+            let mut r = b"GET ".to_vec();
+            r.extend_from_slice(target);
+            r.extend_from_slice(
+                b" HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
+                  Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\
+                  Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n",
+            );
+            r
+        };
+        // Each once dropped without a word by the WebSocket library, or called wrong.
+        let malformed: [&[u8]; 4] = [
+            b"/?token=0123456789abcdef0123456789abcde\xff",
+            b"/?token=0123456789abcdef0123456789abcde\"",
+            b"/?token=0123456789abcdef 0123456789abcde",
+            b"/?token=0123456789abcdef0123456789abcde%66",
+        ];
+        for target in malformed {
+            let got = answer_to(public, &request(target)).await;
+            assert!(
+                got.starts_with("HTTP/1.1 400 ") && got.contains("token is malformed"),
+                "{}: {got}",
+                String::from_utf8_lossy(target)
+            );
+            assert!(!got.contains("0123456789abcde"), "the token in {got}");
+        }
+        let not_http = answer_to(public, b"GET /<x> HTTP/1.1\r\n\r\n").await;
+        assert!(not_http.starts_with("HTTP/1.1 400 "), "{not_http}");
+        // Positive control: a well-formed wrong token is told it is wrong.
+        let wrong = answer_to(
+            public,
+            &request(b"/?token=ffffffffffffffffffffffffffffffff"),
+        )
+        .await;
+        assert!(
+            wrong.starts_with("HTTP/1.1 403 ") && wrong.contains("wrong token"),
+            "{wrong}"
+        );
+
+        // One address holds MAX_PER_ADDRESS idle connections; the next is told and closed.
+        let mut idle = Vec::new();
+        for _ in 0..MAX_PER_ADDRESS {
+            idle.push(TcpStream::connect(public).await.expect("idle"));
+        }
+        // Closed at once: the 503 is best effort (a request already sent may turn the
+        // close into a reset that the client sees before the answer).
+        let t = tokio::time::Instant::now();
+        let busy = answer_to(public, &request(RIGHT.as_bytes())).await;
+        assert!(
+            busy.is_empty() || busy.starts_with("HTTP/1.1 503 "),
+            "{busy}"
+        );
+        assert!(
+            t.elapsed() < Duration::from_secs(1),
+            "held {:?}",
+            t.elapsed()
+        );
+        let counts = rejects.snapshot();
+        let of = |k: &str| counts.get(k).copied().unwrap_or(0);
+        assert_eq!(of("view handshake/token_malformed"), 4, "{counts:?}");
+        assert_eq!(of("view handshake/malformed"), 1, "{counts:?}");
+        assert_eq!(of("view handshake/token"), 1, "{counts:?}");
+        assert_eq!(of("view connection/per_address"), 1, "{counts:?}");
+        shutdown.trigger();
+        let _ = task.await;
     }
 
     const ADVERTISE: &str = r#"{"op":"advertise","channels":[{"id":1,"topic":"/clicked_point","encoding":"json","schemaName":"geometry_msgs/PointStamped"}]}"#;

@@ -19,11 +19,15 @@
 //!
 //! The view's port is [`gate`]'s: a client needs the view's token in its URL, a browser
 //! page must come from Foxglove's app, and the SDK's server behind it takes commands only
-//! from clients that came through the gate ([`challenge`]).
+//! from clients that came through the gate ([`challenge`]). The gate holds a bounded
+//! number of connections per source address and in all ([`limits`]) and reads each
+//! request's head itself ([`head`]), so no request is dropped without a word.
 
 pub mod challenge;
 pub mod convert;
 pub mod gate;
+pub mod head;
+pub mod limits;
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
