@@ -17,8 +17,8 @@
 //!    a point body carries out its command no faster than V_max of its robot's
 //!    parameters in the set the world holds ([`Sim::set_authority`]), and gains at most
 //!    a_max·Δt of speed per tick over the faster of its own speed and its last command
-//!    (braking is not bounded: (48) stops a robot in one tick). A unicycle body (`robots.model`)
-//!    instead takes the output's wheel command and moves by `Unicycle::step`, its disc
+//!    (braking is not bounded: (48) stops a robot in one tick). A unicycle body
+//!    (`robots.model`) instead takes the output's wheel command and moves by `Unicycle::step`, its disc
 //!    kept off obstacles (docs/model.md §8); its frame carries its heading and wheel
 //!    odometry, and with `sensing.model = "scan"` its obstacle points come from a noisy
 //!    laser scan turned with it. Then each output's broadcast is handed to the radio, and
@@ -31,8 +31,8 @@
 //! ranges, or radii other than the set's, and it is not relayed at all (counted per
 //! sender, [`Sim::refusals`]); otherwise it is relayed with the set's R_c, h, m and μ
 //! for the sender, never the ones it claims. A broadcast sent with the output of tick k
-//! goes to every *other* live robot within the sender's R_c at send time (positions of tick k, before the move), and for
-//! each such receiver the loss draw of (k, sender, receiver) decides whether it arrives
+//! goes to every *other* live robot within the sender's R_c at send time (positions of
+//! tick k, before the move), and for each such receiver the loss draw of (k, sender, receiver) decides whether it arrives
 //! (`delivered` / `dropped` count these decisions). An arriving broadcast appears in the
 //! frame of tick k + 1 + `latency_ticks`. In that frame, receiver i gets from sender j:
 //!
