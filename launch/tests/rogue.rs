@@ -119,7 +119,10 @@ fn a_rogue_claiming_a_huge_radio_range_is_heard_by_nobody_out_of_its_sets_range(
         let (sim, trace) = run(&s, corner, &move |_, tick| {
             RobotOutput::new(r, tick, [0.0, 0.0], b)
         });
-        assert!(trace == control, "R_c = {claim}: the swarm moved otherwise");
+        assert!(
+            trace == control,
+            "R_c = {claim:e}: the swarm moved otherwise"
+        );
         let refused = sim.refusals().by_sender().get(&r).copied().unwrap_or(0);
         if version == 0 {
             assert_eq!(
