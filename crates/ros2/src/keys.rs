@@ -223,20 +223,26 @@ impl Qos {
     }
 
     /// Parse a token's QoS chunk (`keyexpr_to_qos`), an empty value meaning the default.
-    /// Stricter than rmw_zenoh in one way: extra ':' or ',' parts are refused, not
-    /// ignored.
+    /// As rmw_zenoh does, it needs at least 6 ':'-separated parts (and at least 2 or 3
+    /// ','-separated values in each) and ignores any after them, so that a field a later
+    /// rmw_zenoh appends does not hide its endpoints from us.
     pub fn parse(s: &str) -> Result<Qos, Ros2Error> {
         let bad = |why: &str| Ros2Error::Key(format!("QoS `{s}`: {why}"));
         let parts: Vec<&str> = s.split(':').collect();
-        let [rel, dur, hist, deadline, lifespan, live] = parts[..] else {
-            return Err(bad("not 6 ':'-separated parts"));
+        let [rel, dur, hist, deadline, lifespan, live, ..] = parts[..] else {
+            return Err(bad(&format!(
+                "{} ':'-separated parts, fewer than 6",
+                parts.len()
+            )));
         };
         let pair = |p: &str, n: usize| -> Result<Vec<String>, Ros2Error> {
             let v: Vec<String> = p.split(',').map(str::to_owned).collect();
-            if v.len() == n {
+            if v.len() >= n {
                 Ok(v)
             } else {
-                Err(bad(&format!("`{p}` is not {n} ','-separated values")))
+                Err(bad(&format!(
+                    "`{p}` has fewer than {n} ','-separated values"
+                )))
             }
         };
         let num = |p: &str, default: u64| -> Result<u64, Ros2Error> {
@@ -307,6 +313,66 @@ impl Qos {
             },
         })
     }
+}
+
+/// How a zenoh publisher carries a topic: its reliability.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WireReliability {
+    Reliable,
+    BestEffort,
+}
+
+/// What a zenoh publisher does when the link is congested.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Congestion {
+    /// The sample is dropped.
+    Drop,
+    /// `put` waits until it can go.
+    Block,
+}
+
+/// The zenoh publisher options of a topic with some QoS ([`Qos::publisher`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PublisherQos {
+    pub reliability: WireReliability,
+    pub congestion: Congestion,
+}
+
+impl Qos {
+    /// The zenoh publisher rmw_zenoh declares for this QoS (`PublisherData::make`):
+    /// reliable only for reliable QoS, else best effort; it blocks on congestion only
+    /// when reliable and keep-all, else drops. "System default" and "unknown" are first
+    /// made rmw_zenoh's defaults (reliable, keep last), as its `best_available_qos` does.
+    /// Every publisher we declare takes its options from here.
+    pub fn publisher(&self) -> PublisherQos {
+        let reliable = matches!(
+            self.reliability,
+            Reliability::Reliable | Reliability::SystemDefault | Reliability::Unknown
+        );
+        let keep_all = self.history == History::KeepAll;
+        PublisherQos {
+            reliability: if reliable {
+                WireReliability::Reliable
+            } else {
+                WireReliability::BestEffort
+            },
+            congestion: if reliable && keep_all {
+                Congestion::Block
+            } else {
+                Congestion::Drop
+            },
+        }
+    }
+}
+
+/// Whether a token's QoS chunk spells durability out as volatile (`2`). rmw_zenoh leaves
+/// a value that equals its default empty; volatile is the default since rmw_zenoh PR #521
+/// (March 2025), before it transient local was. So a writer that spells volatile out is
+/// older than that, and older still than the new attachment form (PR #601, April 2025):
+/// it cannot read what we publish. The converse does not hold: an empty durability says
+/// nothing about the writer's age.
+pub fn spells_volatile(qos: &str) -> bool {
+    qos.split(':').nth(1) == Some("2")
 }
 
 /// The node part of a token (`NodeInfo`). ROS gives an empty namespace and the default
@@ -680,13 +746,95 @@ mod tests {
         for bad in [
             "",
             "::,:,:,:,",
-            "::,:,:,:,,:",
+            "::,:,:,:",
+            "::,:,:,,",
             "9::,:,:,:,,",
             "::,x:,:,:,,",
             "::,-1:,:,:,,",
         ] {
             assert_eq!(Qos::parse(bad).map_err(|e| e.kind()), Err("key"), "{bad}");
         }
+    }
+
+    #[test]
+    fn extra_qos_fields_are_ignored_as_rmw_zenoh_ignores_them() {
+        let q = Qos::keep_last(10);
+        assert_eq!(Qos::parse("::,10:,:,:,,"), Ok(q));
+        // A seventh ':'-part (a field a later rmw_zenoh may append), empty or not.
+        assert_eq!(Qos::parse("::,10:,:,:,,:7"), Ok(q));
+        assert_eq!(Qos::parse("::,10:,:,:,,:"), Ok(q));
+        // An extra ','-value in a part.
+        assert_eq!(Qos::parse("::,10,3:,:,:,,"), Ok(q));
+        // Control: five parts are still refused, naming why.
+        let e = Qos::parse("::,10:,:,").expect_err("5 parts");
+        assert!(e.to_string().contains("5 ':'-separated parts"), "{e}");
+        // A token whose QoS has the extra field parses (controller discovery).
+        let mut t = publisher().token().expect("valid");
+        t.push_str(":7");
+        assert_eq!(Entity::parse(&t), Ok(publisher()));
+    }
+
+    #[test]
+    fn publisher_options_follow_rmw_zenoh() {
+        use Congestion::*;
+        use WireReliability::*;
+        let with = |reliability, history| Qos {
+            reliability,
+            history,
+            ..Qos::default()
+        };
+        let cases = [
+            (Reliability::Reliable, History::KeepLast, Reliable, Drop),
+            (Reliability::Reliable, History::KeepAll, Reliable, Block),
+            (Reliability::BestEffort, History::KeepLast, BestEffort, Drop),
+            (Reliability::BestEffort, History::KeepAll, BestEffort, Drop),
+            (
+                Reliability::SystemDefault,
+                History::KeepAll,
+                Reliable,
+                Block,
+            ),
+            (Reliability::Unknown, History::KeepLast, Reliable, Drop),
+            (
+                Reliability::Reliable,
+                History::SystemDefault,
+                Reliable,
+                Drop,
+            ),
+        ];
+        for (rel, hist, wire, congestion) in cases {
+            assert_eq!(
+                with(rel, hist).publisher(),
+                PublisherQos {
+                    reliability: wire,
+                    congestion
+                },
+                "{rel:?} {hist:?}"
+            );
+        }
+        // The profiles we announce: rclcpp's default (cmd_vel, odom, tf, pose) and the
+        // sensor profile (scan).
+        assert_eq!(
+            Qos::keep_last(10).publisher(),
+            PublisherQos {
+                reliability: Reliable,
+                congestion: Drop
+            }
+        );
+        let sensor = with(Reliability::BestEffort, History::KeepLast);
+        assert_eq!(sensor.publisher().reliability, BestEffort);
+    }
+
+    #[test]
+    fn only_a_durability_spelled_volatile_marks_an_old_writer() {
+        // A writer whose default is transient local spells volatile out.
+        assert!(spells_volatile("2:2:1,5:,:,:,,"));
+        assert!(spells_volatile(":2:,10:,:,:,,"));
+        // Ours and every newer writer leave it empty; transient local is spelled 1.
+        assert!(!spells_volatile(&Qos::keep_last(10).to_key()));
+        assert!(!spells_volatile("2::,5:,:,:,,"));
+        assert!(!spells_volatile(":1:,10:,:,:,,"));
+        assert!(!spells_volatile(""));
     }
 
     #[test]

@@ -14,7 +14,8 @@
 //!   [/<topic>/<type>/<hash>/<qos>]` (builder and parser), and the entity gid
 //!   (XXH3-128 of the token).
 //! - [`attachment`]: sequence number, source timestamp and gid of each publication, in
-//!   zenoh-ext's serializer format (33 bytes).
+//!   zenoh-ext's serializer format (33 bytes; the older labelled form read too).
+//! - [`peers`]: an old rmw_zenoh peer told from its attachments or tokens, named once.
 //! - [`mod@type_hash`]: RIHS01 hashes computed from type descriptions held as data.
 //! - [`convert`]: scan → world-frame obstacle points within R_s, Odometry → planar
 //!   state, (v, ω) → Twist.
@@ -41,20 +42,22 @@ pub mod convert;
 mod error;
 pub mod keys;
 pub mod msg;
+pub mod peers;
 pub mod type_hash;
 
-pub use attachment::{Attachment, ATTACHMENT_LEN};
+pub use attachment::{Attachment, AttachmentFormat, ATTACHMENT_LEN};
 pub use cdr::{decode, encode, CDR_BE, CDR_LE, MAX_PAYLOAD_BYTES};
 pub use convert::{odometry_state, scan_obstacles, twist, PlanarState, Pose2};
 pub use error::Ros2Error;
 pub use keys::{
     dds_type_name, namespace_for, normalize_namespace, topic_key, zid_string, Entity, EntityKind,
-    NodeInfo, Qos, TopicInfo,
+    NodeInfo, PublisherQos, Qos, TopicInfo,
 };
 pub use msg::{
     Header, LaserScan, Odometry, PoseStamped, Ros2Message, TFMessage, Time, Twist, TwistStamped,
     MAX_FRAME_ID_BYTES, MAX_SCAN_BEAMS, MAX_TRANSFORMS,
 };
+pub use peers::{OldPeers, Peer, WORKING_VERSIONS};
 pub use type_hash::type_hash;
 
 /// The full [`TopicInfo`] of a topic of message type `M`: its DDS name and computed
