@@ -16,9 +16,18 @@
 //! - the rmw_zenoh liveliness tokens of one node `fluidswarm_world` per namespace.
 //!
 //! A controller here is anything that publishes on a body's `cmd_vel` (field-mode
-//! robot-nodes, or any ROS 2 node): the world waits for one per body (from the ROS graph's
-//! tokens, up to `join_timeout_s`) before its first tick, publishing the bodies' odometry
-//! and scans meanwhile so that controllers can start. The field robots' own
+//! robot-nodes, or any ROS 2 node): the world waits for one per body (up to
+//! `join_timeout_s`) before its first tick, publishing the bodies' odometry and scans
+//! meanwhile so that controllers can start. A body counts as controlled only on what the
+//! run's ACL vouches for ([`vouched`]): a cmd_vel publisher token declared in the body's
+//! own namespace (only the body's robot may declare tokens there), or a first valid
+//! command on its cmd_vel (only its robot may publish there). A token in another
+//! namespace naming the body's topic is anyone's claim and counts for nothing.
+//!
+//! Every publisher takes its zenoh reliability and congestion control from its QoS as
+//! rmw_zenoh does ([`Qos::publisher`]). A command's attachment may have either of
+//! rmw_zenoh's forms; a peer on the older one, seen by its attachments or its tokens, is
+//! named once in the log with the versions that can read ours ([`OldPeers`]). The field robots' own
 //! [`FieldBroadcast`]s (`robot/<id>/field`) are read only for the statistics (each body's
 //! R_c and density, as native broadcasts are); the robots hear each other directly, so
 //! the world relays nothing and records no radio links.
@@ -30,14 +39,15 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_bus::{decode_payload, RejectLog};
 use fluidswarm_protocol::{Broadcast, FieldBroadcast, Keys, RobotOutput, Wheels};
-use fluidswarm_ros2::keys::Reliability;
+use fluidswarm_ros2::keys::{Congestion, Reliability, WireReliability};
 use fluidswarm_ros2::msg::{
     Point, Pose, PoseWithCovariance, Quaternion, Transform, TransformStamped, TwistWithCovariance,
     Vector3,
 };
 use fluidswarm_ros2::{
-    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, PoseStamped,
-    Qos, Ros2Message, TFMessage, Time, TopicInfo, Twist, TwistStamped,
+    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, OldPeers,
+    Peer, PoseStamped, PublisherQos, Qos, Ros2Message, TFMessage, Time, TopicInfo, Twist,
+    TwistStamped,
 };
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::{BodyReading, Sim};
@@ -46,6 +56,7 @@ use zenoh::bytes::ZBytes;
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
+use zenoh::qos::Reliability as ZenohReliability;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
@@ -176,6 +187,132 @@ fn note_controller(set: &mut BTreeSet<String>, token: &str, kind: SampleKind) ->
     }
 }
 
+/// Whether the cmd_vel publisher `e` counts as the controller of the body in namespace
+/// `body_ns`: only if its node is in that namespace, the one the ACL lets nobody but the
+/// body's robot declare tokens in (module doc). The topic was matched already.
+fn vouched(e: &Entity, body_ns: &str) -> bool {
+    e.kind == EntityKind::Publisher && e.node.namespace == body_ns
+}
+
+/// zenoh's options for a publisher of this QoS ([`Qos::publisher`]).
+fn zenoh_options(q: PublisherQos) -> (ZenohReliability, CongestionControl) {
+    (
+        match q.reliability {
+            WireReliability::Reliable => ZenohReliability::Reliable,
+            WireReliability::BestEffort => ZenohReliability::BestEffort,
+        },
+        match q.congestion {
+            Congestion::Drop => CongestionControl::Drop,
+            Congestion::Block => CongestionControl::Block,
+        },
+    )
+}
+
+/// Most gids of cmd_vel publishers kept to name an old peer by its node: a peer may
+/// declare any number of tokens.
+const MAX_KNOWN_GIDS: usize = 4096;
+
+/// What the world knows of the peers that publish to it: the node behind each cmd_vel
+/// publisher's gid (from its token), and the old ones already named.
+#[derive(Default)]
+struct PeerLog {
+    by_gid: BTreeMap<[u8; 16], Peer>,
+    old: OldPeers,
+}
+
+/// The line to log, once, if a command of `topic` carried an attachment of an old peer;
+/// the attachment's refusal if it has neither of rmw_zenoh's forms. None: no attachment.
+fn check_attachment(
+    peers: &Mutex<PeerLog>,
+    attachment: Option<&[u8]>,
+    topic: &str,
+) -> Result<Option<String>, fluidswarm_ros2::Ros2Error> {
+    let Some(bytes) = attachment else {
+        return Ok(None);
+    };
+    let (a, format) = Attachment::decode_any(bytes)?;
+    let mut p = lock(peers);
+    let peer = p
+        .by_gid
+        .get(&a.source_gid)
+        .cloned()
+        .unwrap_or_else(|| Peer::of_gid(a.source_gid, topic));
+    Ok(p.old.attachment(format, &peer))
+}
+
+/// Of `bodies`, those with no vouched publisher token in `controllers` and no valid
+/// command in `commands` (module doc).
+fn uncontrolled<T>(
+    bodies: impl Iterator<Item = u32>,
+    controllers: &BTreeMap<u32, BTreeSet<String>>,
+    commands: &BTreeMap<u32, T>,
+) -> Vec<u32> {
+    bodies
+        .filter(|id| {
+            controllers.get(id).is_none_or(BTreeSet::is_empty) && !commands.contains_key(id)
+        })
+        .collect()
+}
+
+/// The cmd_vel topics this world reads: topic name → (body, its namespace, DDS type,
+/// type hash).
+type CmdTopics = BTreeMap<String, (u32, String, String, String)>;
+
+/// What a liveliness sample calls for besides the state it changed.
+#[derive(Debug, PartialEq)]
+enum GraphNote {
+    /// An old rmw_zenoh peer, named for the first time: the line to warn.
+    OldPeer(String),
+    /// A body's controller set is full ([`MAX_CONTROLLERS`]): the refusal.
+    TooMany(String),
+}
+
+/// One liveliness sample of the ROS graph: an old peer's token is noted, a cmd_vel
+/// publisher's gid is kept to name the peer of its commands, and a vouched one
+/// ([`vouched`]) of the type this world reads is kept or dropped as its body's
+/// controller. A token not of rmw_zenoh's form is refused.
+fn on_token(
+    cmd_topics: &CmdTopics,
+    controllers: &mut BTreeMap<u32, BTreeSet<String>>,
+    peers: &mut PeerLog,
+    token: &str,
+    kind: SampleKind,
+) -> Result<Vec<GraphNote>, fluidswarm_ros2::Ros2Error> {
+    let e = Entity::parse(token)?;
+    let mut notes = Vec::new();
+    if kind == SampleKind::Put {
+        let qos = token.rsplit('/').next().unwrap_or_default();
+        notes.extend(peers.old.token(&e, qos).map(GraphNote::OldPeer));
+    }
+    let Some(t) = e.topic.as_ref().filter(|_| e.kind == EntityKind::Publisher) else {
+        return Ok(notes);
+    };
+    // Only a publisher of the type this world reads: rmw_zenoh keys carry the type, so a
+    // TwistStamped publisher never reaches a Twist reader.
+    let Some((id, ns, _, _)) = cmd_topics
+        .get(&t.name)
+        .filter(|(_, _, ty, hash)| *ty == t.dds_type && *hash == t.type_hash)
+    else {
+        return Ok(notes);
+    };
+    let gid = fluidswarm_ros2::keys::gid_of_token(token);
+    match kind {
+        SampleKind::Put if peers.by_gid.len() < MAX_KNOWN_GIDS => {
+            peers.by_gid.insert(gid, Peer::of_entity(&e, Some(gid)));
+        }
+        SampleKind::Put => {}
+        SampleKind::Delete => {
+            peers.by_gid.remove(&gid);
+        }
+    }
+    if vouched(&e, ns) && !note_controller(controllers.entry(*id).or_default(), token, kind) {
+        notes.push(GraphNote::TooMany(format!(
+            "body {id} already has {MAX_CONTROLLERS} cmd_vel publishers: {token} not kept"
+        )));
+    }
+    Ok(notes)
+}
+
 /// The latest command of each body and when it came.
 type Commands = Arc<Mutex<BTreeMap<u32, (Wheels, Instant)>>>;
 
@@ -185,7 +322,8 @@ pub(crate) struct Ros2Served {
     commands: Commands,
     /// Each field robot's latest broadcast (for the statistics only) and its send time.
     broadcasts: Arc<Mutex<BTreeMap<u32, (Broadcast, f64)>>>,
-    /// Per body, the cmd_vel publishers the ROS graph shows (their tokens).
+    /// Per body, the cmd_vel publishers the ROS graph shows in its own namespace (their
+    /// tokens).
     controllers: Arc<Mutex<BTreeMap<u32, BTreeSet<String>>>>,
     _field_sub: Subscriber<()>,
     _graph_sub: Subscriber<()>,
@@ -263,7 +401,8 @@ impl Ros2Served {
         let ids: BTreeSet<u32> = sim.robot_ids().into_iter().collect();
         let commands: Commands = Arc::default();
         let controllers: Arc<Mutex<BTreeMap<u32, BTreeSet<String>>>> = Arc::default();
-        let mut by_cmd_topic = BTreeMap::new();
+        let peers: Arc<Mutex<PeerLog>> = Arc::default();
+        let mut by_cmd_topic = CmdTopics::new();
         let mut bases = BTreeMap::new();
         let mut tokens = Vec::new();
         for &id in &ids {
@@ -286,7 +425,12 @@ impl Ros2Served {
             };
             by_cmd_topic.insert(
                 cmd_topic.name.clone(),
-                (id, cmd_topic.dds_type.clone(), cmd_topic.type_hash.clone()),
+                (
+                    id,
+                    ns.clone(),
+                    cmd_topic.dds_type.clone(),
+                    cmd_topic.type_hash.clone(),
+                ),
             );
             let entities = [
                 (
@@ -320,14 +464,15 @@ impl Ros2Served {
             let mut pubs = Vec::new();
             let (published, subscribed) = entities.split_at(4);
             for e in published {
-                let key = e
-                    .topic
-                    .as_ref()
-                    .map(|t| t.key(args.domain))
-                    .unwrap_or_default();
+                let Some(t) = e.topic.as_ref() else {
+                    bail!("a publisher entity without a topic");
+                };
+                let key = t.key(args.domain);
+                let (reliability, congestion) = zenoh_options(t.qos.publisher());
                 let publisher = session
                     .declare_publisher(key.clone())
-                    .congestion_control(CongestionControl::Drop)
+                    .reliability(reliability)
+                    .congestion_control(congestion)
                     .await
                     .map_err(zerr)
                     .with_context(|| format!("declaring {key}"))?;
@@ -343,8 +488,13 @@ impl Ros2Served {
                 .map(|t| t.key(args.domain))
                 .unwrap_or_default();
             let cmd_vel = {
-                let (commands, rejects, stamped) =
-                    (commands.clone(), rejects.clone(), args.twist_stamped);
+                let (commands, rejects, stamped, peers) = (
+                    commands.clone(),
+                    rejects.clone(),
+                    args.twist_stamped,
+                    peers.clone(),
+                );
+                let topic = q("cmd_vel");
                 session
                     .declare_subscriber(cmd_key.clone())
                     .callback(move |s: Sample| {
@@ -352,6 +502,13 @@ impl Ros2Served {
                         if payload.len() > fluidswarm_ros2::MAX_PAYLOAD_BYTES {
                             rejects.reject("cmd_vel", "too_large", &payload.len());
                             return;
+                        }
+                        // rmw_zenoh throws on an attachment of neither form: so do we.
+                        let attachment = s.attachment().map(|a| a.to_bytes());
+                        match check_attachment(&peers, attachment.as_deref(), &topic) {
+                            Ok(Some(line)) => warn!(body = id, "{line}"),
+                            Ok(None) => {}
+                            Err(e) => return rejects.reject("cmd_vel", e.kind(), &e),
                         }
                         match wheels_of(&payload, stamped) {
                             Ok(w) => {
@@ -392,36 +549,32 @@ impl Ros2Served {
                 },
             );
         }
-        // The ROS graph: a publisher on a body's cmd_vel is its controller.
+        // The ROS graph: a publisher on a body's cmd_vel in its namespace is its
+        // controller; a token spelling volatile out is an old peer's.
         let graph_sub = {
-            let (controllers, rejects) = (controllers.clone(), rejects.clone());
+            let (controllers, rejects, peers) =
+                (controllers.clone(), rejects.clone(), peers.clone());
             session
                 .liveliness()
                 .declare_subscriber(format!("@ros2_lv/{}/**", args.domain))
                 .history(true)
                 .callback(move |s: Sample| {
                     let token = s.key_expr().as_str();
-                    let e = match Entity::parse(token) {
-                        Ok(e) => e,
-                        Err(e) => return rejects.reject("ros2_graph", e.kind(), &e),
-                    };
-                    let Some(t) = e.topic.filter(|_| e.kind == EntityKind::Publisher) else {
-                        return;
-                    };
-                    // Only a publisher of the type this world reads: rmw_zenoh keys carry
-                    // the type, so a TwistStamped publisher never reaches a Twist reader.
-                    let read = by_cmd_topic
-                        .get(&t.name)
-                        .filter(|(_, ty, hash)| *ty == t.dds_type && *hash == t.type_hash);
-                    if let Some(&(id, _, _)) = read {
-                        let mut c = lock(&controllers);
-                        let set = c.entry(id).or_default();
-                        if !note_controller(set, token, s.kind()) {
-                            let why = format!(
-                                "body {id} already has {MAX_CONTROLLERS} cmd_vel publishers: {token} not kept"
-                            );
-                            rejects.reject("ros2_graph", "too_many", &why);
-                        }
+                    let notes = on_token(
+                        &by_cmd_topic,
+                        &mut lock(&controllers),
+                        &mut lock(&peers),
+                        token,
+                        s.kind(),
+                    );
+                    match notes {
+                        Ok(notes) => notes.into_iter().for_each(|n| match n {
+                            GraphNote::OldPeer(line) => warn!("{line}"),
+                            GraphNote::TooMany(why) => {
+                                rejects.reject("ros2_graph", "too_many", &why)
+                            }
+                        }),
+                        Err(e) => rejects.reject("ros2_graph", e.kind(), &e),
                     }
                 })
                 .await
@@ -467,14 +620,14 @@ impl Ros2Served {
         })
     }
 
-    /// Bodies without a cmd_vel publisher, of the type this world reads, in the ROS graph.
+    /// Bodies with neither a vouched cmd_vel publisher of the type this world reads in
+    /// the ROS graph nor a valid command yet ([`uncontrolled`]).
     fn uncontrolled(&self) -> Vec<u32> {
-        let c = lock(&self.controllers);
-        self.bases
-            .keys()
-            .copied()
-            .filter(|id| c.get(id).is_none_or(BTreeSet::is_empty))
-            .collect()
+        uncontrolled(
+            self.bases.keys().copied(),
+            &lock(&self.controllers),
+            &lock(&self.commands),
+        )
     }
 
     /// Each body's output for `tick`: its last command if it came within [`WATCHDOG`],
@@ -728,6 +881,165 @@ mod tests {
         assert!(note_controller(&mut set, &token(20_000), SampleKind::Put));
         assert_eq!(set.len(), MAX_CONTROLLERS);
         assert!(set.contains(&token(20_000)) && !set.contains(&token(3)));
+    }
+
+    /// Bodies 0 and 1 in /robot_0 and /robot_1, reading Twist.
+    fn cmd_topics() -> CmdTopics {
+        (0..2)
+            .map(|id| {
+                let ns = format!("/robot_{id}");
+                let t = topic::<Twist>(format!("{ns}/cmd_vel"), Qos::keep_last(10)).expect("hash");
+                (t.name, (id, ns, t.dds_type, t.type_hash))
+            })
+            .collect()
+    }
+
+    /// The token of a cmd_vel publisher of body `body`'s topic, held by node `node` in
+    /// namespace `ns` of session `zid`, with QoS chunk `qos`.
+    fn cmd_token(zid: &str, ns: &str, node: &str, body: u32, qos: Qos) -> String {
+        Entity {
+            zid: zid.into(),
+            node_id: 0,
+            id: 1,
+            kind: EntityKind::Publisher,
+            node: NodeInfo {
+                domain: 0,
+                enclave: "/".into(),
+                namespace: ns.into(),
+                name: node.into(),
+            },
+            topic: topic::<Twist>(format!("/robot_{body}/cmd_vel"), qos).ok(),
+        }
+        .token()
+        .expect("valid")
+    }
+
+    #[test]
+    fn a_token_in_another_namespace_controls_no_body_and_the_bodys_own_does() {
+        let topics = cmd_topics();
+        let (mut c, mut p) = (BTreeMap::new(), PeerLog::default());
+        let none: BTreeMap<u32, ()> = BTreeMap::new();
+        let q = Qos::keep_last(10);
+        // A spare id (or robot 1) declares, in its own namespace, a publisher of body 0's
+        // cmd_vel: the ACL lets it, and it proves nothing.
+        let spoof = cmd_token("a1", "/robot_1", "spare", 0, q);
+        assert_eq!(
+            on_token(&topics, &mut c, &mut p, &spoof, SampleKind::Put),
+            Ok(vec![])
+        );
+        assert_eq!(uncontrolled(0..2, &c, &none), vec![0, 1]);
+        // Also from the root namespace, where a ROS tool would sit.
+        let root = cmd_token("a1", "/", "teleop", 0, q);
+        assert!(on_token(&topics, &mut c, &mut p, &root, SampleKind::Put).is_ok());
+        assert_eq!(uncontrolled(0..2, &c, &none), vec![0, 1]);
+        // Control: body 0's own robot, in /robot_0, controls body 0 and no other.
+        let honest = cmd_token("b2", "/robot_0", "fluidswarm_robot_0", 0, q);
+        assert!(on_token(&topics, &mut c, &mut p, &honest, SampleKind::Put).is_ok());
+        assert_eq!(uncontrolled(0..2, &c, &none), vec![1]);
+        // Its token gone, the body is uncontrolled again.
+        assert!(on_token(&topics, &mut c, &mut p, &honest, SampleKind::Delete).is_ok());
+        assert_eq!(uncontrolled(0..2, &c, &none), vec![0, 1]);
+        // A token not of rmw_zenoh's form is refused, not counted.
+        let e = on_token(&topics, &mut c, &mut p, "@ros2_lv/0/x", SampleKind::Put);
+        assert_eq!(e.map_err(|e| e.kind()), Err("key"));
+    }
+
+    #[test]
+    fn a_first_valid_command_controls_its_body() {
+        let c = BTreeMap::new();
+        let mut commands = BTreeMap::new();
+        assert_eq!(uncontrolled(0..3, &c, &commands), vec![0, 1, 2]);
+        commands.insert(1, ());
+        assert_eq!(uncontrolled(0..3, &c, &commands), vec![0, 2]);
+    }
+
+    /// The older labelled attachment of publication `seq` of `gid`, by the format.
+    fn labelled(seq: i64, gid: [u8; 16]) -> Vec<u8> {
+        let mut b = Vec::new();
+        for (name, v) in [("sequence_number", seq), ("source_timestamp", 1_000)] {
+            b.push(name.len() as u8);
+            b.extend(name.as_bytes());
+            b.extend(v.to_le_bytes());
+        }
+        b.push(10);
+        b.extend(b"source_gid");
+        b.push(16);
+        b.extend(gid);
+        b
+    }
+
+    #[test]
+    fn an_old_commanding_peer_is_named_once_by_its_node_and_a_new_one_never() {
+        let topics = cmd_topics();
+        let (mut c, peers) = (BTreeMap::new(), Mutex::new(PeerLog::default()));
+        // A Jazzy 0.2.3 teleop in /robot_0: its token marks it already (volatile spelled).
+        let token = cmd_token("c3", "/robot_0", "teleop", 0, Qos::keep_last(10));
+        let old_token = token.replace("/::,10:,:,:,,", "/:2:,10:,:,:,,");
+        let notes = on_token(
+            &topics,
+            &mut c,
+            &mut lock(&peers),
+            &old_token,
+            SampleKind::Put,
+        )
+        .expect("valid");
+        let [GraphNote::OldPeer(line)] = &notes[..] else {
+            panic!("{notes:?}");
+        };
+        assert!(
+            line.contains("node `teleop`") && line.contains("Kilted"),
+            "{line}"
+        );
+        // Its labelled commands: the same peer by its gid, not named again.
+        let gid = fluidswarm_ros2::keys::gid_of_token(&old_token);
+        let topic = "/robot_0/cmd_vel";
+        for seq in 1..5 {
+            let a = labelled(seq, gid);
+            assert_eq!(check_attachment(&peers, Some(&a), topic), Ok(None));
+        }
+        // One whose token did not tell: named on its first labelled command only.
+        let other = labelled(1, [5; 16]);
+        let line = check_attachment(&peers, Some(&other), topic)
+            .expect("valid")
+            .expect("named");
+        assert!(line.contains("gid 0505") && line.contains(topic), "{line}");
+        assert_eq!(check_attachment(&peers, Some(&other), topic), Ok(None));
+        // A new peer's commands never are; none without an attachment either.
+        let new = Attachment::at(1, Duration::from_secs(1), [6; 16]).encode();
+        for _ in 0..3 {
+            assert_eq!(check_attachment(&peers, Some(&new), topic), Ok(None));
+        }
+        assert_eq!(check_attachment(&peers, None, topic), Ok(None));
+        // Garbage and a cut old form are refused naming the attachment.
+        for bad in [&[1u8, 2, 3][..], &other[..40]] {
+            let e = check_attachment(&peers, Some(bad), topic).expect_err("bad");
+            assert_eq!(e.kind(), "attachment");
+        }
+        assert_eq!(lock(&peers).old.named(), 2);
+    }
+
+    #[test]
+    fn every_served_topic_takes_rmw_zenohs_publisher_options() {
+        // The scan's sensor profile: best effort on the wire too, dropped on congestion.
+        assert_eq!(
+            zenoh_options(sensor_qos().publisher()),
+            (ZenohReliability::BestEffort, CongestionControl::Drop)
+        );
+        // odom, tf, pose: keep last, reliable, and still dropped (only keep-all blocks).
+        for depth in [10, 100] {
+            assert_eq!(
+                zenoh_options(Qos::keep_last(depth).publisher()),
+                (ZenohReliability::Reliable, CongestionControl::Drop)
+            );
+        }
+        let keep_all = Qos {
+            history: fluidswarm_ros2::keys::History::KeepAll,
+            ..Qos::default()
+        };
+        assert_eq!(
+            zenoh_options(keep_all.publisher()),
+            (ZenohReliability::Reliable, CongestionControl::Block)
+        );
     }
 
     #[test]
