@@ -8,6 +8,12 @@
 //! [`FieldBroadcast`] goes to the other field robots. A zero Twist goes out at start,
 //! whenever an input is missing or stale, and on every way out (stop, run end,
 //! SIGINT/SIGTERM) before the session closes.
+//!
+//! The cmd_vel publisher takes its zenoh reliability and congestion control from its
+//! QoS as rmw_zenoh does (`Qos::publisher`: reliable, dropped on congestion). The base's
+//! samples may carry either of rmw_zenoh's attachment forms; one of neither is refused,
+//! and a base on the older form is named once in the log with the versions that can
+//! read our commands ([`OldPeers`]).
 
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -17,13 +23,14 @@ use fluidswarm_drive::Unicycle;
 use fluidswarm_protocol::{
     encode, Authority, FieldBroadcast, Keys, ParamSet, RunEnd, Stop, Wheels,
 };
+use fluidswarm_ros2::keys::{Congestion, WireReliability};
 use fluidswarm_ros2::{
-    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, PoseStamped,
-    Qos, Ros2Message, Time, TopicInfo, Twist, TwistStamped,
+    topic_info, Attachment, Entity, EntityKind, Header, LaserScan, NodeInfo, Odometry, OldPeers,
+    Peer, PoseStamped, PublisherQos, Qos, Ros2Message, Time, TopicInfo, Twist, TwistStamped,
 };
 use tokio::time::MissedTickBehavior;
 use zenoh::bytes::ZBytes;
-use zenoh::qos::CongestionControl;
+use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Session;
 
 use crate::field_inputs::{FieldInputs, Known, NotReady, Odom};
@@ -251,16 +258,56 @@ impl CmdVel {
     }
 }
 
-/// Decode-and-validate one ROS payload; a refusal is counted, never adopted.
+/// zenoh's options for a publisher of this QoS (`Qos::publisher`).
+fn zenoh_options(q: PublisherQos) -> (Reliability, CongestionControl) {
+    (
+        match q.reliability {
+            WireReliability::Reliable => Reliability::Reliable,
+            WireReliability::BestEffort => Reliability::BestEffort,
+        },
+        match q.congestion {
+            Congestion::Drop => CongestionControl::Drop,
+            Congestion::Block => CongestionControl::Block,
+        },
+    )
+}
+
+/// The line to log, once, if a sample on `topic` carried an old peer's attachment; the
+/// refusal if the attachment has neither of rmw_zenoh's forms. None: no attachment.
+fn check_attachment(
+    old: &mut OldPeers,
+    attachment: Option<&[u8]>,
+    topic: &str,
+) -> Result<Option<String>, fluidswarm_ros2::Ros2Error> {
+    let Some(bytes) = attachment else {
+        return Ok(None);
+    };
+    let (a, format) = Attachment::decode_any(bytes)?;
+    Ok(old.attachment(format, &Peer::of_gid(a.source_gid, topic)))
+}
+
+/// Decode-and-validate one ROS payload and its attachment (an old peer's is named once
+/// in `old`); a refusal is counted, never adopted.
 fn ros<M: Ros2Message>(
     sample: &zenoh::sample::Sample,
     kind: &str,
     rejects: &RejectLog,
+    old: &mut OldPeers,
 ) -> Option<M> {
     let payload = sample.payload();
     if payload.len() > MAX_ROS_BYTES {
         rejects.reject(kind, "too_large", &format!("{} bytes", payload.len()));
         return None;
+    }
+    let attachment = sample.attachment().map(|a| a.to_bytes());
+    // rmw_zenoh throws on an attachment of neither form: so do we.
+    match check_attachment(old, attachment.as_deref(), sample.key_expr().as_str()) {
+        Ok(Some(line)) => tracing::warn!(topic = kind, "{line}"),
+        Ok(None) => {}
+        Err(e) => {
+            rejects.reject(kind, e.kind(), &e);
+            return None;
+        }
     }
     match fluidswarm_ros2::decode::<M>(&payload.to_bytes()) {
         Ok(m) => Some(m),
@@ -353,10 +400,13 @@ async fn drive(
     shutdown: Shutdown,
 ) -> anyhow::Result<()> {
     let rejects = std::sync::Arc::new(RejectLog::new());
+    let qos = g.cmd_vel.topic.as_ref().map(|t| t.qos).unwrap_or_default();
+    let (reliability, congestion) = zenoh_options(qos.publisher());
     let mut cmd = CmdVel {
         publisher: session
             .declare_publisher(topic_key(&g.cmd_vel))
-            .congestion_control(CongestionControl::Block)
+            .reliability(reliability)
+            .congestion_control(congestion)
             .await
             .map_err(zerr)
             .context("declaring the cmd_vel publisher")?,
@@ -475,6 +525,7 @@ async fn serve(
         .with_known(known);
     let mut sensing_radius = sensing_radius;
     let mut last_pose: Option<(Odom, f64)> = None;
+    let mut old_peers = OldPeers::new();
     let mut not_ready: Option<NotReady> = Some(NotReady::Waiting("odometry"));
     let start = Instant::now();
     let mut tick: u64 = 0;
@@ -488,13 +539,13 @@ async fn serve(
             s = odom_sub.recv_async() => {
                 let s = s.map_err(|e| anyhow!("odometry subscription closed: {e}"))?;
                 let got = if args.field.pose_topic {
-                    ros::<PoseStamped>(&s, "pose", rejects).and_then(|p| {
+                    ros::<PoseStamped>(&s, "pose", rejects, &mut old_peers).and_then(|p| {
                         odom_of_pose(&p, last_pose)
                             .map_err(|e| rejects.reject("pose", e.kind(), &e))
                             .ok()
                     }).map(|(o, t)| { last_pose = Some((o, t)); o })
                 } else {
-                    ros::<Odometry>(&s, "odom", rejects).and_then(|o| {
+                    ros::<Odometry>(&s, "odom", rejects, &mut old_peers).and_then(|o| {
                         odom_of(&o).map_err(|e| rejects.reject("odom", e.kind(), &e)).ok()
                     })
                 };
@@ -504,7 +555,7 @@ async fn serve(
             }
             s = scan_sub.recv_async() => {
                 let s = s.map_err(|e| anyhow!("scan subscription closed: {e}"))?;
-                if let Some(scan) = ros::<LaserScan>(&s, "scan", rejects) {
+                if let Some(scan) = ros::<LaserScan>(&s, "scan", rejects, &mut old_peers) {
                     inputs.scan(scan, Instant::now());
                 }
             }
@@ -608,6 +659,67 @@ mod tests {
         for bad in ["/a b", "/a//b", "/a*", "/a%b"] {
             assert!(namespace(Some(bad)).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn cmd_vel_is_declared_with_rmw_zenohs_options_for_its_qos() {
+        use clap::Parser;
+        for extra in [&[][..], &["--twist-stamped"][..]] {
+            let mut argv = vec!["robot-node", "--id", "3", "--ros2", "--namespace", "/tb3_3"];
+            argv.extend(extra);
+            let args = NodeArgs::try_parse_from(argv).expect("valid");
+            let g = graph(&args, "8f3a1c").expect("valid");
+            let qos = g.cmd_vel.topic.as_ref().map(|t| t.qos).expect("a topic");
+            // rclcpp's default profile: reliable, keep last 10, so dropped on congestion
+            // (a blocked put would hold the control loop), as rmw_zenoh declares it.
+            assert_eq!(
+                zenoh_options(qos.publisher()),
+                (Reliability::Reliable, CongestionControl::Drop)
+            );
+        }
+        // Control: reliable and keep-all blocks.
+        let all = Qos {
+            history: fluidswarm_ros2::keys::History::KeepAll,
+            ..Qos::default()
+        };
+        assert_eq!(zenoh_options(all.publisher()).1, CongestionControl::Block);
+    }
+
+    #[test]
+    fn a_base_on_the_old_attachment_is_named_once_and_a_new_one_never() {
+        // The older labelled form, written from the format.
+        let mut old = Vec::new();
+        for (name, v) in [("sequence_number", 1i64), ("source_timestamp", 5)] {
+            old.push(name.len() as u8);
+            old.extend(name.as_bytes());
+            old.extend(v.to_le_bytes());
+        }
+        old.push(10);
+        old.extend(b"source_gid");
+        old.push(16);
+        old.extend([0xab; 16]);
+        let key = "0/tb3_3/odom/nav_msgs::msg::dds_::Odometry_/RIHS01_x";
+        let mut peers = OldPeers::new();
+        let line = check_attachment(&mut peers, Some(&old), key)
+            .expect("valid")
+            .expect("named");
+        assert!(line.contains(&"ab".repeat(16)), "{line}");
+        assert!(
+            line.contains(key) && line.contains("Jazzy ≥ 0.2.4"),
+            "{line}"
+        );
+        for _ in 0..10 {
+            assert_eq!(check_attachment(&mut peers, Some(&old), key), Ok(None));
+        }
+        let new = Attachment::at(1, Duration::from_secs(1), [0xcd; 16]).encode();
+        for _ in 0..10 {
+            assert_eq!(check_attachment(&mut peers, Some(&new), key), Ok(None));
+        }
+        assert_eq!(check_attachment(&mut peers, None, key), Ok(None));
+        assert_eq!(peers.named(), 1);
+        // Neither form: refused, naming the attachment.
+        let e = check_attachment(&mut peers, Some(&old[..50]), key).expect_err("cut");
+        assert_eq!(e.kind(), "attachment");
     }
 
     #[test]
