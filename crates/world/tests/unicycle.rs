@@ -159,6 +159,34 @@ fn the_scan_turns_with_the_heading_is_noisy_and_replays() {
 }
 
 #[test]
+fn the_frames_scan_turns_with_the_body() {
+    // Four beams from the heading: turned by 0.3 rad, beam 0 meets the east wall 0.5 m
+    // away at 0.5 / cos 0.3 and bearing 0.3; from a heading of 0 it would meet it at
+    // 0.5 m, bearing 0.
+    let turned = |heading: f64| {
+        let s = arena(
+            10.0,
+            10.0,
+            &[[9.5, 5.0]],
+            &format!(
+                "model = \"unicycle\"\nheading = {heading:?}\n[sensing]\nmodel = \"scan\"\nrays = 4\n"
+            ),
+        );
+        let mut sim = Sim::new(&s).expect("sim");
+        sim.add_robot(0, [9.5, 5.0]).expect("spawn");
+        sim.frames()[0].obstacles.clone()
+    };
+    let o = turned(0.3);
+    assert_eq!(o.len(), 1, "{o:?}");
+    assert!((o[0].bearing - 0.3).abs() < 1e-12, "{o:?}");
+    assert!((o[0].range - 0.5 / 0.3f64.cos()).abs() < 1e-9, "{o:?}");
+    // Control: facing east, the same beam is straight at the wall.
+    let o = turned(0.0);
+    assert_eq!(o.len(), 1, "{o:?}");
+    assert!(o[0].bearing.abs() < 1e-12 && (o[0].range - 0.5).abs() < 1e-9, "{o:?}");
+}
+
+#[test]
 fn a_short_scanner_loses_the_far_returns() {
     let s = arena(
         10.0,
