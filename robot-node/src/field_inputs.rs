@@ -476,6 +476,32 @@ mod tests {
         assert_eq!(ids, vec![4]);
     }
 
+    #[test]
+    fn a_turning_base_measures_rel_vel_against_its_steered_point() {
+        let t0 = Instant::now();
+        let body = Unicycle::default();
+        assert!(body.lookahead > 0.0);
+        let mut o = odom(1.0, 0.0);
+        o.wheels = Wheels { v: 0.5, omega: 1.0 };
+        let rel_vel = |f: &mut FieldInputs| {
+            f.odometry(o, t0);
+            f.scan(empty_scan(), t0);
+            assert_eq!(Ok(true), f.heard(bc(2, 10.0, [2.0, 0.0]), t0));
+            let fr = f.frame(0, 0.0, 0.8, t0).expect("ready");
+            // The frame's own velocity stays the axle centre's v·h either way.
+            assert_eq!(fr.velocity, [0.5, 0.0]);
+            assert_eq!(fr.neighbors.len(), 1);
+            fr.neighbors[0].rel_vel
+        };
+        // ṗ of (U2) at heading 0: (v, l·ω); v_j = (0, 0.25).
+        let with_body = rel_vel(&mut FieldInputs::new(1, STALE, DT).with_body(body));
+        let expected = Vector2::new(-0.5, 0.25 - body.lookahead);
+        assert!((with_body - expected).norm() < 1e-12, "{with_body:?}");
+        // Control: without a body, against the axle centre's v·h.
+        let axle = rel_vel(&mut FieldInputs::new(1, STALE, DT));
+        assert_eq!(axle, Vector2::new(-0.5, 0.25));
+    }
+
     /// Robot 1 of a run of 6 robots in a 20 m world, on the default parameters.
     fn knowing() -> FieldInputs {
         FieldInputs::new(1, STALE, DT).with_known(Known {

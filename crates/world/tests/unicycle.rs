@@ -183,7 +183,10 @@ fn the_frames_scan_turns_with_the_body() {
     // Control: facing east, the same beam is straight at the wall.
     let o = turned(0.0);
     assert_eq!(o.len(), 1, "{o:?}");
-    assert!(o[0].bearing.abs() < 1e-12 && (o[0].range - 0.5).abs() < 1e-9, "{o:?}");
+    assert!(
+        o[0].bearing.abs() < 1e-12 && (o[0].range - 0.5).abs() < 1e-9,
+        "{o:?}"
+    );
 }
 
 #[test]
@@ -234,6 +237,43 @@ fn a_ros2_reading_gives_pose_odometry_and_a_scan_that_sees_the_other_bodies() {
     assert!(returns >= 1 && returns < beams / 4, "{returns} returns");
     // The frames' obstacle points stay the thesis's: no body is an obstacle there.
     assert!(sim.frames()[0].obstacles.is_empty());
+}
+
+#[test]
+fn a_turning_unicycle_measures_rel_vel_against_its_steered_point() {
+    // Robot 0 turns in place beside robot 1, which broadcasts v_j = 0: its axle centre
+    // stands still, its steered point ahead of the axle moves (U2), and rel_vel is
+    // v_j − ṗ, not v_j − 0.
+    let s = arena(
+        10.0,
+        10.0,
+        &[[5.0, 5.0], [6.0, 5.0]],
+        "model = \"unicycle\"\n",
+    );
+    let body = s.body_of(0).expect("a unicycle");
+    let mut sim = Sim::new(&s).expect("sim");
+    sim.add_robot(0, [5.0, 5.0]).expect("spawn");
+    sim.add_robot(1, [6.0, 5.0]).expect("spawn");
+    let mut turn = with_wheels(0, 0, Wheels { v: 0.0, omega: 1.0 });
+    turn.broadcast = broadcast(1.0, [0.0, 0.0], 2.4);
+    let mut still = with_wheels(1, 0, Wheels::default());
+    still.broadcast = broadcast(1.0, [0.0, 0.0], 2.4);
+    sim.apply(&[turn, still]);
+    let f = &sim.frames()[0];
+    let d = f.drive.expect("unicycle");
+    assert!(d.wheels.omega > 0.0 && d.wheels.v == 0.0, "{d:?}");
+    assert!(
+        f.velocity[0].hypot(f.velocity[1]) < 1e-12,
+        "the axle stands"
+    );
+    let p_dot = body.point_velocity(d.heading, d.wheels);
+    assert!(p_dot[0].hypot(p_dot[1]) > 1e-3, "{p_dot:?}");
+    assert_eq!(f.neighbors.len(), 1, "{:?}", f.neighbors);
+    let rel = f.neighbors[0].rel_vel;
+    assert!(
+        (rel.x + p_dot[0]).abs() < 1e-12 && (rel.y + p_dot[1]).abs() < 1e-12,
+        "rel_vel {rel:?}, ṗ {p_dot:?}"
+    );
 }
 
 #[test]
