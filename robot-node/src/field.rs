@@ -747,6 +747,55 @@ mod tests {
     }
 
     #[test]
+    fn world_sims_poses_drive_a_frame_through_the_wire() {
+        use crate::field_inputs::FieldInputs;
+        // What world-sim publishes on <ns>/pose each tick (50 ms): a base at heading 0.3
+        // moving at 0.4 m/s and turning at 0.5 rad/s, as CDR bytes.
+        let bytes = |k: u32| {
+            let t = f64::from(k) * 0.05;
+            let heading = 0.3 + 0.5 * t;
+            let mut p = PoseStamped::default();
+            p.header.stamp = Time {
+                sec: 100,
+                nanosec: k * 50_000_000,
+            };
+            p.header.frame_id = "odom".into();
+            p.pose.position.x = 1.0 + 0.4 * t * 0.3f64.cos();
+            p.pose.position.y = 2.0 + 0.4 * t * 0.3f64.sin();
+            p.pose.orientation = fluidswarm_ros2::msg::Quaternion::from_yaw(heading);
+            fluidswarm_ros2::encode(&p)
+        };
+        let t0 = Instant::now();
+        let mut inputs = FieldInputs::new(0, Duration::from_millis(500), Duration::from_millis(50));
+        let mut last = None;
+        for k in 0..2 {
+            let p = fluidswarm_ros2::decode::<PoseStamped>(&bytes(k)).expect("valid");
+            let (o, t) = odom_of_pose(&p, last).expect("valid");
+            last = Some((o, t));
+            inputs.odometry(o, t0);
+        }
+        inputs.scan(
+            LaserScan {
+                angle_increment: 1.0,
+                range_max: 5.0,
+                ranges: vec![f32::INFINITY],
+                ..LaserScan::default()
+            },
+            t0,
+        );
+        let fr = inputs.frame(0, 0.0, 0.8, t0).expect("ready");
+        let d = fr.drive.expect("a drive reading");
+        assert!((d.heading - 0.325).abs() < 1e-6, "{d:?}");
+        assert!((d.wheels.omega - 0.5).abs() < 1e-6, "{d:?}");
+        // The chord along the new heading: 0.4 · cos(0.025).
+        assert!((d.wheels.v - 0.4 * 0.025f64.cos()).abs() < 1e-6, "{d:?}");
+        assert!((fr.position[0] - (1.0 + 0.02 * 0.3f64.cos())).abs() < 1e-9);
+        // The frame's velocity is v along the heading.
+        let speed = fr.velocity[0].hypot(fr.velocity[1]);
+        assert!((speed - d.wheels.v).abs() < 1e-9, "{:?}", fr.velocity);
+    }
+
+    #[test]
     fn poses_give_wheels_by_difference() {
         let mut p = PoseStamped::default();
         p.header.stamp = Time {

@@ -440,6 +440,20 @@ fn stamped_commands_and_localiser_poses_drive_the_bodies_and_a_type_mismatch_doe
     // A node driving from poses takes v and ω by difference: it logs no stale pose.
     let log = std::fs::read_to_string(stamped.join("robot-0.log")).unwrap_or_default();
     assert!(log.contains("inputs ready"), "{}", tail(&log, 20));
+    // Every node read its odometry from world-sim's poses (`<ns>/pose`, PoseStamped) and
+    // from nothing else: what it joined on is the pose key, never the odom one, so the
+    // spread above was driven from poses end to end.
+    for id in 0..4 {
+        let log =
+            std::fs::read_to_string(stamped.join(format!("robot-{id}.log"))).unwrap_or_default();
+        let joined = log
+            .lines()
+            .find(|l| l.contains("field robot joined"))
+            .unwrap_or_else(|| panic!("robot {id} never joined:\n{}", tail(&log, 20)));
+        let pose = format!("/robot_{id}/pose/geometry_msgs::msg::dds_::PoseStamped_/");
+        assert!(joined.contains(&pose), "robot {id}: {joined}");
+        assert!(!joined.contains("/odom/"), "robot {id}: {joined}");
+    }
 
     // Control: the world reads Twist, the nodes send TwistStamped (another key). No body
     // has a controller of its type, the world starts after the join timeout, and
