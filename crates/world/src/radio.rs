@@ -90,6 +90,16 @@ impl Radio {
         }
     }
 
+    /// Loss probability in force, in [0, 1].
+    pub fn loss(&self) -> f64 {
+        self.loss
+    }
+
+    /// Position-noise standard deviation in force [m], ≥ 0.
+    pub fn noise_std(&self) -> f64 {
+        self.noise_std
+    }
+
     /// The same channel (seed and loss model) with new loss and noise (fault injection).
     pub fn with(&self, loss: Option<f64>, noise_std: Option<f64>) -> Radio {
         Radio::new(

@@ -536,9 +536,12 @@ impl Sim {
                 if let Some(l) = latency_ticks {
                     self.latency_ticks = u64::from(*l);
                 }
+                // What is in force now, the values the event left alone included.
                 format!(
-                    "radio: loss {:?}, latency {} ticks, noise σ {:?}",
-                    loss, self.latency_ticks, noise_std
+                    "radio: loss {}, latency {} ticks, noise σ {} m",
+                    self.radio.loss(),
+                    self.latency_ticks,
+                    self.radio.noise_std()
                 )
             }
             EventSpec::Flatten { region, .. } => match &mut self.terrain {

@@ -133,8 +133,9 @@ fn a_radio_event_changes_loss_and_latency_from_its_tick_on() {
             .sum::<usize>()
     };
     let mut log = Vec::new();
+    let mut said = Vec::new();
     for _ in 0..10 {
-        sim.apply_due_events();
+        said.extend(sim.apply_due_events().into_iter().map(|e| e.detail));
         log.push(heard(&sim));
         step(&mut sim, &[(0, [0.0, 0.0]), (1, [0.0, 0.0])]);
     }
@@ -144,4 +145,12 @@ fn a_radio_event_changes_loss_and_latency_from_its_tick_on() {
     assert_eq!(log, vec![0, 2, 2, 0, 0, 0, 0, 2, 2, 2], "{log:?}");
     let m = sim.metrics();
     assert_eq!(m.dropped, 4, "ticks 2 and 3 lost both directions");
+    // The values in force, the ones an event left alone included (no Some/None).
+    assert_eq!(
+        said,
+        vec![
+            "radio: loss 1, latency 0 ticks, noise σ 0 m",
+            "radio: loss 0, latency 2 ticks, noise σ 0 m",
+        ]
+    );
 }
