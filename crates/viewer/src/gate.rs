@@ -18,10 +18,17 @@
 //!    (`?token=…`, compared in constant time): 128 random bits per start, or the contents
 //!    of `--token-file` for a URL that stays the same. A token holding a character no
 //!    token holds is refused with 400 as malformed, naming what it holds.
-//! 3. It picks the subprotocol the SDK would ([`SUBPROTOCOLS`]), connects to the inner
-//!    port offering only that one, and relays text and binary messages both ways, one at
-//!    a time: a slow client holds up its own connection only, and the SDK drops the
-//!    oldest messages queued for it as it does for any slow client.
+//!    A browser page's script never sees an HTTP refusal (the app only learns that the
+//!    connection failed), so a refused request that carries an `Origin` and offers one of
+//!    [`SUBPROTOCOLS`] is answered in the protocol instead ([`Verdict::Tell`]): the
+//!    WebSocket opens, the gate sends a server info and an error status that says why
+//!    (the app shows it under Alerts) and closes with code 1008. Nothing reaches the
+//!    SDK's server: such a page receives those two messages only.
+//! 3. It picks the subprotocol the client offered that the gate speaks best
+//!    ([`SUBPROTOCOLS`]), connects to the inner port offering the SDK's name for it, and
+//!    relays text and binary messages both ways, one at a time: a slow client holds up
+//!    its own connection only, and the SDK drops the oldest messages queued for it as it
+//!    does for any slow client.
 //! 4. On the way to its client it takes the listener's challenge out of the stream and
 //!    confirms it ([`crate::challenge`]): only then does the listener take that client's
 //!    commands.
@@ -55,8 +62,37 @@ pub use crate::limits::{MAX_CONNECTIONS, MAX_PER_ADDRESS};
 
 /// Foxglove's web app, the one browser origin allowed without `--allow-origin`.
 pub const FOXGLOVE_APP: &str = "https://app.foxglove.dev";
-/// The subprotocols the SDK's server (0.30.3) accepts, the one it prefers first.
-pub const SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1.1", "foxglove.sdk.v1"];
+/// The subprotocols the gate answers with, best first, each with the name the SDK's
+/// server (0.30.3) knows it by. `foxglove.websocket.v1` is the ws-protocol spec's name
+/// (docs/spec.md) for what the SDK speaks as `foxglove.sdk.v1`: the same JSON ops and
+/// binary opcodes, advertisements with their schemas inline (only `foxglove.sdk.v1.1`
+/// differs, with a schema table). Foxglove Studio up to 1.87 and `@foxglove/ws-protocol`'s
+/// client offer only `foxglove.websocket.v1`; Lichtblick offers it beside `foxglove.sdk.v1`.
+pub const SUBPROTOCOLS: [Speech; 3] = [
+    Speech {
+        answer: "foxglove.sdk.v1.1",
+        inner: "foxglove.sdk.v1.1",
+    },
+    Speech {
+        answer: "foxglove.sdk.v1",
+        inner: "foxglove.sdk.v1",
+    },
+    Speech {
+        answer: "foxglove.websocket.v1",
+        inner: "foxglove.sdk.v1",
+    },
+];
+/// Close code of an answer in the protocol: policy violation (RFC 6455, 7.4.1).
+pub const TOLD_CLOSE_CODE: u16 = 1008;
+
+/// A subprotocol as the client offered it, and as the gate speaks it to the SDK's server.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Speech {
+    /// What the gate answers the client with: one of the names it offered.
+    pub answer: &'static str,
+    /// What the gate offers the SDK's server.
+    pub inner: &'static str,
+}
 /// Random bytes of a token made at start.
 pub const TOKEN_BYTES: usize = 16;
 /// Shortest token a `--token-file` may hold [characters].
@@ -78,6 +114,22 @@ pub struct Refusal {
     pub status: u16,
     pub kind: &'static str,
     pub body: String,
+}
+
+/// What the gate does with a handshake.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Verdict {
+    /// Relay it to the SDK's server.
+    Admit(Speech),
+    /// A browser page refused: the WebSocket opens only to carry `app`, a status the app
+    /// shows, and closes ([`tell`]); the refusal is counted as any other.
+    Tell {
+        speech: Speech,
+        refusal: Refusal,
+        app: String,
+    },
+    /// Refused at the handshake with this HTTP answer.
+    Refuse(Refusal),
 }
 
 /// `o` as browsers send it: lower case, no trailing slash. Only `scheme://host[:port]`,
@@ -108,8 +160,9 @@ fn token_in(query: Option<&str>) -> Option<&str> {
     query?.split('&').find_map(|kv| kv.strip_prefix("token="))
 }
 
-/// The subprotocol the SDK would pick among those offered, none when it would refuse.
-pub fn subprotocol(req: &Request) -> Option<&'static str> {
+/// The best of [`SUBPROTOCOLS`] among those offered (exact names only), none when the
+/// client offers none of them.
+pub fn subprotocol(req: &Request) -> Option<Speech> {
     let offered: Vec<&str> = req
         .headers()
         .get_all(header::SEC_WEBSOCKET_PROTOCOL)
@@ -117,7 +170,17 @@ pub fn subprotocol(req: &Request) -> Option<&'static str> {
         .flat_map(|h| h.to_str().unwrap_or_default().split(','))
         .map(str::trim)
         .collect();
-    SUBPROTOCOLS.into_iter().find(|p| offered.contains(p))
+    SUBPROTOCOLS
+        .into_iter()
+        .find(|p| offered.contains(&p.answer))
+}
+
+/// Each of `origins` as `--allow-origin` takes it, or the first that is not one.
+pub fn check_origins(origins: &[String]) -> anyhow::Result<()> {
+    for o in origins {
+        origin_of(o).with_context(|| format!("--allow-origin {o}"))?;
+    }
+    Ok(())
 }
 
 impl Door {
@@ -141,31 +204,62 @@ impl Door {
         format!("ws://{host}:{port}/?token={}", self.token)
     }
 
-    /// The subprotocol to answer with, or why `req` is refused.
-    pub fn admit(&self, req: &Request) -> Result<&'static str, Refusal> {
+    /// What to do with `req`: relay it, or refuse it (in the protocol for a browser page
+    /// that offered one of [`SUBPROTOCOLS`], with an HTTP answer otherwise).
+    pub fn admit(&self, req: &Request) -> Verdict {
+        let speech = subprotocol(req);
+        match (self.check(req), speech) {
+            (Ok(()), Some(s)) => Verdict::Admit(s),
+            (Ok(()), None) => Verdict::Refuse(Refusal {
+                status: 400,
+                kind: "subprotocol",
+                body: format!(
+                    "fluidswarm live view: offer one of the subprotocols {}\n",
+                    SUBPROTOCOLS.map(|p| p.answer).join(", ")
+                ),
+            }),
+            (Err((refusal, app)), Some(speech)) if req.headers().contains_key(header::ORIGIN) => {
+                Verdict::Tell {
+                    speech,
+                    refusal,
+                    app,
+                }
+            }
+            (Err((refusal, _)), _) => Verdict::Refuse(refusal),
+        }
+    }
+
+    /// Why `req`'s origin or token is refused: the HTTP answer, and the words for the
+    /// app's Alerts (for a foreign page, without the list of allowed origins).
+    fn check(&self, req: &Request) -> Result<(), (Refusal, String)> {
         let refuse = |status, kind, body: String| Refusal { status, kind, body };
         if let Some(o) = req.headers().get(header::ORIGIN) {
             let o = o.to_str().unwrap_or("(not text)");
             let known = origin_of(o).is_ok_and(|o| self.origins.contains(&o));
             if !known {
-                return Err(refuse(
-                    403,
-                    "origin",
-                    format!(
-                        "fluidswarm live view: a page from {o} may not connect; allowed: {} \
-                         (swarm-launch view --allow-origin ORIGIN adds one)\n",
-                        self.origins.join(", ")
+                let app = format!(
+                    "fluidswarm live view: a page from {o} may not connect; start the view \
+                     with --allow-origin {o} (swarm-launch run --view or swarm-launch view)"
+                );
+                return Err((
+                    refuse(
+                        403,
+                        "origin",
+                        format!(
+                            "fluidswarm live view: a page from {o} may not connect; allowed: {} \
+                             (--allow-origin ORIGIN of swarm-launch view or run --view adds \
+                             one)\n",
+                            self.origins.join(", ")
+                        ),
                     ),
+                    app,
                 ));
             }
         }
         let given = token_in(req.uri().query()).unwrap_or_default();
         if let Some(why) = token_problem(given.as_bytes()) {
-            return Err(refuse(
-                400,
-                "token_malformed",
-                format!("fluidswarm live view: {why}\n"),
-            ));
+            let body = format!("fluidswarm live view: {why}");
+            return Err((refuse(400, "token_malformed", format!("{body}\n")), body));
         }
         // Lengths differ only for a wrong token; the comparison of equal lengths is
         // constant-time, so a guess learns nothing from the time it takes.
@@ -175,25 +269,13 @@ impl Door {
             } else {
                 "has a wrong"
             };
-            return Err(refuse(
-                403,
-                "token",
-                format!(
-                    "fluidswarm live view: the URL {what} token; use the URL the viewer \
-                     printed at start (ws://HOST:PORT/?token=…)\n"
-                ),
-            ));
+            let body = format!(
+                "fluidswarm live view: the URL {what} token; use the URL the viewer \
+                 printed at start (ws://HOST:PORT/?token=…)"
+            );
+            return Err((refuse(403, "token", format!("{body}\n")), body));
         }
-        subprotocol(req).ok_or_else(|| {
-            refuse(
-                400,
-                "subprotocol",
-                format!(
-                    "fluidswarm live view: offer one of the subprotocols {}\n",
-                    SUBPROTOCOLS.join(", ")
-                ),
-            )
-        })
+        Ok(())
     }
 }
 
@@ -383,7 +465,7 @@ async fn connection(
     peer: SocketAddr,
     _slot: Slot,
 ) -> Result<(), String> {
-    let mut chosen = None;
+    let mut verdict = None;
     let mut refused = None;
     let handshake = async {
         let head = match read_head(&mut stream).await {
@@ -397,16 +479,18 @@ async fn connection(
         let accept = tokio_tungstenite::accept_hdr_async(
             Replay::new(head, stream),
             |req: &Request, mut resp: Response| match gate.door.admit(req) {
-                Ok(p) => {
-                    resp.headers_mut()
-                        .insert(header::SEC_WEBSOCKET_PROTOCOL, HeaderValue::from_static(p));
-                    chosen = Some(p);
-                    Ok(resp)
-                }
-                Err(r) => {
+                Verdict::Refuse(r) => {
                     let e = error_response(&r);
                     refused = Some(r);
                     Err(e)
+                }
+                v @ (Verdict::Admit(speech) | Verdict::Tell { speech, .. }) => {
+                    resp.headers_mut().insert(
+                        header::SEC_WEBSOCKET_PROTOCOL,
+                        HeaderValue::from_static(speech.answer),
+                    );
+                    verdict = Some(v);
+                    Ok(resp)
                 }
             },
         );
@@ -443,7 +527,15 @@ async fn connection(
         }
         Ok(Ok(Ok(ws))) => ws,
     };
-    let protocol = chosen.ok_or("no subprotocol")?;
+    let protocol = match verdict.ok_or("no verdict")? {
+        Verdict::Admit(speech) => speech.inner,
+        Verdict::Tell { refusal, app, .. } => {
+            count(gate, peer, &refusal);
+            tell(client, &app).await;
+            return Err(format!("refused: {}", refusal.body.trim_end()));
+        }
+        Verdict::Refuse(_) => return Err("refused".into()),
+    };
 
     let mut req = format!("ws://{}/", gate.inner)
         .into_client_request()
@@ -470,6 +562,39 @@ async fn connection(
         ));
     }
     relay(client, upstream, &gate.challenges).await
+}
+
+/// The first `max` bytes of `text` at most, cut at a character's boundary.
+fn cut(text: &str, max: usize) -> &str {
+    let mut end = text.len().min(max);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    &text[..end]
+}
+
+/// The in-protocol refusal ([`Verdict::Tell`]): a server info with no capabilities, an
+/// error status saying `why`, and a close with code [`TOLD_CLOSE_CODE`] (its reason at
+/// most the 123 bytes a close frame holds).
+async fn tell(mut client: WebSocketStream<Replay>, why: &str) {
+    use tokio_tungstenite::tungstenite::protocol::frame::{coding::CloseCode, CloseFrame};
+    let info = serde_json::json!({
+        "op": "serverInfo",
+        "name": "fluidswarm live view (refused)",
+        "capabilities": [],
+    });
+    let status = serde_json::json!({"op": "status", "level": 2, "message": why});
+    let send = async {
+        client.send(Message::text(info.to_string())).await?;
+        client.send(Message::text(status.to_string())).await?;
+        client
+            .close(Some(CloseFrame {
+                code: CloseCode::from(TOLD_CLOSE_CODE),
+                reason: cut(why, 123).to_string().into(),
+            }))
+            .await
+    };
+    let _ = tokio::time::timeout(HANDSHAKE_WITHIN, send).await;
 }
 
 /// The challenge's nonce, if `text` is the listener's challenge status.
@@ -582,18 +707,32 @@ mod tests {
     const RIGHT: &str = "/?token=0123456789abcdef0123456789abcdef";
     const V1: &str = "foxglove.sdk.v1, foxglove.websocket.v1";
 
+    /// The subprotocol a request is answered with, or its refusal: an HTTP one as it is,
+    /// one in the protocol with status 101 (the WebSocket opens to say why).
+    fn outcome(v: Verdict) -> Result<&'static str, Refusal> {
+        match v {
+            Verdict::Admit(s) => Ok(s.answer),
+            Verdict::Refuse(r) => Err(r),
+            Verdict::Tell { refusal, .. } => Err(Refusal {
+                status: 101,
+                ..refusal
+            }),
+        }
+    }
+
     #[test]
     fn the_right_token_without_an_origin_or_from_foxglove_is_let_in() {
         let d = door();
-        assert_eq!(d.admit(&request(RIGHT, None, V1)), Ok("foxglove.sdk.v1"));
+        let admit = |path: &str, origin: Option<&str>| outcome(d.admit(&request(path, origin, V1)));
+        assert_eq!(admit(RIGHT, None), Ok("foxglove.sdk.v1"));
         assert_eq!(
-            d.admit(&request(RIGHT, Some("https://app.foxglove.dev"), V1)),
+            admit(RIGHT, Some("https://app.foxglove.dev")),
             Ok("foxglove.sdk.v1")
         );
         // As browsers may spell it, and among other query parameters.
         let also = "/x?layout=a&token=0123456789abcdef0123456789abcdef";
         assert_eq!(
-            d.admit(&request(also, Some("HTTPS://App.Foxglove.dev/"), V1)),
+            admit(also, Some("HTTPS://App.Foxglove.dev/")),
             Ok("foxglove.sdk.v1")
         );
     }
@@ -601,11 +740,20 @@ mod tests {
     #[test]
     fn a_missing_or_wrong_token_is_refused_and_the_right_one_passes() {
         let d = door();
-        let refused = |path: &str| {
-            d.admit(&request(path, None, V1))
-                .map_err(|r| (r.status, r.kind))
+        let refused = |path: &str, origin: Option<&str>| {
+            outcome(d.admit(&request(path, origin, V1))).map_err(|r| (r.status, r.kind))
         };
-        assert_eq!(refused(RIGHT), Ok("foxglove.sdk.v1"), "positive control");
+        let app = Some(FOXGLOVE_APP);
+        assert_eq!(
+            refused(RIGHT, None),
+            Ok("foxglove.sdk.v1"),
+            "positive control"
+        );
+        assert_eq!(
+            refused(RIGHT, app),
+            Ok("foxglove.sdk.v1"),
+            "positive control"
+        );
         for path in [
             "/",
             "/?token=",
@@ -615,10 +763,25 @@ mod tests {
             "/?tokens=0123456789abcdef0123456789abcdef",
             "/token=0123456789abcdef0123456789abcdef",
         ] {
-            assert_eq!(refused(path), Err((403, "token")), "{path}");
+            // A program is answered in HTTP, a page of the app in the protocol.
+            assert_eq!(refused(path, None), Err((403, "token")), "{path}");
+            assert_eq!(refused(path, app), Err((101, "token")), "{path}");
         }
-        let body = d.admit(&request("/", None, V1)).expect_err("refused").body;
+        let body = outcome(d.admit(&request("/", None, V1)))
+            .expect_err("refused")
+            .body;
         assert!(body.contains("has no token"), "{body}");
+        let Verdict::Tell { app: told, .. } = d.admit(&request("/?token=x", app, V1)) else {
+            panic!("a page with a wrong token is told in the protocol");
+        };
+        assert!(told.contains("has a wrong token"), "{told}");
+        let Verdict::Tell { app: told, .. } = d.admit(&request("/?token=%41", app, V1)) else {
+            panic!("a page with a malformed token is told in the protocol");
+        };
+        assert!(
+            told.contains("malformed") && !told.contains("%41"),
+            "{told}"
+        );
     }
 
     #[test]
@@ -631,9 +794,23 @@ mod tests {
             "null",
             "file://",
         ] {
-            let r = d.admit(&request(RIGHT, Some(o), V1)).expect_err(o);
+            let Verdict::Tell {
+                speech,
+                refusal: r,
+                app,
+            } = d.admit(&request(RIGHT, Some(o), V1))
+            else {
+                panic!("{o}: a page is told in the protocol");
+            };
             assert_eq!((r.status, r.kind), (403, "origin"), "{o}");
+            assert_eq!(speech.answer, "foxglove.sdk.v1", "{o}");
             assert!(r.body.contains("--allow-origin"), "{}", r.body);
+            // The page learns what to do, not which sites are let in.
+            assert!(app.contains(&format!("--allow-origin {o}")), "{app}");
+            assert!(!app.contains("allowed"), "{app}");
+            // Offering no subprotocol of ours, it gets the HTTP answer.
+            let http = outcome(d.admit(&request(RIGHT, Some(o), "chat")));
+            assert_eq!(http.map_err(|r| (r.status, r.kind)), Err((403, "origin")));
         }
         // The same page, allowed by name, passes.
         let d = Door::new(
@@ -642,23 +819,44 @@ mod tests {
         )
         .expect("door");
         assert_eq!(
-            d.admit(&request(RIGHT, Some("http://evil.example.com"), V1)),
+            outcome(d.admit(&request(RIGHT, Some("http://evil.example.com"), V1))),
             Ok("foxglove.sdk.v1")
         );
+        assert!(check_origins(&["https://foxglove.example.org:8080".into()]).is_ok());
+        let e = check_origins(&["https://ok.example.org".into(), "ftp:/x".into()])
+            .expect_err("not an origin");
+        assert!(format!("{e:#}").contains("--allow-origin ftp:/x"), "{e:#}");
     }
 
     #[test]
-    fn the_subprotocol_is_the_one_the_sdk_prefers_and_none_is_refused() {
+    fn the_subprotocol_is_the_best_offered_and_the_spec_name_reaches_the_sdk_as_its_own() {
         let d = door();
-        let both = "foxglove.sdk.v1, foxglove.sdk.v1.1";
-        assert_eq!(
-            d.admit(&request(RIGHT, None, both)),
-            Ok("foxglove.sdk.v1.1")
-        );
-        let r = d
-            .admit(&request(RIGHT, None, "foxglove.websocket.v1"))
-            .expect_err("the SDK speaks no foxglove.websocket.v1");
-        assert_eq!((r.status, r.kind), (400, "subprotocol"));
+        let speech = |offered: &str| match d.admit(&request(RIGHT, None, offered)) {
+            Verdict::Admit(s) => Ok((s.answer, s.inner)),
+            Verdict::Refuse(r) => Err((r.status, r.kind)),
+            Verdict::Tell { .. } => Err((101, "told")),
+        };
+        let v1_1 = ("foxglove.sdk.v1.1", "foxglove.sdk.v1.1");
+        let v1 = ("foxglove.sdk.v1", "foxglove.sdk.v1");
+        let spec = ("foxglove.websocket.v1", "foxglove.sdk.v1");
+        assert_eq!(speech("foxglove.sdk.v1, foxglove.sdk.v1.1"), Ok(v1_1));
+        assert_eq!(speech("foxglove.websocket.v1, foxglove.sdk.v1"), Ok(v1));
+        // Foxglove Studio 1.48 and ws-protocol's client offer only the spec's name.
+        assert_eq!(speech("foxglove.websocket.v1"), Ok(spec));
+        assert_eq!(speech("x, foxglove.websocket.v1"), Ok(spec));
+        for unknown in [
+            "",
+            "foxglove.websocket.v2",
+            "foxglove.websocket.v1.1",
+            "foxglove.websocket",
+            "foxglove.sdk.v2",
+        ] {
+            assert_eq!(speech(unknown), Err((400, "subprotocol")), "{unknown:?}");
+        }
+        // A page offering none of ours hears it in HTTP: it could not read our status.
+        let r = outcome(d.admit(&request("/", Some(FOXGLOVE_APP), "foxglove.sdk.v2")))
+            .expect_err("no subprotocol of ours");
+        assert_eq!((r.status, r.kind), (403, "token"));
     }
 
     #[test]
@@ -682,7 +880,7 @@ mod tests {
         );
         let local = Door::new(door().token.clone(), &["file://".into()]).expect("door");
         assert_eq!(
-            local.admit(&request(RIGHT, Some("file://"), V1)),
+            outcome(local.admit(&request(RIGHT, Some("file://"), V1))),
             Ok("foxglove.sdk.v1"),
             "a local page, allowed by name"
         );
@@ -764,13 +962,25 @@ mod tests {
     type Ws = WebSocketStream<TcpStream>;
 
     async fn open(addr: SocketAddr, path: &str, origin: Option<&str>) -> Result<Ws, String> {
+        open_as(addr, path, origin, "foxglove.sdk.v1")
+            .await
+            .map(|(ws, _)| ws)
+    }
+
+    /// A WebSocket offering `protocols`, and the subprotocol the server answered with.
+    async fn open_as(
+        addr: SocketAddr,
+        path: &str,
+        origin: Option<&str>,
+        protocols: &'static str,
+    ) -> Result<(Ws, String), String> {
         let mut req = format!("ws://{addr}{path}")
             .into_client_request()
             .map_err(|e| e.to_string())?;
         let h = req.headers_mut();
         h.insert(
             header::SEC_WEBSOCKET_PROTOCOL,
-            HeaderValue::from_static("foxglove.sdk.v1"),
+            HeaderValue::from_static(protocols),
         );
         if let Some(o) = origin {
             h.insert(
@@ -780,7 +990,15 @@ mod tests {
         }
         let tcp = TcpStream::connect(addr).await.map_err(|e| e.to_string())?;
         match tokio_tungstenite::client_async(req, tcp).await {
-            Ok((ws, _)) => Ok(ws),
+            Ok((ws, resp)) => {
+                let answered = resp
+                    .headers()
+                    .get(header::SEC_WEBSOCKET_PROTOCOL)
+                    .and_then(|h| h.to_str().ok())
+                    .unwrap_or_default()
+                    .to_string();
+                Ok((ws, answered))
+            }
             Err(tokio_tungstenite::tungstenite::Error::Http(r)) => Err(format!(
                 "{} {}",
                 r.status().as_u16(),
@@ -788,6 +1006,24 @@ mod tests {
             )),
             Err(e) => Err(e.to_string()),
         }
+    }
+
+    /// Text messages `ws` receives within `d`, and the close frame's code and reason if
+    /// the server closed it.
+    async fn until_closed(ws: &mut Ws, d: Duration) -> (Vec<String>, Option<(u16, String)>) {
+        let mut out = Vec::new();
+        let end = tokio::time::Instant::now() + d;
+        while let Ok(Some(Ok(m))) = tokio::time::timeout_at(end, ws.next()).await {
+            match m {
+                Message::Text(t) => out.push(t.to_string()),
+                Message::Close(f) => {
+                    let f = f.map(|f| (u16::from(f.code), f.reason.to_string()));
+                    return (out, f);
+                }
+                _ => {}
+            }
+        }
+        (out, None)
     }
 
     /// Text messages `ws` receives within `d`.
@@ -935,14 +1171,44 @@ mod tests {
             .err()
             .unwrap_or_default();
         assert!(e.starts_with("403 ") && e.contains("wrong token"), "{e}");
-        let e = open(public, RIGHT, Some("http://evil.example.com"))
+        // Another site's page is told why in the protocol, and hears nothing else.
+        let mut evil = open(public, RIGHT, Some("http://evil.example.com"))
+            .await
+            .expect("a page is answered in the protocol");
+        let (told, close) = until_closed(&mut evil, Duration::from_secs(2)).await;
+        assert_eq!(told.len(), 2, "{told:?}");
+        assert!(
+            told[0].contains(r#""op":"serverInfo""#) && !told[0].contains("gate-test"),
+            "{told:?}"
+        );
+        let status: serde_json::Value = serde_json::from_str(&told[1]).expect("status");
+        assert_eq!(status["op"], "status", "{told:?}");
+        assert_eq!(status["level"], 2, "{told:?}");
+        let why = status["message"].as_str().unwrap_or_default();
+        assert!(
+            why.contains("--allow-origin http://evil.example.com"),
+            "{why}"
+        );
+        let (code, reason) = close.expect("closed by the gate");
+        assert_eq!(code, TOLD_CLOSE_CODE);
+        assert!(reason.len() <= 123 && why.starts_with(&reason), "{reason}");
+        // A client with the token offering only the spec's name is relayed under it.
+        let (mut spec, answered) = open_as(public, RIGHT, None, "foxglove.websocket.v1")
+            .await
+            .expect("foxglove.websocket.v1 through the gate");
+        assert_eq!(answered, "foxglove.websocket.v1");
+        let hello = texts(&mut spec, Duration::from_millis(300)).await;
+        assert!(
+            hello.iter().any(|m| m.contains("gate-test")),
+            "the SDK's hello under the spec's name: {hello:?}"
+        );
+        drop(spec);
+        // Positive control of the name: one we do not speak is refused.
+        let e = open_as(public, RIGHT, None, "foxglove.websocket.v2")
             .await
             .err()
             .unwrap_or_default();
-        assert!(
-            e.starts_with("403 ") && e.contains("evil.example.com"),
-            "{e}"
-        );
+        assert!(e.starts_with("400 ") && e.contains("subprotocols"), "{e}");
 
         let mut gated = open(public, RIGHT, Some(FOXGLOVE_APP))
             .await
