@@ -80,7 +80,9 @@ impl Scene {
 
 /// The point of a click: a `geometry_msgs/PointStamped`-like JSON object
 /// (`{"header": …, "point": {"x", "y", "z"}}`, what the 3D panel's "Publish point"
-/// sends), or a bare `{"x", "y"}`. Finite x and y inside `bounds` only.
+/// sends), or a bare `{"x", "y"}`. Finite x and y inside `bounds` only, and in the
+/// scene's frame when the header names one (`world`; `/world` as ROS tools may spell it):
+/// a point in another frame is not a point of the world.
 pub fn click_point(payload: &[u8], bounds: [f64; 4]) -> Result<[f64; 2], String> {
     if payload.len() > MAX_CLICK_BYTES {
         return Err(format!(
@@ -90,6 +92,16 @@ pub fn click_point(payload: &[u8], bounds: [f64; 4]) -> Result<[f64; 2], String>
     }
     let v: Value =
         serde_json::from_slice(payload).map_err(|e| format!("a click is not JSON: {e}"))?;
+    if let Some(frame) = v.pointer("/header/frame_id") {
+        let name = frame.as_str().map(|f| f.strip_prefix('/').unwrap_or(f));
+        if name != Some(scene::FRAME) {
+            return Err(format!(
+                "a click in frame {frame}, not {}: set the 3D panel's display frame to {}",
+                scene::FRAME,
+                scene::FRAME
+            ));
+        }
+    }
     let p = v.get("point").unwrap_or(&v);
     let coord = |k: &str| {
         p.get(k)
@@ -200,6 +212,21 @@ mod tests {
                 "{}",
                 String::from_utf8_lossy(bad)
             );
+        }
+        // What Lichtblick's 3D panel sends (its display frame as frame_id, ROS time).
+        let app = br#"{"header":{"stamp":{"sec":1766550000,"nsec":5e8},"frame_id":"/world"},"point":{"x":1,"y":2,"z":0}}"#;
+        assert_eq!(click_point(app, B), Ok([1.0, 2.0]));
+        for frame in [
+            r#""map""#,
+            r#""""#,
+            "null",
+            "7",
+            r#""world/x""#,
+            r#""//world""#,
+        ] {
+            let other = format!(r#"{{"header":{{"frame_id":{frame}}},"point":{{"x":1,"y":2}}}}"#);
+            let e = click_point(other.as_bytes(), B).expect_err(frame);
+            assert!(e.contains("display frame to world"), "{frame}: {e}");
         }
         let e = click_point(br#"{"point":{"x":25,"y":2}}"#, B).expect_err("outside");
         assert!(e.contains("outside the world"), "{e}");

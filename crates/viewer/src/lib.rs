@@ -74,6 +74,16 @@ pub const MAX_WAITING: usize = 16;
 const STATS_EVERY: Duration = Duration::from_secs(10);
 /// Where the SDK's server listens, behind the gate.
 const INNER_HOST: &str = "127.0.0.1";
+/// The server info's `ROS_DISTRO`, sent with `--commands` only. Lichtblick and Foxglove
+/// Studio (FoxgloveWebSocketPlayer) offer the 3D panel's Publish tool only to a data
+/// source with a ROS profile, and take the profile from this key: any value but
+/// `melodic`/`noetic` is ROS 2. What else it changes there: ROS 2's common message
+/// definitions join the data source's (the Publish panel's types), and the 3D panel
+/// drops a leading `/` of frame ids (ours is `world`). The encoding a click is published
+/// in is not among them: the apps take the first of the server's `supportedEncodings`
+/// they write (`json`, `ros1`, `cdr`), and ours is `json` alone. Jazzy is the release
+/// crates/ros2 speaks to.
+pub const ROS_DISTRO: &str = "jazzy";
 
 /// Command line of the viewer (`swarm-launch view`).
 #[derive(Debug, Clone, clap::Args)]
@@ -391,6 +401,7 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
             .capabilities([Capability::ClientPublish, Capability::Parameters])
             .parameter_handler(listener.clone());
     }
+    server = server.server_info(server_metadata(args.commands));
     let handle = server
         .start()
         .await
@@ -540,6 +551,16 @@ fn metrics_json(p: &ZBytes, fields: &[&str]) -> Result<String, (&'static str, St
     Ok(Value::Object(obj).to_string())
 }
 
+/// The server info's metadata: [`ROS_DISTRO`] when the view takes clicks, nothing
+/// otherwise (without `clientPublish` the apps offer no Publish tool anyway).
+pub fn server_metadata(commands: bool) -> std::collections::HashMap<String, String> {
+    let mut m = std::collections::HashMap::new();
+    if commands {
+        m.insert("ROS_DISTRO".to_string(), ROS_DISTRO.to_string());
+    }
+    m
+}
+
 /// The bus role the viewer needs.
 pub fn role(commands: bool) -> fluidswarm_protocol::Role {
     if commands {
@@ -576,6 +597,18 @@ mod tests {
         ] {
             assert_eq!(metrics_json(&bad, &fields).map_err(|e| e.0), Err(kind));
         }
+    }
+
+    #[test]
+    fn ros_distro_is_claimed_only_where_clicks_are_taken_and_names_ros_2() {
+        let with = server_metadata(true);
+        // Lichtblick/Foxglove Studio: melodic and noetic are ROS 1, anything else ROS 2.
+        let distro = with.get("ROS_DISTRO").map(String::as_str);
+        assert!(distro.is_some_and(|d| !d.is_empty() && !["melodic", "noetic"].contains(&d)));
+        assert!(
+            server_metadata(false).is_empty(),
+            "no ROS profile without --commands"
+        );
     }
 
     #[test]
