@@ -4,8 +4,8 @@
 //! `telemetry/poses`, `telemetry/metrics` and `telemetry/events` and serves them over the
 //! Foxglove WebSocket protocol with the recording's topics (`/swarm/robots`,
 //! `/swarm/ranges`, `/swarm/links`, `/world/obstacles`, `/world/terrain`, `/metrics`,
-//! `/events`), drawn by [`fluidswarm_record::scene`]. The world's obstacles come from the
-//! scenario file.
+//! `/events`), drawn by [`fluidswarm_record::scene`]. The world's obstacles and terrain
+//! come from the scenario file, with its events applied as the run's ticks reach them.
 //!
 //! A slow client never slows the swarm: the zenoh callbacks only replace the latest
 //! poses and metrics sample (older ones are dropped) and queue at most [`EVENT_QUEUE`]
@@ -341,19 +341,33 @@ struct World {
     terrain: Option<Grid>,
 }
 
+impl World {
+    fn of(sim: &Sim, bounds: [f64; 4]) -> World {
+        World {
+            bounds,
+            shapes: sim.occupancy().shapes().cloned().collect(),
+            terrain: sim
+                .terrain()
+                .map(|t| scene::terrain(0.0, t, &sim.slope_obstacles())),
+        }
+    }
+}
+
+/// The scenario's world as of `tick`: the events due by then applied to `sim`, a world
+/// without robots (so only obstacles, terrain and the radio change). A new [`World`]
+/// when one applied, none when the world is as it was.
+fn world_at(sim: &mut Sim, tick: u64, bounds: [f64; 4]) -> Option<World> {
+    (!sim.apply_events_through(tick).is_empty()).then(|| World::of(sim, bounds))
+}
+
 /// Serve the view until `shutdown`.
 pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let scenario = Scenario::load(&args.scenario, &args.set).map_err(|e| anyhow!("{e}"))?;
-    let sim = Sim::new(&scenario).map_err(|e| anyhow!("{}: {e}", args.scenario.display()))?;
+    // Kept: the scenario's events change obstacles and terrain as the run reaches them
+    // (the ticks of telemetry/poses and telemetry/events say when).
+    let mut sim = Sim::new(&scenario).map_err(|e| anyhow!("{}: {e}", args.scenario.display()))?;
     let facts = from_sim::facts(&sim);
-    let world = World {
-        bounds: facts.bounds,
-        shapes: sim.occupancy().shapes().cloned().collect(),
-        terrain: sim
-            .terrain()
-            .map(|t| scene::terrain(0.0, t, &sim.slope_obstacles())),
-    };
-    drop(sim);
+    let mut world = World::of(&sim, facts.bounds);
     let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("--run {}: {e}", args.bus.run))?;
     let door = Door::new(
         gate::load_token(args.token_file.as_deref())?,
@@ -477,6 +491,10 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
                 if let Some(p) = p {
                     match decode_payload::<TelemetryPoses>(&p) {
                         Ok(m) => {
+                            if let Some(w) = world_at(&mut sim, m.tick, world.bounds) {
+                                world = w;
+                                send_world(&ch, &world);
+                            }
                             let f = scene_state.frame(&m);
                             ch.robots.log(&f.robots);
                             ch.ranges.log(&f.ranges);
@@ -504,6 +522,10 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
                 let Some(p) = p else { break };
                 match decode_payload::<TelemetryEvent>(&p) {
                     Ok(e) => {
+                        if let Some(w) = world_at(&mut sim, e.tick, world.bounds) {
+                            world = w;
+                            send_world(&ch, &world);
+                        }
                         ch.events.log(&scene::event(&e));
                         counts.events.fetch_add(1, Ordering::Relaxed);
                     }
@@ -609,6 +631,47 @@ mod tests {
             server_metadata(false).is_empty(),
             "no ROS profile without --commands"
         );
+    }
+
+    #[test]
+    fn obstacles_added_and_removed_by_events_are_drawn_when_the_run_reaches_them() {
+        // An obstacle added at t = 1 s (tick 20), the scenario's disc removed at 2 s (40).
+        let text = "name = \"w\"\nduration = 5.0\ndt = 0.05\n\
+                    [world]\nbounds = [0.0, 0.0, 10.0, 8.0]\n\
+                    [[world.obstacles]]\nshape = \"circle\"\ncenter = [5.0, 4.0]\nradius = 1.0\n\
+                    [robots]\ncount = 1\nplacement = { kind = \"list\", points = [[1.0, 1.0]] }\n\
+                    [[events]]\nt = 1.0\naction = \"add_obstacle\"\n\
+                    obstacle = { shape = \"segment\", from = [2.0, 6.0], to = [8.0, 6.0] }\n\
+                    [[events]]\nt = 2.0\naction = \"remove_obstacle\"\nobstacle = 0\n";
+        let scenario = Scenario::from_toml_str(text, std::path::Path::new("."), "w.toml", &[])
+            .expect("scenario");
+        let mut sim = Sim::new(&scenario).expect("sim");
+        let bounds = [0.0, 0.0, 10.0, 8.0];
+        let start = World::of(&sim, bounds);
+        assert_eq!(start.shapes.len(), 1, "the scenario's disc");
+        let names = |w: &World| -> Vec<String> {
+            scene::world(0.0, w.bounds, &w.shapes)
+                .entities
+                .iter()
+                .map(|e| e.id.clone())
+                .collect()
+        };
+        assert!(world_at(&mut sim, 19, bounds).is_none(), "before the event");
+        let added = world_at(&mut sim, 25, bounds).expect("the added wall");
+        assert_eq!(added.shapes.len(), 2);
+        assert!(matches!(added.shapes[1], Shape::Segment { .. }));
+        assert_eq!(names(&added), ["bounds", "obstacle/0", "obstacle/1"]);
+        assert!(world_at(&mut sim, 25, bounds).is_none(), "applied once");
+        // Both due by the time a late message arrives: applied together, in order.
+        let mut late = Sim::new(&scenario).expect("sim");
+        let both = world_at(&mut late, 100, bounds).expect("both events");
+        assert_eq!(both.shapes.len(), 1);
+        assert!(
+            matches!(both.shapes[0], Shape::Segment { .. }),
+            "the disc went"
+        );
+        let removed = world_at(&mut sim, 40, bounds).expect("the disc removed");
+        assert_eq!(names(&removed), ["bounds", "obstacle/0"]);
     }
 
     #[test]
