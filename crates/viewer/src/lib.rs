@@ -27,6 +27,7 @@ pub mod challenge;
 pub mod convert;
 pub mod gate;
 pub mod head;
+pub mod layout;
 pub mod limits;
 
 use std::path::PathBuf;
@@ -111,6 +112,10 @@ pub struct ViewArgs {
     /// Also write the view's URL, token included, to this file (0600).
     #[arg(long, value_name = "FILE")]
     pub url_file: Option<PathBuf>,
+    /// Write a Foxglove/Lichtblick layout for this world to FILE (its camera on the
+    /// world's bounds; Layouts → Import from file).
+    #[arg(long, value_name = "FILE")]
+    pub layout_file: Option<PathBuf>,
     /// A browser origin allowed besides Foxglove's app (repeatable), e.g. a self-hosted
     /// Foxglove at `https://foxglove.example.org`.
     #[arg(long = "allow-origin", value_name = "ORIGIN")]
@@ -442,8 +447,17 @@ pub async fn serve(args: ViewArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         "live view: {url} (Foxglove app: {})",
         foxglove::AppUrl::new().with_websocket(&url)
     );
+    for link in app_links(&args.allow_origin, &url) {
+        info!("live view in a self-hosted app: {link}");
+    }
     if let Some(f) = &args.url_file {
         gate::write_private(f, &format!("{url}\n"), true)?;
+    }
+    if let Some(f) = &args.layout_file {
+        let l = layout::layout(world.bounds, &args.click_topic, args.commands);
+        let text = serde_json::to_string_pretty(&l).context("the layout")?;
+        gate::write_private(f, &format!("{text}\n"), true)?;
+        info!("layout for this world: {}", f.display());
     }
 
     // The callbacks only keep the latest payload: decoding and drawing happen below,
@@ -583,6 +597,31 @@ pub fn server_metadata(commands: bool) -> std::collections::HashMap<String, Stri
     m
 }
 
+/// `text` percent-encoded but for RFC 3986's unreserved characters, as a query value.
+fn query_value(text: &str) -> String {
+    text.bytes()
+        .map(|b| {
+            if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
+                char::from(b).to_string()
+            } else {
+                format!("%{b:02X}")
+            }
+        })
+        .collect()
+}
+
+/// The link that opens the view at each web origin of `origins` (a self-hosted Foxglove
+/// or Lichtblick: both take `?ds=foxglove-websocket&ds.url=…`, as app.foxglove.dev does).
+/// `file://` and `null` are no place a link can open.
+pub fn app_links(origins: &[String], url: &str) -> Vec<String> {
+    origins
+        .iter()
+        .map(|o| o.trim().trim_end_matches('/'))
+        .filter(|o| o.starts_with("http://") || o.starts_with("https://"))
+        .map(|o| format!("{o}/?ds=foxglove-websocket&ds.url={}", query_value(url)))
+        .collect()
+}
+
 /// The bus role the viewer needs.
 pub fn role(commands: bool) -> fluidswarm_protocol::Role {
     if commands {
@@ -619,18 +658,6 @@ mod tests {
         ] {
             assert_eq!(metrics_json(&bad, &fields).map_err(|e| e.0), Err(kind));
         }
-    }
-
-    #[test]
-    fn ros_distro_is_claimed_only_where_clicks_are_taken_and_names_ros_2() {
-        let with = server_metadata(true);
-        // Lichtblick/Foxglove Studio: melodic and noetic are ROS 1, anything else ROS 2.
-        let distro = with.get("ROS_DISTRO").map(String::as_str);
-        assert!(distro.is_some_and(|d| !d.is_empty() && !["melodic", "noetic"].contains(&d)));
-        assert!(
-            server_metadata(false).is_empty(),
-            "no ROS profile without --commands"
-        );
     }
 
     #[test]
@@ -672,6 +699,44 @@ mod tests {
         );
         let removed = world_at(&mut sim, 40, bounds).expect("the disc removed");
         assert_eq!(names(&removed), ["bounds", "obstacle/0"]);
+    }
+
+    #[test]
+    fn ros_distro_is_claimed_only_where_clicks_are_taken_and_names_ros_2() {
+        let with = server_metadata(true);
+        // Lichtblick/Foxglove Studio: melodic and noetic are ROS 1, anything else ROS 2.
+        let distro = with.get("ROS_DISTRO").map(String::as_str);
+        assert!(distro.is_some_and(|d| !d.is_empty() && !["melodic", "noetic"].contains(&d)));
+        assert!(
+            server_metadata(false).is_empty(),
+            "no ROS profile without --commands"
+        );
+    }
+
+    #[test]
+    fn a_self_hosted_app_gets_a_link_like_foxgloves_and_a_local_file_none() {
+        let url = "ws://127.0.0.1:8765/?token=0a1b";
+        let links = app_links(
+            &[
+                "http://127.0.0.1:8080/".into(),
+                "file://".into(),
+                "null".into(),
+                "https://lichtblick.example.org".into(),
+            ],
+            url,
+        );
+        let encoded = "ws%3A%2F%2F127.0.0.1%3A8765%2F%3Ftoken%3D0a1b";
+        assert_eq!(
+            links,
+            [
+                format!("http://127.0.0.1:8080/?ds=foxglove-websocket&ds.url={encoded}"),
+                format!("https://lichtblick.example.org/?ds=foxglove-websocket&ds.url={encoded}"),
+            ]
+        );
+        // The same encoding as the SDK's own link to app.foxglove.dev.
+        let sdk = foxglove::AppUrl::new().with_websocket(url).to_string();
+        assert!(sdk.ends_with(&format!("ds.url={encoded}")), "{sdk}");
+        assert!(app_links(&[], url).is_empty());
     }
 
     #[test]
