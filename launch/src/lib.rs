@@ -59,6 +59,8 @@ use world_sim::{Summary, JOIN_FILE};
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 /// Where `run --view` has the view write its URL, token included (0600).
 pub const VIEW_URL_FILE: &str = "view.url";
+/// Where `run --view` has the view write a Foxglove/Lichtblick layout for the run's world.
+pub const VIEW_LAYOUT_FILE: &str = "view-layout.json";
 
 #[derive(Debug, clap::Parser)]
 #[command(
@@ -194,6 +196,10 @@ pub struct RunArgs {
     /// The view turns clicks and parameter edits into CCL commands (console role).
     #[arg(long, requires = "view")]
     pub commands: bool,
+    /// A browser origin the view lets in besides Foxglove's app (repeatable), e.g. a
+    /// self-hosted Lichtblick at `http://127.0.0.1:8080`; as `swarm-launch view` has it.
+    #[arg(long = "allow-origin", value_name = "ORIGIN", requires = "view")]
+    pub allow_origin: Vec<String>,
     /// Robots started and not yet joined at most [1, 10000]: the launcher starts the next
     /// as the world reports joins (`join.json`), so a hub busy with handshakes is not
     /// handed a thousand at once.
@@ -307,6 +313,8 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         args.run.clone(),
         access::RunAccess::run_name_of(&args.access)?,
     )?;
+    // A malformed origin would stop the viewer after the swarm started: refused first.
+    fluidswarm_viewer::gate::check_origins(&args.allow_origin)?;
     // The run directory first: one that is not ours alone is refused before anything
     // starts or is written.
     setup.create_dir()?;
@@ -369,11 +377,16 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             args.view_port.to_string(),
             "--url-file".into(),
             view_url.display().to_string(),
+            "--layout-file".into(),
+            dir.join(VIEW_LAYOUT_FILE).display().to_string(),
             "--log-file".into(),
             log.display().to_string(),
         ]));
         if args.commands {
             view_args.push("--commands".into());
+        }
+        for o in &args.allow_origin {
+            view_args.extend(["--allow-origin".to_string(), o.clone()]);
         }
         view_args.extend(access.tool(fluidswarm_viewer::role(args.commands))?);
         children.push(spawn("viewer", &bin, &view_args, &log)?);
@@ -422,7 +435,11 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
             let url = private::read_regular(&view_url, 4096).unwrap_or_default();
             let url = String::from_utf8_lossy(&url);
             if url.ends_with('\n') {
-                let line = format!("live view: {}", url.trim_end());
+                let line = format!(
+                    "live view: {} (layout: {})",
+                    url.trim_end(),
+                    dir.join(VIEW_LAYOUT_FILE).display()
+                );
                 // A hidden bar (stderr not a terminal) prints nothing itself.
                 if bar.is_hidden() {
                     eprintln!("{line}");
@@ -664,6 +681,32 @@ mod tests {
     }
 
     #[test]
+    fn run_takes_allow_origin_repeated_and_only_with_its_view() {
+        let parse = |more: &[&str]| {
+            let mut a = vec!["swarm-launch", "run", "s.toml"];
+            a.extend_from_slice(more);
+            <Cli as clap::Parser>::try_parse_from(a).map(|c| match c.command {
+                Command::Run(r) => r.allow_origin,
+                c => panic!("{c:?}"),
+            })
+        };
+        let two = [
+            "--view",
+            "--allow-origin",
+            "http://a:1",
+            "--allow-origin",
+            "file://",
+        ];
+        assert_eq!(
+            parse(&two).expect("two origins"),
+            vec!["http://a:1".to_string(), "file://".into()]
+        );
+        assert_eq!(parse(&["--view"]).expect("none"), Vec::<String>::new());
+        let e = parse(&["--allow-origin", "http://a:1"]).expect_err("no view");
+        assert!(e.to_string().contains("--view"), "{e}");
+    }
+
+    #[test]
     fn a_run_directory_open_to_others_is_refused_before_anything_starts() {
         use std::os::unix::fs::PermissionsExt;
         let base = std::env::temp_dir().join(format!("fluidswarm-run-dir-{}", std::process::id()));
@@ -714,6 +757,28 @@ mod tests {
             0,
             "nothing was written (no logs/, no access/)"
         );
+
+        // A malformed --allow-origin is refused before the run directory is made.
+        let unmade = base.join("runs/unmade");
+        let e = runtime
+            .block_on(run(
+                args(
+                    &unmade,
+                    &[
+                        "--view",
+                        "--allow-origin",
+                        "https://ok.example.org",
+                        "--allow-origin",
+                        "localhost:8080",
+                    ],
+                ),
+                Shutdown::new(),
+            ))
+            .err()
+            .map(|e| format!("{e:#}"))
+            .unwrap_or_default();
+        assert!(e.contains("--allow-origin localhost:8080"), "{e}");
+        assert!(!unmade.exists(), "nothing was made for a refused origin");
 
         // Control: a fresh path is made 0700, and every file of the run is 0600.
         let fresh = base.join("runs/fresh");
