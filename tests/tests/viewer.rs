@@ -1,19 +1,25 @@
 //! The live Foxglove view from a client nobody here wrote: `@foxglove/ws-protocol`'s
 //! `FoxgloveClient` over the `ws` package (tests/node/view_client.mjs) connects to the
 //! viewer of a realtime `swarm-launch run --view --commands` with the URL the viewer
-//! wrote (token included), receives the scene and the scenario's timed event on
-//! `/events` (`telemetry/events`), and clicks: an append to a route the CCL does not
+//! wrote (token included), receives the scene and the scenario's timed events on
+//! `/events` (`telemetry/events`) with the obstacle one of them adds drawn at once, and
+//! clicks: an append to a route the CCL does not
 //! have (the CCL refuses), a point that becomes the route (the CCL's status shows it and
 //! the swarm turns toward it), a point outside the world (the viewer refuses), and an
 //! unknown parameter (the CCL refuses).
 //!
 //! In the same run, the view's gate: handshakes without the token, with a wrong one, or
-//! from another site's page are refused with HTTP 403 beside the same handshakes with the
-//! token (none or Foxglove's origin) accepted; a client on the SDK server's inner port
+//! from another site's page that offers none of our subprotocols are refused with HTTP
+//! 403 beside the same handshakes with the token (none or Foxglove's origin) accepted; a
+//! page refused for its origin or token hears why in the protocol (an error status, then
+//! close code 1008), beside the same page let in; a client on the SDK server's inner port
 //! (from the viewer's log) is challenged, cannot answer, and has its click and
 //! `setParameters` (max_speed 0.001, then 1e308) refused with the CCL's route, speed and
-//! version unchanged; then a page of Foxglove's app clicks the same point through the
-//! gate and the route and version move.
+//! version unchanged. Then a page of a self-hosted app (`run --allow-origin`) that offers
+//! only `foxglove.websocket.v1`, as Foxglove Studio 1.48 does, publishes what the apps'
+//! 3D panel publishes once the server info names a `ROS_DISTRO` (JSON
+//! `geometry_msgs/PointStamped` in frame `world`), and the route and version move; one
+//! offering an unknown subprotocol is refused.
 //!
 //! `.ci/run` installs the packages (`npm ci --prefix tests/node`). Without node or them
 //! the test says so and passes, unless `CI` is set: CI must run it.
@@ -37,6 +43,8 @@ const TARGET: [f64; 2] = [3.5, 7.5];
 const EVENT_T: f64 = 4.0;
 /// Where the client on the inner port clicks, and then the gated one: away from TARGET.
 const DETOUR: [f64; 2] = [11.0, 2.0];
+/// A self-hosted app's origin, let in with `run --allow-origin`.
+const SELF_HOSTED: &str = "http://127.0.0.1:8080";
 /// What the viewer tells a client that did not come through its gate.
 const NOT_GATED: &str = "did not come through the live view's gate";
 
@@ -62,8 +70,8 @@ fn holds_point(v: &Value, p: [f64; 2]) -> bool {
 }
 
 /// The HTTP status and body the view's port answers a WebSocket handshake for `path`
-/// with (as a page of `origin` when given); within 10 s.
-fn handshake(port: u16, path: &str, origin: Option<&str>) -> (u16, String) {
+/// offering `protocol` (as a page of `origin` when given); within 10 s.
+fn handshake(port: u16, path: &str, origin: Option<&str>, protocol: &str) -> (u16, String) {
     let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).expect("the view's port");
     s.set_read_timeout(Some(Duration::from_secs(10)))
         .expect("timeout");
@@ -74,7 +82,7 @@ fn handshake(port: u16, path: &str, origin: Option<&str>) -> (u16, String) {
         s,
         "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n\
          Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
-         Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n{origin}\r\n"
+         Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: {protocol}\r\n{origin}\r\n"
     )
     .expect("request");
     let mut got = Vec::new();
@@ -129,18 +137,29 @@ fn ccl_status(run: &str, endpoint: &str, console: &Path) -> Value {
 
 /// tests/node/view_client.mjs with `args`, at most 60 s; its one JSON line.
 fn node_client(args: &[String]) -> Value {
+    let (ok, seen) = node_offering(None, args);
+    assert!(ok, "node {args:?}: {seen}");
+    seen
+}
+
+/// The same, offering only `protocols` (comma-separated) when given: whether it
+/// connected, and its JSON line (with `error` when it did not).
+fn node_offering(protocols: Option<&str>, args: &[String]) -> (bool, Value) {
     let script = workspace().join("tests/node/view_client.mjs");
-    let o = output_within(
-        Command::new("node").arg(&script).args(args),
-        Duration::from_secs(60),
-    );
+    let mut cmd = Command::new("node");
+    cmd.arg(&script).args(args);
+    if let Some(p) = protocols {
+        cmd.env("VIEW_SUBPROTOCOLS", p);
+    }
+    let o = output_within(&mut cmd, Duration::from_secs(60));
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "node {args:?}: {stdout}\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    serde_json::from_str(stdout.trim()).expect("one JSON line")
+    let seen = serde_json::from_str(stdout.trim()).unwrap_or_else(|e| {
+        panic!(
+            "node {args:?}: not one JSON line ({e}): {stdout}\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    (o.status.success(), seen)
 }
 
 /// Whether a status of `level` (0 info, 2 error) holding `text` is among `seen`'s.
@@ -206,9 +225,14 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     // A radio event that changes nothing the swarm does, while the client listens.
     let base = std::fs::read_to_string(corridor()).expect("corridor.toml");
     let scenario = dir.join("scenario.toml");
+    // In the same tick, a post added in the far corner, out of the swarm's way.
     std::fs::write(
         &scenario,
-        format!("{base}\n[[events]]\nt = {EVENT_T}\naction = \"radio\"\nloss = 0.0\n"),
+        format!(
+            "{base}\n[[events]]\nt = {EVENT_T}\naction = \"radio\"\nloss = 0.0\n\
+             [[events]]\nt = {EVENT_T}\naction = \"add_obstacle\"\n\
+             obstacle = {{ shape = \"circle\", center = [13.6, 0.4], radius = 0.1 }}\n"
+        ),
     )
     .expect("scenario");
     let args = launch_args(
@@ -224,8 +248,10 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
             "--commands",
             "--view-port",
             &view_port.to_string(),
+            "--allow-origin",
+            SELF_HOSTED,
         ],
-        &["clock=\"realtime\"", "robots.count=6", "duration=18"],
+        &["clock=\"realtime\"", "robots.count=6", "duration=22"],
     );
     let mut procs = Procs::default();
     procs.spawn(
@@ -331,12 +357,34 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     assert_eq!(event["schema"], "foxglove.Log", "{seen}");
     assert_eq!(event["log"]["name"], "radio", "{seen}");
     assert_eq!(event["log"]["level"], 2, "{seen}");
+    // The values in force, not Rust's Option (it once read `loss Some(0.0)`).
+    let radio = event["log"]["message"].as_str().unwrap_or_default();
     assert!(
-        event["log"]["message"]
-            .as_str()
-            .is_some_and(|m| m.starts_with("radio: loss Some(0.0)")),
+        radio.starts_with("radio: loss 0, latency ") && radio.ends_with(" m"),
         "{seen}"
     );
+    assert!(
+        !radio.contains("Some") && !radio.contains("None"),
+        "{radio}"
+    );
+    // The scenario's disc, then the post the event added, drawn live.
+    assert_eq!(
+        seen["obstacle_sets"],
+        serde_json::json!(["obstacle/0", "obstacle/0,obstacle/1"]),
+        "{seen}"
+    );
+    // The layout written for this world: its camera on the bounds' centre, +y up.
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("view-layout.json")).expect("view-layout.json"),
+    )
+    .expect("a layout");
+    let camera = &layout["configById"]["3D!swarm"]["cameraState"];
+    assert_eq!(
+        camera["targetOffset"],
+        serde_json::json!([7.0, 4.0, 0]),
+        "{camera}"
+    );
+    assert_eq!(camera["thetaOffset"], 0, "{camera}");
     let statuses = seen["statuses"].as_array().cloned().unwrap_or_default();
     let has = |level: u64, text: &str| {
         statuses.iter().any(|s| {
@@ -369,22 +417,66 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     let wrong = format!("/?token={}", "0".repeat(token.len()));
     let app = Some("https://app.foxglove.dev");
     let evil = Some("http://evil.example.com");
-    for (path, origin, code, why) in [
-        (right.as_str(), None, 101, ""),
-        (right.as_str(), app, 101, ""),
-        ("/", None, 403, "has no token"),
-        (wrong.as_str(), None, 403, "wrong token"),
-        (wrong.as_str(), app, 403, "wrong token"),
+    // A page offering none of our subprotocols could not read our words: HTTP for it.
+    let sdk = "foxglove.sdk.v1";
+    for (path, origin, protocol, code, why) in [
+        (right.as_str(), None, sdk, 101, ""),
+        (right.as_str(), app, sdk, 101, ""),
+        (right.as_str(), Some(SELF_HOSTED), sdk, 101, ""),
+        ("/", None, sdk, 403, "has no token"),
+        (wrong.as_str(), None, sdk, 403, "wrong token"),
+        (wrong.as_str(), app, "chat", 403, "wrong token"),
         (
             right.as_str(),
             evil,
+            "chat",
             403,
             "evil.example.com may not connect",
         ),
+        (
+            right.as_str(),
+            None,
+            "chat",
+            400,
+            "offer one of the subprotocols",
+        ),
     ] {
-        let (got, body) = handshake(view_port, path, origin);
-        assert_eq!(got, code, "{path} as {origin:?}: {body}");
+        let (got, body) = handshake(view_port, path, origin, protocol);
+        assert_eq!(got, code, "{path} as {origin:?} ({protocol}): {body}");
         assert!(body.contains(why), "{path} as {origin:?}: {body}");
+    }
+    // What an app's page is told instead: an error status (the app's Alerts), then
+    // close code 1008; nothing of the swarm.
+    let pt = |p: [f64; 2]| [p[0].to_string(), p[1].to_string()];
+    let [dx, dy] = pt(DETOUR);
+    let app_page = |url: &str, origin: &str| {
+        node_client(&[
+            "app".into(),
+            url.to_string(),
+            dx.clone(),
+            dy.clone(),
+            origin.into(),
+        ])
+    };
+    let wrong_url = format!("ws://127.0.0.1:{view_port}{wrong}");
+    for (page, origin, why) in [
+        (
+            app_page(&url, "http://127.0.0.1:8081"),
+            "http://127.0.0.1:8081",
+            "start the view with --allow-origin http://127.0.0.1:8081",
+        ),
+        (
+            app_page(&wrong_url, "https://app.foxglove.dev"),
+            "https://app.foxglove.dev",
+            "the URL has a wrong token",
+        ),
+    ] {
+        eprintln!("a refused page of {origin} saw: {page}");
+        assert_eq!(page["closed"]["code"], 1008, "{page}");
+        assert!(has_status(&page, 2, why), "{page}");
+        assert_eq!(page["server"], "fluidswarm live view (refused)", "{page}");
+        assert_eq!(page["topics"], serde_json::json!([]), "{page}");
+        assert!(!has_status(&page, 0, "waypoint"), "{page}");
     }
 
     // A client on the inner port: challenged, it cannot answer through the gate, and
@@ -397,8 +489,6 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
         speed.as_f64().is_some() && version.as_u64().is_some(),
         "{status}"
     );
-    let pt = |p: [f64; 2]| [p[0].to_string(), p[1].to_string()];
-    let [dx, dy] = pt(DETOUR);
     let inner_url = format!("ws://127.0.0.1:{inner_port}/");
     let bypass = node_client(&[
         "steer".into(),
@@ -447,16 +537,45 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
         .count();
     assert_eq!(warned, 1, "one line for the client's four refusals");
 
-    // The same click from a page of Foxglove's app through the gate is carried out.
+    // A client offering a subprotocol we do not speak is refused (400) ...
+    let (connected, unknown) = node_offering(
+        Some("foxglove.websocket.v2"),
+        &[
+            "app".into(),
+            url.clone(),
+            dx.clone(),
+            dy.clone(),
+            SELF_HOSTED.into(),
+        ],
+    );
+    assert!(!connected, "{unknown}");
+    assert!(
+        unknown["error"].as_str().is_some_and(|e| e.contains("400")),
+        "{unknown}"
+    );
+    // ... and the same click from the self-hosted app's page, offering only the spec's
+    // name, as the apps' 3D panel publishes it, is carried out.
     let t_detour = sim_time(&metrics);
-    let gated = node_client(&[
-        "steer".into(),
-        url.clone(),
-        dx,
-        dy,
-        "https://app.foxglove.dev".into(),
-    ]);
-    eprintln!("the page of Foxglove's app saw: {gated}");
+    let (connected, gated) = node_offering(
+        Some("foxglove.websocket.v1"),
+        &["app".into(), url.clone(), dx, dy, SELF_HOSTED.into()],
+    );
+    eprintln!("the self-hosted app's page saw: {gated}");
+    assert!(connected, "{gated}");
+    assert_eq!(gated["protocol"], "foxglove.websocket.v1", "{gated}");
+    assert!(gated["closed"].is_null(), "{gated}");
+    assert_eq!(
+        gated["publish_offered"], true,
+        "ROS_DISTRO and clientPublish: {gated}"
+    );
+    assert!(
+        gated["metadata"]["ROS_DISTRO"]
+            .as_str()
+            .is_some_and(|d| !d.is_empty()),
+        "{gated}"
+    );
+    assert_eq!(gated["encoding"], "json", "{gated}");
+    assert_eq!(gated["published"]["header"]["frame_id"], "world", "{gated}");
     assert!(has_status(&gated, 0, "waypoint route (11, 2)"), "{gated}");
     assert!(!has_status(&gated, 2, NOT_GATED), "{gated}");
     assert!(
