@@ -72,19 +72,18 @@ pub fn output_within(cmd: &mut Command, timeout: Duration) -> Output {
     output
 }
 
-/// Whether an outside tool a test needs is here (`present`): a client nobody here wrote,
-/// installed by `.ci/run`. Without it the test says so on stderr and the caller returns,
-/// passing — unless `CI` is set: CI must run every test, so there it fails, naming
-/// `what` is missing and `install`, the command that installs it.
-pub fn outside_tool(present: bool, what: &str, install: &str) -> bool {
-    if !present {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must have {what} ({install})"
-        );
-        eprintln!("skipped: no {what} ({install})");
-    }
-    present
+/// The command that installs every outside tool the tests need, then runs them.
+pub const SETUP: &str = "tests/setup";
+
+/// Fail unless an outside tool a test needs is here (`present`): a client nobody here
+/// wrote. No test skips for want of one: the failure names `what` is missing,
+/// `install`, the command that installs it, and [`SETUP`], which installs them all.
+pub fn require_tool(present: bool, what: &str, install: &str) {
+    assert!(
+        present,
+        "{what} is missing: {install} installs it, {SETUP} installs every tool the tests \
+         need and runs them"
+    );
 }
 
 /// Whether `python3` can import `module`.
@@ -671,4 +670,23 @@ pub fn bus_run(scenario: &Path, out: &Path, sets: &[&str]) {
         scenario.display(),
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_missing_tool_fails_naming_how_to_get_it_and_a_present_one_passes() {
+        require_tool(true, "a tool", "get it");
+        let e = std::panic::catch_unwind(|| require_tool(false, "node", "apt-get install nodejs"))
+            .expect_err("a missing tool fails the test");
+        let msg = e.downcast_ref::<String>().cloned().unwrap_or_default();
+        assert!(
+            msg.contains("node is missing")
+                && msg.contains("apt-get install nodejs")
+                && msg.contains(SETUP),
+            "{msg}"
+        );
+    }
 }

@@ -8,7 +8,8 @@
 //! - a world-sim killed mid-run leaves every chunk before the kill readable by the
 //!   non-seeking reader, and its resume records a new segment (`run.1.mcap`).
 //!
-//! Without the Python package the test says so and passes, unless `CI` is set.
+//! `tests/setup` installs the Python package (tests/python/requirements.txt); without it
+//! the tests fail at their start, saying so.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -16,19 +17,19 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, bus_run, corridor, free_port, output_within, outside_tool, python_has, run_oracle,
+    bin, bus_run, corridor, free_port, output_within, python_has, require_tool, run_oracle,
     scratch, serial, workspace, Csv, Procs,
 };
 use serde_json::Value;
 
 const DT: f64 = 0.05;
 
-fn python_has_mcap() -> bool {
-    outside_tool(
+fn require_mcap() {
+    require_tool(
         python_has("mcap.reader"),
-        "the mcap Python package",
-        "pip install mcap",
-    )
+        "python3's mcap package",
+        "python3 -m pip install -r tests/python/requirements.txt",
+    );
 }
 
 /// What tests/python/mcap_check.py says of each file.
@@ -78,6 +79,7 @@ fn ns(t: f64) -> u64 {
 
 #[test]
 fn a_lockstep_bus_run_and_the_oracle_record_the_same_scene_and_python_reads_it_all() {
+    require_mcap();
     let _serial = serial();
     let dir = scratch("mcap-same");
     let path = scenario(&dir, 3.0);
@@ -180,9 +182,6 @@ fn a_lockstep_bus_run_and_the_oracle_record_the_same_scene_and_python_reads_it_a
         "one /log message per line"
     );
 
-    if !python_has_mcap() {
-        return;
-    }
     let seen = python_read(&[bus.join("run.mcap")]);
     let file = &seen[bus.join("run.mcap").display().to_string()];
     assert_eq!(file["complete"], true, "{file}");
@@ -231,6 +230,7 @@ fn a_lockstep_bus_run_and_the_oracle_record_the_same_scene_and_python_reads_it_a
 
 #[test]
 fn a_killed_world_leaves_its_chunks_readable_and_the_resume_starts_a_new_segment() {
+    require_mcap();
     let _serial = serial();
     let dir = scratch("mcap-crash");
     let path = scenario(&dir, 6.0);
@@ -315,20 +315,19 @@ fn a_killed_world_leaves_its_chunks_readable_and_the_resume_starts_a_new_segment
     assert_eq!(resumed["/world/obstacles"][0].0, ns(resume_t));
     assert_eq!(resumed["/swarm/robots"].last().map(|m| m.0), Some(ns(6.0)));
 
-    if python_has_mcap() {
-        let seen = python_read(&[first.clone(), second.clone()]);
-        let a = &seen[first.display().to_string()];
-        let robots = &a["channels"]["/swarm/robots"];
-        assert_eq!(robots["ascending"], true, "{a}");
-        assert_eq!(
-            robots["last"].as_u64(),
-            Some(last),
-            "the Python non-seeking reader reads as far as the mcap crate: {a}"
-        );
-        let b = &seen[second.display().to_string()];
-        assert_eq!(b["complete"], true, "{b}");
-        assert_eq!(b["channels"]["/swarm/robots"]["first"], ns(resume_t));
-    }
+    // The Python reader reads as far, and the resumed segment whole.
+    let seen = python_read(&[first.clone(), second.clone()]);
+    let a = &seen[first.display().to_string()];
+    let robots = &a["channels"]["/swarm/robots"];
+    assert_eq!(robots["ascending"], true, "{a}");
+    assert_eq!(
+        robots["last"].as_u64(),
+        Some(last),
+        "the Python non-seeking reader reads as far as the mcap crate: {a}"
+    );
+    let b = &seen[second.display().to_string()];
+    assert_eq!(b["complete"], true, "{b}");
+    assert_eq!(b["channels"]["/swarm/robots"]["first"], ns(resume_t));
     // Every robot leaves cleanly on the run's end (or, destroyed, on its stop).
     for id in 0..6 {
         let status = procs.wait(&format!("robot-{id}"), Duration::from_secs(20));

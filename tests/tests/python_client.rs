@@ -3,26 +3,24 @@
 //! `zenoh.Config.from_file` (docs/operator.md), while a run goes on. The console's
 //! commands are answered; the viewer reads telemetry and its commands go unanswered.
 //!
-//! `.ci/run` installs the package (`pip install eclipse-zenoh`). Without it the test
-//! says so and passes, unless `CI` is set: CI must run it.
+//! `tests/setup` installs the package (tests/python/requirements.txt); without it the
+//! test fails, saying so.
 
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 use fluidswarm_tests::{
-    bin, free_port, launch_args, output_within, outside_tool, python_has, scratch, serial, signal,
+    bin, free_port, launch_args, output_within, python_has, require_tool, scratch, serial, signal,
     workspace, Procs,
 };
 
 #[test]
 fn python_console_commands_and_viewer_only_reads() {
-    if !outside_tool(
+    require_tool(
         python_has("zenoh"),
-        "the eclipse-zenoh Python package",
-        "pip install eclipse-zenoh",
-    ) {
-        return;
-    }
+        "python3's eclipse-zenoh package",
+        "python3 -m pip install -r tests/python/requirements.txt",
+    );
     let _serial = serial();
     let dir = scratch("python");
     let out = dir.join("run");

@@ -21,8 +21,8 @@
 //! `geometry_msgs/PointStamped` in frame `world`), and the route and version move; one
 //! offering an unknown subprotocol is refused.
 //!
-//! `.ci/run` installs the packages (`npm ci --prefix tests/node`). Without node or them
-//! the test says so and passes, unless `CI` is set: CI must run it.
+//! `tests/setup` installs the packages (`npm ci --prefix tests/node`); without node or
+//! them the test fails, saying so.
 
 use std::io::{Read, Write};
 use std::os::unix::fs::PermissionsExt;
@@ -32,8 +32,8 @@ use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::{decode, Keys, TelemetryPoses};
 use fluidswarm_tests::{
-    bin, client_config, corridor, free_port, launch_args, listening, output_within, outside_tool,
-    pids_with, scratch, serial, sim_time, start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
+    bin, client_config, corridor, free_port, launch_args, listening, output_within, pids_with,
+    require_tool, scratch, serial, sim_time, start_swarm, workspace, Csv, Procs, COMMAND_TIMEOUT,
 };
 use serde_json::Value;
 
@@ -209,13 +209,11 @@ fn heading_to(poses: &Path, target: [f64; 2]) -> Vec<(f64, f64)> {
 
 #[test]
 fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
-    if !outside_tool(
+    require_tool(
         node_ready(),
-        "node and tests/node's packages",
-        "npm ci --prefix tests/node",
-    ) {
-        return;
-    }
+        "node or tests/node's packages",
+        "npm ci --prefix tests/node (node from Debian's nodejs)",
+    );
     let _serial = serial();
     let dir = scratch("viewer");
     let out = dir.join("run");
