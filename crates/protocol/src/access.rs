@@ -207,6 +207,12 @@ impl Keys {
                 Token,
                 format!("@ros2_lv/{}/*/*/*/*/*/{mangled}/**", b.domain),
             ),
+            // The graph of its own namespace (the base's nodes, or world-sim's for the
+            // body), so that ROS tools on these credentials list what they drive.
+            (
+                Watch,
+                format!("@ros2_lv/{}/*/*/*/*/*/{mangled}/**", b.domain),
+            ),
         ]
     }
 }
@@ -382,13 +388,14 @@ mod tests {
         assert!(g.contains(&(Grant::Subscribe, "7/tb3_0/odom/**".into())));
         assert!(g.contains(&(Grant::Subscribe, "7/tb3_0/scan/**".into())));
         assert!(g.contains(&(Grant::Token, "@ros2_lv/7/*/*/*/*/*/%tb3_0/**".into())));
-        // Nothing it may put on or announce for another robot's base.
+        assert!(g.contains(&(Grant::Watch, "@ros2_lv/7/*/*/*/*/*/%tb3_0/**".into())));
+        // Nothing it may put on, announce or watch of another robot's base.
         let other = k.ros2_grants(&Ros2Binding {
             domain: 7,
             namespace: "tb3_1/".into(),
         });
         for (grant, key) in &g {
-            if matches!(grant, Grant::Publish | Grant::Token) {
+            if matches!(grant, Grant::Publish | Grant::Token | Grant::Watch) {
                 assert!(!other.iter().any(|(_, o)| o == key), "{key}");
             }
         }
