@@ -27,6 +27,10 @@ fn messages(grant: Grant) -> &'static [(&'static str, &'static str)] {
             ("ingress", "liveliness_query"),
             ("egress", "liveliness_token"),
         ],
+        Grant::Browse => &[
+            ("ingress", "declare_liveliness_subscriber"),
+            ("ingress", "liveliness_query"),
+        ],
     }
 }
 
@@ -224,6 +228,20 @@ mod tests {
         let reads = rule_keys(&acl, "robot-3", "egress", "put");
         assert!(reads.contains(&"0/tb3_3/odom/**".to_owned()), "{reads:?}");
         assert!(reads.contains(&k.all_field()), "{reads:?}");
+        // Its graph: it may ask for the domain's tokens (as rmw_zenoh does), and is
+        // handed those of its own namespace only.
+        let asks = rule_keys(&acl, "robot-3", "ingress", "declare_liveliness_subscriber");
+        assert!(asks.contains(&"@ros2_lv/0/**".to_owned()), "{asks:?}");
+        let sees = rule_keys(&acl, "robot-3", "egress", "liveliness_token");
+        assert!(
+            sees.contains(&"@ros2_lv/0/*/*/*/*/*/%tb3_3/**".to_owned()),
+            "{sees:?}"
+        );
+        assert!(
+            sees.iter()
+                .all(|k| !k.starts_with("@ros2_lv") || k.ends_with("%tb3_3/**")),
+            "{sees:?}"
+        );
         // Control: robot 2 has no binding, so no ROS 2 key at all.
         let puts2 = rule_keys(&acl, "robot-2", "ingress", "put");
         assert!(

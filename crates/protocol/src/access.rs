@@ -114,6 +114,10 @@ pub enum Grant {
     Token,
     /// Watch liveliness tokens (subscriber and query).
     Watch,
+    /// Declare a liveliness subscriber or query on the key, which may be wider than what
+    /// a [`Grant::Watch`] lets through: only the tokens a Watch grant names are delivered.
+    /// rmw_zenoh's graph watches a whole domain (`@ros2_lv/<domain>/**`).
+    Browse,
 }
 
 impl Keys {
@@ -208,11 +212,13 @@ impl Keys {
                 format!("@ros2_lv/{}/*/*/*/*/*/{mangled}/**", b.domain),
             ),
             // The graph of its own namespace (the base's nodes, or world-sim's for the
-            // body), so that ROS tools on these credentials list what they drive.
+            // body), so that ROS tools on these credentials list what they drive:
+            // rmw_zenoh asks for the domain's, the hub delivers the namespace's.
             (
                 Watch,
                 format!("@ros2_lv/{}/*/*/*/*/*/{mangled}/**", b.domain),
             ),
+            (Browse, format!("@ros2_lv/{}/**", b.domain)),
         ]
     }
 }
@@ -389,6 +395,7 @@ mod tests {
         assert!(g.contains(&(Grant::Subscribe, "7/tb3_0/scan/**".into())));
         assert!(g.contains(&(Grant::Token, "@ros2_lv/7/*/*/*/*/*/%tb3_0/**".into())));
         assert!(g.contains(&(Grant::Watch, "@ros2_lv/7/*/*/*/*/*/%tb3_0/**".into())));
+        assert!(g.contains(&(Grant::Browse, "@ros2_lv/7/**".into())));
         // Nothing it may put on, announce or watch of another robot's base.
         let other = k.ros2_grants(&Ros2Binding {
             domain: 7,
