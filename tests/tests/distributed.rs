@@ -169,8 +169,9 @@ fn a_lockstep_run_short_of_a_robot_fails_naming_it() {
         "world-sim must fail ({status:?}): {log}"
     );
     assert!(
-        log.contains("2 of 3 robots joined") && log.contains("missing ids 2"),
-        "the failure names what is missing: {log}"
+        log.contains("2 of 3 robots joined; missing ids 2 (1 in all)")
+            && log.contains("none joined for join_timeout_s = 2 s after the last"),
+        "the failure names what is missing, and that the joins stalled: {log}"
     );
     assert!(
         !dir.join("run/summary.json").exists(),
@@ -181,6 +182,54 @@ fn a_lockstep_run_short_of_a_robot_fails_naming_it() {
         let s = procs.wait(&format!("robot-{id}"), Duration::from_secs(15));
         assert!(s.is_some_and(|s| s.success()), "robot {id}: {s:?}");
     }
+}
+
+#[test]
+fn a_lockstep_start_slower_than_the_stall_bound_runs_while_robots_keep_joining() {
+    let _serial = serial();
+    let dir = scratch("slow-start");
+    // Two robots at once, then one every 2 s: the last starts 8 s into the wait, past
+    // join_timeout_s = 5 (once the whole wait), but no gap between joins is 5 s.
+    let sets = ["robots.count=6", "join_timeout_s=5", "duration=1"];
+    let (mut procs, run, endpoint) = start_swarm(&corridor(), &dir, 2, &sets);
+    let began = Instant::now();
+    for id in 2..6u32 {
+        std::thread::sleep(Duration::from_secs(2));
+        let mut args: Vec<String> = [
+            "--id",
+            &id.to_string(),
+            "--scenario",
+            &corridor().display().to_string(),
+            "--run",
+            &run,
+            "--connect",
+            &endpoint,
+        ]
+        .map(String::from)
+        .to_vec();
+        for s in sets {
+            args.extend(["--set".to_string(), s.to_string()]);
+        }
+        let log = dir.join(format!("robot-{id}.log"));
+        procs.spawn(&format!("robot-{id}"), &bin("robot-node"), &args, &log);
+    }
+    assert!(
+        began.elapsed() > Duration::from_secs(5),
+        "slower than one bound"
+    );
+    finish(&mut procs, &dir);
+    let s = summary(&dir.join("run"));
+    assert_eq!(s["robots_start"], 6, "every robot, the late ones too: {s}");
+    assert_eq!(s["reproducible"], true, "{s}");
+    // How long the robots took to come changes nothing of the run.
+    let oracle = dir.join("oracle");
+    run_oracle(&corridor(), &oracle, &sets);
+    let bus = std::fs::read(dir.join("run/poses.csv")).expect("bus poses");
+    let inproc = std::fs::read(oracle.join("poses.csv")).expect("oracle poses");
+    assert!(
+        bus == inproc,
+        "poses.csv differ from the in-process oracle's"
+    );
 }
 
 #[test]

@@ -2,7 +2,8 @@
 //! ticks [`round_due`] names the world queries `ccl/round` with the bodies at the start
 //! of the tick, before the frames go out, and takes the decision: the parameter set in
 //! force from this tick (named in every frame), the robots to admit at this tick, and the
-//! CCL's next round. The robots it injects are waited for (up to `join_timeout_s`).
+//! CCL's next round. The robots it injects are waited for while they keep joining
+//! ([`crate::join_wait`]: `join_timeout_s` without one, `join_cap_s` at most).
 //!
 //! A CCL that misses its deadline is asked again at its next round, at most
 //! [`MAX_ROUND_GAP_TICKS`] on; the run goes on and is marked irreproducible. One that
@@ -15,6 +16,7 @@ use fluidswarm_bus::decode_payload;
 use fluidswarm_protocol::{encode, Authority, CclDecision, CclRound, RobotOutput};
 
 use crate::answer::{classify, Answer};
+use crate::join_wait::JoinWait;
 use crate::world::World;
 use crate::{recorder, MAX_ROUND_GAP_TICKS};
 
@@ -96,18 +98,26 @@ impl<'s> World<'s> {
         }
         let want: Vec<u32> = d.admit.iter().map(|a| a.id).collect();
         self.deployed.extend(want.iter().copied());
-        let deadline = tokio::time::Instant::now()
-            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
+        let began = tokio::time::Instant::now();
+        let mut wait = JoinWait::of(&self.scenario);
         let mut early = Vec::new();
         // Its Hello, not only its token: a node says hello once it listens for frames.
         let ready = |w: &Self, id: &u32| w.alive.contains(id) && w.hellos.contains_key(id);
-        while !want.iter().all(|id| ready(self, id)) {
-            match self.next_event(deadline).await {
+        loop {
+            let n = want.iter().filter(|id| ready(self, id)).count();
+            wait.note(n, began.elapsed());
+            if n == want.len() || wait.gave_up(began.elapsed()).is_some() {
+                break;
+            }
+            let until = began + wait.deadline();
+            match self.next_event(until).await {
                 Some(e) => {
                     if let Some(o) = self.on_membership(e) {
                         early.push(o);
                     }
                 }
+                None if tokio::time::Instant::now() >= until => {}
+                // Shut down, or the session is going away.
                 None => break,
             }
         }

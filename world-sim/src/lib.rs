@@ -51,6 +51,7 @@ pub mod timing;
 
 mod ccl_link;
 mod events;
+mod join_wait;
 mod lockstep;
 mod membership;
 mod realtime;

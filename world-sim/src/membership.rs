@@ -5,7 +5,8 @@
 //! scenario's own ids and those a CCL round admitted may join ([`World::may_join`]).
 //!
 //! Before the first tick [`World::join`] waits for `expect` robots (and the CCL, with
-//! `--ccl`), up to `join_timeout_s`.
+//! `--ccl`) while they keep joining: until none joined for `join_timeout_s`, or
+//! `join_cap_s` at most ([`JoinWait`]).
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -17,6 +18,7 @@ use tracing::{info, warn};
 use zenoh::qos::{CongestionControl, Priority};
 
 use crate::events::Event;
+use crate::join_wait::{id_ranges, JoinWait};
 use crate::world::World;
 
 impl<'s> World<'s> {
@@ -134,33 +136,47 @@ impl<'s> World<'s> {
             || self.deployed.contains(&id)
     }
 
-    /// Wait until `expect` robots are admitted, or the join timeout passes. How many have
-    /// joined is kept in `dir`/[`JOIN_FILE`] meanwhile, for a launcher pacing its starts.
-    pub(crate) async fn join(&mut self, dir: Option<&Path>) {
-        let deadline = tokio::time::Instant::now()
-            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
+    /// Wait until `expect` robots are admitted (and the CCL is up, with `--ccl`), for as
+    /// long as they keep coming ([`JoinWait`]). How many have joined is kept in
+    /// `dir`/[`JOIN_FILE`] meanwhile, for a launcher pacing its starts. Returns why the
+    /// wait ended short, naming the missing ids.
+    pub(crate) async fn join(&mut self, dir: Option<&Path>) -> Option<String> {
+        let began = tokio::time::Instant::now();
+        let mut wait = JoinWait::of(&self.scenario);
         info!(
             expect = self.expect,
             ccl = self.ccl.is_some(),
+            stall_s = self.scenario.join_timeout_s,
+            cap_s = self.scenario.join_cap_s(),
             "waiting for robots"
         );
         let mut progress = dir.map(|d| JoinProgress::new(d, self.expect));
-        while (self.sim.robot_ids().len() as u32) < self.expect
-            || self.ccl.as_ref().is_some_and(|l| !l.alive)
-        {
+        let ccl_missing = |w: &Self| w.ccl.as_ref().is_some_and(|l| !l.alive);
+        let mut gave_up = None;
+        loop {
+            let n = self.sim.robot_ids().len();
+            if n as u32 >= self.expect && !ccl_missing(self) {
+                break;
+            }
+            // The CCL coming up is progress as a robot's join is.
+            wait.note(n + usize::from(!ccl_missing(self)), began.elapsed());
+            gave_up = wait.gave_up(began.elapsed());
+            if gave_up.is_some() || self.shutdown.is_triggered() {
+                break;
+            }
             if let Some(p) = &mut progress {
-                p.update(self.sim.robot_ids().len(), false);
+                p.update(n, false);
             }
             // Woken at least every JoinProgress::PERIOD to write what changed.
-            let wake = tokio::time::Instant::now() + JoinProgress::PERIOD;
-            match self.next_event(deadline.min(wake)).await {
+            let until =
+                (began + wait.deadline()).min(tokio::time::Instant::now() + JoinProgress::PERIOD);
+            match self.next_event(until).await {
                 Some(e) => {
                     self.on_membership(e);
                 }
-                // Woken only to write the progress: wait on. (Shut down, timed out or a
-                // closed subscriber: stop.)
-                None if !self.shutdown.is_triggered()
-                    && (wake..deadline).contains(&tokio::time::Instant::now()) => {}
+                // Woken to write the progress or to give up: the top of the loop says.
+                None if tokio::time::Instant::now() >= until => {}
+                // Shut down, or a subscriber closed (the session is going away).
                 None => break,
             }
             self.admit().await;
@@ -169,37 +185,36 @@ impl<'s> World<'s> {
         if let Some(p) = &mut progress {
             p.update(n, true);
         }
+        let mut short = None;
         if (n as u32) < self.expect && !self.shutdown.is_triggered() {
-            warn!(
-                joined = n,
-                expect = self.expect,
-                "join timeout: {}",
-                self.missing()
-            );
+            let why = format!("{}: {}", self.missing(), wait.why(gave_up));
+            warn!(joined = n, expect = self.expect, "join timeout: {why}");
             self.irreproducible(format!("{n} of {} robots joined", self.expect));
+            short = Some(why);
         }
-        if self.ccl.as_ref().is_some_and(|l| !l.alive) && !self.shutdown.is_triggered() {
+        if ccl_missing(self) && !self.shutdown.is_triggered() {
             self.irreproducible("the CCL was not there at the first tick".into());
         }
+        short
     }
 
-    /// Which of the expected robots have no body, for the join-timeout message.
+    /// Which of the expected robots have no body: `672 of 1000 robots joined; missing
+    /// ids 672-689, 701, 713-999 (328 in all)`.
     pub(crate) fn missing(&self) -> String {
         let have: BTreeSet<u32> = self.sim.robot_ids().into_iter().collect();
         let missing: Vec<u32> = (0..self.expect).filter(|id| !have.contains(id)).collect();
-        let mut list: Vec<String> = missing.iter().take(20).map(u32::to_string).collect();
-        if missing.len() > list.len() {
-            list.push(format!("… ({} in all)", missing.len()));
-        }
         format!(
-            "{} of {} robots joined within join_timeout_s = {} s; missing ids {}",
+            "{} of {} robots joined; missing ids {} ({} in all)",
             have.len(),
             self.expect,
-            self.scenario.join_timeout_s,
-            list.join(", ")
+            id_ranges(&missing, MAX_RANGES),
+            missing.len()
         )
     }
 }
+
+/// Ranges of missing ids a message lists at most (the count says how many in all).
+pub(crate) const MAX_RANGES: usize = 20;
 
 /// The run directory's file saying how many robots have joined while the world waits for
 /// them: `{"joined": n, "expect": m}`, replaced whole (written aside to `join.json.part`,

@@ -16,8 +16,9 @@
 //! - the rmw_zenoh liveliness tokens of one node `fluidswarm_world` per namespace.
 //!
 //! A controller here is anything that publishes on a body's `cmd_vel` (field-mode
-//! robot-nodes, or any ROS 2 node): the world waits for one per body (up to
-//! `join_timeout_s`) before its first tick, publishing the bodies' odometry and scans
+//! robot-nodes, or any ROS 2 node): the world waits for one per body (while they
+//! keep coming: `join_wait.rs`) before its first tick, publishing the bodies' odometry
+//! and scans
 //! meanwhile so that controllers can start. A body counts as controlled only on what the
 //! run's ACL vouches for ([`vouched`]): a cmd_vel publisher token declared in the body's
 //! own namespace (only the body's robot may declare tokens there), or a first valid
@@ -60,6 +61,8 @@ use zenoh::qos::Reliability as ZenohReliability;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Session;
 
+use crate::join_wait::{id_ranges, JoinWait};
+use crate::membership::MAX_RANGES;
 use crate::world::World;
 use crate::{zerr, WATCHDOG};
 
@@ -774,11 +777,12 @@ impl<'s> World<'s> {
     }
 
     /// Before the first tick: publish the bodies' topics every Δt until every body has a
-    /// controller in the ROS graph, or the join timeout passes.
+    /// controller in the ROS graph, for as long as controllers keep coming
+    /// ([`JoinWait`]).
     pub(crate) async fn join_ros2(&mut self) {
         let period = Duration::from_secs_f64(self.scenario.dt);
-        let deadline = tokio::time::Instant::now()
-            + Duration::from_secs_f64(self.scenario.join_timeout_s.max(0.0));
+        let began = tokio::time::Instant::now();
+        let mut wait = JoinWait::of(&self.scenario);
         info!("waiting for robots: a cmd_vel publisher on every body");
         loop {
             let missing = self
@@ -790,12 +794,14 @@ impl<'s> World<'s> {
                 info!("every body has a controller: starting");
                 return;
             }
-            if tokio::time::Instant::now() >= deadline {
+            let bodies = self.sim.robot_count();
+            wait.note(bodies.saturating_sub(missing.len()), began.elapsed());
+            if let Some(g) = wait.gave_up(began.elapsed()) {
                 warn!(
-                    missing = ?missing,
-                    "join timeout: {} of {} bodies have no controller; starting without",
+                    "join timeout: {} of {bodies} bodies have no controller (ids {}): {}; starting without",
                     missing.len(),
-                    self.sim.robot_count()
+                    id_ranges(&missing, MAX_RANGES),
+                    wait.why(Some(g)),
                 );
                 self.irreproducible(format!("{} bodies had no controller", missing.len()));
                 break;

@@ -262,17 +262,18 @@ impl<'s> World<'s> {
     }
 
     pub(crate) async fn run(mut self, mut recorder: Recorder) -> anyhow::Result<Summary> {
-        if self.ros2.is_some() {
+        let short = if self.ros2.is_some() {
             self.join_ros2().await;
+            None
         } else {
-            self.join(Some(recorder.dir())).await;
-        }
+            self.join(Some(recorder.dir())).await
+        };
         let robots_start = self.sim.robot_ids().len() as u32;
         // A lockstep run is a reproducible experiment of `expect` robots: one that did
         // not come (its session refused, its process dead) fails the run rather than
         // shrinking it. A resume, or real time, goes on and admits late robots.
         if self.strict_join && robots_start < self.expect && !self.shutdown.is_triggered() {
-            let why = self.missing();
+            let why = short.unwrap_or_else(|| self.missing());
             self.end(&format!("join failed: {why}")).await;
             bail!("{why}");
         }

@@ -28,7 +28,8 @@
 //! clock = "lockstep"                      # or "realtime"
 //! metrics_every = 0.5                     # s
 //! lockstep_timeout_ms = 2000
-//! join_timeout_s = 30.0
+//! join_timeout_s = 30.0                  # s without a new robot joining: give up
+//! join_cap_s = 600.0                     # s of waiting for robots at most
 //!
 //! [world]
 //! bounds = [0.0, 0.0, 50.0, 20.0]         # xmin, ymin, xmax, ymax (m), each within ±1e6
@@ -154,6 +155,15 @@ fn default_join_timeout_s() -> f64 {
     30.0
 }
 
+/// The longest `join_timeout_s` and `join_cap_s` [s]: an hour, the longest a robot keeps
+/// trying to reach its hub (`fluidswarm_bus::MAX_START_BUDGET_S`); a start slower than
+/// that has a configuration problem, not a slow machine.
+pub const MAX_JOIN_S: f64 = 3600.0;
+
+/// `join_cap_s` when the file gives none: the larger of this and `join_timeout_s` (so a
+/// scenario written when `join_timeout_s` was the whole wait waits at least as long).
+pub const DEFAULT_JOIN_CAP_S: f64 = 600.0;
+
 /// Ids beyond the scenario's robots and deployment budget a run still accepts
 /// ([`Scenario::id_bound`]).
 pub const ID_MARGIN: u32 = 64;
@@ -190,10 +200,17 @@ pub struct Scenario {
     /// marked failed. 1..=3 600 000. Default 2000.
     #[serde(default = "default_lockstep_timeout_ms")]
     pub lockstep_timeout_ms: u64,
-    /// How long world-sim waits for `robots.count` robots to join before starting,
-    /// seconds. > 0, finite. Default 30.
+    /// Before the first tick world-sim waits for `robots.count` robots while they keep
+    /// joining, and gives up when none joined for this long, seconds. In (0, 3600].
+    /// Default 30.
     #[serde(default = "default_join_timeout_s")]
     pub join_timeout_s: f64,
+    /// The longest world-sim waits for its robots however steadily they join, seconds
+    /// (a trickle of one every `join_timeout_s` does not hold a run for ever). From
+    /// `join_timeout_s` to 3600. Default: the larger of 600 and `join_timeout_s`, filled
+    /// in on load ([`Scenario::join_cap_s`] reads it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub join_cap_s: Option<f64>,
     /// `[world]`: bounds, terrain, obstacles.
     #[serde(default)]
     pub world: WorldSpec,
@@ -242,6 +259,7 @@ struct FileView<'a> {
     metrics_every: f64,
     lockstep_timeout_ms: u64,
     join_timeout_s: f64,
+    join_cap_s: f64,
     world: &'a WorldSpec,
     robots: &'a RobotsSpec,
     fluid: toml::Table,
@@ -299,6 +317,13 @@ fn rect(key: &str, r: &[f64; 4]) -> Result<(), ScenarioError> {
 }
 
 impl Scenario {
+    /// The longest world-sim waits for its robots [s]: `join_cap_s`, or its default (the
+    /// larger of [`DEFAULT_JOIN_CAP_S`] and `join_timeout_s`).
+    pub fn join_cap_s(&self) -> f64 {
+        self.join_cap_s
+            .unwrap_or(self.join_timeout_s.max(DEFAULT_JOIN_CAP_S))
+    }
+
     /// Read, override, resolve and validate the scenario file at `path`. `overrides` are
     /// `KEY=VALUE` strings (see [`overrides`]); relative paths in the file are relative to
     /// its directory (made absolute).
@@ -395,6 +420,7 @@ impl Scenario {
 
         s.base_dir = base_dir.to_path_buf();
         s.fluid.dt = s.dt;
+        s.join_cap_s = Some(s.join_cap_s());
         if let Some(t) = &mut s.world.terrain {
             if !t.image.as_os_str().is_empty() {
                 t.image = base_dir.join(&t.image);
@@ -461,6 +487,26 @@ impl Scenario {
             ));
         }
         positive("join_timeout_s", self.join_timeout_s)?;
+        if self.join_timeout_s > MAX_JOIN_S {
+            return Err(ScenarioError::invalid(
+                "join_timeout_s",
+                format!(
+                    "must be <= {MAX_JOIN_S} s (the longest a robot keeps trying to reach its hub), got {}",
+                    self.join_timeout_s
+                ),
+            ));
+        }
+        let cap = self.join_cap_s();
+        finite("join_cap_s", cap)?;
+        if !(self.join_timeout_s..=MAX_JOIN_S).contains(&cap) {
+            return Err(ScenarioError::invalid(
+                "join_cap_s",
+                format!(
+                    "must be in [join_timeout_s, {MAX_JOIN_S}] = [{}, {MAX_JOIN_S}] s (the whole wait, at least one stall bound), got {cap}",
+                    self.join_timeout_s
+                ),
+            ));
+        }
 
         self.validate_world()?;
         self.validate_robots()?;
@@ -889,6 +935,7 @@ impl Scenario {
             metrics_every: self.metrics_every,
             lockstep_timeout_ms: self.lockstep_timeout_ms,
             join_timeout_s: self.join_timeout_s,
+            join_cap_s: self.join_cap_s(),
             world: &self.world,
             robots: &self.robots,
             fluid,

@@ -47,6 +47,7 @@ fn full_example_parses_every_section() {
     assert_eq!(s.metrics_every, 1.0);
     assert_eq!(s.lockstep_timeout_ms, 500);
     assert_eq!(s.join_timeout_s, 10.0);
+    assert_eq!(s.join_cap_s, Some(120.0));
     assert_eq!(s.base_dir, dir);
 
     let t = s.world.terrain.as_ref().unwrap();
@@ -124,6 +125,7 @@ fn defaults_are_filled() {
     assert_eq!(s.metrics_every, 0.5);
     assert_eq!(s.lockstep_timeout_ms, 2000);
     assert_eq!(s.join_timeout_s, 30.0);
+    assert_eq!(s.join_cap_s, Some(600.0), "filled in on load");
     assert_eq!(s.world.max_inclination_deg, 50.0);
     assert!(s.world.walls);
     assert!(s.world.obstacles.is_empty());
@@ -663,6 +665,10 @@ fn ranges_are_checked() {
         ("metrics_every=0", "metrics_every"),
         ("lockstep_timeout_ms=0", "lockstep_timeout_ms"),
         ("join_timeout_s=0", "join_timeout_s"),
+        ("join_timeout_s=3601", "join_timeout_s"),
+        ("join_cap_s=3601", "join_cap_s"),
+        ("join_cap_s=29", "join_cap_s"),
+        ("join_cap_s=nan", "join_cap_s"),
         ("world.max_inclination_deg=0", "world.max_inclination_deg"),
         ("world.max_inclination_deg=91", "world.max_inclination_deg"),
         ("world.bounds=[5, 0, 1, 20]", "world.bounds"),
@@ -826,4 +832,37 @@ fn bad_body_and_scan_values_are_refused_naming_key_and_range() {
         "sensing.max_range=1000",
     ])
     .is_ok());
+}
+
+#[test]
+fn the_join_wait_is_a_stall_bound_under_a_cap() {
+    // An old file's `join_timeout_s` (once the whole wait) still loads: the cap is at
+    // least as long, so no run that started before waits less now.
+    for (sets, stall, cap) in [
+        (&[][..], 30.0, 600.0),
+        (&["join_timeout_s=2"][..], 2.0, 600.0),
+        (&["join_timeout_s=900"][..], 900.0, 900.0),
+        (&["join_timeout_s=3600"][..], 3600.0, 3600.0),
+        (&["join_cap_s=30"][..], 30.0, 30.0),
+        (&["join_timeout_s=5", "join_cap_s=3600"][..], 5.0, 3600.0),
+    ] {
+        let s = minimal(sets).unwrap_or_else(|e| panic!("{sets:?}: {e}"));
+        assert_eq!((s.join_timeout_s, s.join_cap_s()), (stall, cap), "{sets:?}");
+        // The resolved file names the cap, and loads back to the same scenario.
+        let text = s.to_toml_string();
+        assert!(text.contains(&format!("join_cap_s = {cap:?}")), "{text}");
+        let back = Scenario::from_toml_str(&text, Path::new("/nonexistent"), "back", &[])
+            .expect("loads back");
+        assert_eq!(back, s);
+    }
+    // Refusals name the key and the range they missed.
+    let e = minimal(&["join_cap_s=10"]).expect_err("below the stall bound");
+    assert!(e.to_string().contains("[30, 3600]"), "{e}");
+    let e = minimal(&["join_timeout_s=7200"]).expect_err("beyond an hour");
+    assert!(
+        e.to_string().contains("join_timeout_s") && e.to_string().contains("3600"),
+        "{e}"
+    );
+    let e = minimal(&["join_timeout_s=900", "join_cap_s=600"]).expect_err("cap < stall");
+    assert_eq!(e.key(), Some("join_cap_s"), "{e}");
 }
