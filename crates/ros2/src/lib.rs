@@ -45,6 +45,9 @@ pub mod msg;
 pub mod peers;
 pub mod type_hash;
 
+#[cfg(test)]
+mod golden;
+
 pub use attachment::{Attachment, AttachmentFormat, ATTACHMENT_LEN};
 pub use cdr::{decode, encode, CDR_BE, CDR_LE, MAX_PAYLOAD_BYTES};
 pub use convert::{odometry_state, scan_obstacles, twist, PlanarState, Pose2};
