@@ -454,3 +454,53 @@ fn golden_tokens_carry_the_graph_and_its_qos() {
         assert_eq!(Some(info.type_hash), crate::type_hash(ty), "{name}");
     }
 }
+
+/// The capture with `edit` applied to every sample or token on `topic` (its key chunk).
+fn mutated(edit: impl Fn(&mut Value), topic: &str) -> Value {
+    let mut f = fixture();
+    for s in f["samples"].as_array_mut().expect("samples") {
+        if s["key"]
+            .as_str()
+            .is_some_and(|k| k.contains(&format!("/{topic}/")))
+        {
+            edit(s);
+        }
+    }
+    f
+}
+
+/// Flips the low bit of byte `i` of a hex string.
+fn flip(hex_str: &str, i: usize) -> String {
+    let mut b = hex(hex_str);
+    b[i] ^= 1;
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+#[test]
+fn a_capture_with_one_bit_changed_is_refused() {
+    let refused = |f: Value| {
+        std::panic::catch_unwind(|| check_messages(&f, AttachmentFormat::Positional)).is_err()
+    };
+    // Control: the capture as written passes.
+    assert!(!refused(fixture()));
+    // A value bit (cmd_vel's linear.x, its lowest mantissa byte after the header).
+    let value = mutated(
+        |s| s["payload"] = flip(s["payload"].as_str().unwrap_or_default(), 4).into(),
+        "cmd_vel",
+    );
+    assert!(refused(value), "a changed value passed");
+    // A gid bit of odom's attachment (its last byte).
+    let gid = mutated(
+        |s| s["attachment"] = flip(s["attachment"].as_str().unwrap_or_default(), 32).into(),
+        "odom",
+    );
+    assert!(refused(gid), "a changed gid passed");
+    // A digit of the scan publisher's QoS (depth 5 → 6): its token, hence its gid.
+    let mut qos = fixture();
+    for t in qos["tokens"].as_array_mut().expect("tokens") {
+        if let Some(s) = t.as_str().filter(|s| s.contains("%golden%scan/")) {
+            *t = s.replace("/2::,5:", "/2::,6:").into();
+        }
+    }
+    assert!(refused(qos), "a changed QoS passed");
+}
