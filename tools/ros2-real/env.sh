@@ -8,7 +8,8 @@
 # zenoh-c it links. With a ROS 2 installed from its Debian packages none of this is
 # needed: `source /opt/ros/<distro>/setup.bash` and `RMW_IMPLEMENTATION=rmw_zenoh_cpp`.
 #
-# The wheels need two things set by hand (docs/field.md, "Against a real rmw_zenoh_cpp"):
+# The wheels need two things set by hand (docs/field.md, "Trying it against the real
+# rmw_zenoh_cpp"):
 # - their librcl.so is linked straight to librmw_fastrtps_cpp.so (the set has no
 #   librmw_implementation.so), so a directory first on the library path names
 #   rmw_zenoh_cpp by that name;
