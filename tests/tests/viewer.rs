@@ -21,8 +21,12 @@
 //! `geometry_msgs/PointStamped` in frame `world`), and the route and version move; one
 //! offering an unknown subprotocol is refused.
 //!
-//! `tests/setup` installs the packages (`npm ci --prefix tests/node`); without node or
-//! them the test fails, saying so.
+//! A second test does a user's steps in a real browser: Foxglove Studio 1.48 (npm's
+//! `@foxglove/studio-base` bundle, tests/node/studio/) in headless Chromium, driven by
+//! playwright-core (tests/node/studio_app.mjs); see its own comment.
+//!
+//! `tests/setup` installs the packages (`npm ci --prefix tests/node`) and, as root,
+//! Debian's chromium; without node, them or Chromium the tests fail, saying so.
 
 use std::io::{Read, Write};
 use std::os::unix::fs::PermissionsExt;
@@ -689,4 +693,342 @@ fn a_fast_lockstep_run_sends_poses_at_most_twenty_times_a_second() {
     assert!(got.windows(2).all(|w| w[0].1.tick < w[1].1.tick));
     assert!(got.iter().all(|(_, m)| m.robots.len() == 4));
     assert!(!last.1.links.is_empty(), "no radio links in {:?}", last.1);
+}
+
+/// Debian's Chromium, which tests/node/studio_app.mjs drives.
+const CHROMIUM: &str = "/usr/bin/chromium";
+/// The value the browser test sets fluid.max_speed to [m/s]: not the scenario's.
+const BROWSER_MAX_SPEED: f64 = 2.5;
+
+/// The pixels of a screenshot that are the robots' blue (the scene's spheres, shaded):
+/// how many, and how many separate blobs they make.
+fn robot_pixels(png: &Path) -> (usize, usize) {
+    let img = image::open(png)
+        .unwrap_or_else(|e| panic!("{}: {e}", png.display()))
+        .to_rgb8();
+    let (w, h) = img.dimensions();
+    let blue = |x: u32, y: u32| {
+        let [r, g, b] = img.get_pixel(x, y).0.map(i32::from);
+        b > 110 && b > r + 60 && b > g + 30
+    };
+    let mut seen = vec![false; (w * h) as usize];
+    let (mut pixels, mut blobs) = (0, 0);
+    for start in 0..w * h {
+        let (sx, sy) = (start % w, start / w);
+        if seen[start as usize] || !blue(sx, sy) {
+            continue;
+        }
+        blobs += 1;
+        let mut stack = vec![(sx, sy)];
+        seen[start as usize] = true;
+        while let Some((x, y)) = stack.pop() {
+            pixels += 1;
+            for (nx, ny) in [
+                (x.wrapping_sub(1), y),
+                (x + 1, y),
+                (x, y.wrapping_sub(1)),
+                (x, y + 1),
+            ] {
+                if nx < w && ny < h && !seen[(ny * w + nx) as usize] && blue(nx, ny) {
+                    seen[(ny * w + nx) as usize] = true;
+                    stack.push((nx, ny));
+                }
+            }
+        }
+    }
+    (pixels, blobs)
+}
+
+/// tests/node/studio_app.mjs, and every Chromium process of its profile, gone when this
+/// is dropped (a failed assertion included).
+struct Browser {
+    child: std::process::Child,
+    profile: String,
+    lines: std::sync::mpsc::Receiver<String>,
+}
+
+impl Browser {
+    /// Its next JSON line, within `timeout`; a line with `error`, or none, fails the test.
+    fn step(&mut self, name: &str, timeout: Duration, log: &Path) -> Value {
+        let line = self.lines.recv_timeout(timeout).unwrap_or_else(|e| {
+            panic!(
+                "the browser's step {name}: no line within {timeout:?} ({e}): {}",
+                std::fs::read_to_string(log).unwrap_or_default()
+            )
+        });
+        let v: Value = serde_json::from_str(&line).unwrap_or(Value::Null);
+        assert_eq!(v["step"], name, "the browser said: {line}");
+        v
+    }
+
+    /// Tells it to go on to the next step.
+    fn next(&mut self) {
+        let stdin = self.child.stdin.as_mut().expect("its stdin");
+        writeln!(stdin, "next").expect("the browser's driver is gone");
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        // A Chromium of our profile left behind: each by its pid.
+        for pid in pids_with(&self.profile) {
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        }
+    }
+}
+
+/// Foxglove Studio 1.48, a real Foxglove app (npm's @foxglove/studio-base bundle, hosted
+/// by tests/node/studio/index.html and served from loopback), in headless Chromium
+/// (Debian's), driven by playwright-core (tests/node/studio_app.mjs) against a realtime
+/// `swarm-launch run --view --commands --allow-origin http://127.0.0.1:PORT`. What a user
+/// sees, each with its control: with a wrong token the app lists no topics, its Problems
+/// tab shows our refusal, and its 3D panel has none of the robots' blue; with the URL's
+/// token, /swarm/robots receives and the 3D panel shows the robots; a value set in the
+/// Parameters panel becomes the CCL's (its version moves); two clicks with the 3D
+/// panel's Publish tool, in opposite quarters of the panel, become the CCL's route, each
+/// on its side of the world's centre. A screenshot of each step is kept in the test's
+/// scratch directory (the app's data-source address, which holds the token, masked).
+#[test]
+fn foxglove_studio_in_chromium_shows_the_swarm_and_sets_a_parameter_and_a_waypoint() {
+    require_tool(
+        Path::new(CHROMIUM).is_file(),
+        "Chromium (/usr/bin/chromium)",
+        "apt-get install chromium (as root)",
+    );
+    require_tool(
+        node_ready()
+            && workspace()
+                .join("tests/node/node_modules/@foxglove/studio-base/assets/index.js")
+                .is_file()
+            && workspace()
+                .join("tests/node/node_modules/playwright-core")
+                .is_dir(),
+        "node or tests/node's packages (@foxglove/studio-base, playwright-core)",
+        "npm ci --prefix tests/node (node from Debian's nodejs)",
+    );
+    let _serial = serial();
+    let dir = scratch("viewer-browser");
+    let out = dir.join("run");
+    let shots = dir.join("shots");
+    let run = format!("browser{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let view_port = free_port();
+    let app_port = free_port();
+    let origin = format!("http://127.0.0.1:{app_port}");
+    let args = launch_args(
+        &corridor(),
+        &out,
+        &[
+            "--no-report",
+            "--listen",
+            &endpoint,
+            "--run",
+            &run,
+            "--view",
+            "--commands",
+            "--view-port",
+            &view_port.to_string(),
+            "--allow-origin",
+            &origin,
+        ],
+        &["clock=\"realtime\"", "robots.count=6", "duration=300"],
+    );
+    let mut procs = Procs::default();
+    procs.spawn(
+        "swarm-launch",
+        &bin("swarm-launch"),
+        &args,
+        &dir.join("launch.log"),
+    );
+    let metrics = out.join("metrics.csv");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while sim_time(&metrics) < 1.0 || !listening(view_port) || !out.join("view.url").is_file() {
+        assert!(
+            Instant::now() < deadline,
+            "the run or its view never got under way: {}",
+            std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let console = out.join("access/console.json5");
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("view-layout.json")).expect("view-layout.json"),
+    )
+    .expect("a layout");
+    // The world's centre, where the layout's top-down camera looks.
+    let centre = &layout["configById"]["3D!swarm"]["cameraState"]["targetOffset"];
+    let (cx, cy) = (
+        centre[0].as_f64().expect("camera x"),
+        centre[1].as_f64().expect("camera y"),
+    );
+
+    // The app and its browser; the URL goes from view.url to it, not through us.
+    let script = workspace().join("tests/node/studio_app.mjs");
+    let driver_log = dir.join("studio_app.log");
+    let mut child = Command::new("node")
+        .arg(&script)
+        .arg(&out)
+        .arg(&shots)
+        .arg(app_port.to_string())
+        .arg(BROWSER_MAX_SPEED.to_string())
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::fs::File::create(&driver_log).expect("driver log"))
+        .spawn()
+        .expect("node tests/node/studio_app.mjs");
+    let stdout = child.stdout.take().expect("its stdout");
+    let (tx, lines) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let profile = shots.join("profile").display().to_string();
+    let mut browser = Browser {
+        child,
+        profile: profile.clone(),
+        lines,
+    };
+    let step = Duration::from_secs(120);
+    let robots_of = |v: &Value, key: &str| robot_pixels(Path::new(v[key].as_str().unwrap_or("")));
+
+    // The control: a wrong token. No topics, our refusal shown, no robots drawn.
+    let refused = browser.step("refused", step, &driver_log);
+    eprintln!("with a wrong token the app showed: {refused}");
+    eprintln!("screenshot: {}", refused["shot"].as_str().unwrap_or(""));
+    assert_eq!(refused["topics"], serde_json::json!([]), "{refused}");
+    // The sidebar's text with its Problems tab open.
+    let said = |v: &Value, text: &str| v["problems"].as_str().is_some_and(|p| p.contains(text));
+    assert!(said(&refused, "wrong token"), "our refusal: {refused}");
+    let (dark_pixels, _) = robots_of(&refused, "panel");
+    browser.next();
+
+    // The URL's token: connected, the robots arriving and drawn.
+    let connected = browser.step("connected", step, &driver_log);
+    eprintln!("with the URL the app showed: {connected}");
+    eprintln!("screenshot: {}", connected["shot"].as_str().unwrap_or(""));
+    for topic in [
+        "/swarm/robots",
+        "/swarm/links",
+        "/world/obstacles",
+        "/metrics",
+    ] {
+        assert!(
+            connected["topics"]
+                .as_array()
+                .is_some_and(|t| t.iter().any(|x| x == topic)),
+            "{topic} not listed: {connected}"
+        );
+    }
+    let rate: f64 = connected["robots_rate"]
+        .as_str()
+        .and_then(|r| r.strip_suffix(" Hz")?.parse().ok())
+        .unwrap_or(0.0);
+    assert!(rate >= 5.0, "/swarm/robots at {rate} Hz: {connected}");
+    assert!(!said(&connected, "Connection failed"), "{connected}");
+    assert!(!said(&connected, "wrong token"), "{connected}");
+    let (pixels, blobs) = robots_of(&connected, "panel");
+    eprintln!(
+        "robots' blue in the 3D panel: {pixels} px in {blobs} blobs (wrong token: {dark_pixels} px)"
+    );
+    assert!(
+        dark_pixels < 20,
+        "blue without a connection: {dark_pixels} px"
+    );
+    assert!(pixels >= 6 * 40, "the robots are not drawn: {pixels} px");
+    assert!((3..=6).contains(&blobs), "{blobs} blobs for 6 robots");
+
+    // The Parameters panel: the CCL's value and version before, then after.
+    let before = ccl_status(&run, &endpoint, &console);
+    let version = before["version"].as_u64().expect("the CCL's version");
+    assert_ne!(
+        before["global"]["max_speed"].as_f64(),
+        Some(BROWSER_MAX_SPEED),
+        "{before}"
+    );
+    assert!(
+        before["guidance"]["waypoints"].is_null(),
+        "no route yet: {before}"
+    );
+    browser.next();
+    let parameter = browser.step("parameter", step, &driver_log);
+    eprintln!("screenshot: {}", parameter["shot"].as_str().unwrap_or(""));
+    let until = |what: &str, ok: &dyn Fn(&Value) -> bool| {
+        let deadline = Instant::now() + Duration::from_secs(15);
+        loop {
+            let s = ccl_status(&run, &endpoint, &console);
+            if ok(&s) {
+                return s;
+            }
+            assert!(Instant::now() < deadline, "{what} within 15 s: {s}");
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    };
+    let set = until("max_speed set from the panel", &|s| {
+        s["global"]["max_speed"].as_f64() == Some(BROWSER_MAX_SPEED)
+    });
+    let version_set = set["version"].as_u64().unwrap_or(0);
+    assert!(version_set > version, "the version moved: {set}");
+
+    // The 3D panel's Publish tool: up-right of the centre, then down-left.
+    let route = |s: &Value| -> Option<(f64, f64)> {
+        let w = s["guidance"]["waypoints"].as_array()?.last()?.clone();
+        Some((w[0].as_f64()?, w[1].as_f64()?))
+    };
+    let mut last_version = version_set;
+    for (name, up_right) in [("click1", true), ("click2", false)] {
+        browser.next();
+        let click = browser.step(name, step, &driver_log);
+        eprintln!("screenshot: {}", click["shot"].as_str().unwrap_or(""));
+        let moved = until(&format!("the route from {name}"), &|s| {
+            s["version"].as_u64() > Some(last_version) && route(s).is_some()
+        });
+        let (x, y) = route(&moved).expect("a route");
+        eprintln!(
+            "{name} at {} of the panel: the route is ({x:.2}, {y:.2})",
+            click["at"]
+        );
+        // The corridor's bounds start at the origin: the world is [0, 2 cx] × [0, 2 cy].
+        assert!(
+            (0.0..=2.0 * cx).contains(&x) && (0.0..=2.0 * cy).contains(&y),
+            "outside the world: {moved}"
+        );
+        assert_eq!(
+            x > cx && y > cy,
+            up_right,
+            "{name}: ({x}, {y}) vs centre ({cx}, {cy})"
+        );
+        assert_eq!(
+            x < cx && y < cy,
+            !up_right,
+            "{name}: ({x}, {y}) vs centre ({cx}, {cy})"
+        );
+        last_version = moved["version"].as_u64().unwrap_or(0);
+    }
+    browser.next();
+    browser.step("done", step, &driver_log);
+    let status = browser.child.wait().expect("the driver's end");
+    assert!(
+        status.success(),
+        "{}",
+        std::fs::read_to_string(&driver_log).unwrap_or_default()
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !pids_with(&profile).is_empty() {
+        assert!(
+            Instant::now() < deadline,
+            "Chromium outlived its driver: {:?}",
+            pids_with(&profile)
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    eprintln!("screenshots: {}", shots.display());
 }
