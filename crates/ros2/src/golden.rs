@@ -183,10 +183,9 @@ fn token_strings(f: &Value) -> Vec<&str> {
     all
 }
 
-/// The capture's tokens, parsed. A current rmw_zenoh's must be built again to the same
-/// string; an old one's QoS chunks spell out what its other defaults leave empty.
-fn tokens(f: &Value) -> Vec<Entity> {
-    let current = f["tokens"] == fixture()["tokens"];
+/// The capture's tokens, parsed. A `current` rmw_zenoh's must be built again to the
+/// same string; an old one's QoS chunks spell out what its other defaults leave empty.
+fn tokens(f: &Value, current: bool) -> Vec<Entity> {
     token_strings(f)
         .into_iter()
         .map(|t| {
@@ -330,7 +329,7 @@ fn padding_is_the_only_difference_allowed() {
 /// Every topic of capture `f`, its attachments of `form`.
 fn check_messages(f: &Value, form: AttachmentFormat) {
     let ns = f["namespace"].as_str().expect("namespace");
-    let t = tokens(f);
+    let t = tokens(f, form == AttachmentFormat::Positional);
     let topic = |name: &str| format!("{ns}/{name}");
     check_topic(f, &t, &topic("odom"), &odom(), form);
     check_topic(f, &t, &topic("scan"), &scan(), form);
@@ -370,7 +369,7 @@ fn golden_tokens_carry_the_graph_and_its_qos() {
     let f = fixture();
     let ns = f["namespace"].as_str().expect("namespace");
     let node = f["node"].as_str().expect("node");
-    let t = tokens(&f);
+    let t = tokens(&f, true);
     // capture.py's six publishers and two subscriptions in its namespace; besides them
     // rcl's own /rosout and /parameter_events publishers and the type description
     // service every node serves.
