@@ -211,6 +211,61 @@ fn heading_to(poses: &Path, target: [f64; 2]) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// `swarm-launch run SCENARIO --view --commands --allow-origin ORIGIN` in real time with
+/// 6 robots for `duration` s into `dir/run`, logging to `dir/launch.log`; returns once
+/// the run has ticked 1 s, its view listens on `view_port` and `view.url` is written
+/// whole (at most 60 s).
+fn start_view_run(
+    dir: &Path,
+    scenario: &Path,
+    run: &str,
+    endpoint: &str,
+    view_port: u16,
+    origin: &str,
+    duration: u32,
+) -> Procs {
+    let out = dir.join("run");
+    let duration = format!("duration={duration}");
+    let args = launch_args(
+        scenario,
+        &out,
+        &[
+            "--no-report",
+            "--listen",
+            endpoint,
+            "--run",
+            run,
+            "--view",
+            "--commands",
+            "--view-port",
+            &view_port.to_string(),
+            "--allow-origin",
+            origin,
+        ],
+        &["clock=\"realtime\"", "robots.count=6", &duration],
+    );
+    let mut procs = Procs::default();
+    procs.spawn(
+        "swarm-launch",
+        &bin("swarm-launch"),
+        &args,
+        &dir.join("launch.log"),
+    );
+    let metrics = out.join("metrics.csv");
+    let url_written =
+        || std::fs::read_to_string(out.join("view.url")).is_ok_and(|u| u.ends_with('\n'));
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while sim_time(&metrics) < 1.0 || !listening(view_port) || !url_written() {
+        assert!(
+            Instant::now() < deadline,
+            "the run or its view never got under way: {}",
+            std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    procs
+}
+
 #[test]
 fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
     require_tool(
@@ -237,47 +292,10 @@ fn a_foxglove_client_sees_the_swarm_and_its_clicks_steer_it_through_the_ccl() {
         ),
     )
     .expect("scenario");
-    let args = launch_args(
-        &scenario,
-        &out,
-        &[
-            "--no-report",
-            "--listen",
-            &endpoint,
-            "--run",
-            &run,
-            "--view",
-            "--commands",
-            "--view-port",
-            &view_port.to_string(),
-            "--allow-origin",
-            SELF_HOSTED,
-        ],
-        &["clock=\"realtime\"", "robots.count=6", "duration=22"],
-    );
-    let mut procs = Procs::default();
-    procs.spawn(
-        "swarm-launch",
-        &bin("swarm-launch"),
-        &args,
-        &dir.join("launch.log"),
-    );
+    let mut procs = start_view_run(&dir, &scenario, &run, &endpoint, view_port, SELF_HOSTED, 22);
     let metrics = out.join("metrics.csv");
     let url_file = out.join("view.url");
-    let url_of = || {
-        std::fs::read_to_string(&url_file)
-            .ok()
-            .filter(|u| u.ends_with('\n'))
-    };
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while sim_time(&metrics) < 1.0 || !listening(view_port) || url_of().is_none() {
-        assert!(
-            Instant::now() < deadline,
-            "the run or its view never got under way: {}",
-            std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let url_of = || std::fs::read_to_string(&url_file).ok();
     let url = url_of().unwrap_or_default().trim().to_string();
     let prefix = format!("ws://127.0.0.1:{view_port}/?token=");
     let token = url.strip_prefix(&prefix).unwrap_or_default().to_string();
@@ -817,41 +835,7 @@ fn foxglove_studio_in_chromium_shows_the_swarm_and_sets_a_parameter_and_a_waypoi
     let view_port = free_port();
     let app_port = free_port();
     let origin = format!("http://127.0.0.1:{app_port}");
-    let args = launch_args(
-        &corridor(),
-        &out,
-        &[
-            "--no-report",
-            "--listen",
-            &endpoint,
-            "--run",
-            &run,
-            "--view",
-            "--commands",
-            "--view-port",
-            &view_port.to_string(),
-            "--allow-origin",
-            &origin,
-        ],
-        &["clock=\"realtime\"", "robots.count=6", "duration=300"],
-    );
-    let mut procs = Procs::default();
-    procs.spawn(
-        "swarm-launch",
-        &bin("swarm-launch"),
-        &args,
-        &dir.join("launch.log"),
-    );
-    let metrics = out.join("metrics.csv");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while sim_time(&metrics) < 1.0 || !listening(view_port) || !out.join("view.url").is_file() {
-        assert!(
-            Instant::now() < deadline,
-            "the run or its view never got under way: {}",
-            std::fs::read_to_string(dir.join("launch.log")).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let _procs = start_view_run(&dir, &corridor(), &run, &endpoint, view_port, &origin, 300);
     let console = out.join("access/console.json5");
     let layout: Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("view-layout.json")).expect("view-layout.json"),
