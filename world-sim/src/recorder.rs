@@ -1,5 +1,5 @@
-//! The run directory: `metrics.csv`, `poses.csv`, `headings.csv` (unicycle bodies
-//! only), `events.csv`, `gaps.csv`, `summary.json` and the resolved scenario. Shared by the bus run and the in-process
+//! The run directory: `metrics.csv`, `poses.csv`, `heard.csv`, `headings.csv` (unicycle
+//! bodies only), `events.csv`, `gaps.csv`, `summary.json` and the resolved scenario. Shared by the bus run and the in-process
 //! oracle, so both write the same bytes for the same world.
 //!
 //! Every CSV is flushed after each tick's rows, so a world-sim that is killed loses at
@@ -130,6 +130,15 @@ fn headings_table(dt: f64) -> cut::Table<'static> {
     }
 }
 
+/// `heard.csv`, with every metrics sample: for each robot, how many robots received its
+/// broadcast in the frames of the tick just run (the radio's answer to "who hears whom",
+/// where the metrics' radio graph is geometry).
+const HEARD: cut::Table<'static> = cut::Table {
+    header: "t,tick,id,heard_by",
+    tick: cut::TickAt::Column(1),
+    numeric: true,
+};
+
 const METRICS: cut::Table<'static> = cut::Table {
     header: METRICS_CSV_HEADER,
     tick: cut::TickAt::Column(1),
@@ -200,6 +209,9 @@ pub struct Recorder {
     dir: PathBuf,
     metrics: BufWriter<File>,
     poses: BufWriter<File>,
+    heard: BufWriter<File>,
+    /// Receivers per sender of the frames last recorded ([`Recorder::record_links`]).
+    heard_by: BTreeMap<u32, u32>,
     /// `events.csv`, created with the first event (or taken up by a resume).
     events: Option<BufWriter<File>>,
     /// `headings.csv`, created with the first tick that has a unicycle body (or taken up
@@ -240,11 +252,15 @@ impl Recorder {
         writeln!(metrics, "{METRICS_CSV_HEADER}")?;
         let mut poses = create(&dir.join("poses.csv"))?;
         writeln!(poses, "{POSES_HEADER}")?;
+        let mut heard = create(&dir.join("heard.csv"))?;
+        writeln!(heard, "{}", HEARD.header)?;
         let every = (scenario.metrics_every / scenario.dt).round().max(1.0) as u64;
         Ok(Recorder {
             dir: dir.to_path_buf(),
             metrics,
             poses,
+            heard,
+            heard_by: BTreeMap::new(),
             events: None,
             headings: None,
             metrics_every_ticks: every,
@@ -286,6 +302,15 @@ impl Recorder {
             .with_context(|| format!("writing {}", gaps_path.display()))?;
         let poses = cut::cut_in_place(&poses_path, &poses_table(dt), tick)?;
         let metrics = cut::cut_in_place(&dir.join("metrics.csv"), &METRICS, tick)?;
+        // A run directory from before heard.csv gets one from the resume on.
+        let heard_path = dir.join("heard.csv");
+        let heard = if heard_path.is_file() {
+            cut::cut_in_place(&heard_path, &HEARD, tick)?
+        } else {
+            let mut f = private::create(&heard_path)?;
+            writeln!(f, "{}", HEARD.header)?;
+            f
+        };
         let events_path = dir.join("events.csv");
         let events = if events_path.is_file() {
             Some(cut::cut_in_place(&events_path, &EVENTS, tick)?)
@@ -309,6 +334,8 @@ impl Recorder {
             dir: dir.to_path_buf(),
             metrics: BufWriter::new(metrics),
             poses: BufWriter::new(poses),
+            heard: BufWriter::new(heard),
+            heard_by: BTreeMap::new(),
             events: events.map(BufWriter::new),
             headings: headings.map(BufWriter::new),
             metrics_every_ticks: every,
@@ -353,6 +380,10 @@ impl Recorder {
     /// The radio links the frames of the tick about to run deliver, (receiver, sender)
     /// ([`from_sim::heard`]).
     pub fn record_links(&mut self, sim: &Sim, heard: &[(u32, u32)]) -> anyhow::Result<()> {
+        self.heard_by.clear();
+        for (_, sender) in heard {
+            *self.heard_by.entry(*sender).or_default() += 1;
+        }
         if let Some(rec) = self.mcap(sim)? {
             rec.links(sim.time(), heard.to_vec());
         }
@@ -431,6 +462,11 @@ impl Recorder {
         let sample = if sim.tick().is_multiple_of(self.metrics_every_ticks) {
             let m = sim.metrics();
             writeln!(self.metrics, "{}", m.csv_row())?;
+            for (id, _, _) in &poses {
+                let n = self.heard_by.get(id).copied().unwrap_or(0);
+                writeln!(self.heard, "{t},{},{id},{n}", sim.tick())?;
+            }
+            self.heard.flush()?;
             // Flushed per sample so progress readers (swarm-launch, tests) see it live.
             self.metrics.flush()?;
             Some(m)
