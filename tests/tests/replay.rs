@@ -252,3 +252,72 @@ fn unicycle_bodies_on_the_bus_equal_the_oracle_headings_and_all() {
         "the unicycle changed nothing"
     );
 }
+
+/// The ids named under `action` in a run's events.csv, in order.
+fn event_ids(dir: &Path, action: &str) -> Vec<u32> {
+    let Ok(text) = std::fs::read_to_string(dir.join("events.csv")) else {
+        return Vec::new();
+    };
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c.get(2) == Some(&action)).then(|| c.get(3).copied().unwrap_or(""))
+        })
+        .flat_map(|ids| {
+            ids.split(';')
+                .filter_map(|s| s.parse().ok())
+                .collect::<Vec<u32>>()
+        })
+        .collect()
+}
+
+#[test]
+fn robots_leaving_through_an_exit_on_the_bus_equal_the_oracle() {
+    let _serial = serial();
+    let dir = scratch("replay-exit");
+    // Sim 2.1: 50 robots injected at the lower left, the exit at the upper right; the
+    // first ones reach it after about 18 s.
+    let scenario = workspace().join("launch/scenarios/sim2.1-navigation.toml");
+    let sets = ["duration=22"];
+    bus_run(&scenario, &dir.join("bus"), &sets);
+    run_oracle(&scenario, &dir.join("oracle"), &sets);
+    for f in ["poses.csv", "metrics.csv", "events.csv"] {
+        assert!(
+            same_file(&dir.join("bus").join(f), &dir.join("oracle").join(f)),
+            "with an exit the bus run and the oracle wrote different {f}"
+        );
+    }
+    let s = summary(&dir.join("bus"));
+    assert_eq!(s["reproducible"], true, "{s}");
+    let left = event_ids(&dir.join("bus"), "exit");
+    eprintln!("left through the exit by 22 s: {left:?}; {s}");
+    assert!(left.len() >= 2, "nobody left through the exit: {left:?}");
+    // A robot that left has no row after its exit tick, and the world ended without it.
+    let poses = Csv::read(&dir.join("bus/poses.csv"));
+    let (t, id) = (poses.col("t"), poses.col("id"));
+    let end = poses.rows.last().map(|r| r[t]).expect("rows");
+    for gone in &left {
+        assert!(
+            !poses
+                .rows
+                .iter()
+                .any(|r| r[id] as u32 == *gone && r[t] == end),
+            "robot {gone} left and is still there at {end}"
+        );
+    }
+    // The control: no exit, and every robot that came is still there at the end.
+    run_oracle(
+        &scenario,
+        &dir.join("closed"),
+        &["duration=22", "world.exits=[]"],
+    );
+    assert!(event_ids(&dir.join("closed"), "exit").is_empty());
+    let closed = summary(&dir.join("closed"));
+    let came = |s: &serde_json::Value| s["robots_end"].as_u64().unwrap_or(0);
+    assert_eq!(
+        came(&s) + left.len() as u64,
+        came(&closed),
+        "the bus run lost only the robots that left: {s} against {closed}"
+    );
+}

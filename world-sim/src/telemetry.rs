@@ -104,7 +104,8 @@ impl<'s> World<'s> {
     }
 
     /// Apply the scenario events due now: log them, record them, and tell the nodes of
-    /// destroyed robots to stop.
+    /// destroyed robots, and of robots that left through a `[[world.exits]]` region, to
+    /// stop.
     pub(crate) async fn events(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
         let outcomes = self.sim.apply_due_events();
         if outcomes.is_empty() {
@@ -125,7 +126,12 @@ impl<'s> World<'s> {
                 self.frame_pubs.remove(&id);
                 self.failed.remove(&id);
                 self.hellos.remove(&id);
-                let reason = format!("destroyed at t = {} s", self.sim.time());
+                let how = if o.action == "exit" {
+                    "left through an exit"
+                } else {
+                    "destroyed"
+                };
+                let reason = format!("{how} at t = {} s", self.sim.time());
                 if let Err(e) = self
                     .session
                     .put(self.keys.robot_stop(id), encode(&Stop::new(id, &reason)))

@@ -45,6 +45,9 @@
 //! center = [25.0, 10.0]
 //! radius = 2.0
 //!
+//! [[world.exits]]                         # optional: a body inside it leaves the world
+//! region = [45.8, 13.8, 50.0, 20.0]       # xmin, ymin, xmax, ymax (m), overlapping the bounds
+//!
 //! [robots]
 //! count = 50
 //! initial_velocity = [0.0, 0.0]
@@ -128,8 +131,9 @@ pub use events::EventSpec;
 pub use faults::{FaultSpec, Service};
 pub use overrides::Override;
 pub use spec::{
-    BodyModel, BodyOverride, ClockMode, GuidanceMode, GuidanceSpec, LossModel, ObstacleSpec,
-    Placement, RadioSpec, RobotsSpec, SensingSpec, SensorModel, TerrainSpec, Unicycle, WorldSpec,
+    BodyModel, BodyOverride, ClockMode, ExitSpec, GuidanceMode, GuidanceSpec, LossModel,
+    ObstacleSpec, Placement, RadioSpec, RobotsSpec, SensingSpec, SensorModel, TerrainSpec,
+    Unicycle, WorldSpec, MAX_EXITS,
 };
 
 /// Most robots one scenario may hold.
@@ -553,6 +557,14 @@ impl Scenario {
         self.ccl.validate(self.world.bounds, &|p| {
             self.world.obstacles.iter().position(|o| o.contains(p))
         })?;
+        for (i, e) in self.ccl.deployment.entrances.iter().enumerate() {
+            if let Some(k) = self.world.exits.iter().position(|x| x.contains(*e)) {
+                return Err(ScenarioError::invalid(
+                    format!("ccl.deployment.entrances[{i}]"),
+                    format!("{e:?} lies inside world.exits[{k}]: every node injected there would leave at once"),
+                ));
+            }
+        }
 
         faults::validate(&self.faults, self.robots.count)?;
 
@@ -684,6 +696,7 @@ impl Scenario {
                 }
             }
         }
+        spec::validate_exits(&w.exits, b)?;
         Ok(())
     }
 
@@ -759,6 +772,12 @@ impl Scenario {
                 return Err(ScenarioError::invalid(
                     "robots.placement",
                     format!("robot {i} would start at {p:?}, inside world.obstacles[{k}]"),
+                ));
+            }
+            if let Some(k) = self.world.exits.iter().position(|x| x.contains(*p)) {
+                return Err(ScenarioError::invalid(
+                    "robots.placement",
+                    format!("robot {i} would start at {p:?}, inside world.exits[{k}], and leave at once"),
                 ));
             }
             let bits = (p[0].to_bits(), p[1].to_bits());

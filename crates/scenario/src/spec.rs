@@ -47,6 +47,10 @@ pub struct WorldSpec {
     pub walls: bool,
     /// `[[world.obstacles]]`: obstacle shapes. Default none.
     pub obstacles: Vec<ObstacleSpec>,
+    /// `[[world.exits]]`: regions where robots leave the environment ([`ExitSpec`]).
+    /// Default none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub exits: Vec<ExitSpec>,
 }
 
 impl Default for WorldSpec {
@@ -57,8 +61,80 @@ impl Default for WorldSpec {
             max_inclination_deg: 50.0,
             walls: true,
             obstacles: Vec::new(),
+            exits: Vec::new(),
         }
     }
+}
+
+/// Most `[[world.exits]]` one scenario may hold.
+pub const MAX_EXITS: usize = 64;
+
+/// One `[[world.exits]]` entry: a region where robots leave the environment (thesis
+/// Fig. 42, "the regions where the robots enter and leave the environment"; §5.3.1, "the
+/// exit at the upper right edge"). A body inside it at the start of a tick leaves the
+/// world there: it is removed and its process told to stop, as a `destroy` event does,
+/// and `events.csv` names it under the action `exit`. An exit is no obstacle and is not
+/// sensed: robots flow into it as into open ground.
+///
+/// ```toml
+/// [[world.exits]]
+/// region = [45.8, 13.8, 50.0, 20.0]   # [xmin, ymin, xmax, ymax] m
+/// ```
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExitSpec {
+    /// `[xmin, ymin, xmax, ymax]` [m], closed; xmin < xmax and ymin < ymax, each within
+    /// ±1e6 m ([`fluidswarm_fdl::MAX_COORDINATE`]), and overlapping the world bounds with
+    /// a positive area (an exit no robot can reach is refused).
+    pub region: [f64; 4],
+}
+
+impl ExitSpec {
+    /// Whether `p` lies in the region (edges included).
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        let r = &self.region;
+        p[0] >= r[0] && p[0] <= r[2] && p[1] >= r[1] && p[1] <= r[3]
+    }
+}
+
+/// Check `[[world.exits]]` against the world's resolved `bounds`: at most [`MAX_EXITS`],
+/// each region a finite rectangle within ±[`fluidswarm_fdl::MAX_COORDINATE`] that overlaps
+/// the bounds with a positive area.
+pub(crate) fn validate_exits(exits: &[ExitSpec], bounds: [f64; 4]) -> Result<(), ScenarioError> {
+    if exits.len() > MAX_EXITS {
+        return Err(ScenarioError::invalid(
+            "world.exits",
+            format!("at most {MAX_EXITS} exits, got {}", exits.len()),
+        ));
+    }
+    let max = fluidswarm_fdl::MAX_COORDINATE;
+    for (i, e) in exits.iter().enumerate() {
+        let key = format!("world.exits[{i}].region");
+        let r = e.region;
+        if !(r.iter().all(|v| v.is_finite()) && r[0] < r[2] && r[1] < r[3]) {
+            return Err(ScenarioError::invalid(
+                key,
+                format!(
+                    "must be [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax, got {r:?}"
+                ),
+            ));
+        }
+        if !r.iter().all(|v| v.abs() <= max) {
+            return Err(ScenarioError::invalid(
+                key,
+                format!("must lie within ±{max} m on each axis (fluidswarm_fdl::MAX_COORDINATE), got {r:?}"),
+            ));
+        }
+        let overlap =
+            r[0].max(bounds[0]) < r[2].min(bounds[2]) && r[1].max(bounds[1]) < r[3].min(bounds[3]);
+        if !overlap {
+            return Err(ScenarioError::invalid(
+                key,
+                format!("{r:?} does not overlap world.bounds {bounds:?}: no robot could reach it"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// `[world.terrain]`: a gray-level height map (PNG or BMP).

@@ -866,3 +866,84 @@ fn the_join_wait_is_a_stall_bound_under_a_cap() {
     let e = minimal(&["join_timeout_s=900", "join_cap_s=600"]).expect_err("cap < stall");
     assert_eq!(e.key(), Some("join_cap_s"), "{e}");
 }
+
+#[test]
+fn exits_load_round_trip_and_are_refused_outside_their_range() {
+    // MINIMAL's world is [0, 0, 20, 20], its one robot starts at the default block centre.
+    let with = |region: &str| format!("{MINIMAL}[[world.exits]]\nregion = {region}\n");
+    let ok = |text: &str| {
+        Scenario::from_toml_str(text, Path::new("/nonexistent"), "t.toml", &[])
+            .unwrap_or_else(|e| panic!("{e}\n{text}"))
+    };
+    // Positive controls: a corner exit, one reaching past the bounds, one along an edge.
+    for region in [
+        "[18.0, 18.0, 20.0, 20.0]",
+        "[19.0, -5.0, 25.0, 25.0]",
+        "[0.0, 19.5, 20.0, 20.0]",
+    ] {
+        let s = ok(&with(region));
+        assert_eq!(s.world.exits.len(), 1, "{region}");
+        let back = ok(&s.to_toml_string());
+        assert_eq!(back, s, "round trip of {region}");
+    }
+    let s = ok(&with("[18.0, 18.0, 20.0, 20.0]"));
+    assert!(s.world.exits[0].contains([18.0, 20.0]), "edges are inside");
+    assert!(!s.world.exits[0].contains([17.99, 19.0]));
+    // No exit: nothing written, so every committed scenario's resolved file is unchanged.
+    assert!(!minimal(&[]).unwrap().to_toml_string().contains("exits"));
+
+    for (region, says) in [
+        ("[20.0, 18.0, 18.0, 20.0]", "xmin < xmax"),
+        ("[18.0, 18.0, 20.0, 18.0]", "ymin < ymax"),
+        ("[18.0, nan, 20.0, 20.0]", "xmin < xmax"),
+        ("[18.0, 18.0, inf, 20.0]", "xmin < xmax"),
+        ("[18.0, 18.0, 2e6, 20.0]", "MAX_COORDINATE"),
+        ("[21.0, 0.0, 30.0, 20.0]", "does not overlap"),
+        // Touching the edge is no area to enter.
+        ("[20.0, 0.0, 30.0, 20.0]", "does not overlap"),
+    ] {
+        let e = Scenario::from_toml_str(&with(region), Path::new("/nonexistent"), "t.toml", &[])
+            .expect_err(region);
+        assert_eq!(e.key(), Some("world.exits[0].region"), "{region}: {e}");
+        assert!(e.to_string().contains(says), "{region}: {e}");
+    }
+    let e = err_of(
+        &format!("{MINIMAL}[[world.exits]]\nregion = [18.0, 18.0, 20.0, 20.0]\nsize = 2\n"),
+        &[],
+    );
+    assert!(e.contains("size"), "a misspelt key: {e}");
+    let many: String = (0..=MAX_EXITS)
+        .map(|_| "[[world.exits]]\nregion = [18.0, 18.0, 20.0, 20.0]\n")
+        .collect();
+    let e = err_of(&format!("{MINIMAL}{many}"), &[]);
+    assert!(e.contains("at most 64 exits"), "{e}");
+    let ok_many: String = (0..MAX_EXITS)
+        .map(|_| "[[world.exits]]\nregion = [18.0, 18.0, 20.0, 20.0]\n")
+        .collect();
+    assert_eq!(
+        ok(&format!("{MINIMAL}{ok_many}")).world.exits.len(),
+        MAX_EXITS
+    );
+}
+
+#[test]
+fn a_robot_or_an_entrance_inside_an_exit_is_refused() {
+    let start = "duration = 10\n[world]\nbounds = [0, 0, 20, 20]\n\
+                 [robots]\ncount = 1\nplacement = { kind = \"list\", points = [[2.0, 2.0]] }\n";
+    let deploy = "[ccl.deployment]\nmode = \"adaptive\"\nentrances = [[5.0, 5.0]]\n";
+    let exit = |r: &str| format!("[[world.exits]]\nregion = {r}\n");
+    let load =
+        |text: String| Scenario::from_toml_str(&text, Path::new("/nonexistent"), "t.toml", &[]);
+    // Control: the exit away from both.
+    assert!(load(format!(
+        "{start}{}{deploy}",
+        exit("[15.0, 15.0, 20.0, 20.0]")
+    ))
+    .is_ok());
+    let e = load(format!("{start}{}{deploy}", exit("[1.0, 1.0, 3.0, 3.0]"))).unwrap_err();
+    assert_eq!(e.key(), Some("robots.placement"), "{e}");
+    assert!(e.to_string().contains("world.exits[0]"), "{e}");
+    let e = load(format!("{start}{}{deploy}", exit("[4.0, 4.0, 6.0, 6.0]"))).unwrap_err();
+    assert_eq!(e.key(), Some("ccl.deployment.entrances[0]"), "{e}");
+    assert!(e.to_string().contains("world.exits[0]"), "{e}");
+}

@@ -24,6 +24,14 @@
 //!    laser scan turned with it. Then each output's broadcast is handed to the radio, and
 //!    the tick becomes k + 1.
 //!
+//! ## Exits
+//!
+//! At the start of each tick ([`Sim::apply_due_events`]), after the scenario events due,
+//! every body inside a `[[world.exits]]` region leaves the world: its body is removed (as
+//! a `destroy` event removes one) and the outcome, action `exit`, names it, so world-sim
+//! stops its process and the oracle drops its brain. An exit is not an obstacle and is
+//! not sensed.
+//!
 //! ## The radio
 //!
 //! A broadcast is first checked against the set the world holds
@@ -155,6 +163,9 @@ pub struct Sim {
     max_inclination_deg: f64,
     /// Scenario events not applied yet, (tick, event) in the order they apply.
     pending: VecDeque<(u64, EventSpec)>,
+    /// `[[world.exits]]` regions `[xmin, ymin, xmax, ymax]`: a body inside one at the start
+    /// of a tick leaves the world ([`Sim::apply_due_events`]).
+    exits: Vec<[f64; 4]>,
     /// Which robots have unicycle bodies (`robots.model`, `[[robots.bodies]]`).
     robots: RobotsSpec,
     /// A unicycle's start heading [rad].
@@ -189,9 +200,11 @@ enum Sensor {
 pub struct EventOutcome {
     /// Tick at which it was applied.
     pub tick: u64,
-    /// Its `action`.
+    /// Its `action`, or `exit` for the robots that left through a `[[world.exits]]`
+    /// region.
     pub action: &'static str,
-    /// Robots destroyed by it, sorted (their processes must be stopped).
+    /// Robots destroyed by it (or that left through the exit), sorted: their processes
+    /// must be stopped.
     pub destroyed: Vec<u32>,
     /// Human-readable account for the log.
     pub detail: String,
@@ -431,6 +444,7 @@ impl Sim {
             first_refusals: Vec::new(),
             limited_commands: 0,
             fan: fan(scenario.sensing.rays),
+            exits: w.exits.iter().map(|e| e.region).collect(),
             pending: {
                 let mut ev: Vec<(u64, EventSpec)> = scenario
                     .events
@@ -454,10 +468,48 @@ impl Sim {
     }
 
     /// Apply the scenario events due at the current tick (those whose tick ≤ now), in
-    /// order. Call it at the start of a tick, before [`Sim::frames`]; world-sim and the
-    /// in-process oracle both do, so they stay identical.
+    /// order, then let the bodies inside a `[[world.exits]]` region leave the world (one
+    /// outcome per exit that someone left by, action `exit`, its robots in `destroyed`:
+    /// their processes must be stopped as a destroyed robot's are). Call it at the start
+    /// of a tick, before [`Sim::frames`]; world-sim and the in-process oracle both do, so
+    /// they stay identical.
     pub fn apply_due_events(&mut self) -> Vec<EventOutcome> {
-        self.apply_events_through(self.tick)
+        let mut out = self.apply_events_through(self.tick);
+        out.extend(self.leave_by_exits());
+        out
+    }
+
+    /// Remove the bodies inside an exit region (a body in two leaves by the first).
+    fn leave_by_exits(&mut self) -> Vec<EventOutcome> {
+        let mut out = Vec::new();
+        for k in 0..self.exits.len() {
+            let r = self.exits[k];
+            let left: Vec<u32> = self
+                .bodies
+                .iter()
+                .filter(|(_, b)| {
+                    let p = b.position;
+                    p[0] >= r[0] && p[0] <= r[2] && p[1] >= r[1] && p[1] <= r[3]
+                })
+                .map(|(&id, _)| id)
+                .collect();
+            if left.is_empty() {
+                continue;
+            }
+            for &id in &left {
+                self.remove_robot(id);
+            }
+            out.push(EventOutcome {
+                tick: self.tick,
+                action: "exit",
+                detail: format!(
+                    "{} robots left through exit {k} {r:?}: {left:?}",
+                    left.len()
+                ),
+                destroyed: left,
+            });
+        }
+        out
     }
 
     /// Continue at `tick` (a restarted world-sim): the events before it take effect, the

@@ -44,6 +44,49 @@ fn a_destroy_event_removes_the_robots_in_its_region_at_its_tick() {
 }
 
 #[test]
+fn a_body_in_an_exit_leaves_the_world_and_one_outside_stays() {
+    // The exit is the strip x ≥ 9. Both robots move +x at 4 m/s (0.2 m a tick): robot 0
+    // from x = 8.85 into the exit, robot 1 from x = 5 stays west of it.
+    let pts = [[8.85, 5.0], [5.0, 5.0]];
+    let exit = "[[world.exits]]\nregion = [9.0, 0.0, 10.0, 10.0]\n";
+    let run = |extra: &str| {
+        let mut sim = sim_with(&pts, extra);
+        lenient(&mut sim);
+        let mut said = Vec::new();
+        for _ in 0..3 {
+            said.extend(sim.apply_due_events());
+            let ids = sim.robot_ids();
+            let v: Vec<(u32, [f64; 2])> = ids.iter().map(|&id| (id, [4.0, 0.0])).collect();
+            step(&mut sim, &v);
+        }
+        said.extend(sim.apply_due_events());
+        (sim, said)
+    };
+    let (sim, said) = run(exit);
+    assert_eq!(said.len(), 1, "{said:?}");
+    assert_eq!(said[0].action, "exit");
+    // Robot 0 reached x = 9.05 in tick 0 and left at the start of tick 1.
+    assert_eq!(said[0].tick, 1);
+    assert_eq!(said[0].destroyed, vec![0]);
+    assert_eq!(sim.robot_ids(), vec![1]);
+    assert_eq!(sim.frames().len(), 1);
+    assert!(
+        (sim.poses()[0].1[0] - 5.6).abs() < 1e-9,
+        "{:?}",
+        sim.poses()
+    );
+    // Control: the same moves without the exit keep both bodies (robot 0 at x = 9.45).
+    let (sim, said) = run("");
+    assert!(said.is_empty(), "{said:?}");
+    assert_eq!(sim.robot_ids(), vec![0, 1]);
+    assert!(
+        (sim.poses()[0].1[0] - 9.45).abs() < 1e-9,
+        "{:?}",
+        sim.poses()
+    );
+}
+
+#[test]
 fn removing_and_adding_an_obstacle_changes_sensing_and_collisions() {
     // A disc right of robot 0; removed at t = 0, a wall added at t = 0.05.
     let extra = "[[world.obstacles]]\nshape = \"circle\"\ncenter = [5.6, 5.0]\nradius = 0.3\n\
