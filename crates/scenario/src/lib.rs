@@ -110,6 +110,7 @@
 //! Modules: [`spec`] (the schema types), [`overrides`] (`--set`), [`placement`] (initial
 //! positions), [`error`] ([`ScenarioError`]).
 
+pub mod calibration;
 pub mod ccl;
 pub mod error;
 pub mod events;
@@ -125,6 +126,7 @@ use fluidswarm_fdl::guidance::{check_force, check_point};
 use fluidswarm_fdl::{FluidParams, Guidance, ParamError, MAX_COORDINATE};
 use serde::{Deserialize, Serialize};
 
+pub use calibration::{Calibration, GridPoint};
 pub use ccl::{CclSpec, DeploymentMode, DeploymentSpec, InjectionRule, TimedChange};
 pub use error::ScenarioError;
 pub use events::EventSpec;
@@ -244,6 +246,10 @@ pub struct Scenario {
     /// timed changes, invariant deployment.
     #[serde(default)]
     pub ccl: CclSpec,
+    /// `[[calibration]]`: values the thesis leaves open, each chosen by `swarm-launch
+    /// calibrate` on one row of the experiments' catalog ([`calibration`]). Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub calibration: Vec<Calibration>,
     /// Directory of the scenario file, for relative paths. Not a file key.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -275,6 +281,8 @@ struct FileView<'a> {
     #[serde(skip_serializing_if = "<[FaultSpec]>::is_empty")]
     faults: &'a [FaultSpec],
     ccl: &'a CclSpec,
+    #[serde(skip_serializing_if = "<[Calibration]>::is_empty")]
+    calibration: &'a [Calibration],
 }
 
 fn finite(key: &str, v: f64) -> Result<(), ScenarioError> {
@@ -372,6 +380,8 @@ impl Scenario {
             .iter()
             .map(|s| Override::parse(s))
             .collect::<Result<Vec<_>, _>>()?;
+        // A calibration is checked against the file as written, before any `--set`.
+        let as_written = table.contains_key("calibration").then(|| table.clone());
         for ov in &overrides {
             overrides::apply(&mut table, ov)?;
         }
@@ -422,6 +432,10 @@ impl Scenario {
                 }
             })?;
 
+        if let Some(file) = &as_written {
+            calibration::check(&mut s.calibration, file, &overrides)
+                .map_err(|e| e.with_location(locate("calibration")))?;
+        }
         s.base_dir = base_dir.to_path_buf();
         s.fluid.dt = s.dt;
         s.join_cap_s = Some(s.join_cap_s());
@@ -964,6 +978,7 @@ impl Scenario {
             events: &self.events,
             faults: &self.faults,
             ccl: &self.ccl,
+            calibration: &self.calibration,
         };
         toml::to_string(&view)
             .unwrap_or_else(|e| format!("# cannot write this scenario as TOML: {e}\n"))
