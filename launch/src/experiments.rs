@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_experiments::{
-    catalog, rows, table, Experiment, Row, Run, Runs, Verdict, ANIMATION, END_SNAPSHOT,
+    calibration, catalog, table, Experiment, Row, Verdict, ANIMATION, END_SNAPSHOT,
 };
 
 use crate::batch::{Job, Seeds};
@@ -149,17 +149,7 @@ pub fn run(args: &ExperimentsArgs) -> anyhow::Result<Outcome> {
     }
     let mut results = Vec::new();
     for e in chosen {
-        let mut per_seed = Vec::new();
-        for &seed in &args.seeds.0 {
-            let mut runs = Runs::new();
-            for s in e.scenarios {
-                runs.insert(s.to_string(), Run::read(&args.dir(s, seed))?);
-            }
-            let checks =
-                (e.checks)(&runs).with_context(|| format!("experiment {} on seed {seed}", e.id))?;
-            per_seed.push((seed, checks));
-        }
-        let rows = rows(&per_seed).with_context(|| format!("experiment {}", e.id))?;
+        let rows = calibration::evaluate(&e, &args.seeds.0, |s, seed| args.dir(s, seed))?;
         results.push((e, rows));
     }
     let outcome = Outcome {
@@ -226,7 +216,10 @@ fn write_docs(args: &ExperimentsArgs, doc: &Path, outcome: &Outcome) -> anyhow::
     }
     let text =
         std::fs::read_to_string(doc).with_context(|| format!("reading {}", doc.display()))?;
-    let out = table::splice(&text, &table::render(&outcome.seeds, &outcome.results));
+    // The rows a calibration chose a value on are marked, and its section lists them.
+    let (marked, calibrated) = crate::calibrate::docs(&args.scenarios, &outcome.results)?;
+    let out = table::splice(&text, &table::render(&outcome.seeds, &marked));
+    let out = calibration::splice(&out, &calibrated);
     std::fs::write(doc, out).with_context(|| format!("writing {}", doc.display()))
 }
 

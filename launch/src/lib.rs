@@ -13,6 +13,9 @@
 //!   experiment and checks it ([`experiments`]).
 //! - `swarm-launch sweep SCENARIO --seeds 1-10 --grid KEY=V1,V2` runs one scenario over
 //!   seeds and a grid in-process, in parallel ([`sweep`], [`batch`]).
+//! - `swarm-launch calibrate SCENARIO --target ROW --grid KEY=V1,V2 [--write]` chooses a
+//!   value the thesis leaves open on one row of the catalog, the others held out
+//!   ([`calibrate`]).
 //! - Every bus run also starts `ccl-operator serve` (after world-sim listens, before the
 //!   robots): the CCL, its command API and adaptive deployment.
 //!
@@ -26,6 +29,7 @@ pub mod batch;
 pub mod bench;
 pub mod bench_inprocess;
 pub mod bench_start;
+pub mod calibrate;
 pub mod experiments;
 pub mod faults;
 pub mod host_agent;
@@ -122,6 +126,11 @@ pub enum Command {
     /// runs.csv of every run's final statistics and each metric's mean with its min–max
     /// band over time, one line per grid point.
     Sweep(sweep::SweepArgs),
+    /// Choose a value the thesis leaves open on ONE row of the experiments' catalog: run
+    /// the grid over seeds with the experiment's controls, pick the value whose target mean
+    /// lies nearest the band's centre, print every other row as held out, and with
+    /// --write record it in the scenario.
+    Calibrate(calibrate::CalibrateArgs),
     /// Measure how many robot processes this machine carries (docs/performance.md).
     Bench(bench::BenchArgs),
     /// A long realtime run under a seeded random fault schedule, with a report.

@@ -206,6 +206,21 @@ fn main() -> ExitCode {
             }
             Err(e) => fail(e),
         },
+        Command::Calibrate(args) => match swarm_launch::calibrate::run(&args) {
+            Ok(o) => {
+                print!("{}", swarm_launch::calibrate::table(&o));
+                if args.write {
+                    println!(
+                        "wrote {} = {} and its [[calibration]] into {}",
+                        o.key,
+                        o.values[o.chosen],
+                        args.scenario.display()
+                    );
+                }
+                ExitCode::SUCCESS
+            }
+            Err(e) => fail(e),
+        },
         Command::Bench(args) => match block_on(2, |s| swarm_launch::bench::run(args, s)) {
             Ok(_) => ExitCode::SUCCESS,
             Err(e) => fail(e),

@@ -121,7 +121,7 @@ pub fn combinations(axes: &[Axis]) -> Vec<Vec<(String, String)>> {
 }
 
 /// A grid point as a directory name (`fluid.gas_constant=0.5`, joined by `,`).
-fn point_name(point: &[(String, String)]) -> String {
+pub(crate) fn point_name(point: &[(String, String)]) -> String {
     if point.is_empty() {
         return "all".into();
     }

@@ -18,6 +18,7 @@
 //!
 //! This crate only reads run directories; running scenarios is the launcher's job.
 
+pub mod calibration;
 pub mod catalog;
 pub mod run;
 pub mod stats;
