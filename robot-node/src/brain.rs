@@ -5,11 +5,22 @@
 //! A unicycle body ([`Brain::with_body`]) is driven around the unchanged FDL: the FDL is
 //! told the velocity of the point ahead of the axle, ṗ of (U2), and the velocity it asks
 //! for is turned into the wheel command (v, ω) of (U3)–(U4) (`fluidswarm_drive`).
+//!
+//! A disc body works in configuration space: the robot knows its radius r, so it gives the
+//! FDL each obstacle point's clearance from its rim, max(range − r, 1 mm), where a point body
+//! gives the range from its centre. The boundary terms (43)–(46) then keep the disc, not
+//! its centre, off an obstacle, as they keep a point off an obstacle grown by r. Its
+//! sensor reaches R_s beyond the rim ([`Brain::obstacle_reach`]).
 
 use fluidswarm_drive::Unicycle;
-use fluidswarm_fdl::{Controller, Diagnostics, FluidParams, Guidance, ParamError};
+use fluidswarm_fdl::{Controller, Diagnostics, FluidParams, Guidance, ObstaclePoint, ParamError};
 use fluidswarm_protocol::{Broadcast, ParamSet, ParamStamp, RobotOutput, SensorFrame};
 use nalgebra::Vector2;
+
+/// The smallest clearance [m] a disc body gives the FDL for an obstacle point: one at or
+/// inside its rim is taken 1 mm off it, since a point at range 0 has no direction and the
+/// FDL could build no surface from it (k of (43) is then 6·10⁻⁴ at R_s = 0.8 m).
+const MIN_CLEARANCE: f64 = 1e-3;
 
 /// One robot's brain (Listing 1 for robot `id`).
 #[derive(Debug, Clone)]
@@ -53,6 +64,17 @@ impl Brain {
 
     pub fn id(&self) -> u32 {
         self.id
+    }
+
+    /// The radius of this robot's body [m]: a unicycle's disc, 0 for a point.
+    pub fn body_radius(&self) -> f64 {
+        self.body.map_or(0.0, |u| u.radius)
+    }
+
+    /// How far from its centre the robot takes obstacle points [m]: R_s beyond its rim,
+    /// R_s + r (a point: R_s). The world's sensor and a field robot's scan cut there.
+    pub fn obstacle_reach(&self) -> f64 {
+        self.controller.params().sensing_radius + self.body_radius()
     }
 
     /// The applied parameter set's version (0 until the CCL's first set).
@@ -115,11 +137,28 @@ impl Brain {
         let own = drive.map_or(frame.velocity, |(u, d)| {
             u.point_velocity(d.heading, d.wheels)
         });
+        // Configuration space: the clearance of each point from the disc's rim, at least
+        // MIN_CLEARANCE so that a point in contact keeps the bearing its surface needs.
+        let grown: Vec<ObstaclePoint>;
+        let obstacles = match drive.map(|(u, _)| u.radius).filter(|r| *r > 0.0) {
+            Some(r) => {
+                grown = frame
+                    .obstacles
+                    .iter()
+                    .map(|o| ObstaclePoint {
+                        range: (o.range - r).max(MIN_CLEARANCE),
+                        bearing: o.bearing,
+                    })
+                    .collect();
+                &grown[..]
+            }
+            None => &frame.obstacles[..],
+        };
         let out = self.controller.tick(
             Vector2::new(frame.position[0], frame.position[1]),
             Vector2::new(own[0], own[1]),
             &frame.neighbors,
-            &frame.obstacles,
+            obstacles,
         );
         self.last_diagnostics = out.diagnostics;
         let p = self.controller.params();
@@ -388,11 +427,15 @@ mod tests {
         );
         assert_eq!(w, body.command(0.0, out.velocity));
         assert!(w.v < 0.0 && w.omega > 0.0, "{w:?}");
-        // The same wall seen by a point brain: same FDL velocity (the start state is
-        // at rest either way), no wheels.
+        // The same wall seen by a point brain at the disc's clearance from it (its range
+        // less the body radius): same FDL velocity (the start state is at rest either
+        // way), no wheels.
         let mut point = Brain::new(1, FluidParams::default(), Guidance::None).expect("valid");
         let mut pf = f.clone();
         pf.drive = None;
+        for o in &mut pf.obstacles {
+            o.range -= body.radius;
+        }
         let pout = point.on_frame(&pf).expect("answered");
         assert_eq!(pout.wheels, None);
         assert_eq!(pout.velocity, out.velocity);
@@ -477,6 +520,57 @@ mod tests {
                 fluidswarm_protocol::Wheels::default()
             );
         }
+    }
+
+    #[test]
+    fn a_disc_body_feels_an_obstacle_from_its_rim_as_a_point_feels_it_grown_by_the_radius() {
+        // The wall ahead of unicycle_frame at range `at` from the centre; the FDL's answer
+        // (velocity and the proximity k of (43)) of a brain with body radius `r`.
+        let answer = |r: f64, at: f64| {
+            let mut f = unicycle_frame(0.0);
+            for o in &mut f.obstacles {
+                o.range = at;
+            }
+            let body = Unicycle {
+                radius: r,
+                ..Unicycle::default()
+            };
+            let mut b = Brain::new(1, FluidParams::default(), Guidance::None)
+                .expect("valid")
+                .with_body(Some(body));
+            let out = b.on_frame(&f).expect("answered");
+            (out.velocity, b.last_diagnostics().proximity)
+        };
+        // A disc of 0.1 m whose centre is 0.5 m off the wall is 0.4 m off it with its rim:
+        // it answers as a zero-radius body at 0.4 m, bit for bit.
+        let disc = answer(0.1, 0.5);
+        assert_eq!(disc, answer(0.0, 0.4));
+        // Control: at 0.5 m a zero-radius body feels the wall less (a larger k).
+        let point = answer(0.0, 0.5);
+        assert!(point.1 > disc.1, "k {} against {}", point.1, disc.1);
+        assert_ne!(point.0, disc.0);
+        // In contact (the rim past the wall) the clearance is 1 mm, not negative: k ≈ 0,
+        // and the wall still pushes (the FDL built its surface).
+        let contact = answer(0.1, 0.05);
+        assert!(contact.1 < 1e-3, "k {}", contact.1);
+        assert!(contact.0[0] < 0.0, "{:?}", contact.0);
+        // The sensor reaches R_s beyond the rim.
+        let b = |r: f64| {
+            Brain::new(1, FluidParams::default(), Guidance::None)
+                .expect("valid")
+                .with_body(Some(Unicycle {
+                    radius: r,
+                    ..Unicycle::default()
+                }))
+        };
+        let rs = FluidParams::default().sensing_radius;
+        assert_eq!(b(0.1).obstacle_reach(), rs + 0.1);
+        assert_eq!(b(0.0).obstacle_reach(), rs);
+        assert_eq!(
+            brain(1).expect("valid").obstacle_reach(),
+            rs,
+            "a point body"
+        );
     }
 
     #[test]

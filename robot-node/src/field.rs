@@ -107,10 +107,11 @@ fn setup(args: &NodeArgs) -> anyhow::Result<FieldSetup> {
         .ok()
         .filter(|d| !d.is_zero())
         .context("the scenario's dt is no control period")?;
-    let sensing_radius = params.sensing_radius;
     let brain = Brain::new(args.id, params, guidance)
         .context("the initial parameters or guidance are invalid")?
         .with_body(Some(body));
+    // R_s beyond the body's rim: the brain works in configuration space.
+    let sensing_radius = brain.obstacle_reach();
     Ok(FieldSetup {
         brain,
         dt,
@@ -582,7 +583,7 @@ async fn serve(
                 match decode_payload::<ParamSet>(s.payload()) {
                     Ok(set) => match brain.apply_params(&set) {
                         Ok(true) => {
-                            sensing_radius = brain.controller().params().sensing_radius;
+                            sensing_radius = brain.obstacle_reach();
                             inputs.set_authority(Authority::from_set(&set));
                             tracing::info!(to = %set.stamp(), "applied parameter set");
                         }

@@ -191,8 +191,11 @@ enum Sensor {
     /// World-frame rays, exact ([`crate::sensing::sense`]).
     Fan,
     /// A laser scan from the heading, with range noise and reach
-    /// ([`crate::sensing::scan`]).
-    Scan { range_noise: f64, max_range: f64 },
+    /// ([`crate::sensing::scan`]): `sensing.max_range`, or the body's R_s (+ r) without.
+    Scan {
+        range_noise: f64,
+        max_range: Option<f64>,
+    },
 }
 
 /// What one scenario event did ([`Sim::apply_due_events`]).
@@ -432,10 +435,7 @@ impl Sim {
                 SensorModel::Fan => Sensor::Fan,
                 SensorModel::Scan => Sensor::Scan {
                     range_noise: scenario.sensing.range_noise,
-                    max_range: scenario
-                        .sensing
-                        .max_range
-                        .unwrap_or(scenario.fluid.sensing_radius),
+                    max_range: scenario.sensing.max_range,
                 },
             },
             relay: true,
@@ -935,14 +935,14 @@ impl Sim {
     }
 
     /// The obstacle points robot `id` senses from `body` in this tick's frame.
+    ///
+    /// A disc body senses R_s beyond its rim, to R_s + r from its centre: its robot works in
+    /// configuration space and takes each point's clearance from the rim (robot-node's
+    /// `Brain`), so R_s keeps the thesis's meaning, the distance at which a surface is felt.
     fn sense(&self, id: u32, body: &Body) -> Vec<fluidswarm_fdl::ObstaclePoint> {
+        let reach = self.sensing_radius + body.drive.map_or(0.0, |d| d.model.radius);
         match self.sensor {
-            Sensor::Fan => sense_fan(
-                &self.occupancy,
-                body.position,
-                self.sensing_radius,
-                &self.fan,
-            ),
+            Sensor::Fan => sense_fan(&self.occupancy, body.position, reach, &self.fan),
             Sensor::Scan {
                 range_noise,
                 max_range,
@@ -952,8 +952,8 @@ impl Sim {
                     origin: body.position,
                     heading: body.drive.map_or(0.0, |d| d.heading),
                     beams: self.rays,
-                    max_range,
-                    keep_within: self.sensing_radius,
+                    max_range: max_range.unwrap_or(reach),
+                    keep_within: reach,
                 },
                 |beam| self.radio.range_noise(self.tick, id, beam, range_noise),
             ),

@@ -308,3 +308,34 @@ fn a_world_without_relay_keeps_the_broadcasts_for_the_statistics_only() {
     assert_eq!(m.mean_density, relayed.metrics().mean_density);
     assert!((m.mean_density - 4.0).abs() < 1e-12, "{}", m.mean_density);
 }
+
+#[test]
+fn a_disc_body_senses_r_s_beyond_its_rim() {
+    // The east wall 0.85 m from the centre: beyond R_s = 0.8 for a point, within
+    // R_s + r = 0.9 for a disc of 0.1 m (its robot takes the clearance from the rim).
+    let at = [9.15, 5.0];
+    let east = |extra: &str| {
+        let s = arena(10.0, 10.0, &[at], extra);
+        let mut sim = Sim::new(&s).expect("sim");
+        sim.add_robot(0, at).expect("spawn");
+        let f = sim.frames();
+        f[0].obstacles
+            .iter()
+            .filter(|o| o.bearing.cos() > 0.999)
+            .map(|o| o.range)
+            .collect::<Vec<f64>>()
+    };
+    let disc = "model = \"unicycle\"\n[robots.unicycle]\nradius = 0.1\n";
+    for sensing in ["", "[sensing]\nmodel = \"scan\"\n"] {
+        let d = east(&format!("{disc}{sensing}"));
+        assert_eq!(d.len(), 1, "{sensing}: {d:?}");
+        assert!((d[0] - 0.85).abs() < 1e-9, "{sensing}: {d:?}");
+        // Controls: a point there, and a disc of radius 0, sense nothing east.
+        assert!(east(sensing).is_empty(), "{sensing}: a point body");
+        let zero = format!("model = \"unicycle\"\n[robots.unicycle]\nradius = 0.0\n{sensing}");
+        assert!(east(&zero).is_empty(), "{sensing}: a zero-radius disc");
+    }
+    // A scanner given a shorter reach keeps it: 0.82 m does not reach the wall.
+    let short = format!("{disc}[sensing]\nmodel = \"scan\"\nmax_range = 0.82\n");
+    assert!(east(&short).is_empty());
+}

@@ -31,7 +31,7 @@ impl Sim {
     pub fn laser_reach(&self) -> f64 {
         match self.sensor {
             Sensor::Fan => self.sensing_radius,
-            Sensor::Scan { max_range, .. } => max_range,
+            Sensor::Scan { max_range, .. } => max_range.unwrap_or(self.sensing_radius),
         }
     }
 
