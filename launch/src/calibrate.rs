@@ -910,3 +910,93 @@ mod tests {
         let _ = std::fs::remove_dir_all(&tmp);
     }
 }
+
+#[cfg(test)]
+mod docs_tests {
+    use super::*;
+    use fluidswarm_experiments::Check;
+
+    /// A scenarios directory with fig16-spread-rd1.0 calibrated on `band`.
+    fn scenarios_with(band: [f64; 2], target: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!(
+            "fluidswarm-cal-docs-{}-{}",
+            std::process::id(),
+            band[0]
+        ));
+        std::fs::create_dir_all(&dir).expect("tmp");
+        let src = PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scenarios/fig16-spread-rd1.0.toml"
+        ));
+        let text = std::fs::read_to_string(src).expect("scenario");
+        let c = Calibration {
+            key: "fluid.gas_constant".into(),
+            experiment: "fig16-rd1.0".into(),
+            target: target.into(),
+            band,
+            seeds: vec![1, 2],
+            value: toml::Value::Float(2.0),
+            command: "swarm-launch calibrate fig16-spread-rd1.0.toml --write".into(),
+            grid: vec![GridPoint {
+                value: toml::Value::Float(2.0),
+                mean: 1.4,
+                min: 1.3,
+                max: 1.5,
+                in_band: 2,
+            }],
+        };
+        let text = written(&text, &c).expect("written");
+        std::fs::write(dir.join("fig16-spread-rd1.0.toml"), text).expect("write");
+        dir
+    }
+
+    fn results(band: [f64; 2]) -> calibration::Results {
+        let e = catalog()
+            .into_iter()
+            .find(|e| e.id == "fig16-rd1.0")
+            .expect("fig16-rd1.0");
+        let row = |name: &str| Row {
+            check: Check::new(name, "t", 1.4, band[0], band[1]),
+            values: vec![(1, 1.4), (2, 1.45)],
+        };
+        vec![(e, vec![row("sep"), row("speed")])]
+    }
+
+    #[test]
+    fn the_docs_list_a_calibration_only_while_its_row_keeps_its_band() {
+        let band = [1.287, 1.573];
+        let dir = scenarios_with(band, "sep");
+        // The positive control: the row is there with the band it was chosen on.
+        let c = calibrations(&dir, &results(band)).expect("listed");
+        assert_eq!(c.len(), 1);
+        assert_eq!(
+            (c[0].key.as_str(), c[0].value.as_str()),
+            ("fluid.gas_constant", "2.0")
+        );
+        let (marked, section) = docs(&dir, &results(band)).expect("docs");
+        assert!(
+            marked[0].1[0].check.name.contains("calibration target"),
+            "{marked:?}"
+        );
+        assert!(marked[0].1[1].check.name.contains("held out"), "{marked:?}");
+        assert!(
+            section.contains("### `fluid.gas_constant` = 2.0 in `fig16-spread-rd1.0`"),
+            "{section}"
+        );
+        // The band moved: refused.
+        let e = format!(
+            "{:#}",
+            calibrations(&dir, &results([1.0, 2.0])).expect_err("moved")
+        );
+        assert!(e.contains("a band never moves"), "{e}");
+        // The row is gone: refused.
+        let gone = scenarios_with([1.288, 1.573], "no such row");
+        let e = format!(
+            "{:#}",
+            calibrations(&gone, &results([1.288, 1.573])).expect_err("gone")
+        );
+        assert!(e.contains("no longer has"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(&gone);
+    }
+}
