@@ -265,6 +265,9 @@ pub fn section(results: &[(Experiment, Vec<Row>)], calibrations: &[Calibrated]) 
                 c.experiment
             )),
             Some((_, rows)) => {
+                if let Some(note) = stale(c, rows) {
+                    s.push_str(&format!("\n{note}\n"));
+                }
                 s.push_str(&format!(
                     "\nEvery row of `{}` at {} = {}, as the results table below has it; only \
                      the target took part in the choice:\n\n\
@@ -307,6 +310,29 @@ pub fn section(results: &[(Experiment, Vec<Row>)], calibrations: &[Calibrated]) 
         s.push('\n');
     }
     s
+}
+
+/// A note when the target no longer gives, on the calibration's own seeds, what the
+/// calibration measured at the value chosen: the model or a scenario changed since, and
+/// the choice may no longer be the rule's.
+fn stale(c: &Calibrated, rows: &[Row]) -> Option<String> {
+    let row = rows.iter().find(|r| r.check.name == c.target)?;
+    let seeds: Vec<u64> = row.values.iter().map(|(s, _)| *s).collect();
+    if seeds != c.seeds {
+        return None;
+    }
+    let (_, mean, _, _, _) = c.grid.iter().find(|g| g.0 == c.value)?;
+    let now = row.summary().0;
+    let same = (now - mean).abs() <= 1e-9 * mean.abs().max(1.0) || (now.is_nan() && mean.is_nan());
+    (!same).then(|| {
+        format!(
+            "*The target now gives {} at {} on these seeds, where the calibration measured {}: \
+             the model or a scenario changed since. Calibrate again.*",
+            num(now),
+            c.value,
+            num(*mean)
+        )
+    })
 }
 
 /// `doc` with the text between [`BEGIN`] and [`END`] replaced by `text`; `doc` unchanged
@@ -410,6 +436,19 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("`swarm-launch calibrate s.toml`"), "{text}");
+        // The target now gives 88.5 on seeds 1–2 where 88.0 was measured: said so.
+        assert!(
+            text.contains("now gives 88.500 at 0.5") && text.contains("Calibrate again"),
+            "{text}"
+        );
+        let mut fresh = calibrated(e.id);
+        fresh.grid[1].1 = 88.5;
+        let text = section(&results, &[fresh.clone()]);
+        assert!(!text.contains("Calibrate again"), "{text}");
+        // On other seeds than the calibration's there is nothing to compare.
+        fresh.seeds = vec![1, 2, 3];
+        fresh.grid[1].1 = 70.0;
+        assert!(!section(&results, &[fresh]).contains("Calibrate again"));
     }
 
     #[test]
