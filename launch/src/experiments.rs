@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_experiments::{
-    calibration, catalog, table, Experiment, Row, Verdict, ANIMATION, END_SNAPSHOT,
+    calibration, catalog, table, Expect, Experiment, Row, Verdict, ANIMATION, END_SNAPSHOT,
 };
 
 use crate::batch::{Job, Seeds};
@@ -75,7 +75,8 @@ pub struct Outcome {
 
 impl Outcome {
     /// The rows that fail the catalog (a reproduced row that left its band on a seed, a
-    /// known deviation that now holds on every seed), one line each.
+    /// known deviation that left the band of what we measure or now holds on every seed),
+    /// one line each.
     pub fn failures(&self) -> Vec<String> {
         self.results
             .iter()
@@ -84,11 +85,18 @@ impl Outcome {
                     .filter(|r| r.verdict().is_failure())
                     .map(move |r| {
                         let c = &r.check;
-                        let what = match r.verdict() {
-                            Verdict::NowHolds => {
+                        let what = match (r.verdict(), c.expect) {
+                            (Verdict::NowHolds, _) => {
                                 "a known deviation now holds on every seed: update the catalog"
+                                    .to_string()
                             }
-                            _ => "left its band",
+                            (Verdict::Drifted { .. }, Expect::Deviation { measured, .. }) => {
+                                format!(
+                                    "a known deviation left what we measure, [{}, {}]",
+                                    measured[0], measured[1]
+                                )
+                            }
+                            _ => "left its band".to_string(),
                         };
                         format!(
                             "{}: {} = {:?} (seeds, values), band [{}, {}]: {what}",

@@ -251,3 +251,138 @@ fn b2_9_the_network_recovers_from_the_collapse() {
 fn b3_7_viscosity_slows_and_densifies_the_corridor_flow() {
     assert_row("b3.7");
 }
+
+/// One way to take an experiment's behaviour away, in a copy of the scenarios: in `file`,
+/// `from` (which must be there) becomes `to`.
+struct Removal {
+    experiment: &'static str,
+    file: &'static str,
+    from: &'static str,
+    to: &'static str,
+    what: &'static str,
+}
+
+/// The behaviours the thesis names, removed one at a time.
+const REMOVALS: &[Removal] = &[
+    Removal {
+        experiment: "fig24",
+        file: "fig24-leader.toml",
+        from: "value = 6.0",
+        to: "value = 2.0",
+        what: "the leader's larger range",
+    },
+    Removal {
+        experiment: "sim1.3",
+        file: "sim1.3-destroyed-obstacle.toml",
+        from: "region = [6.8, 4.8, 9.2, 7.2]",
+        to: "region = [0.0, 0.0, 0.1, 0.1]",
+        what: "the heap's removal (the flatten event levels a corner instead)",
+    },
+    Removal {
+        experiment: "b1.7",
+        file: "b1.7-directed-f0.5.toml",
+        from: "force = [0.5, 0.0]",
+        to: "force = [0.0, 0.0]",
+        what: "the body force f_x",
+    },
+    Removal {
+        experiment: "b2.3",
+        file: "b2.3-gps-target.toml",
+        from: "force_magnitude = 2.0",
+        to: "force_magnitude = 0.0",
+        what: "the guidance towards the target",
+    },
+    Removal {
+        experiment: "fig19",
+        file: "fig19-point-force-viscous.toml",
+        from: "force = [1.0, 0.0]",
+        to: "force = [0.0, 0.0]",
+        what: "the point force",
+    },
+];
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).expect("creating the copy");
+    for entry in std::fs::read_dir(from).expect("reading the scenarios") {
+        let entry = entry.expect("an entry");
+        let target = to.join(entry.file_name());
+        if entry.file_type().expect("its type").is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), &target).expect("copying a scenario file");
+        }
+    }
+}
+
+/// Whether experiment `id` fails on seed 1 from the scenarios in `dir` with `sets`: a row
+/// out of its band (or without a value), or a run that could not be evaluated at all.
+fn fails(id: &str, dir: &std::path::Path, out: &std::path::Path, sets: &[String]) -> bool {
+    // A removal the scenario refuses would fail for the wrong reason: each must load.
+    let e = catalog()
+        .into_iter()
+        .find(|e| e.id == id)
+        .expect("in the catalog");
+    for s in e.scenarios {
+        let path = dir.join(format!("{s}.toml"));
+        if let Err(err) = fluidswarm_scenario::Scenario::load(&path, sets) {
+            panic!("{} with {sets:?} is refused: {err}", path.display());
+        }
+    }
+    let mut args = ExperimentsArgs::new(out.to_path_buf(), dir.to_path_buf());
+    args.only = vec![id.to_string()];
+    args.seeds = swarm_launch::batch::Seeds(vec![1]);
+    args.sets = sets.to_vec();
+    match swarm_launch::experiments::run(&args) {
+        Err(e) => {
+            eprintln!(
+                "{id} with {sets:?} from {}: no result: {e:#}",
+                dir.display()
+            );
+            true
+        }
+        Ok(o) => {
+            let failed = o.failures();
+            eprintln!("{id} with {sets:?} from {}: {failed:#?}", dir.display());
+            !failed.is_empty()
+        }
+    }
+}
+
+/// Every experiment fails once its behaviour is gone: with every robot held to 1 mm/s (a
+/// frozen swarm), with the runs cut to 0.5 s (no statistic of a later time has a value),
+/// and with each named behaviour of [`REMOVALS`] taken out of its scenario. The control
+/// is the committed catalog itself, which the tests above hold to its bands on seed 1
+/// among the others.
+#[test]
+fn every_experiment_fails_once_its_behaviour_is_removed() {
+    let scenarios = workspace().join("launch/scenarios");
+    let out = scratch("thesis-removed");
+    let mut kept = Vec::new();
+    for e in catalog() {
+        for set in ["fluid.max_speed=0.001", "duration=0.5"] {
+            if !fails(e.id, &scenarios, &out, &[set.to_string()]) {
+                kept.push(format!("{}: {set}", e.id));
+            }
+        }
+    }
+    for r in REMOVALS {
+        assert!(
+            catalog().iter().any(|e| e.id == r.experiment),
+            "no experiment {}",
+            r.experiment
+        );
+        let dir = out.join(format!("scenarios-{}", r.experiment));
+        copy_dir(&scenarios, &dir);
+        let path = dir.join(r.file);
+        let text = std::fs::read_to_string(&path).expect("the scenario");
+        assert_eq!(text.matches(r.from).count(), 1, "{}: `{}`", r.file, r.from);
+        std::fs::write(&path, text.replace(r.from, r.to)).expect("writing the copy");
+        if !fails(r.experiment, &dir, &out, &[]) {
+            kept.push(format!("{}: without {}", r.experiment, r.what));
+        }
+    }
+    assert!(
+        kept.is_empty(),
+        "experiments that still pass with their behaviour removed: {kept:#?}"
+    );
+}

@@ -75,6 +75,11 @@ fn dip_and_recovery(r: &crate::Run, t_event: f64) -> (f64, f64) {
     (after / before, back - t_event)
 }
 
+/// The centroid of the robots at sim time `t`; none when the run never reached it.
+fn centroid_at(r: &crate::Run, t: f64) -> Option<[f64; 2]> {
+    r.frame_at(t).filter(|f| !f.robots.is_empty()).map(centroid)
+}
+
 /// The last recorded frame.
 fn last_frame(r: &crate::Run) -> anyhow::Result<&crate::run::Frame> {
     r.frames
@@ -88,6 +93,13 @@ fn last_frame(r: &crate::Run) -> anyhow::Result<&crate::run::Frame> {
 // ≥ 1.05 or ≤ 0.95, and a trend ("drops as … increases") a correlation ≤ −0.5 (≥ 0.5).
 // A claim that only a frozen or absent swarm would also meet gets a second check that
 // such a swarm fails (the flow goes on, the leader is there).
+//
+// A known deviation carries a second band, around what we do measure: the committed
+// catalog's [min, max] over seeds 1–5 widened on each side by the larger of 10 % of the
+// mean's magnitude and a quarter of the range, rounded outwards to three digits. It is a
+// regression guard, not a claim: a value that leaves it (or a NaN) fails like a reproduced
+// row leaving the thesis's band. It is re-derived only in a change that alters the model
+// or the scenario on purpose, and that change says so.
 
 /// Sim 1.x and B.2's room (the indoor terrain, 16 m × 12 m at 0.1 m/px).
 const ROOM: [f64; 4] = [0.0, 0.0, 16.0, 12.0];
@@ -109,7 +121,7 @@ fn spread(runs: &Runs, name: &str, thesis_sep: f64) -> anyhow::Result<Vec<Check>
     )
     .quote(FIG16_STD);
     if thesis_sep < 1.5 {
-        std = std.deviation("at R_d = 1.0 m half the neighbours within R_c sit outside the support domain and never push, so a start that is off the lattice is not always evened out: the spread stays at 10 % on one seed of five");
+        std = std.deviation("at R_d = 1.0 m half the neighbours within R_c sit outside the support domain and never push, so a start that is off the lattice is not always evened out: the spread stays at 10 % on one seed of five", -0.008, 0.122);
     }
     Ok(vec![
         Check::new(
@@ -169,7 +181,7 @@ fn fig16_rd16(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 const CH6_DYNAMICS: &str = "Ch. 6: “the primary improvement would be to develop a realistic simulator that can simulate embodied agents, sensing uncertainties, communication aspects, more complex environment features, and various real robot dynamics.”";
 
 const UNICYCLE_BRAKING: &str = "(48) stops a point body the tick its damping factor reaches 0; a unicycle brakes at a_max = 2 m/s² and overshoots, so links break and the spacing is not evened out; with a_max = 1000 m/s² the network stays connected on every seed (measured with --set robots.unicycle.max_accel=1000)";
-const UNICYCLE_RUBBLE: &str = "disc bodies of radius 0.1 m that brake at 2 m/s² run into the rubble (2593 blocked moves on seed 1, none for the points: the boundary particles of (42) keep a point, not a disc, off an obstacle), and stuck nodes near the entrance slow Listing 2: 44 nodes on seed 1 against 118";
+const UNICYCLE_RUBBLE: &str = "the unicycle nodes clear the entrance slowly (every change of the FDL's direction is a turn first), so Listing 2 finds λ = 7 nodes within R_d of the deployment point on 69–76 % of the ticks to 60 s, against 40–55 % for the points, and injects 45–58 nodes against 74–98; it is not the rubble: the discs work in configuration space (each obstacle point's clearance from the rim, docs/model.md §8) and still meet it 590–740 times a run, but with radius 0 (0–8 blocked moves) the node ratio is 0.67 [0.57, 0.79], and before the obstacles were grown by the radius it was 0.65 [0.59, 0.71]";
 
 /// The first sample time after which `col` stays at or below `level` to the end
 /// (infinite if its last sample is above).
@@ -206,7 +218,7 @@ fn fig16_unicycle(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.03,
         )
         .quote(FIG16_STD)
-        .deviation(UNICYCLE_BRAKING),
+        .deviation(UNICYCLE_BRAKING, 0.0137, 0.0693),
         Check::new(
             "coverage at the end, unicycle over point",
             "within 10 % of the point run",
@@ -224,7 +236,7 @@ fn fig16_unicycle(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.0,
         )
         .quote(FIG16_STOP)
-        .deviation(UNICYCLE_BRAKING),
+        .deviation(UNICYCLE_BRAKING, 0.5, 3.5),
         Check::new(
             "time until the mean speed stays ≤ 0.02 m/s, unicycle over point",
             "at most twice the point run's",
@@ -234,7 +246,7 @@ fn fig16_unicycle(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(CH6_DYNAMICS)
         .against("fig16-spread-rd1.6")
-        .deviation("every change of the FDL's direction is a turn first (the steered point moves sideways at d·ω while the axle turns), so the small corrections after the spread keep the mean speed above 0.02 m/s about four times as long; with a_max = 1000 m/s² the ratio stays 5.8 [4.8, 6.2], so braking is not the cause"),
+        .deviation("every change of the FDL's direction is a turn first (the steered point moves sideways at d·ω while the axle turns), so the small corrections after the spread keep the mean speed above 0.02 m/s about four times as long; with a_max = 1000 m/s² the ratio stays 5.8 [4.8, 6.2], so braking is not the cause", 2.98, 5.22),
     ])
 }
 
@@ -254,7 +266,7 @@ fn sim11_unicycle(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(CH6_DYNAMICS)
         .against("sim1.1-deployment")
-        .deviation(UNICYCLE_RUBBLE),
+        .deviation(UNICYCLE_RUBBLE, 0.397, 0.916),
         Check::new(
             "coverage at the end, unicycle over point",
             "within 10 % of the point run",
@@ -264,7 +276,7 @@ fn sim11_unicycle(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(CH6_DYNAMICS)
         .against("sim1.1-deployment")
-        .deviation(UNICYCLE_RUBBLE),
+        .deviation(UNICYCLE_RUBBLE, 0.538, 0.795),
         Check::new(
             "per-robot neighbour distance over 80–90 s, unicycle over point",
             "within 10 % of the point run",
@@ -313,7 +325,7 @@ fn fig22(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         Check::new("peak mean speed, R = 8 over R = 2", "higher", peak(c) / peak(b), 1.05, 100.0)
             .quote(SPEED)
             .against("fig22-gas-R2")
-        .deviation("with a_max = 2 m/s² (Fig. 15's; the thesis gives none for Fig. 22) the acceleration limit, not R, sets the spreading rate once R ≥ 2: R = 8 spreads no faster than R = 2 (with a_max = 10 it did, but no a_max of the thesis says 10)"),
+        .deviation("with a_max = 2 m/s² (Fig. 15's; the thesis gives none for Fig. 22) the acceleration limit, not R, sets the spreading rate once R ≥ 2: R = 8 spreads no faster than R = 2 (with a_max = 10 it did, but no a_max of the thesis says 10)", 0.87, 1.11),
         Check::new(
             "t90 of the coverage gain, R = 0.5 over R = 2",
             "longer",
@@ -332,7 +344,7 @@ fn fig22(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(LONGER)
         .against("fig22-gas-R8")
-        .deviation("with a_max = 2 m/s² (Fig. 15's; the thesis gives none for Fig. 22) the acceleration limit, not R, sets the spreading rate once R ≥ 2: R = 8 spreads no faster than R = 2 (with a_max = 10 it did, but no a_max of the thesis says 10)"),
+        .deviation("with a_max = 2 m/s² (Fig. 15's; the thesis gives none for Fig. 22) the acceleration limit, not R, sets the spreading rate once R ≥ 2: R = 8 spreads no faster than R = 2 (with a_max = 10 it did, but no a_max of the thesis says 10)", 0.9, 1.1),
         Check::new(
             "final coverage, largest over smallest of the three",
             "almost the same",
@@ -366,7 +378,7 @@ fn fig18(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.2,
         )
         .quote("§4.4.2: “A velocity plot of a viscous flow simulation in Figure 18 shows that the robots around the circular obstacle in the middle of the corridor are almost stationary as well as those along the horizontal walls.”")
-        .deviation("at our μ = 0.1 with flow `both` (the thesis gives neither for Fig. 18) the robots within 1 m of a surface move at 0.37–0.54 of the interior's speed: slowed, not stationary"),
+        .deviation("at our μ = 0.1 with flow `both` (the thesis gives neither for Fig. 18) the robots within 1 m of a surface move at 0.37–0.54 of the interior's speed: slowed, not stationary", 0.322, 0.59),
         Check::new(
             "that ratio, viscous over inviscid",
             "viscosity makes the layer",
@@ -385,7 +397,7 @@ fn fig18(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote("§4.4.2: “Another aspect of viscosity is that it slows down the average movement although the robots interior to the boundaries move as if no friction is effective.”")
         .against("fig20-compressible-corridor")
-        .deviation("flow `both` puts the viscous stress between robots as well as at the walls, so the interior is slowed too (to 0.49–0.61 of the inviscid interior's speed); the thesis does not say which flow mode Fig. 18 ran"),
+        .deviation("flow `both` puts the viscous stress between robots as well as at the walls, so the interior is slowed too (to 0.49–0.61 of the inviscid interior's speed); the thesis does not say which flow mode Fig. 18 ran", 0.429, 0.664),
         Check::new(
             "mean speed of all robots, viscous over inviscid (t ≥ 5 s)",
             "slows down the average movement",
@@ -478,8 +490,7 @@ fn fig21(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.95,
         )
         .quote("§4.4.5: “Moreover, modeling the robots as a liquid rather than a gas is particularly beneficial in keeping the robots on a thin track.”")
-        .against("fig21-dispatch-waypoints-gas")
-        .deviation("at R = 0.5 our gas barely repels (Sim 2.2's own argument for a low R), so the gas keeps nearly the liquid's track; the thesis gives no R for Fig. 21"),
+        .against("fig21-dispatch-waypoints-gas"),
     ])
 }
 
@@ -489,18 +500,21 @@ fn fig24(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let lead = run(runs, "fig24-leader")?;
     let ctrl = run(runs, "fig24-no-leader")?;
     Ok(vec![
+        // On the radio (heard.csv: the members the world delivered robot 0's broadcast
+        // to), not the geometry: the leader's range is the one the world relays with,
+        // the CCL's set for robot 0, so a scenario without it fails here.
         Check::new(
-            "smallest fraction of members within the leader's R_c = 6 m, whole run",
+            "smallest fraction of the members that heard robot 0 on the radio, t ≥ 1 s",
             "linked to all group members",
-            min_fraction_near(lead, 0, 6.0, 0.0, f64::INFINITY),
+            min_fraction_heard(lead, 0, 1.0, f64::INFINITY),
             1.0,
             1.0,
         )
         .quote(FIG24),
         Check::new(
-            "control, the leader's R_c = 2 m like the members': fraction of members within it at the end",
+            "control, robot 0 with the members' R_c = 2 m: fraction of the members that heard it, t 19–20 s",
             "a member's range does not reach all",
-            min_fraction_near(ctrl, 0, 2.0, 19.0, f64::INFINITY),
+            min_fraction_heard(ctrl, 0, 19.0, f64::INFINITY),
             0.0,
             0.95,
         )
@@ -509,17 +523,34 @@ fn fig24(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     ])
 }
 
+/// B.1.5's neighbour counts with our jitter; the exact start's rows reproduce them.
+const B15_JITTER: &str = "reproduced exactly from the thesis's block (the exact-start rows): with the start points moved by at most 5 cm (our jitter, not the thesis's) the 16 nodes settle with 1.9–3.1 (D = 20) and 6.9–8.3 (D = 10) neighbours; the counts belong to the one start, the coverage holds for all";
+
 fn b15(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let a = run(runs, "b1.5-circular-D20")?;
     let b = run(runs, "b1.5-circular-D10")?;
+    let a0 = run(runs, "b1.5-circular-D20-exact")?;
+    let b0 = run(runs, "b1.5-circular-D10-exact")?;
     const A: &str = "App. B.1.5: “In Figure B.1.5 (a), the coverage attained is around 200 square units with each node having an average of 3.75 neighbors in its communication range.”";
     const B: &str = "App. B.1.5: “In Figure B.1.5 (b), on the other hand, maximum coverage is 175 square units with each node having an average of 10.25 neighbors in its communication range.”";
     Ok(vec![
-        Check::new("D = 20: coverage at the end [m²]", "~200", metric_end(a, "coverage_m2"), 180.0, 220.0)
-            .quote(A),
-        Check::new("D = 20: mean neighbours at the end", "3.75", metric_end(a, "mean_neighbors"), 3.4, 4.1)
-            .quote(A)
-        .deviation("from an exact grid the 16 nodes settled into a lattice with 3.75 and 10.25 neighbours; with the start points moved by at most 5 cm (the seed's jitter) they settle with 1.9–3.1 (D = 20) and 6.9–8.3 (D = 10): the neighbour counts belong to one start, the coverage holds for all"),
+        Check::new(
+            "D = 20: coverage at the end [m²]",
+            "~200",
+            metric_end(a, "coverage_m2"),
+            180.0,
+            220.0,
+        )
+        .quote(A),
+        Check::new(
+            "D = 20: mean neighbours at the end",
+            "3.75",
+            metric_end(a, "mean_neighbors"),
+            3.4,
+            4.1,
+        )
+        .quote(A)
+        .deviation(B15_JITTER, 1.56, 3.44),
         Check::new(
             "D = 10: largest coverage [m²]",
             "175",
@@ -528,9 +559,31 @@ fn b15(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             193.0,
         )
         .quote(B),
-        Check::new("D = 10: mean neighbours at the end", "10.25", metric_end(b, "mean_neighbors"), 9.5, 11.0)
-            .quote(B)
-        .deviation("from an exact grid the 16 nodes settled into a lattice with 3.75 and 10.25 neighbours; with the start points moved by at most 5 cm (the seed's jitter) they settle with 1.9–3.1 (D = 20) and 6.9–8.3 (D = 10): the neighbour counts belong to one start, the coverage holds for all"),
+        Check::new(
+            "D = 10: mean neighbours at the end",
+            "10.25",
+            metric_end(b, "mean_neighbors"),
+            9.5,
+            11.0,
+        )
+        .quote(B)
+        .deviation(B15_JITTER, 6.14, 8.99),
+        Check::new(
+            "D = 20 from the thesis's block exactly: mean neighbours at the end",
+            "3.75",
+            metric_end(a0, "mean_neighbors"),
+            3.4,
+            4.1,
+        )
+        .quote(A),
+        Check::new(
+            "D = 10 from the thesis's block exactly: mean neighbours at the end",
+            "10.25",
+            metric_end(b0, "mean_neighbors"),
+            9.5,
+            11.0,
+        )
+        .quote(B),
     ])
 }
 
@@ -588,6 +641,10 @@ const SIM11_SPEED: &str = "§5.2.2: “Figure 31 shows that the average velocity
 const SIM11_COUNT: &str =
     "§5.2.2: “The final value of the robot number is 87 and coverage is 128 m².”";
 
+/// The Sim 1.1 row the injection period was calibrated on (docs/experiments.md, "Calibrated
+/// parameters"): evidence of nothing, and shown as the target.
+const SIM11_TARGET: &str = "the calibration's target (injection period 0.4 s, chosen on this row: [[calibration]] in sim1.1-deployment.toml): 70–95 nodes, in the band on four seeds of five";
+
 fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "sim1.1-deployment")?;
     let end = last_frame(r)?;
@@ -601,9 +658,9 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     Ok(vec![
         Check::new("nodes in the room at the end", "87", in_room_end(r)?, 74.0, 100.0)
             .quote(SIM11_COUNT)
-        .deviation("our Listing 2 fills the room faster than the thesis's: about 80 nodes by 10 s and 98–153 when the ε rule stops injection at 20–30 s, against the thesis's 87 when it stopped injection by hand at 60 s; the inflow depends on how fast an injected node leaves the entrance disc, for which the thesis gives no injection period or spawn spread (docs/experiments.md, Sim 1.1)"),
+        .deviation(SIM11_TARGET, 61.0, 104.0),
         Check::new("coverage at the end [m²]", "128", c_end, 115.2, 140.8).quote(SIM11_COUNT)
-        .deviation("our Listing 2 fills the room faster than the thesis's: about 80 nodes by 10 s and 98–153 when the ε rule stops injection at 20–30 s, against the thesis's 87 when it stopped injection by hand at 60 s; the inflow depends on how fast an injected node leaves the entrance disc, for which the thesis gives no injection period or spawn spread (docs/experiments.md, Sim 1.1)"),
+        .deviation("held out of the calibration on the node count: 113–126 m², in the thesis's band on four seeds of five", 101.0, 139.0),
         Check::new(
             "node density λ, in-room nodes / coverage over t 80–90 s [1/m²]",
             "0.68",
@@ -612,7 +669,7 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.748,
         )
         .quote("§5.2.2: “It turns out from Figure 32 that after the network covers the whole area, node density stabilizes at 0.68 nodes/m².”")
-        .deviation("our Listing 2 fills the room faster than the thesis's: about 80 nodes by 10 s and 98–153 when the ε rule stops injection at 20–30 s, against the thesis's 87 when it stopped injection by hand at 60 s; the inflow depends on how fast an injected node leaves the entrance disc, for which the thesis gives no injection period or spawn spread (docs/experiments.md, Sim 1.1)"),
+        .deviation("held out of the calibration on the node count: 0.62–0.76 nodes/m², in the band on four seeds of five", 0.546, 0.83),
         Check::new(
             "mean speed over t 85–90 s [m/s]",
             "around 0.24",
@@ -621,7 +678,7 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.30,
         )
         .quote(SIM11_SPEED)
-        .deviation("our Listing 2 fills the room faster than the thesis's: about 80 nodes by 10 s and 98–153 when the ε rule stops injection at 20–30 s, against the thesis's 87 when it stopped injection by hand at 60 s; the inflow depends on how fast an injected node leaves the entrance disc, for which the thesis gives no injection period or spawn spread (docs/experiments.md, Sim 1.1)"),
+        .deviation("held out of the calibration on the node count: 0.14–0.18 m/s on every seed, below the thesis's 0.24: with injection running until the entrance closes at 60 s the room is full and slow at 85–90 s", 0.128, 0.191),
         Check::new(
             "mean robot density (33) over t 85–90 s / its peak",
             "goes to zero",
@@ -630,7 +687,7 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.1,
         )
         .quote("§5.2.2: “Hence, “Average of robot densities” in Figure 32 is a plot of robot densities calculated in (33) and averaged among robots. It is seen that this value goes to zero.”")
-        .deviation("our Listing 2 fills the room faster than the thesis's: about 80 nodes by 10 s and 98–153 when the ε rule stops injection at 20–30 s, against the thesis's 87 when it stopped injection by hand at 60 s; the inflow depends on how fast an injected node leaves the entrance disc, for which the thesis gives no injection period or spawn spread (docs/experiments.md, Sim 1.1)"),
+        .deviation("held out of the calibration on the node count: 0.09–0.36 of its peak, near zero on one seed of five: nodes keep pressing in from the entrance until it closes at 60 s", 0.02, 0.426),
         Check::new(
             "per-robot mean distance to the neighbours within R_c, over t 80–90 s [m]",
             "1.8",
@@ -655,7 +712,7 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             50.0,
         )
         .quote("§5.2.2: “The resulting coverage graph shows that the area covered by the network starts saturating at around t = 40s.”")
-        .deviation("our Listing 2 fills the room faster than the thesis's: about 80 nodes by 10 s and 98–153 when the ε rule stops injection at 20–30 s, against the thesis's 87 when it stopped injection by hand at 60 s; the inflow depends on how fast an injected node leaves the entrance disc, for which the thesis gives no injection period or spawn spread (docs/experiments.md, Sim 1.1)"),
+        .deviation("held out of the calibration on the node count: coverage saturates at 46–60 s with injection running until 60 s, 30–50 s on two seeds of five", 41.0, 65.5),
         Check::new(
             "share of the in-room nodes in the room's right half (x > 8 m) at the end",
             "covers the whole area",
@@ -663,7 +720,8 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.3,
             0.7,
         )
-        .quote("§5.2.2: “It turns out from Figure 32 that after the network covers the whole area, node density stabilizes at 0.68 nodes/m².”"),
+        .quote("§5.2.2: “It turns out from Figure 32 that after the network covers the whole area, node density stabilizes at 0.68 nodes/m².”")
+        .deviation("held out of the calibration on the node count: 0.24–0.33 of the nodes are beyond x = 8 m at the end, 0.30 or more on two seeds of five (every seed while injection ran on every tick): the slower inflow fills the room from the entrance side", 0.211, 0.355),
         Check::new(
             "median nearest-neighbour distance of the in-room nodes at the end / 2 R_s",
             "circles almost tangent",
@@ -672,7 +730,7 @@ fn sim11(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.1,
         )
         .quote("§5.2.2: “In uniformly covered areas, the coverage circles of nodes almost tangentially intersect each other.” (Fig. 35)")
-        .deviation("our Listing 2 fills the room faster than the thesis's: about 80 nodes by 10 s and 98–153 when the ε rule stops injection at 20–30 s, against the thesis's 87 when it stopped injection by hand at 60 s; the inflow depends on how fast an injected node leaves the entrance disc, for which the thesis gives no injection period or spawn spread (docs/experiments.md, Sim 1.1)"),
+        .deviation("held out of the calibration on the node count: 0.81–0.99, in the band on three seeds of five", 0.71, 1.09),
         Check::new(
             "nodes that left the room before the entrance closed at 60 s",
             "transient drops at 23, 36, 50 s",
@@ -696,10 +754,11 @@ fn sim12(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let corner = |r| box_fill(r, UPPER_LEFT, 0.8, t_end - 10.0, t_end, 1.0);
     Ok(vec![
         Check::new("nodes in the room at the end", "134", in_room_end(b)?, 114.0, 154.0)
-            .quote(COUNT),
+            .quote(COUNT)
+            .deviation("held out of Sim 1.1's calibration (its injection period, 0.4 s): 86–117 nodes against the thesis's 134, in the band on one seed of five", 75.0, 128.0),
         Check::new("coverage at the end [m²]", "158", metric_end(b, "coverage_m2"), 142.2, 173.8)
             .quote(COUNT)
-        .deviation("the Sim 1.1 inflow (above) fills the room early; on one seed of five its coverage ends 1 m² below the band"),
+        .deviation("held out of Sim 1.1's calibration: 117–149 m², in the band on one seed of five", 104.0, 162.0),
         Check::new(
             "node density λ over t 80–90 s [1/m²]",
             "0.85",
@@ -707,7 +766,8 @@ fn sim12(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.765,
             0.935,
         )
-        .quote("§5.2.3: “This means that there are 0.85 nodes per m^2 as can also be seen from Figure 38.”"),
+        .quote("§5.2.3: “This means that there are 0.85 nodes per m^2 as can also be seen from Figure 38.”")
+        .deviation("held out of Sim 1.1's calibration: 0.72–0.81 nodes/m², in the band on three seeds of five", 0.646, 0.882),
         Check::new(
             "in-room nodes, R_d = 1.4 over R_d = 1.6",
             "more",
@@ -717,7 +777,7 @@ fn sim12(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(MORE)
         .against("sim1.1-deployment")
-        .deviation("both runs fill the room at the inflow of our Listing 2 (Sim 1.1 above), so the smaller R_d adds nodes on three seeds only"),
+        .deviation("held out of Sim 1.1's calibration: 1.02–1.53, more by 5 % on four seeds of five", 0.89, 1.66),
         Check::new(
             "coverage, R_d = 1.4 over R_d = 1.6",
             "more",
@@ -727,7 +787,7 @@ fn sim12(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(MORE)
         .against("sim1.1-deployment")
-        .deviation("both runs fill the room at the inflow of our Listing 2 (Sim 1.1 above): with the room full at R_d = 1.6 a smaller R_d has little floor left to add"),
+        .deviation("held out of Sim 1.1's calibration: 0.93–1.31, more by 5 % on two seeds of five", 0.81, 1.42),
         Check::new(
             "covered share of the upper-left corner x < 5, y > 8 (last 10 s), R_d = 1.4 over 1.6",
             "better covered",
@@ -762,7 +822,7 @@ fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.2,
         )
         .quote("§5.2.4: “When the middle obstacle is destroyed with 3 surrounding nodes at $t = 60$, a large uncovered area emerges.”")
-        .deviation("our Sim 1.1 network is denser than the thesis's (above): on three of five seeds the nodes around the island cover a third or more of it after its 3 nearest are destroyed"),
+        .deviation("held out of Sim 1.1's calibration: on two of five seeds the nodes around the island still cover more than a fifth of it (up to 0.32) after its 3 nearest are destroyed", 0.041, 0.375),
         Check::new(
             "nodes on the island at 65 s minus at 60.5 s",
             "flows into the gap",
@@ -779,6 +839,19 @@ fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.0,
         )
         .quote(RECOVERS),
+        // The share above counts discs over the box, and with the heap still there the
+        // nodes around it cover 0.46–0.68 of it: the recovery is measured against the run
+        // whose heap stays (Sim 1.1), so a heap that is never removed fails.
+        Check::new(
+            "covered share of the levelled island over the last 10 s, with the event over without (Sim 1.1, the heap stays)",
+            "the gap is refilled",
+            gap(end - 10.0, end)
+                / box_fill(ctrl, ISLAND, 0.8, end - 10.0, end, 0.5),
+            1.05,
+            100.0,
+        )
+        .quote(RECOVERS)
+        .against("sim1.1-deployment"),
         Check::new(
             "coverage at the end, with the event over without (Sim 1.1)",
             "recovers the whole environment",
@@ -787,7 +860,8 @@ fn sim13(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.10,
         )
         .quote(RECOVERS)
-        .against("sim1.1-deployment"),
+        .against("sim1.1-deployment")
+        .deviation("held out of Sim 1.1's calibration: with the room less full the levelled island adds coverage the run without the event lacks, 1.02–1.12, above 1.10 on one seed of five", 0.91, 1.23),
     ])
 }
 
@@ -800,7 +874,56 @@ fn sim21(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let at35 = first_crossing_y(r, 35.0);
     let pass =
         at35.iter().filter(|y| (7.5..12.5).contains(*y)).count() as f64 / at35.len().max(1) as f64;
+    // Arrival, per robot: the first time it came within R_c = 3.2 m of the goal, or the
+    // time it left the world through the exit (its last row in poses.csv: the scenario
+    // destroys none, so every robot missing from the last frame left by the exit, and
+    // events.csv's `exit` rows must name as many).
+    let last = last_frame(r)?;
+    let mut entered = std::collections::BTreeMap::new();
+    let mut seen_last = std::collections::BTreeMap::new();
+    let mut reached = std::collections::BTreeMap::new();
+    for f in &r.frames {
+        for p in &f.robots {
+            entered.entry(p.id).or_insert(f.t);
+            seen_last.insert(p.id, f.t);
+            if (p.p[0] - GOAL[0]).hypot(p.p[1] - GOAL[1]) <= 3.2 {
+                reached.entry(p.id).or_insert(f.t);
+            }
+        }
+    }
+    let left: Vec<(u32, f64)> = seen_last
+        .iter()
+        .filter(|(id, _)| last.robots.iter().all(|p| p.id != **id))
+        .map(|(id, t)| (*id, *t))
+        .collect();
+    let exits: usize = r.events.iter().filter(|e| e.1 == "exit").map(|e| e.2).sum();
+    if left.len() != exits {
+        anyhow::bail!(
+            "{} robots left the world, events.csv names {exits} through the exit",
+            left.len()
+        );
+    }
+    for (id, t) in left {
+        let a = reached.entry(id).or_insert(t);
+        *a = a.min(t);
+    }
+    // The fraction of the robots that had entered by t that had arrived by t (NaN for a
+    // run that never reached t).
+    let arrived_by = |t: f64| {
+        if !r.reached(t) {
+            return f64::NAN;
+        }
+        let n = entered.values().filter(|e| **e <= t).count();
+        let a = reached.values().filter(|a| **a <= t).count();
+        if n == 0 {
+            f64::NAN
+        } else {
+            a as f64 / n as f64
+        }
+    };
     const SPLIT: &str = "§5.3.1: “It can be seen that the robots separate into two when they come across with the first hill and then rejoin to pass through a narrow passage between two other hills.”";
+    const EXIT: &str = "§5.3.1: “There are totally 50 robots that enter the environment from the lower left edge and navigate thorough obstacles to the exit at the upper right edge.”";
+    const HELD: &str = "by the end (62 s), 8–11 of the 50 robots never arrive: 4–6 held in a pocket north of the second hill (x 28–32, y 15–19.3), the wedge between our terrain's hill (centre (34, 15.5), r 3.6 m) and the top wall, under 1 m wide, into which the route force slides robots that meet the hill north of its west point (with the wedge flattened to a 2.5 m gap, 8–11 robots pass north of the hill by 40 s and 2–3 stay in it, and by 62 s 0.82–0.92 reach the goal), and 3–5 that lost every neighbour, stand still by (48) (nobody heard, F = 0)";
     Ok(vec![
         Check::new(
             "share of the robots passing x = 20 above the first hill (y > 9.3)",
@@ -819,23 +942,32 @@ fn sim21(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(SPLIT),
         Check::new(
-            "robots passing x = 35 (of the 50)",
+            "robots passing x = 35 by the end (of the 50)",
             "all navigate past the hills",
             at35.len() as f64,
             45.0,
             50.0,
         )
-        .quote("§5.3.1: “There are totally 50 robots that enter the environment from the lower left edge and navigate thorough obstacles to the exit at the upper right edge.”")
-        .deviation("at 40 s, 12–14 of the 50 robots are still west of x = 35: 1–6 that lost every neighbour stand still by (48) (nobody heard, F = 0), the rest held in a pocket north of the second hill (x 28–31, y 15–19) where the route force and the slope meet; the last robots are injected at about 27 s"),
+        .quote(EXIT)
+        .deviation(HELD, 35.8, 47.2),
         Check::new(
-            "fraction of robots that came within R_c = 3.2 m of the goal (49, 17)",
+            "fraction of the robots that reached the goal (within R_c = 3.2 m of (49, 17), or left through the exit) by t = 40 s, Table 6's simulation time",
             "reach the exit",
-            fraction_visited(r, GOAL, 3.2),
+            arrived_by(40.0),
             0.9,
             1.0,
         )
-        .quote("§5.3.1: “There are totally 50 robots that enter the environment from the lower left edge and navigate thorough obstacles to the exit at the upper right edge.”")
-        .deviation("at 40 s, 12–14 of the 50 robots are still west of x = 35: 1–6 that lost every neighbour stand still by (48) (nobody heard, F = 0), the rest held in a pocket north of the second hill (x 28–31, y 15–19) where the route force and the slope meet; the last robots are injected at about 27 s"),
+        .quote(EXIT)
+        .deviation("our Listing 2 injects the last of the 50 at 26.4–27.1 s, and a robot needs at least 16.8 s from the entry to the goal (50.5 m at V_max = 3 m/s), so at 40 s the last ones cannot have arrived; the thesis's 50 reached the exit within Table 6's 40 s, so its injection was faster than ours", 0.519, 0.681),
+        Check::new(
+            "fraction of the robots that reached the goal (within R_c = 3.2 m of (49, 17), or left through the exit) by the end, t = 62 s (the last injection plus the longest travel)",
+            "reach the exit",
+            arrived_by(f64::INFINITY),
+            0.9,
+            1.0,
+        )
+        .quote(EXIT)
+        .deviation(HELD, 0.698, 0.922),
     ])
 }
 
@@ -873,7 +1005,7 @@ fn sim22(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(THIN)
         .against("sim2.2-path-following-R1")
-        .deviation("on one seed of five the R = 0.5 swarm is no tighter than with R = 1 at t = 20 s (ratio 1.07)"),
+        .deviation("on one seed of five the R = 0.5 swarm is no tighter than with R = 1 at t = 20 s (ratio 1.07)", 0.55, 1.18),
         Check::new(
             "lowest mean speed over t 5–25 s / its median there",
             "speed preserved past obstacles",
@@ -889,7 +1021,7 @@ fn sim22(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.0,
         )
         .quote("§5.3.2: “It can be noted that the robots preserve their speed even if they encounter obstacles.”")
-        .deviation("the mean speed dips below 0.8 of its median on one seed of five, while the swarm passes the first hill"),
+        .deviation("the mean speed dips below 0.8 of its median on one seed of five, while the swarm passes the first hill", 0.689, 0.966),
     ])
 }
 
@@ -918,7 +1050,7 @@ fn b26(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(B26_SAME)
         .against("b2.7-no-noise")
-        .deviation("our noise perturbs each measured relative position independently per tick and the network holds as many nodes as without; the thesis does not say how its noise enters the model"),
+        .deviation("our noise perturbs each measured relative position independently per tick and the network holds as many nodes as without; the thesis does not say how its noise enters the model", 0.8, 1.14),
     ])
 }
 
@@ -938,7 +1070,23 @@ fn b28(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             -0.5,
         )
         .quote(B28_SLOWS)
-        .deviation("mean speed and density are not anti-correlated at variance 0.01 either (r from −0.25 to 0.17 over the seeds); we have not found why"),
+        .deviation("mean speed and density are not anti-correlated at variance 0.01 either (r from −0.25 to 0.17 over the seeds): the mean of (33) over the nodes has no trend as the network grows (the deployment rule holds the local density), while the speed falls with the node count (the hypothesis row below)", -0.353, 0.276),
+        Check::new(
+            "hypothesis: correlation of mean speed with the number of nodes over t 20–200",
+            "(ours) the flow slows as the network grows",
+            correlation(n, "mean_speed", "robots", 20.0, 200.0),
+            -1.0,
+            -0.5,
+        )
+        .quote(B28_SLOWS),
+        Check::new(
+            "mean speed over t 150–200 over t 20–70",
+            "the network flow slows down",
+            metric_mean(n, "mean_speed", 150.0, 200.0) / metric_mean(n, "mean_speed", 20.0, 70.0),
+            0.0,
+            0.95,
+        )
+        .quote(B28_SLOWS),
         Check::new(
             "fluctuation of the mean speed (std about its 10 s mean), t 100–200 over t 20–100",
             "clearly decrease after about t = 100",
@@ -955,7 +1103,7 @@ fn b28(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.95,
         )
         .quote(B28_FADE)
-        .deviation("on one seed of five the density fluctuates as much after t = 100 as before (ratio 0.95)"),
+        .deviation("on one seed of five the density fluctuates as much after t = 100 as before (ratio 0.95)", 0.11, 1.13),
     ])
 }
 
@@ -1007,7 +1155,7 @@ fn b24(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.25,
         )
         .quote(GRADUAL)
-        .deviation("on one seed of five the density ends 26 % above its early value"),
+        .deviation("on one seed of five the density ends 26 % above its early value", 0.83, 1.37),
         Check::new(
             "drift of the network's centroid over its rms spread at the end, over the same for Fig. B.2.3's guided flow",
             "spread out in all directions, not to one region",
@@ -1023,9 +1171,9 @@ fn b24(runs: &Runs) -> anyhow::Result<Vec<Check>> {
 fn b110(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "b1.10-adaptive")?;
     Ok(vec![
-        Check::new("nodes deployed at t = 400", "74", metric_end(r, "robots"), 62.9, 85.1)
+        Check::new("nodes deployed at t = 400", "74", metric_at(r, "robots", 400.0), 62.9, 85.1)
             .quote("App. B.1.5: “At the final distribution shown by white nodes in Figure B.1.10, there are 74 nodes deployed within 400 time units.”")
-        .deviation("40–57 nodes by t = 400: the count is set by how fast the entrance empties, which depends on what the thesis does not give and we chose (the terrain, λ = 3)"),
+        .deviation("40–57 nodes by t = 400: the count is set by how fast the entrance empties, which depends on what the thesis does not give and we chose (the terrain, λ = 3)", 35.1, 61.9),
         Check::new(
             "correlation of coverage with node number over t 0–400",
             "the area covered increases with the number of nodes",
@@ -1067,7 +1215,7 @@ fn b29(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             10.0,
         )
         .quote(RECOVERS)
-        .deviation("recovers within 6–9.5 s on four seeds of five and in 11 s on the fifth"),
+        .deviation("recovers within 6–9.5 s on four seeds of five and in 11 s on the fifth", 4.7, 12.3),
         Check::new(
             "covered share of the collapsed region [7, 3, 12, 9] over the last 10 s",
             "covers the new area",
@@ -1084,7 +1232,17 @@ fn b17(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let z = run(runs, "b1.7-directed-f0")?;
     const DIRECTED: &str = "App. B.1.5: “This simulation shows that improved coverage and fast deployment may be achieved by biasing the deployment of the network towards a desired direction by using the body force terms available in the governing equations.”";
     const WALL: &str = "with our walls (a segment across the lower 9 of the corridor's 16 m at x = 12, the thesis gives no layout) the force f_x = 0.5 presses most nodes against the segment: the boundary condition (9) turns their velocity along it, and a force straight along x has no part that carries them round its end";
+    let down = |r: &crate::Run| centroid_at(r, 50.0).map_or(f64::NAN, |c| c[0]);
     Ok(vec![
+        Check::new(
+            "mean x of the nodes at t = 50 (how far down the corridor), with f_x = 0.5 over without",
+            "biased towards the desired direction, +x",
+            down(f) / down(z),
+            1.05,
+            100.0,
+        )
+        .quote(DIRECTED)
+        .against("b1.7-directed-f0"),
         Check::new(
             "coverage at t = 50, with f_x = 0.5 over without",
             "fast deployment",
@@ -1094,7 +1252,7 @@ fn b17(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(DIRECTED)
         .against("b1.7-directed-f0")
-        .deviation(WALL),
+        .deviation(WALL, 0.76, 1.12),
         Check::new(
             "coverage with f_x = 0.5 at t = 50 over without it at t = 150",
             "improved coverage (Fig. B.1.7 (a) at 50 against (b) at 150)",
@@ -1104,15 +1262,20 @@ fn b17(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(DIRECTED)
         .against("b1.7-directed-f0")
-        .deviation(WALL),
+        .deviation(WALL, 0.632, 0.963),
     ])
 }
+
+const CEASES: &str = "App. B.1.5: “After 150 time units, dispersion of nodes throughout the environment almost ceases.”";
 
 fn b18(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let a = run(runs, "b1.8-bounded-rd3")?;
     let b = run(runs, "b1.8-bounded-rd6")?;
     let most = 24.0 * std::f64::consts::PI * 2.0 * 2.0;
     let peak = metric_max(a, "mean_speed", 0.0, f64::INFINITY).0;
+    let d = run(runs, "b1.8-bounded-rd3-damped")?;
+    let damped_rest = metric_mean(d, "mean_speed", 145.0, 150.0)
+        / metric_max(d, "mean_speed", 0.0, f64::INFINITY).0;
     const SIMILAR: &str = "App. B.1.5: “When the two plots in Figure B.1.9 are compared, it can be seen that the variation of coverage with respect to time is similar, whereas transient fluctuations in coverage and density –due mostly to obstacles– are more significant for the lower value of the deployment radius.”";
     Ok(vec![
         Check::new(
@@ -1130,8 +1293,8 @@ fn b18(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             0.0,
             0.05,
         )
-        .quote("App. B.1.5: “After 150 time units, dispersion of nodes throughout the environment almost ceases.”")
-        .deviation("on no seed has the spread stopped at t = 150: the mean speed is still 0.10–0.49 of its peak; we have not found what keeps the nodes moving in our room"),
+        .quote(CEASES)
+        .deviation("on no seed has the spread stopped at t = 150: the mean speed is still 0.10–0.49 of its peak; we have not found what keeps the nodes moving in our room", 0.004, 0.586),
         Check::new(
             "coverage at t = 150, R_d = 3 over R_d = 6",
             "similar",
@@ -1141,7 +1304,7 @@ fn b18(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(SIMILAR)
         .against("b1.8-bounded-rd6")
-        .deviation("on two seeds of five R_d = 3 ends with 11–12 % more coverage than R_d = 6"),
+        .deviation("on two seeds of five R_d = 3 ends with 11–12 % more coverage than R_d = 6", 0.8, 1.23),
         Check::new(
             "fluctuation of coverage (std about its 5-unit mean, t 15–150), R_d = 3 over R_d = 6",
             "more significant for the lower R_d",
@@ -1152,7 +1315,7 @@ fn b18(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(SIMILAR)
         .against("b1.8-bounded-rd6")
-        .deviation("on one seed of five the R_d = 3 coverage fluctuates no more than at R_d = 6 (ratio 0.98)"),
+        .deviation("on one seed of five the R_d = 3 coverage fluctuates no more than at R_d = 6 (ratio 0.98)", 0.64, 2.64),
         Check::new(
             "fluctuation of the mean density, the same ratio",
             "more significant for the lower R_d",
@@ -1163,7 +1326,36 @@ fn b18(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(SIMILAR)
         .against("b1.8-bounded-rd6")
-        .deviation("on one seed of five the R_d = 3 density fluctuates only 3 % more than at R_d = 6"),
+        .deviation("on one seed of five the R_d = 3 density fluctuates only 3 % more than at R_d = 6", 0.63, 2.98),
+        // A hypothesis for the row above that does not hold: (10)'s damping factor is
+        // about 1 at our spacing, so nothing takes the flow's energy out of the room.
+        Check::new(
+            "hypothesis: (10)'s damping factor F = C − (r̄/R_c)^D at R_d = 3 over t 145–150 (r̄: mean neighbour distance)",
+            "(ours) F ≈ 1: the flow is not damped",
+            1.0 - (metric_mean(a, "mean_neighbor_distance", 145.0, 150.0) / 6.0).powf(16.0),
+            0.99,
+            1.0,
+        )
+        .quote(CEASES),
+        Check::new(
+            "hypothesis: R_d = 3 with C = 0.98 (F ≈ 0.98): mean speed over t 145–150 / its peak, over the same with C = 1",
+            "(ours) damped, the spread slows",
+            damped_rest / (metric_mean(a, "mean_speed", 145.0, 150.0) / peak),
+            0.0,
+            0.95,
+        )
+        .quote(CEASES)
+        .against("b1.8-bounded-rd3")
+        .deviation("the hypothesis holds on four seeds of five (0.17–0.66); on the fifth, whose undamped run had nearly stopped (0.10 of its peak), the damped one keeps as much motion (1.07)", -0.054, 1.3),
+        Check::new(
+            "R_d = 3 with C = 0.98: mean speed over t 145–150 / its peak",
+            "dispersion almost ceases",
+            damped_rest,
+            0.0,
+            0.05,
+        )
+        .quote(CEASES)
+        .deviation("damping 2 % of the velocity each tick slows the rest to 0.08–0.16 of the peak, a third of the undamped run's, and still not below 0.05: the weak damping of (10) is part of the cause, not all of it", 0.055, 0.186),
     ])
 }
 
@@ -1171,9 +1363,8 @@ const B23_TARGET: [f64; 2] = [28.0, 7.0];
 
 fn b23(runs: &Runs) -> anyhow::Result<Vec<Check>> {
     let r = run(runs, "b2.3-gps-target")?;
-    let end = last_frame(r)?;
     let covered = {
-        let last: Vec<&crate::run::Frame> = frames(r, end.t - 5.0, end.t).collect();
+        let last: Vec<&crate::run::Frame> = frames(r, 25.0, 30.0).collect();
         let n = last.len().max(1) as f64;
         last.iter()
             .filter(|f| {
@@ -1184,26 +1375,40 @@ fn b23(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             .count() as f64
             / n
     };
+    let to_target = |t| {
+        centroid_at(r, t).map_or(f64::NAN, |c| {
+            (c[0] - B23_TARGET[0]).hypot(c[1] - B23_TARGET[1])
+        })
+    };
     const COVERED: &str = "App. B.2.5: “… simulation demonstrates that high hills in the terrain that are seen as obstacles are avoided and a target location is covered effectively by a guided flow.”";
     Ok(vec![
         Check::new(
-            "share of the last 5 units in which the target lies within R_s = 2 of a node",
+            "distance from the nodes' centroid to the target, t = 30 over t = 0",
+            "guided towards the target",
+            to_target(30.0) / to_target(0.0),
+            0.0,
+            0.95,
+        )
+        .quote(COVERED),
+        Check::new(
+            "share of t 25–30 in which the target lies within R_s = 2 of a node",
             "the target location is covered",
             covered,
             0.9,
             1.0,
         )
         .quote(COVERED)
-        .deviation("on one seed of five no node reaches the target by t = 30: the flow goes round the first hill's north side and has not arrived"),
+        .deviation("on one seed of five no node reaches the target by t = 30: the flow goes round the first hill's north side and has not arrived", -0.25, 1.25),
         Check::new(
             "share of the 9 nodes within 2 R_c = 8 of the target at t = 30",
             "covered effectively by a guided flow",
-            fraction_within(end, B23_TARGET, 8.0),
+            r.frame_at(30.0)
+                .map_or(f64::NAN, |f| fraction_within(f, B23_TARGET, 8.0)),
             8.0 / 9.0,
             1.0,
         )
         .quote(COVERED)
-        .deviation("within 30 time units only 3–8 of the 9 nodes arrive (8 on one seed of five): with our f_M = 2 (the thesis gives no force law) the nodes that go round the north side of the first hill are still on their way"),
+        .deviation("within 30 time units only 3–8 of the 9 nodes arrive (8 on one seed of five): with our f_M = 2 (the thesis gives no force law) the nodes that go round the north side of the first hill are still on their way", 0.19, 1.03),
     ])
 }
 
@@ -1317,7 +1522,7 @@ fn fig19(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote(SIMILAR)
         .against("fig19-no-force-viscous")
-        .deviation("the support neighbours move along, but with only 3.5–4.9 % of the centre's induced speed (the ratio the thesis shows is not given; ours sits just under the 5 % floor we set)"),
+        .deviation("the support neighbours move along, but with only 3.5–4.9 % of the centre's induced speed (the ratio the thesis shows is not given; ours sits just under the 5 % floor we set)", 0.0308, 0.0532),
         Check::new(
             "that ratio, μ = 1 over μ = 0",
             "more prominent with high viscosity",
@@ -1336,7 +1541,7 @@ fn fig19(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote("§4.4.3: “As illustrated in Figure 19, on the particles neighboring the center particle, the induced velocity components that are along the horizontal axis are due to the normal stresses between particles and those along the vertical axis are due to the shear stresses, as formulated in (36).”")
         .against("fig19-no-force-viscous")
-        .deviation("the neighbours beside the moving robot move backwards (−0.10 to −0.12 of the centre's induced v_x; −0.02 without viscosity), from the first tick they can feel it and also without artificial viscosity. For one pair the shear term of (34) with (36) drags forwards (test viscous_stress_drags_a_robot_along_with_its_neighbour); worked by hand on the lattice, a side neighbour's stress divergence is dominated by the normal strain of its own neighbours, compressed ahead of the centre and stretched behind it, which pushes backwards. Not yet checked on a finer lattice"),
+        .deviation("the neighbours beside the moving robot move backwards (−0.10 to −0.12 of the centre's induced v_x; −0.02 without viscosity), from the first tick they can feel it and also without artificial viscosity. For one pair the shear term of (34) with (36) drags forwards (test viscous_stress_drags_a_robot_along_with_its_neighbour); worked by hand on the lattice, a side neighbour's stress divergence is dominated by the normal strain of its own neighbours, compressed ahead of the centre and stretched behind it, which pushes backwards. On a 0.5 m lattice (the hypothesis row below) they still move backwards, at 0.4 of this", -0.133, -0.092),
         Check::new(
             "speed at which the induced velocity reaches the robots beyond the centre's support domain (R_d = 1.6 m), μ = 1 [m/s]",
             "R_d / T_com = 1.6 m / 0.05 s = 32",
@@ -1346,7 +1551,25 @@ fn fig19(runs: &Runs) -> anyhow::Result<Vec<Check>> {
         )
         .quote("App. B.3: “Such a force induces a velocity field that radially propagates around this particle with an average speed given by (15) where R_d is the radius of the support domain and \\bar{T}_{com} is the average period of local communication among robots to exchange flow information.” (15): v̄_prop = R_d / T̄_com")
         .against("fig19-no-force-viscous")
-        .deviation("every robot beyond R_d first moves exactly two broadcast periods (0.1 s) after the centre, at 2–2.83 m: the field advances one support neighbour per period, and on this 1 m lattice a support neighbour is 1–1.41 m away, not R_d; (15) is the speed for neighbours at the edge of the support domain"),
+        .deviation("every robot beyond R_d first moves exactly two broadcast periods (0.1 s) after the centre, at 2–2.83 m: the field advances one support neighbour per period, and on this 1 m lattice a support neighbour is 1–1.41 m away, not R_d; (15) is the speed for neighbours at the edge of the support domain", 20.9, 25.7),
+        // A hypothesis for the backward side neighbours: the coarse lattice.
+        Check::new(
+            "hypothesis, on a 0.5 m lattice (9 × 9, a quarter of the mass): induced v_x of the neighbours straight above and below the centre / the centre's own (μ = 1)",
+            "moved along by the shear stresses",
+            induced_ratio(
+                run(runs, "fig19-point-force-viscous-fine")?,
+                run(runs, "fig19-no-force-viscous-fine")?,
+                40,
+                |dx: f64, dy: f64| dx.abs() < 0.25 && (0.25..1.6).contains(&dy.abs()),
+                0.5,
+                1.5,
+            ),
+            0.05,
+            1.0,
+        )
+        .quote("§4.4.3: “As illustrated in Figure 19, on the particles neighboring the center particle, the induced velocity components that are along the horizontal axis are due to the normal stresses between particles and those along the vertical axis are due to the shear stresses, as formulated in (36).”")
+        .against("fig19-no-force-viscous-fine")
+        .deviation("on the 0.5 m lattice the side neighbours still move backwards, at −0.042 to −0.046 of the centre's induced v_x (−0.10 to −0.12 on the 1 m lattice): refining the lattice shrinks the backward motion 2.5-fold but does not turn it forwards, so the coarse lattice is not the whole cause", -0.0504, -0.0376),
     ])
 }
 
@@ -1412,6 +1635,8 @@ pub fn catalog() -> Vec<Experiment> {
                 "fig19-no-force-viscous",
                 "fig19-point-force-inviscid",
                 "fig19-no-force-inviscid",
+                "fig19-point-force-viscous-fine",
+                "fig19-no-force-viscous-fine",
             ],
             claim: "a force on one robot of a viscous swarm moves its neighbours along, more so with high viscosity",
             at: &[1.5],
@@ -1515,7 +1740,7 @@ pub fn catalog() -> Vec<Experiment> {
         Experiment {
             id: "b1.5",
             title: "App. B.1.5 circular model, D = 20 and D = 10",
-            scenarios: &["b1.5-circular-D20", "b1.5-circular-D10"],
+            scenarios: &["b1.5-circular-D20", "b1.5-circular-D10", "b1.5-circular-D20-exact", "b1.5-circular-D10-exact"],
             claim: "coverage ~200 / ~175 units², 3.75 / 10.25 neighbours",
             at: &[],
             figures: &[Figure { scenario: "b1.5-circular-D20", file: END_SNAPSHOT, name: "b1.5-D20.png" }],
@@ -1533,7 +1758,7 @@ pub fn catalog() -> Vec<Experiment> {
         Experiment {
             id: "b1.8",
             title: "App. B.1.5 Fig. B.1.8/B.1.9 24 nodes in a bounded room, R_d = 3 and 6",
-            scenarios: &["b1.8-bounded-rd3", "b1.8-bounded-rd6"],
+            scenarios: &["b1.8-bounded-rd3", "b1.8-bounded-rd6", "b1.8-bounded-rd3-damped"],
             claim: "about 250 units² (83 % of the most), the spread almost stops; R_d = 6 covers alike with smaller fluctuations",
             at: &[],
             figures: &[Figure { scenario: "b1.8-bounded-rd3", file: END_SNAPSHOT, name: "b1.8-rd3.png" }],

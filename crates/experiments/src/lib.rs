@@ -12,9 +12,12 @@
 //!   where the claim is, and never widened to admit a value;
 //! - a contrast is checked against its control run ([`Check::against`]);
 //! - a check the thesis makes that we do not reproduce stays, marked
-//!   [`Expect::Deviation`] with the reason: it is shown as **not reproduced** and does not
-//!   fail CI, but it fails as soon as it starts to hold on every seed (the catalog must
-//!   then be corrected), as a reproduced row fails when one seed leaves its band.
+//!   [`Expect::Deviation`] with the reason and a second band around what we do measure,
+//!   written from the committed catalog's runs: it is shown as **not reproduced** and
+//!   fails CI when a seed leaves that measured band in either direction, or gives no
+//!   value (a NaN, a statistic asked for at a time the run never reached), as a
+//!   reproduced row fails when one seed leaves its band; and it fails as soon as it holds
+//!   on every seed (the catalog must then be corrected).
 //!
 //! This crate only reads run directories; running scenarios is the launcher's job.
 
@@ -28,12 +31,18 @@ pub use catalog::{catalog, Experiment, Figure, ANIMATION, END_SNAPSHOT};
 pub use run::Run;
 
 /// What the catalog expects of a check over the seeds, decided before the run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Expect {
     /// The thesis's claim holds on every seed.
     Reproduced,
-    /// Known not to hold on every seed; the text says why.
-    Deviation(&'static str),
+    /// Known not to hold on every seed; `reason` says why. `measured` is the inclusive
+    /// band around what we do measure (the committed catalog's seeds 1–5, widened as
+    /// catalog.rs says): a regression guard that fails in both directions, as the thesis's
+    /// band does for a reproduced row.
+    Deviation {
+        reason: &'static str,
+        measured: [f64; 2],
+    },
 }
 
 /// One statistic of one experiment on one seed, with the band it must lie in.
@@ -87,9 +96,12 @@ impl Check {
         self
     }
 
-    /// Known not to reproduce, for this reason.
-    pub fn deviation(mut self, reason: &'static str) -> Check {
-        self.expect = Expect::Deviation(reason);
+    /// Known not to reproduce, for this reason; what we measure lies in [lo, hi].
+    pub fn deviation(mut self, reason: &'static str, lo: f64, hi: f64) -> Check {
+        self.expect = Expect::Deviation {
+            reason,
+            measured: [lo, hi],
+        };
         self
     }
 
@@ -120,12 +132,18 @@ pub enum Verdict {
     NotReproduced { held: usize },
     /// A known deviation that now holds on every seed: the catalog is out of date.
     NowHolds,
+    /// A known deviation whose value left the band of what we measure, or gave none, on
+    /// `outside` of the seeds: the behaviour changed, a regression until explained.
+    Drifted { outside: usize },
 }
 
 impl Verdict {
     /// Whether this verdict fails `swarm-launch experiments` and the tests.
     pub fn is_failure(&self) -> bool {
-        matches!(self, Verdict::Regressed { .. } | Verdict::NowHolds)
+        matches!(
+            self,
+            Verdict::Regressed { .. } | Verdict::NowHolds | Verdict::Drifted { .. }
+        )
     }
 }
 
@@ -149,8 +167,20 @@ impl Row {
         match self.check.expect {
             Expect::Reproduced if held == n && n > 0 => Verdict::Reproduced,
             Expect::Reproduced => Verdict::Regressed { failed: n - held },
-            Expect::Deviation(_) if held == n && n > 0 => Verdict::NowHolds,
-            Expect::Deviation(_) => Verdict::NotReproduced { held },
+            Expect::Deviation { measured, .. } => {
+                let outside = self
+                    .values
+                    .iter()
+                    .filter(|(_, v)| !(*v >= measured[0] && *v <= measured[1]))
+                    .count();
+                if outside > 0 || n == 0 {
+                    Verdict::Drifted { outside }
+                } else if held == n {
+                    Verdict::NowHolds
+                } else {
+                    Verdict::NotReproduced { held }
+                }
+            }
         }
     }
 
@@ -177,6 +207,24 @@ pub fn rows(per_seed: &[(u64, Vec<Check>)]) -> anyhow::Result<Vec<Row>> {
     let Some((_, first)) = per_seed.first() else {
         anyhow::bail!("no seed was run");
     };
+    for c in first {
+        if let Expect::Deviation {
+            measured: [lo, hi], ..
+        } = c.expect
+        {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                anyhow::bail!("`{}`: what we measure, [{lo}, {hi}], is no band", c.name);
+            }
+            if lo >= c.lo && hi <= c.hi {
+                anyhow::bail!(
+                    "`{}`: what we measure, [{lo}, {hi}], lies inside the thesis's band [{}, {}]: such a row can only hold, it is no deviation",
+                    c.name,
+                    c.lo,
+                    c.hi
+                );
+            }
+        }
+    }
     let mut rows: Vec<Row> = first
         .iter()
         .map(|c| Row {
@@ -243,7 +291,11 @@ mod tests {
 
     #[test]
     fn a_known_deviation_stays_visible_and_fails_once_it_holds_everywhere() {
-        let d = Expect::Deviation("why");
+        // The thesis's band is [1, 2]; what we measure lies in [0, 3].
+        let d = Expect::Deviation {
+            reason: "why",
+            measured: [0.0, 3.0],
+        };
         let none = row(d, &[0.0, 3.0]).verdict();
         assert_eq!(none, Verdict::NotReproduced { held: 0 });
         assert!(!none.is_failure());
@@ -253,6 +305,30 @@ mod tests {
         let all = row(d, &[1.5, 1.0]).verdict();
         assert_eq!(all, Verdict::NowHolds);
         assert!(all.is_failure());
+    }
+
+    #[test]
+    fn a_known_deviation_fails_when_it_leaves_what_we_measure_either_way() {
+        let d = Expect::Deviation {
+            reason: "why",
+            measured: [2.5, 3.5],
+        };
+        assert_eq!(
+            row(d, &[2.5, 3.0, 3.5]).verdict(),
+            Verdict::NotReproduced { held: 0 },
+            "the control: inside what we measure"
+        );
+        for v in [2.4, 3.6, f64::NAN, f64::INFINITY] {
+            let got = row(d, &[3.0, v]).verdict();
+            assert_eq!(got, Verdict::Drifted { outside: 1 }, "{v}");
+            assert!(got.is_failure(), "{v}");
+        }
+        // Leaving towards the thesis's band is a change too, short of holding everywhere.
+        assert_eq!(
+            row(d, &[3.0, 1.5]).verdict(),
+            Verdict::Drifted { outside: 1 }
+        );
+        assert!(row(d, &[]).verdict().is_failure(), "no seed is no result");
     }
 
     #[test]
@@ -280,6 +356,17 @@ mod tests {
         assert_eq!(rows[0].values, vec![(1, 1.0), (2, 1.5)]);
         assert_eq!(rows[1].summary(), (2.75, 0.5, 5.0));
         assert_eq!(rows[1].held(), 1);
+        let dev = |lo, hi| Check::new("d", "t", 1.0, 0.0, 2.0).deviation("why", lo, hi);
+        assert!(
+            super::rows(&[(1, vec![dev(1.5, 3.0)])]).is_ok(),
+            "the control"
+        );
+        for (lo, hi) in [(0.5, 1.5), (3.0, 2.5), (f64::NAN, 3.0)] {
+            assert!(
+                super::rows(&[(1, vec![dev(lo, hi)])]).is_err(),
+                "[{lo}, {hi}]"
+            );
+        }
         let short = vec![(1, vec![a.clone(), b]), (2, vec![a])];
         assert!(super::rows(&short).is_err());
         assert!(super::rows(&[]).is_err());

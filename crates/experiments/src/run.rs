@@ -83,6 +83,9 @@ pub struct Run {
     pub frames: Vec<Frame>,
     /// (t, action, destroyed count) of each scenario event.
     pub events: Vec<(f64, String, usize)>,
+    /// `heard.csv`, (t, id, heard_by): with each metrics sample, how many robots the
+    /// radio delivered robot id's broadcast to (empty for a run without the file).
+    pub heard: Vec<(f64, u32, u32)>,
 }
 
 impl Run {
@@ -123,10 +126,22 @@ impl Run {
                 }
             }
         }
+        let mut heard = Vec::new();
+        if dir.join("heard.csv").is_file() {
+            let h = Table::read(&dir.join("heard.csv"))?;
+            let (t, id, n) = (h.col("t")?, h.col("id")?, h.col("heard_by")?);
+            heard = h
+                .rows
+                .iter()
+                .filter(|r| r.len() > n.max(id).max(t))
+                .map(|r| (r[t], r[id] as u32, r[n] as u32))
+                .collect();
+        }
         Ok(Run {
             metrics,
             frames,
             events,
+            heard,
         })
     }
 
@@ -136,10 +151,40 @@ impl Run {
         Ok(self.metrics.rows.iter().map(|r| (r[t], r[c])).collect())
     }
 
-    /// The frame nearest to sim time `t`.
+    /// The frame nearest to sim time `t`; none when the run never reached `t`.
     pub fn frame_at(&self, t: f64) -> Option<&Frame> {
+        if !self.reached(t) {
+            return None;
+        }
         self.frames
             .iter()
             .min_by(|a, b| (a.t - t).abs().total_cmp(&(b.t - t).abs()))
+    }
+
+    /// Sim time of the last sample, metrics or poses (NaN for a run with neither).
+    pub fn end(&self) -> f64 {
+        let m = self.series("t").ok().and_then(|s| s.last().map(|x| x.0));
+        let f = self.frames.last().map(|f| f.t);
+        match (m, f) {
+            (Some(a), Some(b)) => a.max(b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => f64::NAN,
+        }
+    }
+
+    /// Whether the run lasted until sim time `t`, to within half a metrics sample: a
+    /// statistic "at t = 50" of a run that ended at t = 3 has no value. An infinite `t`
+    /// means "to the end", which every run with a sample reaches.
+    pub fn reached(&self, t: f64) -> bool {
+        let end = self.end();
+        if t == f64::INFINITY {
+            return end.is_finite();
+        }
+        let half = self
+            .series("t")
+            .ok()
+            .filter(|s| s.len() >= 2)
+            .map_or(0.0, |s| 0.5 * (s[1].0 - s[0].0).abs());
+        t <= end + half + 1e-9
     }
 }

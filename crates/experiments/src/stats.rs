@@ -16,8 +16,12 @@ pub fn mean(xs: impl IntoIterator<Item = f64>) -> f64 {
     }
 }
 
-/// Value of metric `col` at the sample nearest to `t`.
+/// Value of metric `col` at the sample nearest to `t` (NaN when the run ended before
+/// `t`).
 pub fn metric_at(run: &Run, col: &str, t: f64) -> f64 {
+    if !run.reached(t) {
+        return f64::NAN;
+    }
     run.series(col)
         .ok()
         .and_then(|s| {
@@ -35,8 +39,12 @@ pub fn metric_end(run: &Run, col: &str) -> f64 {
         .map_or(f64::NAN, |(_, v)| v)
 }
 
-/// Mean of metric `col` over the samples with t0 ≤ t ≤ t1.
+/// Mean of metric `col` over the samples with t0 ≤ t ≤ t1 (NaN when the run ended
+/// before t1, as for every windowed statistic here).
 pub fn metric_mean(run: &Run, col: &str, t0: f64, t1: f64) -> f64 {
+    if !run.reached(t1) {
+        return f64::NAN;
+    }
     run.series(col).map_or(f64::NAN, |s| {
         mean(
             s.into_iter()
@@ -48,6 +56,9 @@ pub fn metric_mean(run: &Run, col: &str, t0: f64, t1: f64) -> f64 {
 
 /// Largest value of metric `col` with t0 ≤ t ≤ t1, and its time.
 pub fn metric_max(run: &Run, col: &str, t0: f64, t1: f64) -> (f64, f64) {
+    if !run.reached(t1) {
+        return (f64::NAN, f64::NAN);
+    }
     run.series(col)
         .ok()
         .and_then(|s| {
@@ -70,9 +81,12 @@ pub fn first_reaching(run: &Run, col: &str, after: f64, level: f64) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// Frames with t0 ≤ t ≤ t1.
+/// Frames with t0 ≤ t ≤ t1; none when the run ended before t1.
 pub fn frames(run: &Run, t0: f64, t1: f64) -> impl Iterator<Item = &Frame> {
-    run.frames.iter().filter(move |f| f.t >= t0 && f.t <= t1)
+    let reached = run.reached(t1);
+    run.frames
+        .iter()
+        .filter(move |f| reached && f.t >= t0 && f.t <= t1)
 }
 
 /// Centroid of the robots of a frame.
@@ -300,6 +314,31 @@ pub fn min_fraction_near(run: &Run, id: u32, r: f64, t0: f64, t1: f64) -> f64 {
     worst
 }
 
+/// The smallest, over the samples of `heard.csv` with t0 ≤ t ≤ t1 in which robot `id` is
+/// present, of the fraction of the other robots that the radio delivered its broadcast
+/// to; NaN when it is in no such sample or the run ended before t1.
+pub fn min_fraction_heard(run: &Run, id: u32, t0: f64, t1: f64) -> f64 {
+    if !run.reached(t1) {
+        return f64::NAN;
+    }
+    let mut worst = f64::NAN;
+    let mut k = 0;
+    while k < run.heard.len() {
+        let t = run.heard[k].0;
+        let same = run.heard[k..].iter().take_while(|h| h.0 == t).count();
+        let sample = &run.heard[k..k + same];
+        k += same;
+        if t < t0 || t > t1 || same < 2 {
+            continue;
+        }
+        if let Some(&(_, _, n)) = sample.iter().find(|h| h.1 == id) {
+            let f = f64::from(n) / (same - 1) as f64;
+            worst = if worst.is_nan() { f } else { worst.min(f) };
+        }
+    }
+    worst
+}
+
 /// Each robot's distance to its nearest other robot in a frame (empty with < 2 robots).
 pub fn nearest_distances(f: &Frame) -> Vec<f64> {
     f.robots
@@ -333,6 +372,9 @@ pub fn correlation(run: &Run, a: &str, b: &str, t0: f64, t1: f64) -> f64 {
     let (Ok(sa), Ok(sb)) = (run.series(a), run.series(b)) else {
         return f64::NAN;
     };
+    if !run.reached(t1) {
+        return f64::NAN;
+    }
     let pairs: Vec<(f64, f64)> = sa
         .iter()
         .zip(&sb)
@@ -359,6 +401,9 @@ pub fn fluctuation(run: &Run, col: &str, t0: f64, t1: f64, window: f64) -> f64 {
     let Ok(s) = run.series(col) else {
         return f64::NAN;
     };
+    if !run.reached(t1) {
+        return f64::NAN;
+    }
     let inside: Vec<(f64, f64)> = s
         .into_iter()
         .filter(|(t, v)| *t >= t0 && *t <= t1 && v.is_finite())
@@ -383,6 +428,9 @@ pub fn fluctuation(run: &Run, col: &str, t0: f64, t1: f64, window: f64) -> f64 {
 
 /// Smallest value of metric `col` over t0 ≤ t ≤ t1 (NaN when there is none).
 pub fn metric_min(run: &Run, col: &str, t0: f64, t1: f64) -> f64 {
+    if !run.reached(t1) {
+        return f64::NAN;
+    }
     run.series(col).map_or(f64::NAN, |s| {
         s.into_iter()
             .filter(|(t, v)| *t >= t0 && *t <= t1 && v.is_finite())
@@ -423,6 +471,7 @@ mod tests {
             metrics: crate::run::Table::default(),
             frames,
             events: Vec::new(),
+            heard: Vec::new(),
         }
     }
 
@@ -442,22 +491,24 @@ mod tests {
                 robots: vec![pose(0, 1.0, 1.0), pose(2, 3.0, 1.0)],
             },
         ]);
-        assert_eq!(escaped(&run, [0.0, 0.0, 10.0, 10.0], 0.0, 10.0), vec![1]);
-        assert!(escaped(&run, [0.0, 0.0, 10.0, 10.0], 2.0, 10.0).is_empty());
+        assert_eq!(escaped(&run, [0.0, 0.0, 10.0, 10.0], 0.0, 2.0), vec![1]);
+        assert!(escaped(&run, [0.0, 0.0, 10.0, 10.0], 2.0, f64::INFINITY).is_empty());
         // Robot 2 of the last frame came within 2.5 of (3, 1); robot 0 too.
         assert_eq!(fraction_visited(&run, [3.0, 1.0], 2.5), 1.0);
         assert_eq!(fraction_visited(&run, [9.0, 1.0], 0.5), 0.5);
         // Within 2 m of robot 0: 1/2, then 1/2 (robot 1 at exactly 2 m), then 1/1 of the
         // others; within 1.9 m: 1/2, 0/2, 0/1.
-        assert_eq!(min_fraction_near(&run, 0, 2.0, 0.0, 10.0), 0.5);
+        assert_eq!(min_fraction_near(&run, 0, 2.0, 0.0, 2.0), 0.5);
         assert_eq!(min_fraction_near(&run, 0, 1.9, 0.0, 0.5), 0.5);
-        assert_eq!(min_fraction_near(&run, 0, 1.9, 0.0, 10.0), 0.0);
-        assert!(
-            min_fraction_near(&run, 7, 2.0, 0.0, 10.0).is_nan(),
-            "absent"
-        );
+        assert_eq!(min_fraction_near(&run, 0, 1.9, 0.0, 2.0), 0.0);
+        assert!(min_fraction_near(&run, 7, 2.0, 0.0, 2.0).is_nan(), "absent");
         assert!(max_distance_from(&run, 7).is_nan(), "absent is no distance");
         assert_eq!(max_distance_from(&run, 0), 8.0);
+        // The run ended at t = 2: a window to t = 10 has no frames and no value.
+        assert!(min_fraction_near(&run, 0, 2.0, 0.0, 10.0).is_nan());
+        assert!(escaped(&run, [0.0, 0.0, 10.0, 10.0], 0.0, 10.0).is_empty());
+        assert!(run.reached(2.0) && !run.reached(2.5) && run.reached(f64::INFINITY));
+        assert!(run.frame_at(1.2).is_some_and(|f| f.t == 1.0) && run.frame_at(3.0).is_none());
         let last = run.frames.last().expect("frame");
         assert_eq!(nearest_distances(last), vec![2.0, 2.0]);
         assert_eq!(within_box(last, [0.0, 0.0, 2.0, 2.0]).robots.len(), 1);
@@ -475,6 +526,7 @@ mod tests {
             metrics: table,
             frames: Vec::new(),
             events: Vec::new(),
+            heard: Vec::new(),
         };
         assert!((correlation(&run, "a", "b", 0.0, 3.0) - 1.0).abs() < 1e-12);
         assert!(
@@ -486,6 +538,50 @@ mod tests {
         assert!((fluctuation(&run, "c", 0.0, 3.0, 10.0) - 1.0).abs() < 1e-12);
         assert!(fluctuation(&run, "c", 0.0, 3.0, 0.5).abs() < 1e-12);
         assert_eq!(metric_min(&run, "b", 1.0, 3.0), 4.0);
+        // The samples end at t = 3, one second apart: t = 3.5 is still the last sample's,
+        // t = 3.6 and a window to t = 50 were never reached.
+        assert_eq!(metric_at(&run, "b", 3.5), 8.0);
+        assert!(metric_at(&run, "b", 3.6).is_nan());
+        assert_eq!(metric_mean(&run, "b", 0.0, 3.0), 5.0);
+        for v in [
+            metric_mean(&run, "b", 0.0, 50.0),
+            metric_max(&run, "b", 0.0, 50.0).0,
+            metric_min(&run, "b", 0.0, 50.0),
+            correlation(&run, "a", "b", 0.0, 50.0),
+            fluctuation(&run, "c", 0.0, 50.0, 10.0),
+        ] {
+            assert!(v.is_nan(), "{v}");
+        }
+        assert_eq!(
+            metric_max(&run, "b", 0.0, f64::INFINITY).0,
+            8.0,
+            "to the end"
+        );
+    }
+
+    #[test]
+    fn the_fraction_that_heard_a_robot_by_hand() {
+        let mut run = run_of(vec![Frame {
+            t: 2.0,
+            robots: Vec::new(),
+        }]);
+        // t = 1: robot 0 reached both others; t = 2: one of two; robot 5 is absent.
+        run.heard = vec![
+            (1.0, 0, 2),
+            (1.0, 1, 1),
+            (1.0, 2, 0),
+            (2.0, 0, 1),
+            (2.0, 1, 0),
+            (2.0, 2, 2),
+        ];
+        assert_eq!(min_fraction_heard(&run, 0, 0.0, 2.0), 0.5);
+        assert_eq!(min_fraction_heard(&run, 0, 0.0, 1.5), 1.0);
+        assert_eq!(min_fraction_heard(&run, 2, 1.5, 2.0), 1.0);
+        assert!(min_fraction_heard(&run, 5, 0.0, 2.0).is_nan(), "absent");
+        assert!(
+            min_fraction_heard(&run, 0, 0.0, 9.0).is_nan(),
+            "never reached"
+        );
     }
 
     #[test]

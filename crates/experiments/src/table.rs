@@ -34,9 +34,9 @@ fn spread(row: &Row) -> String {
 
 fn result(row: &Row) -> String {
     let n = row.values.len();
-    let reason = match row.check.expect {
-        Expect::Deviation(r) => r,
-        Expect::Reproduced => "",
+    let (reason, measured) = match row.check.expect {
+        Expect::Deviation { reason, measured } => (reason, measured),
+        Expect::Reproduced => ("", [f64::NAN; 2]),
     };
     match row.verdict() {
         Verdict::Reproduced => format!("✓ {n}/{n}"),
@@ -46,6 +46,11 @@ fn result(row: &Row) -> String {
             format!("**holds on {held}/{n} seeds only**: {reason}")
         }
         Verdict::NowHolds => format!("✗ a known deviation now holds on {n}/{n}: {reason}"),
+        Verdict::Drifted { outside } => format!(
+            "✗ a known deviation left what we measure ([{}, {}]) on {outside}/{n}: {reason}",
+            num(measured[0]),
+            num(measured[1])
+        ),
     }
 }
 
@@ -70,7 +75,7 @@ pub fn render(seeds: &[u64], results: &[(Experiment, Vec<Row>)]) -> String {
         ),
     };
     let mut s = format!(
-        "Every row ran on {seeds}. *ours*: mean [min, max] over the seeds; *result*: on how many seeds the value lay in the band.\n\n\
+        "Every row ran on {seeds}. *ours*: mean [min, max] over the seeds; *band*: the thesis's, and for a known deviation below it the band of what we measure (a regression guard); *result*: on how many seeds the value lay in the band.\n\n\
          | experiment | statistic | the thesis | control | ours | band | result |\n| --- | --- | --- | --- | --- | --- | --- |\n"
     );
     for (e, rows) in results {
@@ -92,14 +97,22 @@ pub fn render(seeds: &[u64], results: &[(Experiment, Vec<Row>)]) -> String {
             } else {
                 format!("{}<br>*{}*", cell(&c.thesis), cell(c.quote))
             };
+            let band = match c.expect {
+                Expect::Reproduced => format!("[{}, {}]", num(c.lo), num(c.hi)),
+                Expect::Deviation { measured, .. } => format!(
+                    "[{}, {}]<br>ours: [{}, {}]",
+                    num(c.lo),
+                    num(c.hi),
+                    num(measured[0]),
+                    num(measured[1])
+                ),
+            };
             s.push_str(&format!(
-                "| {title} | {} | {thesis} | {} | {} | [{}, {}] | {} |\n",
+                "| {title} | {} | {thesis} | {} | {} | {band} | {} |\n",
                 cell(&c.name),
                 c.control
                     .map_or_else(|| "—".to_string(), |c| format!("`{c}`")),
                 spread(r),
-                num(c.lo),
-                num(c.hi),
                 cell(&result(r)),
             ));
         }
@@ -137,13 +150,14 @@ mod tests {
         let ok = Check::new("ok", "t", 0.0, 0.0, 1.0)
             .quote("§1: “said”")
             .against("ctrl");
-        let dev = Check::new("dev", "t", 0.0, 0.0, 1.0).deviation("because");
+        let dev = Check::new("dev", "t", 0.0, 0.0, 1.0).deviation("because", 0.0, 4.0);
         let rows = vec![
             row(ok.clone(), &[0.5, 0.5]),
             row(ok, &[0.5, 2.0]),
             row(dev.clone(), &[3.0, 2.0]),
             row(dev.clone(), &[0.5, 2.0]),
-            row(dev, &[0.5, 0.6]),
+            row(dev.clone(), &[0.5, 0.6]),
+            row(dev, &[5.0, 0.5]),
         ];
         let t = render(&[1, 2], &[(e, rows)]);
         assert!(t.contains("seeds 1–2"), "{t}");
@@ -156,6 +170,14 @@ mod tests {
         assert!(t.contains("**not reproduced** (0/2): because"), "{t}");
         assert!(t.contains("**holds on 1/2 seeds only**: because"), "{t}");
         assert!(t.contains("✗ a known deviation now holds on 2/2"), "{t}");
+        assert!(
+            t.contains("✗ a known deviation left what we measure ([0.000, 4.000]) on 1/2"),
+            "{t}"
+        );
+        assert!(
+            t.contains("| [0.000, 1.000]<br>ours: [0.000, 4.000] |"),
+            "{t}"
+        );
         assert!(t.contains("**1.250** [0.500, 2.000]"), "{t}");
     }
 
