@@ -202,6 +202,12 @@ fn main() -> ExitCode {
                     o.plots.len(),
                     args.out.display()
                 );
+                for p in &o.seedless {
+                    eprintln!(
+                        "swarm-launch: note: every seed of {p} gave the same run (poses.csv byte for byte): the scenario draws nothing from its seed (no radio loss or noise, random placement, jitter or deployment), so its {} rows are one result",
+                        args.seeds.0.len()
+                    );
+                }
                 ExitCode::SUCCESS
             }
             Err(e) => fail(e),

@@ -9,6 +9,10 @@
 //!   shaded from the smallest to the largest seed, one line per grid point;
 //! - `<grid point>/seed-<n>/`: each run directory.
 //!
+//! A grid point whose seeds all gave the same run (byte-identical `poses.csv`: the
+//! scenario draws nothing from its seed) is named on stderr, so its rows over the seeds
+//! are not read as a spread.
+//!
 //! Every grid point is loaded and validated before any run starts, so a bad key or value
 //! is refused with its name before the machine is busy.
 
@@ -153,6 +157,25 @@ pub struct SweepOutcome {
     pub csv: PathBuf,
     pub plots: Vec<PathBuf>,
     pub runs: usize,
+    /// The grid points whose seeds all gave the same run (byte-identical poses.csv): the
+    /// scenario draws nothing from its seed there (no radio loss or noise, no random
+    /// placement, jitter or deployment spiral), so its rows over the seeds are one result.
+    pub seedless: Vec<String>,
+}
+
+/// Whether every seed's run of one grid point wrote the same poses.csv.
+fn same_over_seeds(dirs: &[PathBuf]) -> anyhow::Result<bool> {
+    let mut first: Option<Vec<u8>> = None;
+    for d in dirs {
+        let path = d.join("poses.csv");
+        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        match &first {
+            None => first = Some(bytes),
+            Some(f) if *f != bytes => return Ok(false),
+            Some(_) => {}
+        }
+    }
+    Ok(dirs.len() > 1)
 }
 
 /// Run the sweep; see the module doc.
@@ -256,10 +279,18 @@ pub fn run(args: &SweepArgs) -> anyhow::Result<SweepOutcome> {
         crate::report::spread_plot(&path, &title, metric, &lines)?;
         plots.push(path);
     }
+    let mut seedless = Vec::new();
+    for p in &points {
+        let dirs: Vec<PathBuf> = args.seeds.0.iter().map(|&s| dir(p, s)).collect();
+        if same_over_seeds(&dirs)? {
+            seedless.push(point_name(p));
+        }
+    }
     Ok(SweepOutcome {
         csv,
         plots,
         runs: jobs.len(),
+        seedless,
     })
 }
 
@@ -305,6 +336,34 @@ pub(crate) fn spread_over_seeds(runs: &[Table], metric: &str) -> anyhow::Result<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sweep_says_when_its_seeds_gave_one_run() {
+        let scenarios = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let out = std::env::temp_dir().join(format!("fluidswarm-sweep-{}", std::process::id()));
+        let sweep = |file: &str, grid: Vec<String>| {
+            let args = SweepArgs {
+                scenario: scenarios.join(file),
+                seeds: Seeds(vec![1, 2]),
+                grid,
+                sets: vec!["duration=1.0".into()],
+                out: out.join(file),
+                metrics: vec!["robots".into()],
+                threads: Some(2),
+                quiet: true,
+            };
+            run(&args).expect("the sweep")
+        };
+        // spread.toml draws nothing from its seed; with a jitter each seed starts apart.
+        let plain = sweep("spread.toml", Vec::new());
+        assert_eq!(plain.seedless, vec!["all".to_string()]);
+        let both = sweep("spread.toml", vec!["robots.jitter=0.0,0.05".into()]);
+        assert_eq!(both.seedless.len(), 1, "{:?}", both.seedless);
+        assert!(both.seedless[0].contains("0.0"), "{:?}", both.seedless);
+        let jittered = sweep("fig16-spread-rd1.6.toml", Vec::new());
+        assert!(jittered.seedless.is_empty(), "{:?}", jittered.seedless);
+        let _ = std::fs::remove_dir_all(&out);
+    }
 
     #[test]
     fn axes_parse_with_arrays_kept_whole_and_refuse_nonsense() {
