@@ -252,51 +252,65 @@ fn b3_7_viscosity_slows_and_densifies_the_corridor_flow() {
     assert_row("b3.7");
 }
 
-/// One way to take an experiment's behaviour away, in a copy of the scenarios: in `file`,
-/// `from` (which must be there) becomes `to`.
+/// One way to take an experiment's behaviour away: in a copy of the scenarios, `from`
+/// (which must be there once) becomes `to` in `file`; or, for a key a `[[calibration]]`
+/// records (the loader refuses the file edited), `KEY=VALUE` as `--set` gives it.
 struct Removal {
     experiment: &'static str,
-    file: &'static str,
-    from: &'static str,
-    to: &'static str,
+    change: Change,
     what: &'static str,
+}
+
+enum Change {
+    Text {
+        file: &'static str,
+        from: &'static str,
+        to: &'static str,
+    },
+    Set(&'static str),
 }
 
 /// The behaviours the thesis names, removed one at a time.
 const REMOVALS: &[Removal] = &[
     Removal {
         experiment: "fig24",
-        file: "fig24-leader.toml",
-        from: "value = 6.0",
-        to: "value = 2.0",
+        change: Change::Text {
+            file: "fig24-leader.toml",
+            from: "value = 6.0",
+            to: "value = 2.0",
+        },
         what: "the leader's larger range",
     },
     Removal {
         experiment: "sim1.3",
-        file: "sim1.3-destroyed-obstacle.toml",
-        from: "region = [6.8, 4.8, 9.2, 7.2]",
-        to: "region = [0.0, 0.0, 0.1, 0.1]",
+        change: Change::Text {
+            file: "sim1.3-destroyed-obstacle.toml",
+            from: "region = [6.8, 4.8, 9.2, 7.2]",
+            to: "region = [0.0, 0.0, 0.1, 0.1]",
+        },
         what: "the heap's removal (the flatten event levels a corner instead)",
     },
     Removal {
         experiment: "b1.7",
-        file: "b1.7-directed-f0.5.toml",
-        from: "force = [0.5, 0.0]",
-        to: "force = [0.0, 0.0]",
+        change: Change::Text {
+            file: "b1.7-directed-f0.5.toml",
+            from: "force = [0.5, 0.0]",
+            to: "force = [0.0, 0.0]",
+        },
         what: "the body force f_x",
     },
     Removal {
         experiment: "b2.3",
-        file: "b2.3-gps-target.toml",
-        from: "force_magnitude = 2.0",
-        to: "force_magnitude = 0.0",
+        change: Change::Set("guidance.force_magnitude=0.0"),
         what: "the guidance towards the target",
     },
     Removal {
         experiment: "fig19",
-        file: "fig19-point-force-viscous.toml",
-        from: "force = [1.0, 0.0]",
-        to: "force = [0.0, 0.0]",
+        change: Change::Text {
+            file: "fig19-point-force-viscous.toml",
+            from: "force = [1.0, 0.0]",
+            to: "force = [0.0, 0.0]",
+        },
         what: "the point force",
     },
 ];
@@ -371,13 +385,19 @@ fn every_experiment_fails_once_its_behaviour_is_removed() {
             "no experiment {}",
             r.experiment
         );
-        let dir = out.join(format!("scenarios-{}", r.experiment));
-        copy_dir(&scenarios, &dir);
-        let path = dir.join(r.file);
-        let text = std::fs::read_to_string(&path).expect("the scenario");
-        assert_eq!(text.matches(r.from).count(), 1, "{}: `{}`", r.file, r.from);
-        std::fs::write(&path, text.replace(r.from, r.to)).expect("writing the copy");
-        if !fails(r.experiment, &dir, &out, &[]) {
+        let removed = match r.change {
+            Change::Text { file, from, to } => {
+                let dir = out.join(format!("scenarios-{}", r.experiment));
+                copy_dir(&scenarios, &dir);
+                let path = dir.join(file);
+                let text = std::fs::read_to_string(&path).expect("the scenario");
+                assert_eq!(text.matches(from).count(), 1, "{file}: `{from}`");
+                std::fs::write(&path, text.replace(from, to)).expect("writing the copy");
+                fails(r.experiment, &dir, &out, &[])
+            }
+            Change::Set(set) => fails(r.experiment, &scenarios, &out, &[set.to_string()]),
+        };
+        if !removed {
             kept.push(format!("{}: without {}", r.experiment, r.what));
         }
     }

@@ -1398,7 +1398,7 @@ fn b23(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.0,
         )
         .quote(COVERED)
-        .deviation("on one seed of five no node reaches the target by t = 30: the flow goes round the first hill's north side and has not arrived", -0.25, 1.25),
+        .deviation("held out of the calibration of f_M: on one seed of five the target is covered in 0.41 of t 25–30 (the flow goes round the first hill's north side and arrives late), on the others in 0.9 or more", 0.25, 1.15),
         Check::new(
             "share of the 9 nodes within 2 R_c = 8 of the target at t = 30",
             "covered effectively by a guided flow",
@@ -1408,7 +1408,7 @@ fn b23(runs: &Runs) -> anyhow::Result<Vec<Check>> {
             1.0,
         )
         .quote(COVERED)
-        .deviation("within 30 time units only 3–8 of the 9 nodes arrive (8 on one seed of five): with our f_M = 2 (the thesis gives no force law) the nodes that go round the north side of the first hill are still on their way", 0.19, 1.03),
+        .deviation("the calibration's target (f_M = 6 from 1–6, [[calibration]] in b2.3-gps-target.toml; the thesis gives no force law): 6–8 of the 9 nodes within 8 of the target at t = 30, 8 or 9 (in the band) on two seeds of five", 0.589, 0.967),
     ])
 }
 
