@@ -743,6 +743,28 @@ mod tests {
     }
 
     #[test]
+    fn heard_csv_counts_the_receivers_of_each_robots_broadcast_in_the_tick_just_run() {
+        let dir = base("heard").join("run");
+        let s = scenario(&dir);
+        let mut rec = Recorder::create(&dir, &s).expect("recorder").without_mcap();
+        let mut sim = Sim::new(&s).expect("sim");
+        sim.add_robot(0, [5.0, 5.0]).expect("robot 0");
+        sim.add_robot(1, [5.5, 5.0]).expect("robot 1");
+        // Tick 1 (no sample): robot 1 is heard by robot 0. Tick 2 (a sample, metrics every
+        // other tick): robot 0 is heard by robot 1, robot 1 by nobody.
+        for links in [vec![(0, 1)], vec![(1, 0)]] {
+            rec.record_links(&sim, &links).expect("links");
+            sim.apply(&[]);
+            rec.record(&sim).expect("tick");
+        }
+        assert_eq!(
+            read(&dir, "heard.csv"),
+            "t,tick,id,heard_by\n1,2,0,1\n1,2,1,0\n"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn a_run_directory_open_to_others_is_refused_and_a_fresh_one_is_private() {
         use std::os::unix::fs::PermissionsExt;
         let base = base("private");
@@ -798,6 +820,7 @@ mod tests {
             names,
             [
                 "events.csv",
+                "heard.csv",
                 "metrics.csv",
                 "poses.csv",
                 "run.mcap",
