@@ -5,11 +5,16 @@
 //! it comes from a confused or hostile client, and taken as the "newest" command it
 //! would pin a body in realtime (the held command is the one with the greatest tick), so
 //! it is refused and counted instead.
+//!
+//! In lockstep the answers of a tick are taken where zenoh delivers them ([`Collector`]).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use fluidswarm_protocol::RobotOutput;
+use tokio::sync::Notify;
 
 /// Where an output's tick falls.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -71,6 +76,93 @@ impl Held {
     }
 }
 
+/// Lockstep: the answers to one tick's frames, taken on zenoh's receive thread as they
+/// arrive. The world's task is woken once, when the last robot it waits for answered,
+/// instead of once per answer through the subscriber's queue (docs/performance.md, the
+/// per-message gap). Only a robot's first on-time answer to a frame it was sent is taken
+/// here; everything else (late, duplicate, for a tick not sent yet, undecodable) goes on
+/// to the queue, where the world refuses or counts it as before.
+#[derive(Debug, Default)]
+pub struct Collector {
+    armed: AtomicBool,
+    state: Mutex<Collecting>,
+    done: Notify,
+}
+
+#[derive(Debug, Default)]
+struct Collecting {
+    tick: u64,
+    /// Robots sent a frame of `tick`: only their answers are taken.
+    sent: BTreeSet<u32>,
+    /// Robots whose answer the tick waits for.
+    waiting: BTreeSet<u32>,
+    /// Robots whose answer was taken.
+    answered: BTreeSet<u32>,
+    outputs: Vec<RobotOutput>,
+}
+
+impl Collector {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Collecting> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Take the answers to the frames of `tick`, sent to `sent`, waiting for `waiting`.
+    /// Called before the frames go out.
+    pub fn arm(&self, tick: u64, sent: BTreeSet<u32>, waiting: BTreeSet<u32>) {
+        *self.lock() = Collecting {
+            tick,
+            sent,
+            waiting,
+            ..Collecting::default()
+        };
+        self.armed.store(true, Ordering::Release);
+    }
+
+    /// Whether answers are being taken (a cheap look before decoding on zenoh's thread).
+    pub fn armed(&self) -> bool {
+        self.armed.load(Ordering::Acquire)
+    }
+
+    /// Offer an output: None if taken, else handed back.
+    pub fn offer(&self, o: RobotOutput) -> Option<RobotOutput> {
+        let mut c = self.lock();
+        if !self.armed() || o.tick != c.tick || !c.sent.contains(&o.id) || !c.answered.insert(o.id)
+        {
+            return Some(o);
+        }
+        c.waiting.remove(&o.id);
+        c.outputs.push(o);
+        if c.waiting.is_empty() {
+            self.done.notify_one();
+        }
+        None
+    }
+
+    /// Robot `id` is gone: no longer waited for.
+    pub fn forget(&self, id: u32) {
+        self.lock().waiting.remove(&id);
+    }
+
+    /// Whether every robot waited for answered.
+    pub fn complete(&self) -> bool {
+        self.lock().waiting.is_empty()
+    }
+
+    /// Resolves after an answer completed the tick (possibly an earlier tick's: check
+    /// [`Collector::complete`]).
+    pub async fn completed(&self) {
+        self.done.notified().await
+    }
+
+    /// Stop taking answers: the outputs taken, and the robots that did not answer.
+    pub fn disarm(&self) -> (Vec<RobotOutput>, BTreeSet<u32>) {
+        let mut c = self.lock();
+        self.armed.store(false, Ordering::Release);
+        let c = std::mem::take(&mut *c);
+        (c.outputs, c.waiting)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -111,6 +203,64 @@ mod tests {
             .is_empty());
         held.retain(&[1, 2]);
         assert!(held.in_force(12, t0, watchdog).is_empty());
+    }
+
+    #[test]
+    fn a_ticks_answers_are_taken_once_each_and_only_from_robots_sent_a_frame() {
+        let c = Collector::default();
+        // Not armed: everything goes on to the queue.
+        assert!(c.offer(out(1, 5, 0.1)).is_some());
+        // Robot 3 is marked failed: sent a frame, not waited for.
+        c.arm(5, BTreeSet::from([1, 2, 3]), BTreeSet::from([1, 2]));
+        assert!(c.armed() && !c.complete());
+        assert!(c.offer(out(1, 4, 0.1)).is_some(), "late");
+        assert!(c.offer(out(1, 6, 0.1)).is_some(), "for a tick not sent yet");
+        assert!(c.offer(out(9, 5, 0.1)).is_some(), "sent no frame");
+        assert!(c.offer(out(1, 5, 0.1)).is_none());
+        assert!(c.offer(out(1, 5, 0.2)).is_some(), "a second answer");
+        // A failed robot's answer in time is taken: it is back.
+        assert!(c.offer(out(3, 5, 0.3)).is_none());
+        assert!(!c.complete(), "robot 2 is waited for");
+        c.forget(2);
+        assert!(c.complete());
+        let (outputs, waiting) = c.disarm();
+        let got: Vec<(u32, f64)> = outputs.iter().map(|o| (o.id, o.velocity[0])).collect();
+        assert_eq!(got, [(1, 0.1), (3, 0.3)]);
+        assert!(waiting.is_empty());
+        assert!(!c.armed());
+        assert!(c.offer(out(2, 5, 0.1)).is_some(), "after the tick");
+        // The next tick starts afresh; who did not answer is told.
+        c.arm(6, BTreeSet::from([1, 2]), BTreeSet::from([1, 2]));
+        assert!(c.offer(out(1, 6, 0.4)).is_none());
+        let (outputs, waiting) = c.disarm();
+        assert_eq!(outputs.len(), 1);
+        assert_eq!(waiting, BTreeSet::from([2]));
+    }
+
+    #[test]
+    fn the_last_answer_wakes_the_world_once() {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_time()
+            .build()
+            .expect("runtime");
+        let c = std::sync::Arc::new(Collector::default());
+        c.arm(0, BTreeSet::from([1, 2]), BTreeSet::from([1, 2]));
+        let answering = {
+            let c = c.clone();
+            std::thread::spawn(move || {
+                assert!(c.offer(out(1, 0, 0.0)).is_none());
+                std::thread::sleep(Duration::from_millis(50));
+                assert!(c.offer(out(2, 0, 0.0)).is_none());
+            })
+        };
+        rt.block_on(async {
+            tokio::time::timeout(Duration::from_secs(10), c.completed())
+                .await
+                .expect("woken by the last answer");
+        });
+        assert!(c.complete());
+        answering.join().expect("answering thread");
+        assert_eq!(c.disarm().0.len(), 2);
     }
 
     #[test]

@@ -5,6 +5,8 @@
 //!
 //! [`World::next_event`] waits for the next event, with a deadline checked before every
 //! message; [`World::drain`] takes what is already queued between ticks, within a budget.
+//! In lockstep a tick's answers are taken on zenoh's thread ([`output_of`], then
+//! [`Collector`](crate::answer::Collector)); what it does not take comes here.
 
 use fluidswarm_bus::decode_payload;
 use fluidswarm_protocol::{Applied, Hello, Keys, RobotOutput};
@@ -24,6 +26,8 @@ pub(crate) enum Event {
     Output(RobotOutput),
     /// The CCL's liveliness token appeared (true) or went away.
     Ccl(bool),
+    /// In lockstep, an answer taken on zenoh's thread completed a tick.
+    Answered,
 }
 
 /// The robot id a robot's key names, if it is below `id_bound`; otherwise the reject's
@@ -37,6 +41,25 @@ fn robot_of_key(keys: &Keys, id_bound: u32, key: &str) -> Result<u32, (&'static 
         return Err(("id_bound", why));
     }
     Ok(key_id)
+}
+
+/// The [`RobotOutput`] on `key`, decoded and validated, from a robot below `id_bound`
+/// whose key names it; otherwise the reject's kind and why.
+pub(crate) fn output_of(
+    keys: &Keys,
+    id_bound: u32,
+    key: &str,
+    payload: &zenoh::bytes::ZBytes,
+) -> Result<RobotOutput, (&'static str, String)> {
+    let key_id = robot_of_key(keys, id_bound, key)?;
+    let o = decode_payload::<RobotOutput>(payload).map_err(|e| (e.kind(), e.to_string()))?;
+    if o.id != key_id {
+        return Err((
+            "id",
+            format!("out of robot {} on the key of {key_id}", o.id),
+        ));
+    }
+    Ok(o)
 }
 
 /// The [`Applied`] report on `key`, decoded and validated, from a robot below `id_bound`
@@ -80,7 +103,14 @@ impl<'s> World<'s> {
                 .decode_for::<Hello>(what, key_id, &sample, |h| h.id)
                 .map(Event::Hello),
             _ => {
-                let o = self.decode_for::<RobotOutput>(what, key_id, &sample, |o| o.id)?;
+                let key = sample.key_expr().as_str();
+                let o = match output_of(&self.keys, self.id_bound, key, sample.payload()) {
+                    Ok(o) => o,
+                    Err((kind, why)) => {
+                        self.rejects.reject(what, kind, &why);
+                        return None;
+                    }
+                };
                 if !self.sim.contains(o.id) {
                     // No frame of this world asked for it (not late either).
                     let why = format!("output of robot {}, which has no body", o.id);
@@ -136,6 +166,7 @@ impl<'s> World<'s> {
                 biased;
                 _ = self.shutdown.recv() => return None,
                 _ = tokio::time::sleep_until(deadline) => return None,
+                _ = self.answers.completed() => return Some(Event::Answered),
                 // Unbiased among the subscribers: a flood on one starves no other.
                 s = async {
                     tokio::select! {

@@ -7,6 +7,11 @@
 //!
 //! The deadline is checked before every message ([`World::next_event`]), so no input
 //! rate can hold a tick open.
+//!
+//! A tick's answers are taken on zenoh's receive thread as they arrive
+//! ([`crate::answer::Collector`]): the world's task is woken once, by the last answer it
+//! waits for, not once per answer. Which outputs a tick applies does not depend on it:
+//! each robot's first answer to its frame of this tick, in id order.
 
 use std::collections::BTreeSet;
 use std::time::Duration;
@@ -67,15 +72,17 @@ impl<'s> World<'s> {
             self.links = fluidswarm_record::from_sim::heard(&frames);
             recorder.record_links(&self.sim, &self.links)?;
             let tick = self.sim.tick();
-            let mut waiting: BTreeSet<u32> = frames
+            let sent: BTreeSet<u32> = frames.iter().map(|f| f.id).collect();
+            let waiting = sent
                 .iter()
-                .map(|f| f.id)
+                .copied()
                 .filter(|id| !self.failed.contains(id))
                 .collect();
+            // Before the frames go out, so that no answer to them passes by.
+            self.answers.arm(tick, sent, waiting);
             self.clock.lap(Part::Frames);
             self.publish_frames(&frames);
             self.clock.lap(Part::Publish);
-            let mut outputs: Vec<RobotOutput> = Vec::with_capacity(frames.len());
             // Drained before this tick's frames went out: none can answer them.
             for o in early.drain(..) {
                 match classify(o.tick, tick) {
@@ -84,33 +91,36 @@ impl<'s> World<'s> {
                 }
             }
             // One answer per robot and tick: a second one is counted, not applied.
-            let mut answered: BTreeSet<u32> = BTreeSet::new();
             let deadline = tokio::time::Instant::now() + timeout;
-            while !waiting.is_empty() {
+            while !self.answers.complete() {
                 let Some(event) = self.next_event(deadline).await else {
                     break;
                 };
                 if let Event::Gone(id) = event {
-                    waiting.remove(&id);
+                    self.answers.forget(id);
                 }
                 let Some(o) = self.on_membership(event) else {
                     continue;
                 };
+                // What zenoh's thread did not take: it may still be a first answer that
+                // came through the queue.
+                let Some(o) = self.answers.offer(o) else {
+                    continue;
+                };
                 match classify(o.tick, tick) {
-                    Answer::OnTime if answered.insert(o.id) => {
-                        self.answers_on_time += 1;
-                        waiting.remove(&o.id);
-                        if self.failed.remove(&o.id) {
-                            info!(robot = o.id, "failed robot answered again");
-                        }
-                        outputs.push(o);
-                    }
                     Answer::OnTime => {
                         let why = format!("a second output of robot {} for tick {tick}", o.id);
                         self.rejects.reject("out", "duplicate", &why);
                     }
                     Answer::Late => self.late_answer(&o),
                     Answer::Future => self.refuse_future(&o, tick),
+                }
+            }
+            let (mut outputs, waiting) = self.answers.disarm();
+            self.answers_on_time += outputs.len() as u64;
+            for o in &outputs {
+                if self.failed.remove(&o.id) {
+                    info!(robot = o.id, "failed robot answered again");
                 }
             }
             if self.shutdown.is_triggered() {

@@ -53,6 +53,8 @@ impl<'s> World<'s> {
                 self.rejects.reject("out", "ros2", &why);
             }
             Event::Output(o) => return Some(o),
+            // The lockstep wait looks at the collector itself.
+            Event::Answered => {}
             Event::Ccl(up) => {
                 let tick = self.sim.tick();
                 let mut gone = false;

@@ -15,13 +15,14 @@ use fluidswarm_protocol::{Authority, Keys, ParamSet, ParamStamp, WorldState};
 use fluidswarm_scenario::{ClockMode, Scenario};
 use fluidswarm_world::Sim;
 use tracing::{info, warn};
-use zenoh::handlers::FifoChannel;
+use zenoh::handlers::{FifoChannel, IntoHandler};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 use zenoh::Session;
 
+use crate::answer::Collector;
 use crate::ccl_link::CclLink;
-use crate::events::applied_of;
+use crate::events::{applied_of, output_of};
 use crate::state::serve_state;
 use crate::timing::TickClock;
 use crate::{zerr, Recorder, Summary};
@@ -44,7 +45,10 @@ pub(crate) struct World<'s> {
     pub(crate) shutdown: Shutdown,
     /// Shared with the `robot/*/applied` callback.
     pub(crate) rejects: Arc<RejectLog>,
+    /// `robot/*/out`: in lockstep a tick's answers are taken by [`World::answers`] on
+    /// zenoh's thread, everything else is queued here.
     pub(crate) out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    pub(crate) answers: Arc<Collector>,
     pub(crate) hello_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     pub(crate) alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     pub(crate) ccl_alive_sub:
@@ -121,9 +125,28 @@ impl<'s> World<'s> {
         // two answers and two announcements of every robot the run can have, so a tick's
         // answers do not wait for the world to finish publishing its frames.
         let queue = || FifoChannel::new((2 * id_bound as usize).max(QUEUE_MIN));
+        let answers = Arc::new(Collector::default());
+        // A tick's answer is decoded and taken in zenoh's callback, and the world woken
+        // once the last is in; the rest goes to the queue (and is decoded again there,
+        // where it is refused or counted).
+        let (to_queue, queued) = queue().into_handler();
+        let take = {
+            let (keys, answers) = (keys.clone(), answers.clone());
+            move |s: Sample| {
+                if answers.armed() {
+                    let key = s.key_expr().as_str();
+                    if let Ok(o) = output_of(&keys, id_bound, key, s.payload()) {
+                        if answers.offer(o).is_none() {
+                            return;
+                        }
+                    }
+                }
+                to_queue.call(s);
+            }
+        };
         let out_sub = session
             .declare_subscriber(keys.all_out())
-            .with(queue())
+            .with((take, queued))
             .await
             .map_err(zerr)
             .context("subscribing to robot outputs")?;
@@ -226,6 +249,7 @@ impl<'s> World<'s> {
             shutdown,
             rejects,
             out_sub,
+            answers,
             hello_sub,
             alive_sub,
             ccl_alive_sub,
