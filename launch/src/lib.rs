@@ -54,7 +54,7 @@ use fluidswarm_procs::private;
 use fluidswarm_scenario::{Scenario, Service};
 use fluidswarm_world::Sim;
 pub(crate) use setup::run_name_for;
-use setup::Setup;
+use setup::{world_joined, Pacer, Setup};
 use supervisor::{spawn, Children};
 use world_side::Hub;
 use world_sim::{Summary, JOIN_FILE};
@@ -223,46 +223,6 @@ pub struct RunArgs {
 /// docs/performance.md (start under load).
 pub const DEFAULT_START_WINDOW: u32 = 64;
 
-/// world-sim's `join.json` is one short line; more is not read.
-const JOIN_FILE_MAX: u64 = 4096;
-
-/// Starts a run's robots in id order, at most a window of them started and not yet
-/// joined, as world-sim's `join.json` counts them.
-struct Pacer {
-    next: u32,
-    count: u32,
-    window: u32,
-    join_file: PathBuf,
-}
-
-impl Pacer {
-    /// How many the world has admitted so far (0 until it says). Read on the run's async
-    /// loop, so only a regular file is read (a FIFO or a link there counts as nothing:
-    /// [`fluidswarm_procs::private::read_regular`]).
-    fn joined(&self) -> u32 {
-        let bytes = private::read_regular(&self.join_file, JOIN_FILE_MAX).unwrap_or_default();
-        serde_json::from_slice::<serde_json::Value>(&bytes)
-            .ok()
-            .and_then(|v| v.get("joined")?.as_u64())
-            .map_or(0, |n| n.min(u64::from(u32::MAX)) as u32)
-    }
-
-    /// The ids to start now.
-    fn due(&mut self) -> std::ops::Range<u32> {
-        let from = self.next;
-        if from < self.count {
-            let in_flight = from.saturating_sub(self.joined());
-            let room = self.window.saturating_sub(in_flight);
-            self.next = (from + room).min(self.count);
-        }
-        from..self.next
-    }
-
-    fn done(&self) -> bool {
-        self.next >= self.count
-    }
-}
-
 /// Draw the report of a finished run; a failure to draw is a warning, the run itself
 /// stands.
 pub(crate) fn end_report(dir: &Path, at: &[f64], quiet: bool) {
@@ -408,12 +368,8 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     let mut robot_index = std::collections::BTreeMap::new();
     let mut robot_args = std::collections::BTreeMap::new();
     let connect = [args.listen.clone()];
-    let mut pacer = Pacer {
-        next: 0,
-        count: scenario.robots.count,
-        window: args.start_window,
-        join_file: dir.join(JOIN_FILE),
-    };
+    let mut pacer = Pacer::new((0..scenario.robots.count).collect(), args.start_window);
+    let join_file = dir.join(JOIN_FILE);
 
     let bar = (!args.quiet).then(|| {
         let bar = indicatif::ProgressBar::new((scenario.duration * 1000.0).round() as u64);
@@ -458,7 +414,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
                 url_unshown = false;
             }
         }
-        for id in pacer.due() {
+        for &id in pacer.due(world_joined(&join_file)) {
             robot_index.insert(id, children.procs.len());
             let log = setup.robot_log(id);
             let mut node_args = setup.robot_args(id, &connect);
@@ -615,79 +571,6 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_pacer_keeps_at_most_a_window_in_flight_and_starts_every_robot() {
-        let dir = std::env::temp_dir().join(format!("fluidswarm-pacer-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let join_file = dir.join(JOIN_FILE);
-        let _ = std::fs::remove_file(&join_file);
-        let mut p = Pacer {
-            next: 0,
-            count: 10,
-            window: 4,
-            join_file: join_file.clone(),
-        };
-        // Nothing joined yet (no file): one window.
-        assert_eq!(p.due(), 0..4);
-        assert_eq!(p.due(), 4..4);
-        let joined = |n: u32| {
-            std::fs::write(&join_file, format!(r#"{{"joined":{n},"expect":10}}"#)).expect("write")
-        };
-        joined(3);
-        assert_eq!(p.due(), 4..7);
-        // A torn or foreign file counts as nothing joined: no robot more.
-        std::fs::write(&join_file, "{\"joi").expect("write");
-        assert_eq!(p.due(), 7..7);
-        joined(7);
-        assert_eq!(p.due(), 7..10);
-        assert!(p.done());
-        assert_eq!(p.due(), 10..10);
-        std::fs::remove_dir_all(&dir).expect("cleanup");
-    }
-
-    #[test]
-    fn a_fifo_at_the_join_file_does_not_hang_the_pacer() {
-        let dir =
-            std::env::temp_dir().join(format!("fluidswarm-pacer-fifo-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("dir");
-        let join_file = dir.join(JOIN_FILE);
-        let made = std::process::Command::new("mkfifo")
-            .arg(&join_file)
-            .status()
-            .expect("mkfifo");
-        assert!(made.success(), "mkfifo {}", join_file.display());
-        let (tx, rx) = std::sync::mpsc::channel();
-        let file = join_file.clone();
-        std::thread::spawn(move || {
-            let mut p = Pacer {
-                next: 0,
-                count: 10,
-                window: 4,
-                join_file: file,
-            };
-            let first = p.due();
-            let _ = tx.send((first, p.joined()));
-        });
-        // A FIFO is no count: nothing joined, one window, at once.
-        let (first, joined) = rx
-            .recv_timeout(Duration::from_secs(5))
-            .expect("the pacer returned within 5 s");
-        assert_eq!((first, joined), (0..4, 0));
-        // Control: the same path as world-sim writes it is read.
-        std::fs::remove_file(&join_file).expect("rm fifo");
-        fluidswarm_procs::private::replace(&join_file, r#"{"joined":3,"expect":10}"#)
-            .expect("write");
-        let p = Pacer {
-            next: 4,
-            count: 10,
-            window: 4,
-            join_file,
-        };
-        assert_eq!(p.joined(), 3);
-        std::fs::remove_dir_all(&dir).expect("cleanup");
-    }
 
     #[test]
     fn run_takes_allow_origin_repeated_and_only_with_its_view() {

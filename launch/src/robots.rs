@@ -4,6 +4,14 @@
 //! cleanly, and the command exits once they all left (they leave on `world/end`). With
 //! `--name` it is also the host's agent ([`crate::host_agent`]): it starts the robots the
 //! CCL injects on this host, and runs until the run ends.
+//!
+//! Its robots are started as `run` starts them, through the same [`Pacer`]: at most
+//! `--start-window` started and not yet in. The world's count of joins is on another
+//! host, so a robot here is in once it says it joined (robot-node `--ready-file`, written
+//! when its session is open and its declarations are made) or once its process exited.
+//! In lockstep no robot leaves before every robot joined unless the run ended (a join
+//! that failed, a shutdown), so a robot that left cleanly before the last was started
+//! stops the start: the rest are reported as not started.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::PathBuf;
@@ -16,7 +24,7 @@ use fluidswarm_protocol::{encode, DeployReply, DeployRequest, HostName, Keys, Ro
 
 use crate::access::AccessArgs;
 use crate::host_agent::decide;
-use crate::setup::{find_binary, Setup};
+use crate::setup::{find_binary, Pacer, Setup};
 use crate::supervisor::{spawn, Children};
 
 /// Command line of `swarm-launch robots`.
@@ -50,6 +58,11 @@ pub struct RobotsArgs {
     /// here (`swarm-launch world --deploy-hosts NAME,...`), until the run ends.
     #[arg(long, value_name = "NAME")]
     pub name: Option<String>,
+    /// Robots started and not yet joined at most [1, 10000], as `run --start-window`:
+    /// the next starts when a robot wrote its ready file (or exited).
+    #[arg(long, value_name = "N", default_value_t = crate::DEFAULT_START_WINDOW,
+          value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub start_window: u32,
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
@@ -125,6 +138,11 @@ impl Creds {
     }
 }
 
+/// Where robot-node `id` says it joined (`--ready-file`).
+fn ready_file(setup: &Setup, id: u32) -> PathBuf {
+    setup.logs.join(format!("robot-{id}.ready"))
+}
+
 /// This host's robot-node processes.
 struct Fleet<'a> {
     setup: &'a Setup,
@@ -133,6 +151,9 @@ struct Fleet<'a> {
     children: Children,
     /// Child index → robot id.
     index: BTreeMap<usize, u32>,
+    /// Robots the pacer started that are not in yet (child index, id), and how many are.
+    in_flight: Vec<(usize, u32)>,
+    settled: u32,
 }
 
 impl Fleet<'_> {
@@ -147,6 +168,10 @@ impl Fleet<'_> {
         if let Some([x, y]) = spawn_at {
             a.extend(["--spawn".to_string(), format!("{x},{y}")]);
         }
+        // An earlier run's file in the same directory says nothing of this robot.
+        let ready = ready_file(self.setup, id);
+        let _ = std::fs::remove_file(&ready);
+        a.extend(["--ready-file".to_string(), ready.display().to_string()]);
         a.extend(creds);
         self.index.insert(self.children.procs.len(), id);
         let p = spawn(
@@ -158,6 +183,34 @@ impl Fleet<'_> {
         let pid = p.pid();
         self.children.push(p);
         Ok(pid)
+    }
+
+    /// Start the robots `pacer` lets go now, given how many of those it started are in:
+    /// joined (their ready file is there) or exited (never in flight again). The ids
+    /// started.
+    fn start_due(&mut self, pacer: &mut Pacer, creds: &Creds) -> anyhow::Result<Vec<u32>> {
+        let before = self.in_flight.len();
+        let (procs, setup) = (&mut self.children.procs, self.setup);
+        self.in_flight.retain(|&(i, id)| {
+            let joined = std::fs::symlink_metadata(ready_file(setup, id)).is_ok();
+            !(joined || procs[i].poll().is_some())
+        });
+        self.settled += (before - self.in_flight.len()) as u32;
+        let due = pacer.due(self.settled).to_vec();
+        for &id in &due {
+            let i = self.children.procs.len();
+            self.start(id, None, creds.robot(id)?)?;
+            self.in_flight.push((i, id));
+        }
+        Ok(due)
+    }
+
+    /// Whether a robot exited with success: it heard the run end (or its stop).
+    fn left_cleanly(&mut self) -> bool {
+        self.children
+            .procs
+            .iter_mut()
+            .any(|p| p.poll().is_some_and(|s| s.success()))
     }
 
     fn running(&mut self) -> BTreeSet<u32> {
@@ -239,10 +292,14 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
         connect: &connect,
         children: Children::default(),
         index: BTreeMap::new(),
+        in_flight: Vec::new(),
+        settled: 0,
     };
-    for &id in &ids {
-        fleet.start(id, None, creds.robot(id)?)?;
-    }
+    let mut pacer = Pacer::new(ids.clone(), args.start_window);
+    fleet.start_due(&mut pacer, &creds)?;
+    let lockstep = setup.scenario.clock == fluidswarm_scenario::ClockMode::Lockstep;
+    // The robots left unstarted because the run ended first.
+    let mut not_started: Option<Vec<u32>> = None;
     // The agent's session, if this host takes injected robots.
     let agent = match name {
         Some(name) => {
@@ -284,10 +341,11 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
     let rejects = RejectLog::new();
     if !args.quiet {
         eprintln!(
-            "{} robot-node(s) of run `{}` started ({}); logs in {}",
+            "starting {} robot-node(s) of run `{}` ({}), at most {} not yet joined; logs in {}",
             ids.len(),
             setup.run,
             args.ids,
+            args.start_window,
             setup.logs.display()
         );
     }
@@ -295,7 +353,18 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
     // When the run's end was heard (agent only): the robots leave on it too.
     let mut ended: Option<Instant> = None;
     let stopped = loop {
-        let all_left = fleet.children.running() == 0;
+        if not_started.is_none() {
+            fleet.start_due(&mut pacer, &creds)?;
+            if lockstep && !pacer.done() && fleet.left_cleanly() {
+                tracing::warn!(
+                    not_started = pacer.rest().len(),
+                    "a robot left before every robot here was started: the run ended"
+                );
+                not_started = Some(pacer.rest().to_vec());
+            }
+        }
+        let started = pacer.done() || not_started.is_some();
+        let all_left = started && fleet.children.running() == 0;
         // Without an agent the robots are the whole job; an agent waits for the run's
         // end, since the CCL may still inject, then gives its robots a moment to leave.
         match (&agent, ended) {
@@ -310,7 +379,9 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
         if shutdown.is_triggered() {
             break true;
         }
-        let tick = tokio::time::sleep(Duration::from_millis(200));
+        // While robots are still to start, look at their joins more often.
+        let nap = if started { 200 } else { 20 };
+        let tick = tokio::time::sleep(Duration::from_millis(nap));
         match &agent {
             Some((_, deploy, end)) => tokio::select! {
                 _ = tick => {}
@@ -380,6 +451,10 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
             }
         }
     }
+    for id in not_started.unwrap_or_default() {
+        let why = "not started: the run ended before its turn".to_string();
+        end.failed.insert(id, why);
+    }
     if !args.quiet {
         eprintln!(
             "robots done after {:.1} s wall: {} left cleanly, {} failed",
@@ -389,4 +464,88 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
         );
     }
     Ok(end)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The robot ids of the children running, in start order.
+    fn started(fleet: &Fleet) -> Vec<u32> {
+        (0..fleet.children.procs.len())
+            .map(|i| fleet.index[&i])
+            .collect()
+    }
+
+    #[test]
+    fn this_hosts_robots_start_a_window_ahead_of_their_joins() {
+        let dir = std::env::temp_dir().join(format!("fluidswarm-robots-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let scenario = crate::bench::bench_scenario(&dir, 8, "lockstep", 1.0).expect("scenario");
+        let setup =
+            Setup::new(&scenario, Vec::new(), Some(dir.join("run")), None, None).expect("setup");
+        setup.create_logs().expect("logs");
+        // Stands in for robot-node: it never joins by itself.
+        let node = dir.join("robot-node");
+        let script = "#!/bin/sh\nprintf '%s\\n' \"$@\" > \"$0.$$.args\"\nexec sleep 60\n";
+        std::fs::write(&node, script).expect("script");
+        let exec = <std::fs::Permissions as std::os::unix::fs::PermissionsExt>::from_mode(0o755);
+        std::fs::set_permissions(&node, exec).expect("chmod");
+        // A ready file an earlier run left does not count for this one.
+        std::fs::write(ready_file(&setup, 9), "").expect("stale");
+        let creds = Creds {
+            bundle: None,
+            base: None,
+        };
+        let mut fleet = Fleet {
+            setup: &setup,
+            node_bin: &node,
+            connect: &[],
+            children: Children::default(),
+            index: BTreeMap::new(),
+            in_flight: Vec::new(),
+            settled: 0,
+        };
+        let mut pacer = Pacer::new(vec![2, 5, 9, 11, 12], 2);
+        assert_eq!(fleet.start_due(&mut pacer, &creds).expect("start"), [2, 5]);
+        // Nobody joined: nobody more, however often it looks.
+        for _ in 0..3 {
+            assert!(fleet
+                .start_due(&mut pacer, &creds)
+                .expect("start")
+                .is_empty());
+        }
+        assert_eq!(started(&fleet), [2, 5]);
+        // Each robot is told where to say it joined.
+        let args = dir.join(format!("robot-node.{}.args", fleet.children.procs[0].pid()));
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !std::fs::read_to_string(&args).is_ok_and(|a| a.ends_with('\n')) {
+            assert!(Instant::now() < deadline, "the stand-in never ran");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let args = std::fs::read_to_string(&args).expect("args");
+        let ready = ready_file(&setup, 2).display().to_string();
+        assert!(args.contains(&format!("--ready-file\n{ready}\n")), "{args}");
+        // Robot 2 joined: one more, robot 9, whose stale file was cleared.
+        std::fs::write(ready_file(&setup, 2), "").expect("ready");
+        assert_eq!(fleet.start_due(&mut pacer, &creds).expect("start"), [9]);
+        assert!(fleet
+            .start_due(&mut pacer, &creds)
+            .expect("start")
+            .is_empty());
+        // Robot 5 exited without joining: it is no longer in flight either (and, killed,
+        // it did not leave cleanly: the run goes on).
+        fleet.children.procs[1].kill();
+        assert!(!fleet.left_cleanly());
+        assert_eq!(fleet.start_due(&mut pacer, &creds).expect("start"), [11]);
+        assert!(!pacer.done());
+        std::fs::write(ready_file(&setup, 9), "").expect("ready");
+        std::fs::write(ready_file(&setup, 11), "").expect("ready");
+        assert_eq!(fleet.start_due(&mut pacer, &creds).expect("start"), [12]);
+        assert!(pacer.done());
+        assert_eq!(started(&fleet), [2, 5, 9, 11, 12]);
+        drop(fleet);
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
 }

@@ -2,6 +2,7 @@
 //! its overrides), the run directory and its `logs/`, the run name, the binaries, and
 //! the arguments every process of the run shares. `run`, `world` and `robots` start
 //! from the same [`Setup`], so the processes of one run agree wherever they are started.
+//! `run` and `robots` start their robots through the same [`Pacer`].
 
 use std::net::{TcpStream, ToSocketAddrs};
 use std::path::{Path, PathBuf};
@@ -105,6 +106,63 @@ impl Setup {
     pub fn robot_log(&self, id: u32) -> PathBuf {
         self.logs.join(format!("robot-{id}.log"))
     }
+}
+
+/// Starts robots in the order given, at most a window of them started and not yet in:
+/// a hub busy with a thousand handshakes at once admits fewer of them in time than one
+/// handed them a window at a time (docs/performance.md, start under load). What counts
+/// as in is the caller's: `run` reads world-sim's joins ([`world_joined`]), `robots` on
+/// another host its robots' own word that they joined (robot-node `--ready-file`).
+#[derive(Debug, Clone)]
+pub(crate) struct Pacer {
+    ids: Vec<u32>,
+    /// How many of `ids` are started.
+    next: usize,
+    window: u32,
+}
+
+impl Pacer {
+    /// `ids` in the order to start them, at most `window` (at least 1) in flight.
+    pub(crate) fn new(ids: Vec<u32>, window: u32) -> Pacer {
+        Pacer {
+            ids,
+            next: 0,
+            window: window.max(1),
+        }
+    }
+
+    /// The robots to start now, when `joined` of those started so far are in.
+    pub(crate) fn due(&mut self, joined: u32) -> &[u32] {
+        let from = self.next;
+        let in_flight = (from as u64).saturating_sub(u64::from(joined));
+        let room = u64::from(self.window).saturating_sub(in_flight) as usize;
+        self.next = from.saturating_add(room).min(self.ids.len());
+        &self.ids[from..self.next]
+    }
+
+    /// Every robot is started.
+    pub(crate) fn done(&self) -> bool {
+        self.next >= self.ids.len()
+    }
+
+    /// The robots not started yet.
+    pub(crate) fn rest(&self) -> &[u32] {
+        &self.ids[self.next..]
+    }
+}
+
+/// world-sim's `join.json` is one short line; more is not read.
+const JOIN_FILE_MAX: u64 = 4096;
+
+/// How many robots world-sim says have joined, from its `join.json` (0 until it says).
+/// Read on the run's async loop, so only a regular file is read (a FIFO or a link there
+/// counts as nothing: [`fluidswarm_procs::private::read_regular`]).
+pub(crate) fn world_joined(join_file: &Path) -> u32 {
+    let bytes = private::read_regular(join_file, JOIN_FILE_MAX).unwrap_or_default();
+    serde_json::from_slice::<serde_json::Value>(&bytes)
+        .ok()
+        .and_then(|v| v.get("joined")?.as_u64())
+        .map_or(0, |n| n.min(u64::from(u32::MAX)) as u32)
 }
 
 /// A run name from a directory name: the characters a key expression chunk allows.
@@ -222,5 +280,63 @@ pub async fn wait_for_port(
             bail!("nothing accepts connections on {addr} after {within:?}");
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pacer_keeps_at_most_a_window_in_flight_and_starts_every_robot() {
+        let mut p = Pacer::new(vec![3, 4, 5, 9, 12, 13, 20], 3);
+        // Nothing in yet: one window.
+        assert_eq!(p.due(0), [3, 4, 5]);
+        assert_eq!(p.due(0), [] as [u32; 0]);
+        assert!(!p.done());
+        // Two in, one in flight: two more.
+        assert_eq!(p.due(2), [9, 12]);
+        assert_eq!(p.due(2), [] as [u32; 0]);
+        // A count that goes back (a torn file read as nothing) starts no robot more.
+        assert_eq!(p.due(0), [] as [u32; 0]);
+        assert_eq!(p.rest(), [13, 20]);
+        assert_eq!(p.due(5), [13, 20]);
+        assert!(p.done());
+        assert_eq!(p.due(7), [] as [u32; 0]);
+        // A window of 0 is one.
+        assert_eq!(Pacer::new(vec![1, 2], 0).due(0), [1]);
+    }
+
+    #[test]
+    fn world_joins_are_read_from_a_regular_join_file_only() {
+        let dir = std::env::temp_dir().join(format!("fluidswarm-joined-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let join_file = dir.join(world_sim::JOIN_FILE);
+        // No file yet, a torn one, another's: nothing joined.
+        assert_eq!(world_joined(&join_file), 0);
+        std::fs::write(&join_file, "{\"joi").expect("write");
+        assert_eq!(world_joined(&join_file), 0);
+        std::fs::remove_file(&join_file).expect("rm");
+        let made = std::process::Command::new("mkfifo")
+            .arg(&join_file)
+            .status()
+            .expect("mkfifo");
+        assert!(made.success(), "mkfifo {}", join_file.display());
+        // A FIFO is no count, and reading it does not hang (no writer ever opens it).
+        let (tx, rx) = std::sync::mpsc::channel();
+        let file = join_file.clone();
+        std::thread::spawn(move || {
+            let _ = tx.send(world_joined(&file));
+        });
+        let joined = rx
+            .recv_timeout(Duration::from_secs(5))
+            .expect("read within 5 s");
+        assert_eq!(joined, 0);
+        // Control: the same path as world-sim writes it is read.
+        std::fs::remove_file(&join_file).expect("rm fifo");
+        private::replace(&join_file, r#"{"joined":3,"expect":10}"#).expect("write");
+        assert_eq!(world_joined(&join_file), 3);
+        std::fs::remove_dir_all(&dir).expect("cleanup");
     }
 }

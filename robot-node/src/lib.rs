@@ -59,6 +59,11 @@ pub struct NodeArgs {
     /// Log to this file instead of stderr.
     #[arg(long, value_name = "FILE")]
     pub log_file: Option<PathBuf>,
+    /// Write FILE (empty) once joined: the session open and everything this robot
+    /// declares declared. A launcher on this host paces its starts by it (`swarm-launch
+    /// robots`), where the world's own count of joins is on another host.
+    #[arg(long, value_name = "FILE")]
+    pub ready_file: Option<PathBuf>,
 }
 
 /// Field mode: drive a ROS 2 robot (rmw_zenoh) instead of a body in world-sim.

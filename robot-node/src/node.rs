@@ -45,7 +45,8 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         .with_body(setup.body);
     check_credentials(&args)?;
     let session = args.open_session().await?;
-    let result = serve(&session, &keys, brain, setup.spawn, shutdown).await;
+    let ready = args.ready_file.as_deref();
+    let result = serve(&session, &keys, brain, setup.spawn, ready, shutdown).await;
     // Close explicitly so our liveliness token disappears now, not at a transport timeout.
     if let Err(e) = session.close().await {
         tracing::debug!("closing the zenoh session: {e}");
@@ -68,6 +69,18 @@ fn check_credentials(args: &NodeArgs) -> anyhow::Result<()> {
         ),
         _ => Ok(()),
     }
+}
+
+/// `--ready-file`: an empty file, owner-only like the robot's log beside it.
+fn write_ready(path: &std::path::Path) -> std::io::Result<()> {
+    use std::os::unix::fs::OpenOptionsExt;
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(path)
+        .map(drop)
 }
 
 /// Whether a node with `id` already holds its liveliness token on this run.
@@ -324,6 +337,7 @@ async fn serve(
     keys: &Keys,
     brain: Brain,
     spawn: [f64; 2],
+    ready_file: Option<&std::path::Path>,
     shutdown: Shutdown,
 ) -> anyhow::Result<()> {
     let id = brain.id();
@@ -447,6 +461,11 @@ async fn serve(
         param_version = Core::lock(&core).brain.param_version(),
         "robot joined; waiting for sensor frames"
     );
+    if let Some(path) = ready_file {
+        if let Err(e) = write_ready(path) {
+            tracing::warn!("writing the ready file {}: {e}", path.display());
+        }
+    }
 
     let mut timer = tokio::time::interval(HELLO_PERIOD);
     timer.set_missed_tick_behavior(MissedTickBehavior::Delay);
