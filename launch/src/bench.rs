@@ -8,9 +8,12 @@
 //!   real run has on (access control, the CCL, recording): the share of frames answered
 //!   before the next tick, CPU, and memory per node.
 //! - **echo-lockstep** — the bare bus's lockstep floor: the hub sends one frame to every
-//!   client and waits for every reply, round after round.
+//!   client and waits for every reply, round after round. Named in `--only`, the same
+//!   floor with each client declaring itself as a robot-node does (**echo-lockstep-robot**)
+//!   and with the run's access control on top (**echo-lockstep-acl**).
 //! - **lockstep** — ticks per second of `swarm-launch run` in lockstep, and where
-//!   world-sim's time goes per tick.
+//!   world-sim's time goes per tick; with `--compare-bin-dir` once more with another
+//!   build's binaries, right after.
 //! - **start** — N robot processes started in lockstep beside spinning threads, paced by
 //!   the world's joins and all at once (`bench_start`).
 //! - **in-process** — the oracle's tick at 1 000–50 000 robots on one thread and on
@@ -27,7 +30,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_bus::{BusArgs, Role, Shutdown};
-use fluidswarm_protocol::encode;
+use fluidswarm_protocol::{encode, Keys};
 use fluidswarm_world::Sim;
 use robot_node::Brain;
 use serde::Serialize;
@@ -39,14 +42,20 @@ use crate::supervisor::{clock_ticks_per_second, proc_usage, spawn, Children};
 use world_sim::{Summary, TickTime};
 
 /// Every part of the bench, in the order it runs.
-pub const PARTS: [&str; 6] = [
+pub const PARTS: [&str; 8] = [
     "echo",
     "realtime",
     "echo-lockstep",
+    "echo-lockstep-robot",
+    "echo-lockstep-acl",
     "lockstep",
     "start",
     "in-process",
 ];
+
+/// Parts that run only when `--only` names them: what the floor costs with the hub's
+/// routing tables and access control of a real run.
+pub const ON_REQUEST: [&str; 2] = ["echo-lockstep-robot", "echo-lockstep-acl"];
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
@@ -97,6 +106,11 @@ pub struct BenchArgs {
     /// next to this one).
     #[arg(long, value_name = "DIR")]
     pub bin_dir: Option<PathBuf>,
+    /// Run each lockstep size's robots a second time right after, with the world-sim,
+    /// robot-node and ccl-operator in DIR: two builds side by side in one run
+    /// (`lockstep_b` in bench.json).
+    #[arg(long, value_name = "DIR")]
+    pub compare_bin_dir: Option<PathBuf>,
 }
 
 /// One echo-client process: answer every ping on its key (hidden subcommand).
@@ -107,6 +121,10 @@ pub struct EchoClientArgs {
     /// Bytes of each answer (at least 8: the ping's sequence number comes back first).
     #[arg(long, default_value_t = 120)]
     pub pong_bytes: usize,
+    /// Sit on the bus as robot-node `--id` does: pinged on its frame key, answering on
+    /// its output key, with its other subscriptions, publishers and liveliness token.
+    #[arg(long)]
+    pub as_robot: bool,
     #[command(flatten)]
     pub bus: BusArgs,
 }
@@ -204,7 +222,16 @@ pub struct BenchReport {
     pub echo: Vec<ScaleRow>,
     pub realtime: Vec<ScaleRow>,
     pub echo_lockstep: Vec<LockstepRow>,
+    /// The floor with each client declaring itself as a robot (`echo-lockstep-robot`),
+    /// and that under the run's access control (`echo-lockstep-acl`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub echo_lockstep_robot: Vec<LockstepRow>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub echo_lockstep_acl: Vec<LockstepRow>,
     pub lockstep: Vec<LockstepRow>,
+    /// The robots with `--compare-bin-dir`'s binaries.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub lockstep_b: Vec<LockstepRow>,
     pub start: Vec<crate::bench_start::StartRow>,
     pub in_process: Vec<crate::bench_inprocess::InProcessRow>,
     pub border: Option<crate::bench_inprocess::BorderRow>,
@@ -236,6 +263,9 @@ pub async fn echo_client(args: EchoClientArgs, shutdown: Shutdown) -> anyhow::Re
     let mut config = fluidswarm_bus::session_config(&args.bus, Role::Member)?;
     fluidswarm_bus::lean_client(&mut config)?;
     let session = fluidswarm_bus::open_configured(&args.bus, config).await?;
+    if args.as_robot {
+        return echo_as_robot(&args, session, shutdown).await;
+    }
     let prefix = format!("fluidswarm/{}/echo/{}", args.bus.run, args.id);
     let pong = session
         .declare_publisher(format!("{prefix}/pong"))
@@ -247,11 +277,7 @@ pub async fn echo_client(args: EchoClientArgs, shutdown: Shutdown) -> anyhow::Re
     let _ping = session
         .declare_subscriber(format!("{prefix}/ping"))
         .callback(move |s| {
-            let ping = s.payload().to_bytes();
-            let mut answer = vec![0u8; size];
-            let n = ping.len().min(8);
-            answer[..n].copy_from_slice(&ping[..n]);
-            if let Err(e) = pong.put(answer).wait() {
+            if let Err(e) = pong.put(pong_of(&s.payload().to_bytes(), size)).wait() {
                 tracing::warn!("pong: {e}");
             }
         })
@@ -265,6 +291,141 @@ pub async fn echo_client(args: EchoClientArgs, shutdown: Shutdown) -> anyhow::Re
         .map_err(|e| anyhow!("{e}"))?;
     shutdown.recv().await;
     let _ = session.close().await;
+    Ok(())
+}
+
+/// The pong of an echo client: `size` bytes, the ping's sequence number first.
+fn pong_of(ping: &[u8], size: usize) -> Vec<u8> {
+    let mut answer = vec![0u8; size.max(8)];
+    let n = ping.len().min(8);
+    answer[..n].copy_from_slice(&ping[..n]);
+    answer
+}
+
+/// The echo client as a robot on the bus: what robot-node's `serve` declares, with the
+/// same QoS, but answering each ping with its pong in the frame subscriber's callback
+/// instead of running the robot. The token comes last, as the bare client's does, so the
+/// hub's first ping finds the subscriber; the routing tables end up the same.
+async fn echo_as_robot(
+    args: &EchoClientArgs,
+    session: zenoh::Session,
+    shutdown: Shutdown,
+) -> anyhow::Result<()> {
+    let e = |e: zenoh::Error| anyhow!("{e}");
+    let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("{e}"))?;
+    let id = args.id;
+    let short = Duration::from_millis(500);
+    // Whether another node runs this id.
+    let replies = session
+        .liveliness()
+        .get(keys.robot_alive(id))
+        .timeout(short)
+        .await
+        .map_err(e)?;
+    while replies.recv_async().await.is_ok() {}
+    let pong = session
+        .declare_publisher(keys.robot_out(id))
+        .congestion_control(CongestionControl::Block)
+        .priority(Priority::RealTime)
+        .await
+        .map_err(e)?;
+    let _applied = session
+        .declare_publisher(keys.robot_applied(id))
+        .congestion_control(CongestionControl::Drop)
+        .priority(Priority::DataLow)
+        .await
+        .map_err(e)?;
+    let _hello = session
+        .declare_publisher(keys.robot_hello(id))
+        .await
+        .map_err(e)?;
+    let size = args.pong_bytes;
+    let _frames = session
+        .declare_subscriber(keys.robot_frame(id))
+        .callback(move |s| {
+            if let Err(e) = pong.put(pong_of(&s.payload().to_bytes(), size)).wait() {
+                tracing::warn!("pong: {e}");
+            }
+        })
+        .await
+        .map_err(e)?;
+    let _params = session
+        .declare_subscriber(keys.ccl_params())
+        .await
+        .map_err(e)?;
+    let _stop = session
+        .declare_subscriber(keys.robot_stop(id))
+        .await
+        .map_err(e)?;
+    let _end = session
+        .declare_subscriber(keys.world_end())
+        .await
+        .map_err(e)?;
+    let replies = session
+        .get(keys.ccl_params())
+        .timeout(short)
+        .await
+        .map_err(e)?;
+    while replies.recv_async().await.is_ok() {}
+    let _token = session
+        .liveliness()
+        .declare_token(keys.robot_alive(id))
+        .await
+        .map_err(e)?;
+    shutdown.recv().await;
+    let _ = session.close().await;
+    Ok(())
+}
+
+/// How the bare bus's clients sit on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Floor {
+    /// One subscription, one publisher and a token each, on the bench's own keys.
+    Bare,
+    /// On a robot's keys with everything a robot-node declares; the hub declares what
+    /// world-sim does (`echo-client --as-robot`).
+    Robot,
+    /// As `Robot`, each client with its robot's credentials and the hub enforcing the
+    /// run's access control, as `swarm-launch run` has it.
+    Access,
+}
+
+impl Floor {
+    fn part(self) -> &'static str {
+        match self {
+            Floor::Bare => "echo-lockstep",
+            Floor::Robot => "echo-lockstep-robot",
+            Floor::Access => "echo-lockstep-acl",
+        }
+    }
+}
+
+/// What world-sim declares besides its frames and the outputs' subscription, so the
+/// hub's tables hold what they hold in a run (background: until the session closes).
+async fn declare_as_world(session: &zenoh::Session, keys: &Keys) -> anyhow::Result<()> {
+    let e = |e: zenoh::Error| anyhow!("{e}");
+    for key in [keys.all_hello(), keys.all_applied()] {
+        session
+            .declare_subscriber(key)
+            .callback(|_| {})
+            .background()
+            .await
+            .map_err(e)?;
+    }
+    session
+        .liveliness()
+        .declare_subscriber(keys.ccl_alive())
+        .history(true)
+        .callback(|_| {})
+        .background()
+        .await
+        .map_err(e)?;
+    session
+        .declare_queryable(keys.world_state())
+        .callback(|_| {})
+        .background()
+        .await
+        .map_err(e)?;
     Ok(())
 }
 
@@ -297,27 +458,62 @@ impl EchoHub {
         logs: &Path,
         run: &str,
         block: bool,
+        floor: Floor,
     ) -> anyhow::Result<EchoHub> {
         let me = std::env::current_exe()?;
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+        let keys = Keys::new(run).map_err(|e| anyhow!("{e}"))?;
+        std::fs::create_dir_all(logs)?;
+        let access = if floor == Floor::Access {
+            let dir = logs.join("access");
+            if dir.exists() {
+                std::fs::remove_dir_all(&dir)?;
+            }
+            let plan = fluidswarm_access::Plan {
+                run: run.to_string(),
+                endpoint: endpoint.clone(),
+                robots: (0..n).collect(),
+                hosts: Vec::new(),
+                base: None,
+                ros2: Default::default(),
+            };
+            Some(fluidswarm_access::AccessDir::create(&dir, &plan)?)
+        } else {
+            None
+        };
         let hub_args = BusArgs {
             run: run.to_string(),
             listen: vec![endpoint.clone()],
+            zenoh_config: access.as_ref().map(|a| a.hub()).transpose()?,
             ..BusArgs::default()
         };
         let mut config = fluidswarm_bus::session_config(&hub_args, Role::Hub)?;
         fluidswarm_bus::size_hub(&mut config, n as usize + 64)?;
         let session = fluidswarm_bus::open_configured(&hub_args, config).await?;
+        let (alive_key, pong_key) = match floor {
+            Floor::Bare => (
+                format!("fluidswarm/{run}/echo/*/alive"),
+                format!("fluidswarm/{run}/echo/*/pong"),
+            ),
+            Floor::Robot | Floor::Access => {
+                declare_as_world(&session, &keys).await?;
+                (keys.all_alive(), keys.all_out())
+            }
+        };
+        let ping_key = |id: u32| match floor {
+            Floor::Bare => format!("fluidswarm/{run}/echo/{id}/ping"),
+            Floor::Robot | Floor::Access => keys.robot_frame(id),
+        };
         let alive = session
             .liveliness()
-            .declare_subscriber(format!("fluidswarm/{run}/echo/*/alive"))
+            .declare_subscriber(alive_key)
             .history(true)
             .await
             .map_err(|e| anyhow!("{e}"))?;
         let round = Arc::new(Round::default());
         let r = round.clone();
         let pongs = session
-            .declare_subscriber(format!("fluidswarm/{run}/echo/*/pong"))
+            .declare_subscriber(pong_key)
             .callback(move |s| {
                 let bytes = s.payload().to_bytes();
                 if bytes.len() >= 8 {
@@ -334,10 +530,9 @@ impl EchoHub {
             })
             .await
             .map_err(|e| anyhow!("{e}"))?;
-        std::fs::create_dir_all(logs)?;
         let mut children = Children::default();
         for id in 0..n {
-            let a = vec![
+            let mut a = vec![
                 "echo-client".to_string(),
                 "--id".into(),
                 id.to_string(),
@@ -348,6 +543,13 @@ impl EchoHub {
                 "--connect".into(),
                 endpoint.clone(),
             ];
+            if floor != Floor::Bare {
+                a.push("--as-robot".into());
+            }
+            if let Some(access) = &access {
+                let config = access.config(fluidswarm_protocol::Role::Robot(id))?;
+                a.extend(["--zenoh-config".to_string(), config.display().to_string()]);
+            }
             children.push(spawn(
                 &format!("echo {id}"),
                 &me,
@@ -376,7 +578,7 @@ impl EchoHub {
         for id in 0..n {
             pubs.push(
                 session
-                    .declare_publisher(format!("fluidswarm/{run}/echo/{id}/ping"))
+                    .declare_publisher(ping_key(id))
                     .congestion_control(if block {
                         CongestionControl::Block
                     } else {
@@ -436,7 +638,7 @@ fn cpu_ticks(pids: &[u32]) -> u64 {
 /// before ping k+1 went out.
 async fn echo_size(args: &BenchArgs, n: u32, sizes: (usize, usize)) -> anyhow::Result<ScaleRow> {
     let logs = args.out.join(format!("echo-{n}"));
-    let hub = EchoHub::start(n, sizes.1, &logs, &format!("echo{n}"), false).await?;
+    let hub = EchoHub::start(n, sizes.1, &logs, &format!("echo{n}"), false, Floor::Bare).await?;
     let pids = hub.pids();
     let cpu0 = cpu_ticks(&pids);
     let t0 = Instant::now();
@@ -479,9 +681,11 @@ async fn echo_lockstep_size(
     args: &BenchArgs,
     n: u32,
     sizes: (usize, usize),
+    floor: Floor,
 ) -> anyhow::Result<LockstepRow> {
-    let logs = args.out.join(format!("echo-lockstep-{n}"));
-    let hub = EchoHub::start(n, sizes.1, &logs, &format!("echols{n}"), true).await?;
+    let logs = args.out.join(format!("{}-{n}", floor.part()));
+    let run = format!("{}{n}", floor.part().replace('-', ""));
+    let hub = EchoHub::start(n, sizes.1, &logs, &run, true, floor).await?;
     let want = u64::from(hub.connected);
     hub.round.want.store(want, Ordering::Release);
     let mut payload = vec![0u8; sizes.0.max(8)];
@@ -512,7 +716,7 @@ async fn echo_lockstep_size(
         );
     }
     Ok(LockstepRow {
-        part: "echo-lockstep".into(),
+        part: floor.part().into(),
         clients: n,
         answering,
         ticks: rounds,
@@ -774,14 +978,25 @@ async fn realtime_size(args: &BenchArgs, n: u32) -> anyhow::Result<ScaleRow> {
     })
 }
 
-async fn lockstep_size(args: &BenchArgs, n: u32) -> anyhow::Result<LockstepRow> {
+/// The robots in lockstep; `part` "lockstep-b" with `--compare-bin-dir`'s binaries.
+async fn lockstep_size(args: &BenchArgs, n: u32, part: &str) -> anyhow::Result<LockstepRow> {
     let duration = args.lockstep_ticks as f64 * 0.05;
     let scenario = bench_scenario(&args.out, n, "lockstep", duration)?;
-    let tag = format!("lockstep-{n}");
+    let tag = format!("{part}-{n}");
+    let b;
+    let args = if part == "lockstep-b" {
+        b = BenchArgs {
+            bin_dir: args.compare_bin_dir.clone(),
+            ..args.clone()
+        };
+        &b
+    } else {
+        args
+    };
     let run = SwarmRun::start(args, &scenario, &tag)?;
     let s = run.finish(Duration::from_secs(1800)).await?;
     Ok(LockstepRow {
-        part: "lockstep".into(),
+        part: part.into(),
         clients: n,
         answering: s.robots_end,
         ticks: s.ticks,
@@ -820,10 +1035,15 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
     {
         for bin in ["world-sim", "robot-node", "ccl-operator"] {
             crate::setup::find_binary(&args.bin_dir, bin)?;
+            if args.compare_bin_dir.is_some() {
+                crate::setup::find_binary(&args.compare_bin_dir, bin)?;
+            }
         }
     }
     std::fs::create_dir_all(&args.out)?;
-    let want = |part: &str| args.only.is_empty() || args.only.iter().any(|p| p == part);
+    let want = |part: &str| {
+        (args.only.is_empty() && !ON_REQUEST.contains(&part)) || args.only.iter().any(|p| p == part)
+    };
     // Interior robots of every block start with the same 8–12 neighbours.
     let probe = args
         .sizes
@@ -878,25 +1098,41 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
             }
         }
     }
+    // At each size back to back, so that the ratios share the machine's load.
+    let lockstep_parts = [
+        "echo-lockstep",
+        "echo-lockstep-robot",
+        "echo-lockstep-acl",
+        "lockstep",
+        "lockstep-b",
+    ];
     for &n in &args.lockstep {
-        for part in ["echo-lockstep", "lockstep"] {
-            if !want(part) || shutdown.is_triggered() {
+        for part in lockstep_parts {
+            let wanted = match part {
+                "lockstep-b" => want("lockstep") && args.compare_bin_dir.is_some(),
+                _ => want(part),
+            };
+            if !wanted || shutdown.is_triggered() {
                 continue;
             }
             let row = match part {
-                "echo-lockstep" => echo_lockstep_size(&args, n, sizes).await,
-                _ => lockstep_size(&args, n).await,
+                "echo-lockstep" => echo_lockstep_size(&args, n, sizes, Floor::Bare).await,
+                "echo-lockstep-robot" => echo_lockstep_size(&args, n, sizes, Floor::Robot).await,
+                "echo-lockstep-acl" => echo_lockstep_size(&args, n, sizes, Floor::Access).await,
+                _ => lockstep_size(&args, n, part).await,
             };
             match row {
                 Ok(row) => {
-                    eprintln!("{part:>13} {n:>4}: {:.1} ticks/s", row.ticks_per_second);
-                    if part == "lockstep" {
-                        report.lockstep.push(row);
-                    } else {
-                        report.echo_lockstep.push(row);
+                    eprintln!("{part:>19} {n:>4}: {:.1} ticks/s", row.ticks_per_second);
+                    match part {
+                        "echo-lockstep" => report.echo_lockstep.push(row),
+                        "echo-lockstep-robot" => report.echo_lockstep_robot.push(row),
+                        "echo-lockstep-acl" => report.echo_lockstep_acl.push(row),
+                        "lockstep" => report.lockstep.push(row),
+                        _ => report.lockstep_b.push(row),
                     }
                 }
-                Err(e) => eprintln!("{part:>13} {n:>4}: failed: {e:#}"),
+                Err(e) => eprintln!("{part:>19} {n:>4}: failed: {e:#}"),
             }
         }
     }
@@ -1032,6 +1268,40 @@ pub fn markdown(r: &BenchReport, floor: f64) -> String {
             f(bare),
             f(robots)
         ));
+    }
+    let others = [&r.echo_lockstep_robot, &r.echo_lockstep_acl, &r.lockstep_b];
+    if others.iter().any(|rows| !rows.is_empty()) {
+        s.push_str("\n| lockstep processes | bare bus | on a robot's keys | + access control | robots | robots B (--compare-bin-dir) |\n");
+        s.push_str("| ---: | ---: | ---: | ---: | ---: | ---: |\n");
+        let sizes: BTreeSet<u32> = others
+            .iter()
+            .flat_map(|rows| rows.iter())
+            .chain(&r.lockstep)
+            .chain(&r.echo_lockstep)
+            .map(|x| x.clients)
+            .collect();
+        for n in sizes {
+            let find = |rows: &[LockstepRow]| rows.iter().find(|x| x.clients == n).cloned();
+            let floor = find(&r.echo_lockstep);
+            // Ticks (rounds) a second, and the share of the bare bus's.
+            let cell = |x: Option<LockstepRow>| match (x, &floor) {
+                (Some(x), Some(f)) => format!(
+                    "{:.1} ({:.2})",
+                    x.ticks_per_second,
+                    x.ticks_per_second / f.ticks_per_second
+                ),
+                (Some(x), None) => format!("{:.1}", x.ticks_per_second),
+                (None, _) => "—".into(),
+            };
+            s.push_str(&format!(
+                "| {n} | {} | {} | {} | {} | {} |\n",
+                cell(floor.clone()),
+                cell(find(&r.echo_lockstep_robot)),
+                cell(find(&r.echo_lockstep_acl)),
+                cell(find(&r.lockstep)),
+                cell(find(&r.lockstep_b)),
+            ));
+        }
     }
     if !r.start.is_empty() {
         s.push_str("\n| start: robots | load threads | start window | joined | all joined after | robots at the first tick | result |\n");
