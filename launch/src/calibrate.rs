@@ -141,16 +141,7 @@ fn shell_word(s: &str) -> String {
 
 /// The seeds as `--seeds` takes them (`1-5`, or a list).
 fn seeds_arg(seeds: &[u64]) -> String {
-    match (seeds.first(), seeds.last()) {
-        (Some(a), Some(b)) if seeds.len() > 1 && b - a + 1 == seeds.len() as u64 => {
-            format!("{a}-{b}")
-        }
-        _ => seeds
-            .iter()
-            .map(u64::to_string)
-            .collect::<Vec<_>>()
-            .join(","),
-    }
+    fluidswarm_experiments::table::seed_list(seeds, "-", ",")
 }
 
 /// A calibration checked and laid out, before any run.

@@ -200,19 +200,6 @@ fn num(x: f64) -> String {
     }
 }
 
-fn seeds_text(seeds: &[u64]) -> String {
-    match (seeds.first(), seeds.last()) {
-        (Some(a), Some(b)) if seeds.len() > 1 && b - a + 1 == seeds.len() as u64 => {
-            format!("{a}–{b}")
-        }
-        _ => seeds
-            .iter()
-            .map(u64::to_string)
-            .collect::<Vec<_>>()
-            .join(", "),
-    }
-}
-
 fn cell(s: &str) -> String {
     s.replace('|', "\\|")
 }
@@ -237,7 +224,7 @@ pub fn section(results: &[(Experiment, Vec<Row>)], calibrations: &[Calibrated]) 
             cell(&c.target),
             num(c.band[0]),
             num(c.band[1]),
-            seeds_text(&c.seeds),
+            crate::table::seed_list(&c.seeds, "–", ", "),
             c.command
         ));
         s.push_str(

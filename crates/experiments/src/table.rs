@@ -54,6 +54,21 @@ fn result(row: &Row) -> String {
     }
 }
 
+/// `seeds` as a range `a{dash}b` when they are consecutive, else joined by `sep`: "1–5" for
+/// a reader, "1-5" or "1,3,7" as `--seeds` takes them.
+pub fn seed_list(seeds: &[u64], dash: &str, sep: &str) -> String {
+    match (seeds.first(), seeds.last()) {
+        (Some(a), Some(b)) if seeds.len() > 1 && b - a + 1 == seeds.len() as u64 => {
+            format!("{a}{dash}{b}")
+        }
+        _ => seeds
+            .iter()
+            .map(u64::to_string)
+            .collect::<Vec<_>>()
+            .join(sep),
+    }
+}
+
 /// Markdown table cells cannot hold a bare `|`.
 fn cell(s: &str) -> String {
     s.replace('|', "\\|")
@@ -61,19 +76,7 @@ fn cell(s: &str) -> String {
 
 /// The markdown table of every experiment's rows over `seeds`.
 pub fn render(seeds: &[u64], results: &[(Experiment, Vec<Row>)]) -> String {
-    let seeds = match (seeds.first(), seeds.last()) {
-        (Some(a), Some(b)) if seeds.len() > 1 && b - a + 1 == seeds.len() as u64 => {
-            format!("seeds {a}–{b}")
-        }
-        _ => format!(
-            "seeds {}",
-            seeds
-                .iter()
-                .map(u64::to_string)
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-    };
+    let seeds = format!("seeds {}", seed_list(seeds, "–", ", "));
     let mut s = format!(
         "Every row ran on {seeds}. *ours*: mean [min, max] over the seeds; *band*: the thesis's, and for a known deviation below it the band of what we measure (a regression guard); *result*: on how many seeds the value lay in the band.\n\n\
          | experiment | statistic | the thesis | control | ours | band | result |\n| --- | --- | --- | --- | --- | --- | --- |\n"
