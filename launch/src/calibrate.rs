@@ -22,7 +22,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context};
-use fluidswarm_experiments::calibration::{self, Calibrated};
+use fluidswarm_experiments::calibration::{self, num, Calibrated};
 use fluidswarm_experiments::{catalog, Experiment, Row};
 use fluidswarm_scenario::{Calibration, GridPoint, Scenario};
 
@@ -324,16 +324,6 @@ pub fn run(args: &CalibrateArgs) -> anyhow::Result<Outcome> {
         write(&args.scenario, &outcome.entry)?;
     }
     Ok(outcome)
-}
-
-fn num(x: f64) -> String {
-    if !x.is_finite() {
-        format!("{x}")
-    } else if x.abs() >= 100.0 {
-        format!("{x:.1}")
-    } else {
-        format!("{x:.3}")
-    }
 }
 
 /// The printed result: the target per grid value, then every held-out row per grid value.

@@ -190,7 +190,8 @@ pub fn mark(results: &[(Experiment, Vec<Row>)], calibrations: &[Calibrated]) -> 
         .collect()
 }
 
-fn num(x: f64) -> String {
+/// A value as the calibration's tables print it: one decimal from 100 up, else three.
+pub fn num(x: f64) -> String {
     if !x.is_finite() {
         format!("{x}")
     } else if x.abs() >= 100.0 {
