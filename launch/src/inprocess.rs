@@ -176,6 +176,7 @@ pub fn run(scenario: &Scenario, run_name: &str, dir: &Path, mcap: bool) -> anyho
         limited_commands: sim.limited_commands(),
         final_metrics: None,
         tick_time: None,
+        regions: None,
     };
     recorder.finish(summary, &sim)
 }

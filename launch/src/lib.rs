@@ -215,6 +215,12 @@ pub struct RunArgs {
     #[arg(long, value_name = "N", default_value_t = DEFAULT_START_WINDOW,
           value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub start_window: u32,
+    /// Split the world into K world-sim processes, each sending the frames of the robots
+    /// in its rectangle of the bounds (lockstep only; docs/regions.md). The run directory
+    /// is the same as with one.
+    #[arg(long, value_name = "K", default_value_t = 1, conflicts_with = "in_process",
+          value_parser = clap::value_parser!(u32).range(1..=world_side::MAX_REGIONS_ARG))]
+    pub regions: u32,
     #[command(flatten)]
     pub access: access::AccessArgs,
 }
@@ -325,6 +331,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
     if args.no_mcap {
         extra.world.push("--no-mcap".into());
     }
+    extra.regions = args.regions;
     // The pacing reads this world's joins, not an earlier run's in the same directory.
     let _ = std::fs::remove_file(dir.join(JOIN_FILE));
     let side =

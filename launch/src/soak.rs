@@ -332,6 +332,7 @@ pub async fn run(args: SoakArgs, shutdown: Shutdown) -> anyhow::Result<SoakRepor
         view_port: fluidswarm_viewer::DEFAULT_PORT,
         commands: false,
         allow_origin: Vec::new(),
+        regions: 1,
         access: Default::default(),
     };
     let (dir, summary) = crate::run(run_args, shutdown).await?;

@@ -42,7 +42,12 @@ impl Hub {
 pub struct Extra {
     pub world: Vec<String>,
     pub ccl: Vec<String>,
+    /// World-sims the world is split into (docs/regions.md); 0 or 1: one.
+    pub regions: u32,
 }
+
+/// `--regions K`: how many world-sims a bus run's world is split into.
+pub const MAX_REGIONS_ARG: i64 = fluidswarm_protocol::MAX_REGIONS as i64;
 
 /// How the world side was started, to start its processes again (restart faults).
 #[derive(Debug, Clone)]
@@ -78,6 +83,9 @@ pub async fn start(
     // The operator started below takes part in world-sim's lockstep rounds (`--ccl`).
     let mut world_extra = vec!["--out".to_string(), dir.clone(), "--ccl".into()];
     world_extra.extend_from_slice(&extra.world);
+    if extra.regions > 1 {
+        world_extra.extend(["--region".to_string(), format!("0/{}", extra.regions)]);
+    }
     match hub {
         Hub::Listen(e) => {
             if accepting(&addr) {
@@ -112,6 +120,21 @@ pub async fn start(
         // Behind a router nothing tells when world-sim is up; the operator waits for
         // nobody, and world-sim waits `join_timeout_s` for the robots anyway.
         Hub::Connect(_) => {}
+    }
+    // The other regions are clients of the hub with the world's credentials; the lead
+    // waits for them before its first tick. They end when the lead ends the run.
+    for r in 1..extra.regions.max(1) {
+        let log = setup.logs.join(format!("world-sim-{r}.log"));
+        let mut args = setup.common(&[
+            "--connect".to_string(),
+            hub.endpoint().to_string(),
+            "--region".into(),
+            format!("{r}/{}", extra.regions),
+            "--log-file".into(),
+            log.display().to_string(),
+        ]);
+        args.extend(access.world_behind_router()?);
+        children.push(spawn(&format!("world-sim {r}"), &world_bin, &args, &log)?);
     }
 
     // The CCL before the robots, so they find its parameter set when they start. Its
@@ -271,6 +294,11 @@ pub struct WorldArgs {
     /// No progress output.
     #[arg(long)]
     pub quiet: bool,
+    /// Split the world into K world-sim processes, each sending the frames of the robots
+    /// in its rectangle of the bounds (lockstep; docs/regions.md).
+    #[arg(long, value_name = "K", default_value_t = 1,
+          value_parser = clap::value_parser!(u32).range(1..=MAX_REGIONS_ARG))]
+    pub regions: u32,
     #[command(flatten)]
     pub access: AccessArgs,
 }
@@ -323,6 +351,7 @@ pub async fn world(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<(PathB
     if args.no_mcap {
         extra.world.push("--no-mcap".into());
     }
+    extra.regions = args.regions;
     let mut children = Children::default();
     let side = start(&setup, &hub, &access, &args.bin_dir, &extra, &mut children).await?;
     if !args.quiet {

@@ -87,6 +87,11 @@ pub struct Collector {
     armed: AtomicBool,
     state: Mutex<Collecting>,
     done: Notify,
+    /// A world split into regions: the answers of robots another region sent a frame
+    /// are that region's, dropped here ([`Collector::elsewhere`]).
+    split: AtomicBool,
+    /// The robots sent a frame of the last armed tick (kept while disarmed).
+    mine: Mutex<BTreeSet<u32>>,
 }
 
 #[derive(Debug, Default)]
@@ -109,6 +114,9 @@ impl Collector {
     /// Take the answers to the frames of `tick`, sent to `sent`, waiting for `waiting`.
     /// Called before the frames go out.
     pub fn arm(&self, tick: u64, sent: BTreeSet<u32>, waiting: BTreeSet<u32>) {
+        if self.split.load(Ordering::Acquire) {
+            *self.mine.lock().unwrap_or_else(|p| p.into_inner()) = sent.clone();
+        }
         *self.lock() = Collecting {
             tick,
             sent,
@@ -116,6 +124,22 @@ impl Collector {
             ..Collecting::default()
         };
         self.armed.store(true, Ordering::Release);
+    }
+
+    /// This world-sim is one region of a split world.
+    pub fn set_split(&self) {
+        self.split.store(true, Ordering::Release);
+    }
+
+    /// Whether robot `id`'s answers belong to another region: split, and this region sent
+    /// it no frame at the last tick armed.
+    pub fn elsewhere(&self, id: u32) -> bool {
+        self.split.load(Ordering::Acquire)
+            && !self
+                .mine
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .contains(&id)
     }
 
     /// Whether answers are being taken (a cheap look before decoding on zenoh's thread).

@@ -13,7 +13,7 @@
 use std::time::Duration;
 
 use fluidswarm_bus::decode_payload;
-use fluidswarm_protocol::{encode, Authority, CclDecision, CclRound, RobotOutput};
+use fluidswarm_protocol::{encode, Authority, CclDecision, CclRound, RegionOp, RobotOutput};
 
 use crate::answer::{classify, Answer};
 use crate::join_wait::JoinWait;
@@ -93,6 +93,7 @@ impl<'s> World<'s> {
         self.in_force = Some(d.set.stamp());
         // The world holds every body to the set in force from this tick on.
         self.sim.set_authority(Authority::from_set(&d.set));
+        self.region_op(RegionOp::Hold(Box::new(d.set.clone())));
         if d.admit.is_empty() {
             return;
         }

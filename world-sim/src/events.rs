@@ -111,6 +111,10 @@ impl<'s> World<'s> {
                         return None;
                     }
                 };
+                if self.answers.elsewhere(o.id) {
+                    // A split world: another region sent its frame and takes its answer.
+                    return None;
+                }
                 if !self.sim.contains(o.id) {
                     // No frame of this world asked for it (not late either).
                     let why = format!("output of robot {}, which has no body", o.id);

@@ -51,10 +51,12 @@ pub mod timing;
 
 mod ccl_link;
 mod events;
+mod follow;
 mod join_wait;
 mod lockstep;
 mod membership;
 mod realtime;
+pub mod regions;
 pub mod ros2;
 mod state;
 mod telemetry;
@@ -128,6 +130,10 @@ pub struct WorldArgs {
     pub ros2: ros2::Ros2Args,
     #[command(flatten)]
     pub bus: BusArgs,
+    /// This world-sim's part of a world split into K regions (lockstep only): `0/K` leads
+    /// (joins, the CCL, recording), `R/K` for R > 0 follows it; see docs/regions.md.
+    #[arg(long, value_name = "R/K")]
+    pub region: Option<regions::Split>,
     /// Log to this file instead of stderr.
     #[arg(long, value_name = "FILE")]
     pub log_file: Option<PathBuf>,
@@ -157,6 +163,10 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     if args.ros2.ros2 {
         ros2::check_scenario(&scenario, args.resume)?;
     }
+    let split = args.region.filter(|s| s.of > 1);
+    if split.is_some() {
+        regions::check(&scenario, &args)?;
+    }
     let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("--run: {e}"))?;
     let mut sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
     if args.ros2.ros2 {
@@ -167,6 +177,9 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(keys.run()));
     let mut destroyed = BTreeSet::new();
+    if let Some(split) = split.filter(|s| !s.is_lead()) {
+        return follow(args, scenario, sim, split, shutdown).await;
+    }
     let recorder = if args.resume {
         let resumed = Recorder::resume(&dir, &scenario)?;
         let tick = resumed.tick;
@@ -215,6 +228,11 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         world.ccl = Some(CclLink::default());
     }
     world.strict_join = !args.resume && world.scenario.clock == ClockMode::Lockstep;
+    if let Some(split) = split {
+        let grid = regions::Grid::of(&world.scenario, split.of)?;
+        world.region = Some(regions::Region::declare(&session, &world.keys, split, grid).await?);
+        world.answers.set_split();
+    }
     world.pace = args.pace;
     if args.ros2.ros2 {
         world.place_all()?;
@@ -249,4 +267,32 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
         warn!("closing zenoh session: {e}");
     }
     result
+}
+
+/// A following region (`--region R/K`, R > 0): a session of the world's role as a client
+/// of the hub, no run directory of its own; it runs until the lead ends the run.
+async fn follow(
+    args: WorldArgs,
+    scenario: Scenario,
+    sim: Sim,
+    split: regions::Split,
+    shutdown: Shutdown,
+) -> anyhow::Result<Summary> {
+    let keys = Keys::new(&args.bus.run).map_err(|e| anyhow!("--run: {e}"))?;
+    let config = session_config(&args.bus, Role::Member)?;
+    let session = open_configured(&args.bus, config).await?;
+    let expect = args.expect.unwrap_or(scenario.robots.count);
+    let grid = regions::Grid::of(&scenario, split.of)?;
+    let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
+    world.region = Some(regions::Region::declare(&session, &world.keys, split, grid).await?);
+    world.answers.set_split();
+    info!(region = %split, "following the lead region");
+    let result = world.follow().await;
+    let summary = world.follower_summary(result.as_deref().unwrap_or("error"));
+    if let Err(e) = session.close().await {
+        warn!("closing zenoh session: {e}");
+    }
+    let reason = result?;
+    info!(region = %split, ticks = summary.ticks, "the lead ended the run: {reason}");
+    Ok(summary)
 }

@@ -61,6 +61,8 @@ impl<'s> World<'s> {
             self.ccl_round().await;
             self.clock.lap(Part::Ccl);
             self.drain(&mut early).await;
+            // A split world's other regions start the tick from here.
+            self.region_lead(self.sim.tick());
             let mut frames = self.sim.frames();
             if let Some(stamp) = self.in_force {
                 for f in &mut frames {
@@ -71,6 +73,8 @@ impl<'s> World<'s> {
             // Computed once: recorded, and sent with the next telemetry/poses.
             self.links = fluidswarm_record::from_sim::heard(&frames);
             recorder.record_links(&self.sim, &self.links)?;
+            // Split into regions: this region's robots only (the links are the world's).
+            frames.retain(|f| self.own(f.position));
             let tick = self.sim.tick();
             let sent: BTreeSet<u32> = frames.iter().map(|f| f.id).collect();
             let waiting = sent
@@ -116,7 +120,21 @@ impl<'s> World<'s> {
                     Answer::Future => self.refuse_future(&o, tick),
                 }
             }
-            let (mut outputs, waiting) = self.answers.disarm();
+            let (mut outputs, mut waiting) = self.answers.disarm();
+            match self.region_reports(tick, &mut outputs).await {
+                Ok(missed) => waiting.extend(missed),
+                Err(why) if self.shutdown.is_triggered() => {
+                    let _ = why;
+                    return Ok("shutdown".into());
+                }
+                Err(why) => {
+                    let e = recorder.record_note(&self.sim, true, &why)?;
+                    self.publish_event(&e).await;
+                    self.irreproducible(why.clone());
+                    self.region_lost = Some(why.clone());
+                    return Ok(why);
+                }
+            }
             self.answers_on_time += outputs.len() as u64;
             for o in &outputs {
                 if self.failed.remove(&o.id) {
@@ -141,6 +159,7 @@ impl<'s> World<'s> {
             self.clock.lap(Part::Wait);
             // Outputs in id order: the world must not depend on arrival order.
             outputs.sort_by_key(|o| o.id);
+            self.region_applied(&outputs);
             self.sim.apply(&outputs);
             self.record(recorder).await?;
             self.clock.lap(Part::Apply);

@@ -12,7 +12,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use fluidswarm_protocol::RobotOutput;
+use fluidswarm_protocol::{RegionOp, RobotOutput};
 use fluidswarm_scenario::ClockMode;
 use tracing::{info, warn};
 use zenoh::qos::{CongestionControl, Priority};
@@ -36,6 +36,7 @@ impl<'s> World<'s> {
                 if self.ros2.is_none() && self.sim.robot_ids().contains(&id) {
                     info!(robot = id, "node gone: removing its body");
                     self.sim.remove_robot(id);
+                    self.region_op(RegionOp::Remove { id });
                     self.frame_pubs.remove(&id);
                     self.failed.remove(&id);
                     self.departed.push(id);
@@ -106,6 +107,7 @@ impl<'s> World<'s> {
                 self.hellos.remove(&id);
                 continue;
             }
+            self.region_op(RegionOp::Admit { id, spawn });
             let congestion = match self.scenario.clock {
                 ClockMode::Lockstep => CongestionControl::Block,
                 ClockMode::Realtime => CongestionControl::Drop,
@@ -124,6 +126,7 @@ impl<'s> World<'s> {
                 Err(e) => {
                     warn!(robot = id, "cannot publish frames: {e}");
                     self.sim.remove_robot(id);
+                    self.region_op(RegionOp::Remove { id });
                 }
             }
         }

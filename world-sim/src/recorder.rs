@@ -90,6 +90,9 @@ pub struct Summary {
     /// Where the tick loop's wall time went (bus runs; absent in-process).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tick_time: Option<TickTime>,
+    /// A world split into regions (`--region`): frames per region, the barrier's cost.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regions: Option<crate::regions::RegionsSummary>,
 }
 
 /// Mean wall time per tick of each part of the loop [ms]. `wait` is the time the world

@@ -107,6 +107,10 @@ pub(crate) struct World<'s> {
     pub(crate) pace: f64,
     /// `--ros2`: the bodies served as ROS 2 robots instead of by frames.
     pub(crate) ros2: Option<crate::ros2::Ros2Served>,
+    /// `--region R/K`: this world-sim's part of a world split into regions.
+    pub(crate) region: Option<crate::regions::Region>,
+    /// Why a split world's run ended early: a region lost (the run then fails).
+    pub(crate) region_lost: Option<String>,
 }
 
 impl<'s> World<'s> {
@@ -136,8 +140,11 @@ impl<'s> World<'s> {
                 if answers.armed() {
                     let key = s.key_expr().as_str();
                     if let Ok(o) = output_of(&keys, id_bound, key, s.payload()) {
-                        if answers.offer(o).is_none() {
-                            return;
+                        match answers.offer(o) {
+                            None => return,
+                            // Another region's robot: that region takes it.
+                            Some(o) if answers.elsewhere(o.id) => return,
+                            Some(_) => {}
                         }
                     }
                 }
@@ -282,10 +289,16 @@ impl<'s> World<'s> {
             strict_join: false,
             pace: 0.0,
             ros2: None,
+            region: None,
+            region_lost: None,
         })
     }
 
     pub(crate) async fn run(mut self, mut recorder: Recorder) -> anyhow::Result<Summary> {
+        if let Err(e) = self.region_join().await {
+            self.end(&format!("join failed: {e}")).await;
+            return Err(e);
+        }
         let short = if self.ros2.is_some() {
             self.join_ros2().await;
             None
@@ -298,6 +311,7 @@ impl<'s> World<'s> {
         // shrinking it. A resume, or real time, goes on and admits late robots.
         if self.strict_join && robots_start < self.expect && !self.shutdown.is_triggered() {
             let why = short.unwrap_or_else(|| self.missing());
+            self.region_end(&format!("join failed: {why}"));
             self.end(&format!("join failed: {why}")).await;
             bail!("{why}");
         }
@@ -313,7 +327,9 @@ impl<'s> World<'s> {
             wall_s = wall,
             "run ended: {end_reason}"
         );
+        self.region_end(&end_reason);
         self.end(&end_reason).await;
+        let regions = self.regions_summary(self.frames_sent);
         let summary = Summary {
             run: self.keys.run().to_string(),
             scenario: self.scenario.name.clone(),
@@ -333,7 +349,9 @@ impl<'s> World<'s> {
             departed: self.departed.clone(),
             rejected: self.rejects.snapshot(),
             end_reason,
-            frames_sent: self.frames_sent,
+            frames_sent: regions
+                .as_ref()
+                .map_or(self.frames_sent, |r| r.frames.values().sum()),
             answers_on_time: self.answers_on_time,
             reproducible: self.scenario.clock == ClockMode::Lockstep && self.reasons.is_empty(),
             irreproducible: self.reasons.clone(),
@@ -342,8 +360,13 @@ impl<'s> World<'s> {
             limited_commands: self.sim.limited_commands(),
             final_metrics: None,
             tick_time: Some(self.clock.mean()),
+            regions,
         };
-        recorder.finish(summary, &self.sim)
+        let summary = recorder.finish(summary, &self.sim)?;
+        match self.region_lost.take() {
+            Some(why) => bail!("{why}"),
+            None => Ok(summary),
+        }
     }
 
     /// Real time: hold the bodies to the newest set the CCL published, if it is newer

@@ -142,6 +142,13 @@ impl Keys {
                 // In real time the set in force, which the world holds the bodies to.
                 (Subscribe, self.ccl_params()),
                 (Serve, self.world_state()),
+                // A world split into regions: its world-sims talk among themselves.
+                (Publish, self.region_lead()),
+                (Subscribe, self.region_lead()),
+                (Publish, self.all_region_report()),
+                (Subscribe, self.all_region_report()),
+                (Token, self.all_region_alive()),
+                (Watch, self.all_region_alive()),
             ],
             Role::Ccl => vec![
                 (Publish, self.ccl_params()),

@@ -80,10 +80,16 @@ pub fn encode<M: Message>(m: &M) -> Vec<u8> {
 
 /// Decode and validate a frame; never panics, whatever the bytes.
 pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
-    if bytes.len() > MAX_MESSAGE_BYTES {
+    decode_within(bytes, MAX_MESSAGE_BYTES)
+}
+
+/// [`decode`] for a message that may be longer than [`MAX_MESSAGE_BYTES`], up to `max`
+/// (a region's messages carry a whole tick's outputs).
+pub fn decode_within<M: Message>(bytes: &[u8], max: usize) -> Result<M, DecodeError> {
+    if bytes.len() > max {
         return Err(DecodeError::TooLarge {
             len: bytes.len(),
-            max: MAX_MESSAGE_BYTES,
+            max,
         });
     }
     let (got, _) = postcard::take_from_bytes::<u16>(bytes)

@@ -182,6 +182,41 @@ impl Keys {
         format!("{}/world/state", self.prefix)
     }
 
+    /// `…/region/lead`: region 0 → the other regions of a split world,
+    /// [`crate::RegionLead`] at the start of every tick.
+    pub fn region_lead(&self) -> String {
+        format!("{}/region/lead", self.prefix)
+    }
+
+    /// `…/region/<r>/report`: region r → region 0, [`crate::RegionReport`] at the end of
+    /// every tick.
+    pub fn region_report(&self, region: u32) -> String {
+        format!("{}/region/{region}/report", self.prefix)
+    }
+
+    /// `…/region/*/report`: every region's reports.
+    pub fn all_region_report(&self) -> String {
+        format!("{}/region/*/report", self.prefix)
+    }
+
+    /// `…/region/<r>/alive`: the liveliness token of region r's world-sim.
+    pub fn region_alive(&self, region: u32) -> String {
+        format!("{}/region/{region}/alive", self.prefix)
+    }
+
+    /// `…/region/*/alive`: every region's token.
+    pub fn all_region_alive(&self) -> String {
+        format!("{}/region/*/alive", self.prefix)
+    }
+
+    /// The region index in a `region/<r>/…` key of this run.
+    pub fn region_of(&self, key: &str) -> Option<u32> {
+        let rest = key.strip_prefix(&self.prefix)?.strip_prefix("/region/")?;
+        let (r, _) = rest.split_once('/')?;
+        let canonical = !r.is_empty() && (r.len() == 1 || !r.starts_with('0'));
+        canonical.then(|| r.parse().ok())?
+    }
+
     /// `…/telemetry/metrics`: world-sim → outside tools, [`crate::MetricsSample`] as JSON.
     pub fn telemetry_metrics(&self) -> String {
         format!("{}/telemetry/metrics", self.prefix)
@@ -249,6 +284,18 @@ mod tests {
         );
         assert_eq!(k.telemetry_poses(), "fluidswarm/run_1-a/telemetry/poses");
         assert_eq!(k.telemetry_events(), "fluidswarm/run_1-a/telemetry/events");
+        assert_eq!(k.region_lead(), "fluidswarm/run_1-a/region/lead");
+        assert_eq!(k.region_report(3), "fluidswarm/run_1-a/region/3/report");
+        assert_eq!(k.region_of(&k.region_report(3)), Some(3));
+        assert_eq!(k.region_of(&k.region_alive(12)), Some(12));
+        for bad in [
+            "fluidswarm/run_1-a/region/03/report",
+            "fluidswarm/other/region/3/report",
+            "fluidswarm/run_1-a/region//report",
+            "fluidswarm/run_1-a/region/x/report",
+        ] {
+            assert_eq!(k.region_of(bad), None, "{bad}");
+        }
     }
 
     #[test]

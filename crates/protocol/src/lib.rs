@@ -28,6 +28,7 @@ mod host;
 mod keys;
 mod messages;
 mod metrics;
+mod region;
 mod round;
 mod stop;
 mod telemetry;
@@ -41,9 +42,9 @@ pub use ccl::{
 };
 pub use claims::{Authority, Refusal, RefusalTally, MAX_TALLIED_SENDERS};
 pub use codec::{
-    decode, encode, DecodeError, Message, MAX_BUS_MESSAGE_BYTES, MAX_IDS_PER_OVERRIDE,
-    MAX_MESSAGE_BYTES, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS, MAX_OVERRIDES, MAX_REASON_CHARS,
-    MAX_WORLD_STATE_BYTES,
+    decode, decode_within, encode, DecodeError, Message, MAX_BUS_MESSAGE_BYTES,
+    MAX_IDS_PER_OVERRIDE, MAX_MESSAGE_BYTES, MAX_NEIGHBORS, MAX_OBSTACLE_POINTS, MAX_OVERRIDES,
+    MAX_REASON_CHARS, MAX_WORLD_STATE_BYTES,
 };
 pub use field::FieldBroadcast;
 pub use host::{DeployOutcome, DeployReply, DeployRequest, HostName, MAX_HOST_NAME};
@@ -53,6 +54,7 @@ pub use messages::{
     RunEnd, Seal, SensorFrame, Wheels,
 };
 pub use metrics::{MetricsSample, METRICS_CSV_HEADER};
+pub use region::{RegionLead, RegionOp, RegionReport, MAX_REGIONS, MAX_REGION_MESSAGE_BYTES};
 pub use round::{Admission, CclDecision, CclRound, MAX_ADMISSIONS};
 pub use stop::Stop;
 pub use telemetry::{
@@ -91,4 +93,7 @@ pub use telemetry::{
 /// 9: `CclDecision::set`, the whole parameter set in force instead of its stamp: the
 /// world relays each broadcast over the sender's R_c in that set and limits each body's
 /// speed by it ([`Authority`]), never by what the robot claims.
-pub const PROTOCOL_VERSION: u16 = 9;
+///
+/// 10: a world split into regions — `RegionLead` on `region/lead` and `RegionReport` on
+/// `region/<r>/report`, with each region's liveliness token on `region/<r>/alive`.
+pub const PROTOCOL_VERSION: u16 = 10;
