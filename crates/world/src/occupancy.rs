@@ -454,6 +454,22 @@ impl Occupancy {
         None
     }
 
+    /// Whether [`Occupancy::ray`] from `o` over at most `max` returns `None` for every
+    /// direction u with |u_x|, |u_y| ≤ 1, given `candidates` as it would be: no shape
+    /// among them, no slope cell in the world, and no wall within `max` along either
+    /// axis. A wall's exit distance (hi − o)/u or (lo − o)/u is then, rounded as `ray`
+    /// rounds it, at least hi − o or o − lo, both beyond `max`.
+    pub fn rays_meet_nothing(&self, o: [f64; 2], max: f64, candidates: &[usize]) -> bool {
+        if !candidates.is_empty() || self.terrain.as_ref().is_some_and(|t| t.any) {
+            return false;
+        }
+        if !self.walls {
+            return true;
+        }
+        let b = &self.bounds;
+        o[0] - b[0] > max && b[2] - o[0] > max && o[1] - b[1] > max && b[3] - o[1] > max
+    }
+
     /// Distance along the ray `o + t·u` (u a unit vector) to the first obstacle within
     /// `max`: a wall of the bounds, a slope cell or a vector shape (only the shapes in
     /// `candidates` are tried; pass [`Occupancy::shapes_near`] of the ray's reach).

@@ -150,7 +150,24 @@ impl Radio {
         distance: f64,
         comm_radius: f64,
     ) -> bool {
-        let p = self.loss_probability(distance, comm_radius);
+        self.delivered_over(tick, sender, receiver, || distance, comm_radius)
+    }
+
+    /// [`Radio::delivered`] with the distance computed by `distance` only when the loss
+    /// model asks for it (the distance model): the same draw, without a square root per
+    /// pair under constant loss.
+    pub fn delivered_over(
+        &self,
+        tick: u64,
+        sender: u32,
+        receiver: u32,
+        distance: impl FnOnce() -> f64,
+        comm_radius: f64,
+    ) -> bool {
+        let p = match self.model {
+            LossModel::Constant => self.loss,
+            LossModel::Distance => self.loss_probability(distance(), comm_radius),
+        };
         if p <= 0.0 {
             return true;
         }

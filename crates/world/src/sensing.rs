@@ -50,6 +50,10 @@ pub fn sense_fan(
         return Vec::new();
     }
     let near = occ.shapes_near(&[p[0] - radius, p[1] - radius, p[0] + radius, p[1] + radius]);
+    // In open space (most of a swarm) no ray can hit: the fan's are unit vectors.
+    if occ.rays_meet_nothing(p, radius, &near) {
+        return Vec::new();
+    }
     fan.iter()
         .filter_map(|&(bearing, u)| {
             occ.ray(p, u, radius, &near)
@@ -82,6 +86,10 @@ pub fn scan(occ: &Occupancy, s: &ScanSpec, noise: impl Fn(u32) -> f64) -> Vec<Ob
     }
     let p = s.origin;
     let near = occ.shapes_near(&[p[0] - reach, p[1] - reach, p[0] + reach, p[1] + reach]);
+    // No beam can return (each is a cos/sin unit vector), so no noise is drawn either.
+    if occ.rays_meet_nothing(p, reach, &near) {
+        return Vec::new();
+    }
     (0..s.beams)
         .filter_map(|k| {
             let bearing = s.heading + ray_bearing(k, s.beams);

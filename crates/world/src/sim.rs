@@ -213,9 +213,6 @@ pub struct EventOutcome {
     pub detail: String,
 }
 
-/// (receiver, sender, index of the broadcast in its slot).
-type Delivery = (u32, u32, usize);
-
 /// Tiles of fewer bodies than this are not split further across threads: below it the
 /// hand-off costs more than the work.
 const PAR_MIN: usize = 64;
@@ -765,40 +762,54 @@ impl Sim {
         // In parallel over the bodies (each frame reads the world, writes nothing), in id
         // order: the result is the sequential one for any thread count.
         let bodies: Vec<(&u32, &Body)> = self.bodies.iter().collect();
+        // Where each sender of the slot's broadcasts is now (`None`: removed since).
+        let now: Vec<Option<[f64; 2]>> = slot.map_or_else(Vec::new, |s| {
+            // Both in id order: one walk.
+            let mut live = bodies.iter().peekable();
+            s.broadcasts
+                .iter()
+                .map(|&(sender, _)| {
+                    while live.next_if(|(&id, _)| id < sender).is_some() {}
+                    live.peek()
+                        .filter(|(&id, _)| id == sender)
+                        .map(|(_, b)| b.position)
+                })
+                .collect()
+        });
         bodies
             .par_iter()
             .with_min_len(PAR_MIN)
             .map(|&(&id, body)| {
-                let heard = slot.map_or(&[][..], |s| {
+                let (heard, broadcasts) = slot.map_or((&[][..], &[][..]), |s| {
                     let lo = s.deliveries.partition_point(|d| d.0 < id);
-                    let hi = s.deliveries.partition_point(|d| d.0 <= id);
-                    &s.deliveries[lo..hi]
+                    let n = s.deliveries[lo..].iter().take_while(|d| d.0 == id).count();
+                    (&s.deliveries[lo..lo + n], &s.broadcasts[..])
                 });
                 // v_i of rel_vel is the velocity the robot's FDL runs on: for a unicycle
                 // that of the steered point ahead of the axle, ṗ of (U2).
                 let own = body.drive.map_or(body.velocity, |d| {
                     d.model.point_velocity(d.heading, d.wheels)
                 });
-                let mut neighbors: Vec<Neighbor> = heard
-                    .iter()
-                    .filter_map(|&(_, sender, k)| {
-                        let b = &slot?.broadcasts[k].1;
-                        let other = self.bodies.get(&sender)?;
-                        let noise = self.radio.noise(self.tick, sender, id);
-                        Some(Neighbor {
-                            id: sender,
-                            rel_pos: Vector2::new(
-                                other.position[0] - body.position[0] + noise[0],
-                                other.position[1] - body.position[1] + noise[1],
-                            ),
-                            rel_vel: Vector2::new(b.velocity[0] - own[0], b.velocity[1] - own[1]),
-                            flow: b.flow,
-                            mass: b.mass,
-                            viscosity: b.viscosity,
-                            smoothing_length: b.smoothing_length,
-                        })
-                    })
-                    .collect();
+                let mut neighbors: Vec<Neighbor> = Vec::with_capacity(heard.len());
+                for &(_, sender, k) in heard {
+                    let b = &broadcasts[k].1;
+                    let Some(other) = now[k] else {
+                        continue;
+                    };
+                    let noise = self.radio.noise(self.tick, sender, id);
+                    neighbors.push(Neighbor {
+                        id: sender,
+                        rel_pos: Vector2::new(
+                            other[0] - body.position[0] + noise[0],
+                            other[1] - body.position[1] + noise[1],
+                        ),
+                        rel_vel: Vector2::new(b.velocity[0] - own[0], b.velocity[1] - own[1]),
+                        flow: b.flow,
+                        mass: b.mass,
+                        viscosity: b.viscosity,
+                        smoothing_length: b.smoothing_length,
+                    });
+                }
                 keep_nearest(&mut neighbors, self.max_neighbors);
                 SensorFrame {
                     version: PROTOCOL_VERSION,
@@ -828,15 +839,30 @@ impl Sim {
     /// ignored (world-sim counts late ones with [`Sim::note_late_frame`]); of several
     /// outputs of one robot the first counts; a robot without output holds still.
     pub fn apply(&mut self, outputs: &[RobotOutput]) {
-        let mut by_id: BTreeMap<u32, &RobotOutput> = BTreeMap::new();
-        for o in outputs {
-            if o.tick == self.tick && self.bodies.contains_key(&o.id) {
-                by_id.entry(o.id).or_insert(o);
-            }
+        // This tick's outputs by (id, place in `outputs`): the first of each id first.
+        let mut mine: Vec<(u32, usize)> = outputs
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.tick == self.tick)
+            .map(|(k, o)| (o.id, k))
+            .collect();
+        if !mine.is_sorted() {
+            mine.sort_unstable();
         }
         // Send-time positions: the radio reaches whoever is in range at tick k.
         let ids: Vec<u32> = self.bodies.keys().copied().collect();
         let positions: Vec<[f64; 2]> = self.bodies.values().map(|b| b.position).collect();
+        // Each body's output (the first of its robot's), beside the body.
+        let mut next = mine.iter().peekable();
+        let by_body: Vec<Option<&RobotOutput>> = ids
+            .iter()
+            .map(|&id| {
+                while next.next_if(|(o, _)| *o < id).is_some() {}
+                let first = next.next_if(|(o, _)| *o == id).map(|&(_, k)| &outputs[k]);
+                while next.next_if(|(o, _)| *o == id).is_some() {}
+                first
+            })
+            .collect();
 
         // Each body moves on its own against the obstacles (no body blocks another), so
         // the moves run in parallel; the counts of blocked and limited ones are sums.
@@ -844,9 +870,10 @@ impl Sim {
         let mut bodies: Vec<(&u32, &mut Body)> = self.bodies.iter_mut().collect();
         let (blocked, limited): (u64, u64) = bodies
             .par_iter_mut()
+            .zip(by_body.par_iter())
             .with_min_len(PAR_MIN)
-            .map(|(id, body)| {
-                let m = move_body(occ, authority, dt, **id, body, by_id.get(*id).copied());
+            .map(|((id, body), out)| {
+                let m = move_body(occ, authority, dt, **id, body, *out);
                 (u64::from(m.blocked), u64::from(m.limited))
             })
             .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
@@ -861,13 +888,15 @@ impl Sim {
             sent: self.tick,
             ..Slot::default()
         };
-        for (&sender, out) in &by_id {
+        // The senders in id order.
+        for (k, out) in by_body.iter().enumerate() {
+            let Some(out) = out else {
+                continue;
+            };
+            let sender = ids[k];
             if out.broadcast.validate().is_err() {
                 continue;
             }
-            let Ok(k) = ids.binary_search(&sender) else {
-                continue;
-            };
             // Relayed as the world knows the sender: over its R_c in the set, with its
             // flow variables in their ranges, never as it claims.
             let b = match self.authority.adopt(sender, &out.broadcast) {
@@ -881,10 +910,9 @@ impl Sim {
             };
             slot.broadcasts.push((sender, b));
             slot.from.push(positions[k]);
-            if let Some(body) = self.bodies.get_mut(&sender) {
-                body.last = Some(b);
-            }
+            bodies[k].1.last = Some(b);
         }
+        drop(bodies);
         let max_rc = slot
             .broadcasts
             .iter()
@@ -893,39 +921,57 @@ impl Sim {
         let index = SpatialIndex::new(&positions, max_rc.max(1e-6));
         if self.relay {
             // Every loss draw is a function of (tick, sender, receiver): the senders are
-            // taken in parallel, their deliveries joined in sender order, then sorted.
+            // taken in parallel, each giving the bodies it reaches in any order.
             let (radio, tick) = (&self.radio, self.tick);
-            let per_sender: Vec<(Vec<Delivery>, u64)> = slot
+            let per_sender: Vec<(Vec<u32>, u64)> = slot
                 .broadcasts
                 .par_iter()
                 .zip(slot.from.par_iter())
-                .enumerate()
                 .with_min_len(PAR_MIN)
-                .map(|(bidx, (&(sender, b), &from))| {
+                .map(|(&(sender, b), &from)| {
                     let mut got = Vec::new();
                     let mut lost = 0;
-                    for r in index.within(from, b.comm_radius) {
+                    index.for_each_within(from, b.comm_radius, |r| {
                         let receiver = ids[r];
                         if receiver == sender {
-                            continue;
+                            return;
                         }
-                        let d = (positions[r][0] - from[0]).hypot(positions[r][1] - from[1]);
-                        if radio.delivered(tick, sender, receiver, d, b.comm_radius) {
-                            got.push((receiver, sender, bidx));
+                        let d = || (positions[r][0] - from[0]).hypot(positions[r][1] - from[1]);
+                        if radio.delivered_over(tick, sender, receiver, d, b.comm_radius) {
+                            got.push(r as u32);
                         } else {
                             lost += 1;
                         }
-                    }
+                    });
                     (got, lost)
                 })
                 .collect();
-            for (got, lost) in per_sender {
+            // Sorted by (receiver, sender) without a sort: the senders in order, each
+            // delivery put in its receiver's run (a counting sort by receiver).
+            let mut next = vec![0usize; ids.len()];
+            for (got, _) in &per_sender {
+                for &r in got {
+                    next[r as usize] += 1;
+                }
+            }
+            let mut total = 0;
+            for n in &mut next {
+                (*n, total) = (total, total + *n);
+            }
+            let mut deliveries = vec![(0, 0, 0); total];
+            for (bidx, ((got, lost), &(sender, _))) in
+                per_sender.iter().zip(&slot.broadcasts).enumerate()
+            {
                 self.delivered += got.len() as u64;
                 self.dropped += lost;
-                slot.deliveries.extend(got);
+                for &r in got {
+                    let at = &mut next[r as usize];
+                    deliveries[*at] = (ids[r as usize], sender, bidx);
+                    *at += 1;
+                }
             }
+            slot.deliveries = deliveries;
         }
-        slot.deliveries.par_sort_unstable();
         // This tick's deliveries were in this tick's frames; drop them.
         while self.in_flight.front().is_some_and(|s| s.tick <= self.tick) {
             self.in_flight.pop_front();

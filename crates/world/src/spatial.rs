@@ -2,6 +2,8 @@
 //! rather than O(n²). Deterministic: cells are kept in a sorted Vec (no hash-map
 //! iteration) and query results come back sorted by point index.
 
+use rayon::slice::ParallelSliceMut;
+
 /// Points bucketed by square cells.
 #[derive(Debug, Clone)]
 pub struct SpatialIndex {
@@ -30,7 +32,8 @@ impl SpatialIndex {
                 )
             })
             .collect();
-        entries.sort_unstable();
+        // Every entry is distinct (its point index), so any sort gives this order.
+        entries.par_sort_unstable();
         SpatialIndex {
             cell,
             entries,
@@ -41,8 +44,17 @@ impl SpatialIndex {
     /// Indices of the points within `radius` of `p` (closed), sorted.
     pub fn within(&self, p: [f64; 2], radius: f64) -> Vec<usize> {
         let mut out = Vec::new();
+        self.for_each_within(p, radius, |k| out.push(k));
+        out.sort_unstable();
+        out
+    }
+
+    /// Call `f` with the index of every point within `radius` of `p` (closed), in cell
+    /// order (unsorted): the points of [`SpatialIndex::within`], without its sort, for a
+    /// caller whose result does not depend on the order.
+    pub fn for_each_within(&self, p: [f64; 2], radius: f64, mut f: impl FnMut(usize)) {
         if !(radius >= 0.0 && p[0].is_finite() && p[1].is_finite()) {
-            return out;
+            return;
         }
         let r2 = radius * radius;
         let cx0 = ((p[0] - radius) / self.cell).floor() as i64;
@@ -50,22 +62,19 @@ impl SpatialIndex {
         let cy0 = ((p[1] - radius) / self.cell).floor() as i64;
         let cy1 = ((p[1] + radius) / self.cell).floor() as i64;
         for cx in cx0..=cx1 {
-            for cy in cy0..=cy1 {
-                let lo = self.entries.partition_point(|e| (e.0, e.1) < (cx, cy));
-                for e in self.entries[lo..]
-                    .iter()
-                    .take_while(|e| (e.0, e.1) == (cx, cy))
-                {
-                    let q = self.points[e.2];
-                    let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
-                    if dx * dx + dy * dy <= r2 {
-                        out.push(e.2);
-                    }
+            // The cells (cx, cy0..=cy1) are one run of the sorted entries.
+            let lo = self.entries.partition_point(|e| (e.0, e.1) < (cx, cy0));
+            for e in self.entries[lo..]
+                .iter()
+                .take_while(|e| e.0 == cx && e.1 <= cy1)
+            {
+                let q = self.points[e.2];
+                let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+                if dx * dx + dy * dy <= r2 {
+                    f(e.2);
                 }
             }
         }
-        out.sort_unstable();
-        out
     }
 }
 
@@ -87,6 +96,10 @@ mod tests {
                 .filter(|&k| (pts[k][0] - p[0]).hypot(pts[k][1] - p[1]) <= 1.5)
                 .collect();
             assert_eq!(idx.within(*p, 1.5), brute);
+            let mut any = Vec::new();
+            idx.for_each_within(*p, 1.5, |k| any.push(k));
+            any.sort_unstable();
+            assert_eq!(any, brute);
         }
     }
 }
