@@ -153,6 +153,30 @@ impl Kernel {
     }
 }
 
+impl Kernel {
+    /// W(r, h) and ∇_i W_ij at once, for r = |x_ij|: bit for bit [`Kernel::w`] and
+    /// [`Kernel::grad`], with the Gaussian's exponential taken once instead of twice (a
+    /// robot takes both for every neighbour in Ω_i).
+    pub fn w_and_grad(&self, x_ij: Vector2<f64>, r: f64) -> (f64, Vector2<f64>) {
+        if !self.in_support(r) {
+            return (0.0, Vector2::zeros());
+        }
+        match self.kind {
+            KernelKind::Gaussian => {
+                let h = self.h;
+                let q = r / h;
+                let e = (-q * q).exp();
+                let w = self.alpha * e;
+                if r == 0.0 {
+                    return (w, Vector2::zeros());
+                }
+                (w, x_ij * (-2.0 * r / (h * h) * self.alpha * e / r))
+            }
+            KernelKind::CubicSpline | KernelKind::Wendland => (self.w(r), self.grad(x_ij)),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -233,6 +257,33 @@ mod tests {
                 assert!((fd - k.dw_dr(r)).abs() < 1e-5, "{kind:?} at {r}");
             }
         }
+    }
+
+    #[test]
+    fn w_and_grad_is_w_and_grad_bit_for_bit() {
+        let kinds = [
+            KernelKind::Gaussian,
+            KernelKind::CubicSpline,
+            KernelKind::Wendland,
+        ];
+        let mut checked = 0;
+        for kind in kinds {
+            let k = Kernel::new(kind, 0.8, 1.6, Dim::Two);
+            for i in 0..400 {
+                let t = f64::from(i);
+                let x_ij = Vector2::new((t * 0.37).sin() * 1.7, (t * 0.91).cos() * 1.3);
+                let x_ij = if i == 0 { Vector2::zeros() } else { x_ij };
+                let r = x_ij.norm();
+                let (w, g) = k.w_and_grad(x_ij, r);
+                assert_eq!(w.to_bits(), k.w(r).to_bits(), "{kind:?} {x_ij:?}");
+                let want = k.grad(x_ij);
+                assert_eq!(g.x.to_bits(), want.x.to_bits(), "{kind:?} {x_ij:?}");
+                assert_eq!(g.y.to_bits(), want.y.to_bits(), "{kind:?} {x_ij:?}");
+                checked += usize::from(w > 0.0);
+            }
+        }
+        // Inside and outside the support both came up.
+        assert!(checked > 300 && checked < 1200, "{checked}");
     }
 
     #[test]

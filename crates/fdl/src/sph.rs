@@ -64,7 +64,11 @@ fn sane(n: &Neighbor) -> bool {
 pub(crate) fn ordered_neighbors(neighbors: &[Neighbor]) -> (Vec<&Neighbor>, u32) {
     let mut ok: Vec<&Neighbor> = neighbors.iter().filter(|n| sane(n)).collect();
     let rejected = (neighbors.len() - ok.len()) as u32;
-    ok.sort_by_key(|n| n.id);
+    // A frame lists its neighbours in id order already: sorted, the (stable) sort would
+    // leave it as it is.
+    if !ok.is_sorted_by_key(|n| n.id) {
+        ok.sort_by_key(|n| n.id);
+    }
     (ok, rejected)
 }
 
@@ -74,11 +78,16 @@ pub(crate) fn ordered_neighbors(neighbors: &[Neighbor]) -> (Vec<&Neighbor>, u32)
 /// robot's own R_c (it moved since it sent, or it has a longer range, Fig. 24): r̄/R_c > 1
 /// then drives F to 0, which is exactly the brake that keeps the swarm connected.
 pub(crate) fn mean_distance(neighbors: &[&Neighbor]) -> Option<f64> {
-    if neighbors.is_empty() {
+    mean_of(neighbors.iter().map(|n| n.rel_pos.norm()), neighbors.len())
+}
+
+/// [`mean_distance`] of the `n` distances `r` taken already.
+fn mean_of(r: impl Iterator<Item = f64>, n: usize) -> Option<f64> {
+    if n == 0 {
         return None;
     }
-    let sum: f64 = neighbors.iter().map(|n| n.rel_pos.norm()).sum();
-    Some(sum / neighbors.len() as f64)
+    let sum: f64 = r.sum();
+    Some(sum / n as f64)
 }
 
 /// The robot's own velocity and body force; a non-finite one is replaced by zero and
@@ -135,16 +144,15 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     let (heard, rejected) = ordered_neighbors(input.neighbors);
     diag.rejected_inputs += rejected;
     diag.comm_neighbors = heard.len() as u32;
+    // |x_ij| of every neighbour heard, once: Ω_i and r̄ of (48) both take it.
+    let dist: Vec<f64> = heard.iter().map(|n| n.rel_pos.norm()).collect();
     let support: Vec<Pair<'_>> = heard
         .iter()
-        .filter_map(|n| {
-            let x_ij = -n.rel_pos;
-            let r = x_ij.norm();
-            kernel.in_support(r).then(|| Pair {
-                n,
-                r,
-                grad: kernel.grad(x_ij),
-                w: kernel.w(r),
+        .zip(&dist)
+        .filter_map(|(n, &r)| {
+            kernel.in_support(r).then(|| {
+                let (w, grad) = kernel.w_and_grad(-n.rel_pos, r);
+                Pair { n, r, grad, w }
             })
         })
         .collect();
@@ -278,7 +286,7 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
         && body_force.norm() >= params.isolated_force_min
         && body_force != Vector2::zeros();
     let heard_only = params.isolated == IsolatedRule::Heard;
-    let f = match mean_distance(&heard) {
+    let f = match mean_of(dist.iter().copied(), dist.len()) {
         Some(_) if support.is_empty() && !guided && !heard_only => 0.0,
         Some(r_bar) => damping_factor(r_bar, params),
         None => 0.0,
