@@ -28,12 +28,14 @@ pub mod animate;
 pub mod batch;
 pub mod bench;
 pub mod bench_inprocess;
+pub mod bench_regions;
 pub mod bench_start;
 pub mod calibrate;
 pub mod experiments;
 pub mod faults;
 pub mod host_agent;
 pub mod inprocess;
+pub mod region;
 pub mod report;
 pub mod robots;
 pub mod router;
@@ -88,6 +90,9 @@ pub enum Command {
     World(world_side::WorldArgs),
     /// This host's share of a run's robots, against a router on another host.
     Robots(robots::RobotsArgs),
+    /// One region of a world split into K on this host (`world --regions K
+    /// --remote-regions` runs the lead elsewhere; docs/regions.md).
+    Region(region::RegionArgs),
     /// Draw the PNG plots of a run directory into DIR/report/.
     Report {
         /// Run directory (holds metrics.csv, poses.csv, scenario.toml).

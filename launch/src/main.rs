@@ -65,7 +65,7 @@ fn main() -> ExitCode {
                 return fail(e);
             }
         }
-        Command::Robots(_) | Command::World(_) => {
+        Command::Robots(_) | Command::World(_) | Command::Region(_) => {
             let _ = fluidswarm_bus::init_tracing(None);
         }
         _ if std::env::var_os("RUST_LOG").is_some() => {
@@ -93,6 +93,10 @@ fn main() -> ExitCode {
                 Err(e) => fail(e),
             }
         }
+        Command::Region(args) => match block_on(1, |s| swarm_launch::region::region(args, s)) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => fail(e),
+        },
         Command::Robots(args) => match block_on(1, |s| swarm_launch::robots::robots(args, s)) {
             Ok(end) if end.failed.is_empty() => ExitCode::SUCCESS,
             Ok(end) => {

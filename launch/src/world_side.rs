@@ -44,6 +44,9 @@ pub struct Extra {
     pub ccl: Vec<String>,
     /// World-sims the world is split into (docs/regions.md); 0 or 1: one.
     pub regions: u32,
+    /// Only the lead region here: the others are started on their own hosts
+    /// (`swarm-launch region`).
+    pub remote_regions: bool,
 }
 
 /// `--regions K`: how many world-sims a bus run's world is split into.
@@ -123,7 +126,12 @@ pub async fn start(
     }
     // The other regions are clients of the hub with the world's credentials; the lead
     // waits for them before its first tick. They end when the lead ends the run.
-    for r in 1..extra.regions.max(1) {
+    let here = if extra.remote_regions {
+        1
+    } else {
+        extra.regions.max(1)
+    };
+    for r in 1..here {
         let log = setup.logs.join(format!("world-sim-{r}.log"));
         let mut args = setup.common(&[
             "--connect".to_string(),
@@ -299,6 +307,10 @@ pub struct WorldArgs {
     #[arg(long, value_name = "K", default_value_t = 1,
           value_parser = clap::value_parser!(u32).range(1..=MAX_REGIONS_ARG))]
     pub regions: u32,
+    /// Start only the lead region here; the others run on their own hosts
+    /// (`swarm-launch region R/K`), and the lead waits `join_cap_s` for them.
+    #[arg(long)]
+    pub remote_regions: bool,
     #[command(flatten)]
     pub access: AccessArgs,
 }
@@ -352,6 +364,7 @@ pub async fn world(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<(PathB
         extra.world.push("--no-mcap".into());
     }
     extra.regions = args.regions;
+    extra.remote_regions = args.remote_regions;
     let mut children = Children::default();
     let side = start(&setup, &hub, &access, &args.bin_dir, &extra, &mut children).await?;
     if !args.quiet {

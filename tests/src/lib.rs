@@ -658,11 +658,17 @@ pub fn run_oracle(scenario: &Path, out: &Path, sets: &[&str]) {
 /// per robot) on a free port into `out`, without the report; panics with its stderr if
 /// it fails.
 pub fn bus_run(scenario: &Path, out: &Path, sets: &[&str]) {
-    let flags = [
+    bus_run_with(scenario, out, &[], sets)
+}
+
+/// [`bus_run`] with more of the launcher's flags (e.g. `--regions 2`).
+pub fn bus_run_with(scenario: &Path, out: &Path, extra: &[&str], sets: &[&str]) {
+    let mut flags = vec![
         "--no-report".to_string(),
         "--listen".into(),
         format!("tcp/127.0.0.1:{}", free_port()),
     ];
+    flags.extend(extra.iter().map(|f| f.to_string()));
     let o = launch_run(scenario, out, &flags, sets);
     assert!(
         o.status.success(),

@@ -271,6 +271,18 @@ fn set_flags(sets: &[&str]) -> Vec<String> {
 
 /// Start the world side on A and the robots on B and C for the run directory `out`.
 fn start_run(net: &Net, procs: &mut Procs, dir: &Path, out: &Path, sets: &[String]) {
+    start_run_with(net, procs, dir, out, sets, &[]);
+}
+
+/// [`start_run`] with more flags for `swarm-launch world`.
+fn start_run_with(
+    net: &Net,
+    procs: &mut Procs,
+    dir: &Path,
+    out: &Path,
+    sets: &[String],
+    world_flags: &[&str],
+) {
     // Private, as swarm-launch requires of a run directory that exists already (the
     // processes' output goes into it).
     std::os::unix::fs::DirBuilderExt::mode(&mut std::fs::DirBuilder::new(), 0o700)
@@ -292,6 +304,7 @@ fn start_run(net: &Net, procs: &mut Procs, dir: &Path, out: &Path, sets: &[Strin
         "c,b".into(),
     ];
     world.extend(sets.iter().cloned());
+    world.extend(world_flags.iter().map(|f| f.to_string()));
     net.spawn(procs, "world", "a", &world, &out.join("world.out"));
     for host in ["b", "c"] {
         let mut robots = vec![
@@ -632,6 +645,14 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
         "only the router is left: {:?}",
         procs.running()
     );
+    let (split_wall, region_lost) =
+        split_world_across_hosts(&net, &mut procs, &dir, [&count, budget]);
+    eprintln!(
+        "multihost: split world (lead on A, region 1 on C) {:.1} s wall, region 1's host \
+         lost and the run ended {:.1} s after the cut",
+        split_wall.as_secs_f64(),
+        region_lost.as_secs_f64()
+    );
     eprintln!(
         "multihost: build check {:.1} s; run 1 (lockstep, {ROBOTS} robots on 2 hosts, 3 s sim) \
          {:.1} s wall; run 2 {:.1} s wall: C down {:.1} s, its robots marked failed {:.1} s \
@@ -647,4 +668,126 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
     );
     drop(procs);
     drop(net);
+}
+
+/// Start region 1 of a two-region split on host C for run directory `out`.
+fn start_region(net: &Net, procs: &mut Procs, dir: &Path, out: &Path, sets: &[String]) {
+    let mut args = vec![
+        "region".to_string(),
+        "1/2".into(),
+        corridor().display().to_string(),
+        "--connect".into(),
+        Net::router_ep("c"),
+        // The world's credentials: a region is the world's role.
+        "--access".into(),
+        dir.join("access").display().to_string(),
+        "--out".into(),
+        out.join("region-c").display().to_string(),
+    ];
+    args.extend(sets.iter().cloned());
+    net.spawn(procs, "region", "c", &args, &out.join("region.out"));
+}
+
+/// Runs 3 and 4: the world split into two regions, the lead on A and region 1 on C,
+/// robots on B and C. 3: lockstep equals the one-host oracle. 4: C's link is cut; the
+/// lead ends the run naming region 1 instead of waiting for it. Returns run 3's wall time
+/// and how long after the cut run 4 ended.
+fn split_world_across_hosts(
+    net: &Net,
+    procs: &mut Procs,
+    dir: &Path,
+    [count, budget]: [&str; 2],
+) -> (Duration, Duration) {
+    let split = ["--regions", "2", "--remote-regions"];
+    // 8 s: the swarm, released at x = 3.5, crosses the split at x = 7 on its way east.
+    let sets3 = [count, budget, "duration=8"];
+    let run3 = dir.join("run3");
+    let t3 = Instant::now();
+    start_run_with(net, procs, dir, &run3, &set_flags(&sets3), &split);
+    start_region(net, procs, dir, &run3, &set_flags(&sets3));
+    exits_cleanly(
+        procs,
+        "world",
+        Duration::from_secs(90),
+        &run3.join("logs/world-sim.log"),
+    );
+    exits_cleanly(
+        procs,
+        "region",
+        Duration::from_secs(15),
+        &run3.join("region-c/logs/world-sim-1.log"),
+    );
+    for host in ["b", "c"] {
+        let name = format!("robots-{host}");
+        exits_cleanly(
+            procs,
+            &name,
+            Duration::from_secs(15),
+            &run3.join(format!("{name}.out")),
+        );
+    }
+    let wall = t3.elapsed();
+    let s = summary(&run3);
+    assert_eq!(s["end_reason"], "duration", "{s}");
+    assert_eq!(s["reproducible"], true, "{s}");
+    let frames = &s["regions"]["frames"];
+    let (lead, east) = (frames["0"].as_u64(), frames["1"].as_u64());
+    assert!(
+        lead.is_some_and(|n| n > 0) && east.is_some_and(|n| n > 0),
+        "both regions sent frames: {s}"
+    );
+    let oracle = dir.join("oracle3");
+    run_oracle(&corridor(), &oracle, &sets3);
+    for f in ["poses.csv", "metrics.csv"] {
+        let bus = std::fs::read(run3.join(f)).expect("bus file");
+        let want = std::fs::read(oracle.join(f)).expect("oracle file");
+        assert!(
+            bus == want,
+            "{f} of a world split across hosts differs from the oracle's"
+        );
+    }
+
+    // Run 4: region 1's host is cut off mid-run.
+    let timeout = format!("lockstep_timeout_ms={LOCKSTEP_TIMEOUT_MS}");
+    let sets4 = [count, budget, "duration=100000", timeout.as_str()];
+    let run4 = dir.join("run4");
+    start_run_with(net, procs, dir, &run4, &set_flags(&sets4), &split);
+    start_region(net, procs, dir, &run4, &set_flags(&sets4));
+    let world_log = run4.join("logs/world-sim.log");
+    until_sample(
+        &run4,
+        "run 4 under way",
+        Duration::from_secs(60),
+        &world_log,
+        |t, n| t >= 1.0 && n == ROBOTS,
+    );
+    let cut = Instant::now();
+    net.link("c", false);
+    // The lead hears nothing from region 1 for a tick's deadline and its margin, or sees
+    // its token go at the lease: either ends the run.
+    let bound =
+        Duration::from_millis(LEASE_MS.max(LOCKSTEP_TIMEOUT_MS + 2000)) + LINGER + REMOVE_MARGIN;
+    let status = procs.wait("world", bound);
+    let ended = cut.elapsed();
+    assert!(
+        status.is_some(),
+        "the lead still runs {ended:?} after region 1's host was cut off\n{}",
+        tail(&std::fs::read_to_string(&world_log).unwrap_or_default(), 30)
+    );
+    let s = summary(&run4);
+    let why = s["end_reason"].as_str().unwrap_or_default();
+    assert!(
+        why.contains("region") && why.contains('1'),
+        "the end names region 1: {s}"
+    );
+    assert_eq!(s["reproducible"], false, "{s}");
+    // B's robots leave on world/end; C's are cut off (stopped with the namespaces).
+    exits_cleanly(
+        procs,
+        "robots-b",
+        Duration::from_secs(15),
+        &run4.join("robots-b.out"),
+    );
+    net.link("c", true);
+    (wall, ended)
 }

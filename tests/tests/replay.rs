@@ -6,8 +6,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 
 use fluidswarm_tests::{
-    bin, bus_run, output_within, run_oracle, scratch, serial, summary, workspace, Csv,
-    COMMAND_TIMEOUT,
+    bin, bus_run, bus_run_with, output_within, run_oracle, scratch, serial, summary, workspace,
+    Csv, COMMAND_TIMEOUT,
 };
 
 fn same_file(a: &Path, b: &Path) -> bool {
@@ -320,4 +320,230 @@ fn robots_leaving_through_an_exit_on_the_bus_equal_the_oracle() {
         came(&closed),
         "the bus run lost only the robots that left: {s} against {closed}"
     );
+}
+
+/// The steering scenario of the first test: a swarm released across the middle of its
+/// bounds, sent east through the borders of a 2 × 2 split by a timed waypoint.
+fn steer_scenario(dir: &Path) -> std::path::PathBuf {
+    let base = std::fs::read_to_string(workspace().join("launch/scenarios/spread.toml"))
+        .expect("spread.toml");
+    let text =
+        format!("{base}\n[[ccl.at]]\nt = 2.0\ncmd = \"waypoints\"\npoints = [[16.0, 14.0]]\n");
+    let scenario = dir.join("steer.toml");
+    std::fs::write(&scenario, text).expect("write scenario");
+    scenario
+}
+
+/// Frames each region sent, from `summary.json`'s `regions`.
+fn region_frames(dir: &Path) -> Vec<u64> {
+    let s = summary(dir);
+    let frames = s["regions"]["frames"]
+        .as_object()
+        .unwrap_or_else(|| panic!("no regions in {s}"));
+    let mut v: Vec<(u32, u64)> = frames
+        .iter()
+        .map(|(k, v)| (k.parse().expect("region"), v.as_u64().expect("frames")))
+        .collect();
+    v.sort();
+    v.into_iter().map(|(_, n)| n).collect()
+}
+
+#[test]
+fn a_world_split_into_one_two_or_four_regions_writes_the_oracles_run() {
+    let _serial = serial();
+    let dir = scratch("replay-regions");
+    let scenario = steer_scenario(&dir);
+    let sets = ["duration=8"];
+    run_oracle(&scenario, &dir.join("oracle"), &sets);
+    for k in [1, 2, 4] {
+        let out = dir.join(format!("k{k}"));
+        bus_run_with(&scenario, &out, &["--regions", &k.to_string()], &sets);
+        for f in ["poses.csv", "metrics.csv", "heard.csv"] {
+            assert!(
+                same_file(&out.join(f), &dir.join("oracle").join(f)),
+                "{k} regions: {f} differs from the oracle's"
+            );
+        }
+        let s = summary(&out);
+        assert_eq!(s["reproducible"], true, "{k} regions: {s}");
+        if k == 1 {
+            assert!(s["regions"].is_null(), "one world-sim is no split: {s}");
+            continue;
+        }
+        // Every region sent frames, and together every frame of the run once.
+        let frames = region_frames(&out);
+        eprintln!("{k} regions: frames {frames:?}");
+        assert_eq!(frames.len(), k, "{s}");
+        assert!(
+            frames.iter().all(|&n| n > 0),
+            "a region sent nothing: {frames:?}"
+        );
+        let ticks = s["ticks"].as_u64().expect("ticks");
+        assert_eq!(
+            frames.iter().sum::<u64>(),
+            20 * ticks,
+            "{frames:?} over {ticks} ticks"
+        );
+    }
+    // The swarm crossed the split's borders (x = 10, y = 10): its bodies were handed
+    // from region to region on the way, and the runs above still equal the oracle.
+    let poses = Csv::read(&dir.join("oracle/poses.csv"));
+    let (id, x, y) = (poses.col("id"), poses.col("x"), poses.col("y"));
+    let mut quadrants: std::collections::BTreeMap<u64, std::collections::BTreeSet<(bool, bool)>> =
+        Default::default();
+    for r in &poses.rows {
+        quadrants
+            .entry(r[id] as u64)
+            .or_default()
+            .insert((r[x] >= 10.0, r[y] >= 10.0));
+    }
+    let crossed = quadrants.values().filter(|q| q.len() > 1).count();
+    assert!(
+        crossed >= 5,
+        "only {crossed} robots changed region: {quadrants:?}"
+    );
+
+    // Adaptive deployment: the CCL's robots are admitted by the lead and replayed by the
+    // other region, which takes them over as they spread east.
+    let sim = workspace().join("launch/scenarios/sim1.1-deployment.toml");
+    let sets = ["duration=15"];
+    run_oracle(&sim, &dir.join("sim-oracle"), &sets);
+    bus_run_with(&sim, &dir.join("sim-k2"), &["--regions", "2"], &sets);
+    for f in ["poses.csv", "metrics.csv", "heard.csv"] {
+        assert!(
+            same_file(&dir.join("sim-k2").join(f), &dir.join("sim-oracle").join(f)),
+            "adaptive deployment in 2 regions: {f} differs from the oracle's"
+        );
+    }
+    let s = summary(&dir.join("sim-k2"));
+    assert!(
+        s["robots_end"].as_u64().unwrap_or(0) > 30,
+        "robots were injected: {s}"
+    );
+    let frames = region_frames(&dir.join("sim-k2"));
+    assert!(
+        frames[1] > 0,
+        "no robot reached the east region: {frames:?}"
+    );
+}
+
+#[test]
+fn a_region_that_goes_away_ends_the_run_naming_it() {
+    let _serial = serial();
+    let dir = scratch("replay-region-lost");
+    let scenario = steer_scenario(&dir);
+    let out = dir.join("run");
+    let run = format!("region-lost-{}", std::process::id());
+    let port = fluidswarm_tests::free_port();
+    let mut args = fluidswarm_tests::launch_args(
+        &scenario,
+        &out,
+        &["--no-report", "--regions", "2", "--run", &run],
+        &["duration=600"],
+    );
+    args.extend(["--listen".to_string(), format!("tcp/127.0.0.1:{port}")]);
+    let mut launcher = Command::new(bin("swarm-launch"))
+        .args(&args)
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the launcher");
+    // Under way: a second of sim time recorded.
+    let began = std::time::Instant::now();
+    while fluidswarm_tests::sim_time(&out.join("metrics.csv")) < 1.0 {
+        assert!(
+            began.elapsed() < COMMAND_TIMEOUT,
+            "the split run never started"
+        );
+        assert!(
+            launcher.try_wait().expect("poll").is_none(),
+            "the launcher ended early"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let follower = region_pid(&run, "1/2").expect("region 1's world-sim is running");
+    let kill = Command::new("kill")
+        .args(["-KILL", &follower.to_string()])
+        .status()
+        .expect("kill");
+    assert!(kill.success(), "kill {follower}");
+    let killed = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = launcher.try_wait().expect("poll") {
+            break s;
+        }
+        if killed.elapsed() > std::time::Duration::from_secs(60) {
+            let _ = launcher.kill();
+            panic!("the run hung after region 1 went away");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    };
+    let mut err = String::new();
+    use std::io::Read;
+    launcher
+        .stderr
+        .take()
+        .expect("stderr")
+        .read_to_string(&mut err)
+        .expect("read stderr");
+    eprintln!(
+        "ended {:.1} s after the kill: {status}",
+        killed.elapsed().as_secs_f64()
+    );
+    assert!(
+        !status.success(),
+        "a run that lost a region succeeded: {err}"
+    );
+    let s = summary(&out);
+    let why = s["end_reason"].as_str().unwrap_or_default();
+    assert!(
+        why.contains("region 1"),
+        "the end does not name region 1: {s}"
+    );
+    assert_eq!(s["reproducible"], false, "{s}");
+    assert!(
+        fluidswarm_tests::sim_time(&out.join("metrics.csv")) < 590.0,
+        "the run went on"
+    );
+}
+
+/// The pid of the world-sim playing region `split` of run `run`.
+fn region_pid(run: &str, split: &str) -> Option<i32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: i32 = e.file_name().to_str()?.parse().ok()?;
+        let cmd = std::fs::read(e.path().join("cmdline")).ok()?;
+        let args: Vec<&[u8]> = cmd.split(|&b| b == 0).collect();
+        let has = |a: &str| args.iter().any(|x| *x == a.as_bytes());
+        (has("--region") && has(split) && has(run)).then_some(pid)
+    })
+}
+
+#[test]
+fn a_split_world_refuses_real_time_and_a_region_outside_its_split() {
+    let scenario = workspace().join("launch/scenarios/spread.toml");
+    for (args, needle) in [
+        (
+            vec!["--set", "clock=realtime", "--region", "0/2"],
+            "lockstep only",
+        ),
+        (vec!["--region", "2/2"], "R must be in 0..K"),
+        (vec!["--region", "0/0"], "K must be in 1..="),
+    ] {
+        let mut cmd = Command::new(bin("world-sim"));
+        cmd.arg("--scenario")
+            .arg(&scenario)
+            .args(&args)
+            .args([
+                "--listen",
+                &format!("tcp/127.0.0.1:{}", fluidswarm_tests::free_port()),
+            ])
+            .stdin(Stdio::null());
+        let o = output_within(&mut cmd, COMMAND_TIMEOUT);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?} was run");
+        assert!(
+            err.contains(needle),
+            "{args:?}: `{needle}` not named in: {err}"
+        );
+    }
 }

@@ -570,3 +570,52 @@ impl<'s> World<'s> {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_split_is_r_of_k_with_r_below_k() {
+        assert_eq!("1/4".parse::<Split>(), Ok(Split { index: 1, of: 4 }));
+        assert!("0/1".parse::<Split>().is_ok_and(|s| s.is_lead()));
+        for (bad, why) in [
+            ("4/4", "R must be in 0..K"),
+            ("0/0", "K must be in"),
+            ("0/65", "K must be in"),
+            ("1", "expected R/K"),
+            ("a/2", "region R"),
+            ("-1/2", "region R"),
+        ] {
+            let e = bad.parse::<Split>().expect_err(bad);
+            assert!(e.contains(why), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_grid_cuts_the_longer_side_and_every_point_has_one_owner() {
+        // 20 × 10: two regions side by side in x, four as 2 × 2, three as 3 × 1.
+        let b = [0.0, 0.0, 20.0, 10.0];
+        let two = Grid::new(b, 2);
+        assert_eq!((two.cols, two.rows), (2, 1));
+        assert_eq!(two.owner([9.99, 5.0]), 0);
+        assert_eq!(two.owner([10.0, 5.0]), 1);
+        let four = Grid::new(b, 4);
+        assert_eq!((four.cols, four.rows), (2, 2));
+        assert_eq!(
+            [[1.0, 1.0], [11.0, 1.0], [1.0, 6.0], [11.0, 6.0]].map(|p| four.owner(p)),
+            [0, 1, 2, 3]
+        );
+        assert_eq!((Grid::new(b, 3).cols, Grid::new(b, 3).rows), (3, 1));
+        // Tall bounds are cut in y.
+        let tall = Grid::new([0.0, 0.0, 10.0, 20.0], 2);
+        assert_eq!((tall.cols, tall.rows), (1, 2));
+        // Outside the bounds (a body pushed through a wall, or NaN): the nearest edge's
+        // region, never out of range.
+        for p in [[-5.0, -5.0], [99.0, 99.0], [f64::NAN, 5.0], [f64::INFINITY, 0.0]] {
+            assert!(four.owner(p) < 4, "{p:?}");
+        }
+        assert_eq!(four.owner([99.0, 99.0]), 3);
+        assert_eq!(Grid::new(b, 1).owner([3.0, 3.0]), 0);
+    }
+}
