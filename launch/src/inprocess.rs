@@ -232,6 +232,24 @@ mod tests {
     }
 
     #[test]
+    fn the_oracle_runs_a_swarm_larger_than_a_bus_run_starts() {
+        // One robot over the bus's cap (refused there: setup.rs), two ticks in process.
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/spread.toml");
+        let n = fluidswarm_scenario::MAX_BUS_ROBOTS + 1;
+        let sets = [
+            format!("robots.count={n}"),
+            "duration=0.1".into(),
+            "world.bounds=[0.0, 0.0, 100.0, 100.0]".into(),
+            "robots.placement={ kind = \"block\", center = [50.0, 50.0], spacing = 0.4 }".into(),
+        ];
+        let scenario = Scenario::load(&path, &sets).expect("scenario over the bus cap");
+        let tmp = tempfile::tempdir().expect("tmp");
+        let s = run(&scenario, "big", &tmp.path().join("big"), false).expect("oracle run");
+        assert_eq!((s.robots_start, s.robots_end, s.ticks), (n, n, 2), "{s:?}");
+        assert_eq!(s.answers_on_time, 2 * u64::from(n));
+    }
+
+    #[test]
     fn honest_swarms_are_never_refused_nor_held_back_by_the_world() {
         // The world's checks (crates/protocol claims) bind only on lies: every model, state
         // equation, body and CCL path below runs with no broadcast refused and no command

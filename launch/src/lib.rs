@@ -314,6 +314,7 @@ pub async fn run(args: RunArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, 
         return Ok((dir, summary));
     }
 
+    setup.check_bus_size()?;
     let node_bin = setup::find_binary(&args.bin_dir, "robot-node")?;
     setup.create_logs()?;
     let hub = Hub::Listen(args.listen.clone());

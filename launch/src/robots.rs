@@ -270,6 +270,7 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
         .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(&run_name));
     let setup = Setup::new(&args.scenario, sets, Some(out), run, None)?;
+    setup.check_bus_size()?;
     let bound = setup.scenario.id_bound();
     if let Some(id) = ids.iter().find(|&&id| id >= bound) {
         bail!("robot id {id} is beyond this scenario's ids (below {bound}: robots.count + deployment budget + 64)");

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context};
 use fluidswarm_procs::private;
 use fluidswarm_protocol::Keys;
-use fluidswarm_scenario::Scenario;
+use fluidswarm_scenario::{DeploymentMode, Scenario, MAX_BUS_ROBOTS, MAX_ROBOTS};
 
 use crate::supervisor::Children;
 
@@ -52,6 +52,32 @@ impl Setup {
             logs,
             run,
         })
+    }
+
+    /// Refuse to start this run's robots on the bus if it has more than
+    /// [`MAX_BUS_ROBOTS`]: each is a robot-node OS process. A scenario may hold more
+    /// ([`MAX_ROBOTS`]) for the in-process oracle, which the error names.
+    pub fn check_bus_size(&self) -> anyhow::Result<()> {
+        let s = &self.scenario;
+        let adaptive = s.ccl.deployment.mode == DeploymentMode::Adaptive;
+        let injected = if adaptive { s.ccl.deployment.budget } else { 0 };
+        let robots = u64::from(s.robots.count) + u64::from(injected);
+        if robots > u64::from(MAX_BUS_ROBOTS) {
+            let what = if adaptive {
+                format!(
+                    "robots.count {} + ccl.deployment.budget {injected}",
+                    s.robots.count
+                )
+            } else {
+                format!("robots.count {}", s.robots.count)
+            };
+            bail!(
+                "{what}: a run on the bus starts one robot-node process per robot, at most \
+                 {MAX_BUS_ROBOTS} (MAX_BUS_ROBOTS); run it in one process with --in-process \
+                 (up to {MAX_ROBOTS} robots)"
+            );
+        }
+        Ok(())
     }
 
     /// Create the run directory 0700, or take up an existing one only if it is this
@@ -305,6 +331,49 @@ mod tests {
         assert_eq!(p.due(7), [] as [u32; 0]);
         // A window of 0 is one.
         assert_eq!(Pacer::new(vec![1, 2], 0).due(0), [1]);
+    }
+
+    /// The setup of a scenario of `count` robots on a 0.4 m block, with `extra` TOML.
+    fn setup_of(dir: &Path, count: u32, extra: &str) -> Setup {
+        let path = dir.join(format!("n{count}.toml"));
+        let text = format!(
+            "duration = 1\n[world]\nbounds = [0, 0, 100, 100]\n[robots]\ncount = {count}\n\
+             placement = {{ kind = \"block\", center = [50.0, 50.0], spacing = 0.4 }}\n{extra}"
+        );
+        std::fs::write(&path, text).expect("scenario");
+        Setup::new(&path, vec![], Some(dir.join("run")), Some("t".into()), None).expect("setup")
+    }
+
+    #[test]
+    fn a_bus_run_over_the_bus_cap_is_refused_naming_the_cap_and_in_process() {
+        let tmp = tempfile::tempdir().expect("tmp");
+        // One robot over: the scenario loads (the oracle could run it), the bus refuses.
+        let over = setup_of(tmp.path(), MAX_BUS_ROBOTS + 1, "");
+        let e = over
+            .check_bus_size()
+            .expect_err("over the bus cap")
+            .to_string();
+        assert!(
+            e.contains("robots.count 10001")
+                && e.contains("at most 10000 (MAX_BUS_ROBOTS)")
+                && e.contains("--in-process"),
+            "{e}"
+        );
+        // Positive control: at the cap, the same scenario starts on the bus.
+        setup_of(tmp.path(), MAX_BUS_ROBOTS, "")
+            .check_bus_size()
+            .expect("at the bus cap");
+        // Adaptive deployment starts a process for every injected node too.
+        let adaptive =
+            "[ccl.deployment]\nmode = \"adaptive\"\nentrances = [[10.0, 10.0]]\nbudget = 2\n";
+        let e = setup_of(tmp.path(), MAX_BUS_ROBOTS - 1, adaptive)
+            .check_bus_size()
+            .expect_err("count + budget over the cap")
+            .to_string();
+        assert!(e.contains("ccl.deployment.budget 2"), "{e}");
+        setup_of(tmp.path(), MAX_BUS_ROBOTS - 2, adaptive)
+            .check_bus_size()
+            .expect("count + budget at the cap");
     }
 
     #[test]

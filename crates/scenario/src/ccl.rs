@@ -78,7 +78,9 @@ pub struct DeploymentSpec {
     /// The Δt of Listing 2 step 8 [s of sim time] over which that rate is taken: one tick
     /// would always read 0 between two injections. > 0. Default 5.
     pub epsilon_window: f64,
-    /// Most nodes injected in the whole run (the "available sensors"). ≤ 10 000. Default 100.
+    /// Most nodes injected in the whole run (the "available sensors"). ≤ 1 000 000
+    /// (`MAX_ROBOTS`); on the bus, with `robots.count`, ≤ 10 000 (`MAX_BUS_ROBOTS`).
+    /// Default 100.
     pub budget: u32,
     /// Sim time [s] from which injection runs. ≥ 0. Default 0.
     pub start: f64,

@@ -138,8 +138,14 @@ pub use spec::{
     Unicycle, WorldSpec, MAX_EXITS,
 };
 
-/// Most robots one scenario may hold.
-pub const MAX_ROBOTS: u32 = 10_000;
+/// Most robots one scenario may hold: what the in-process oracle (one process, every
+/// robot's brain in it) may be asked to carry. A bus run starts one robot-node process per
+/// robot and holds at most [`MAX_BUS_ROBOTS`].
+pub const MAX_ROBOTS: u32 = 1_000_000;
+/// Most robots of a run on the bus: one robot-node OS process each, and a thousand of
+/// them already take a machine's two cores (docs/performance.md). The launcher refuses a
+/// larger bus run and names `--in-process`.
+pub const MAX_BUS_ROBOTS: u32 = 10_000;
 /// Longest radio latency, ticks.
 pub const MAX_LATENCY_TICKS: u32 = 100;
 /// Allowed sizes of the obstacle-sensing ray fan.

@@ -220,7 +220,9 @@ impl ObstacleSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotsSpec {
-    /// Number of robot processes; robot ids are `0..count`. 1..=10000. Default 20.
+    /// Number of robots; robot ids are `0..count`. 1..=1 000 000 (`MAX_ROBOTS`); a run on
+    /// the bus, one robot-node process per robot, at most 10 000 (`MAX_BUS_ROBOTS`).
+    /// Default 20.
     pub count: u32,
     /// `[robots.placement]`: initial positions. Default: a block (spacing 0.5 m) centred on
     /// the middle of the world bounds.

@@ -623,7 +623,25 @@ fn placement_problems_are_refused() {
     assert!(e.contains("inside world.obstacles[0]"), "{e}");
     let e = minimal(&["robots.count=0"]).unwrap_err().to_string();
     assert!(e.contains("robots.count"), "{e}");
-    let e = minimal(&["robots.count=10001"]).unwrap_err().to_string();
+    let e = minimal(&["robots.count=1000001"]).unwrap_err().to_string();
+    assert!(e.contains("robots.count") && e.contains("1000000"), "{e}");
+}
+
+#[test]
+fn a_scenario_holds_more_robots_than_a_bus_run_starts() {
+    // Above the bus's cap (one process per robot) up to the in-process one: loaded.
+    let n = crate::MAX_BUS_ROBOTS + 1;
+    let s = minimal(&[
+        format!("robots.count={n}").as_str(),
+        "robots.placement={ kind = \"block\", center = [50.0, 50.0], spacing = 0.4 }",
+        "world.bounds=[0.0, 0.0, 100.0, 100.0]",
+    ])
+    .expect("a scenario over the bus cap loads");
+    assert_eq!(s.robots.count, n);
+    assert_eq!(s.spawn_positions().len(), n as usize);
+    let e = minimal(&[format!("robots.count={}", crate::MAX_ROBOTS + 1).as_str()])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("robots.count"), "{e}");
 }
 
