@@ -22,6 +22,8 @@
 //!
 //! Isolated robots are left out of the per-robot statistics; means over empty sets are 0.
 
+use rayon::prelude::*;
+
 use crate::occupancy::Occupancy;
 use crate::spatial::SpatialIndex;
 
@@ -42,8 +44,37 @@ pub fn coverage_m2(occ: &Occupancy, centres: &[[f64; 2]], radius: f64) -> f64 {
     let fj0 = (b[1] / fc).floor() as i64;
     let nx = ((b[2] / fc).ceil() as i64 - fi0).max(1);
     let ny = ((b[3] / fc).ceil() as i64 - fj0).max(1);
-    let mut seen = vec![0u64; ((nx * ny) as usize).div_ceil(64)];
     let r2 = radius * radius;
+    // The rows of cells in bands, each band counted on its own: a cell lies in one band,
+    // so the count is the same however the rows are split (one band on one thread).
+    let bands = (4 * rayon::current_num_threads() as i64).clamp(1, ny);
+    let rows = (ny + bands - 1) / bands;
+    let count: u64 = (0..bands)
+        .into_par_iter()
+        .map(|band| {
+            let (lo, hi) = (band * rows, ((band + 1) * rows).min(ny) - 1);
+            band_cells(occ, centres, radius, r2, [fi0, fj0, nx, lo, hi], k, fc)
+        })
+        .sum();
+    count as f64 * fc * fc
+}
+
+/// The free covered cells in rows `lo..=hi` of the coverage grid (origin cell
+/// (fi0, fj0), `nx` columns, cells of `fc`, `k` to an obstacle cell's side).
+fn band_cells(
+    occ: &Occupancy,
+    centres: &[[f64; 2]],
+    radius: f64,
+    r2: f64,
+    [fi0, fj0, nx, lo, hi]: [i64; 5],
+    k: i64,
+    fc: f64,
+) -> u64 {
+    if hi < lo {
+        return 0;
+    }
+    let b = occ.bounds();
+    let mut seen = vec![0u64; ((nx * (hi - lo + 1)) as usize).div_ceil(64)];
     let mut count: u64 = 0;
     for c in centres {
         if !(c[0].is_finite() && c[1].is_finite()) {
@@ -51,8 +82,8 @@ pub fn coverage_m2(occ: &Occupancy, centres: &[[f64; 2]], radius: f64) -> f64 {
         }
         let gi0 = (((c[0] - radius) / fc).floor() as i64 - fi0).max(0);
         let gi1 = (((c[0] + radius) / fc).floor() as i64 - fi0).min(nx - 1);
-        let gj0 = (((c[1] - radius) / fc).floor() as i64 - fj0).max(0);
-        let gj1 = (((c[1] + radius) / fc).floor() as i64 - fj0).min(ny - 1);
+        let gj0 = (((c[1] - radius) / fc).floor() as i64 - fj0).max(lo);
+        let gj1 = (((c[1] + radius) / fc).floor() as i64 - fj0).min(hi);
         for gj in gj0..=gj1 {
             let y = ((fj0 + gj) as f64 + 0.5) * fc;
             if y < b[1] || y > b[3] {
@@ -67,7 +98,7 @@ pub fn coverage_m2(occ: &Occupancy, centres: &[[f64; 2]], radius: f64) -> f64 {
                 if dx * dx + dy * dy > r2 {
                     continue;
                 }
-                let bit = (gj * nx + gi) as usize;
+                let bit = ((gj - lo) * nx + gi) as usize;
                 let (w, m) = (bit / 64, 1u64 << (bit % 64));
                 if seen[w] & m != 0 {
                     continue;
@@ -79,7 +110,7 @@ pub fn coverage_m2(occ: &Occupancy, centres: &[[f64; 2]], radius: f64) -> f64 {
             }
         }
     }
-    count as f64 * fc * fc
+    count
 }
 
 /// Statistics of the radio graph.
@@ -141,29 +172,44 @@ pub fn radio_graph(positions: &[[f64; 2]], comm_radii: &[f64]) -> GraphStats {
     let (mut sum, mut sum2, mut pairs) = (0.0, 0.0, 0u64);
     // Per robot: sum of distances to its neighbours, their count, the nearest one. Each
     // robot's sum is accumulated in increasing neighbour index order (edges to lower
-    // indices come first, from their outer iterations; `within` is sorted).
+    // indices come first, from their outer iterations; each robot's edges are sorted).
     let mut nsum = vec![0.0f64; n];
     let mut ncount = vec![0u32; n];
     let mut nmin = vec![f64::INFINITY; n];
-    for i in 0..n {
-        for j in index.within(positions[i], rmax) {
-            if j <= i {
-                continue;
+    // Each robot's edges to higher indices, (j, d_ij) by increasing j, found in parallel;
+    // the sums below take them in the order of one thread.
+    let edges: Vec<Vec<(usize, f64)>> = (0..n)
+        .into_par_iter()
+        .with_min_len(64)
+        .map(|i| {
+            let mut e = Vec::new();
+            index.for_each_within(positions[i], rmax, |j| {
+                if j <= i {
+                    return;
+                }
+                let d =
+                    (positions[j][0] - positions[i][0]).hypot(positions[j][1] - positions[i][1]);
+                if d <= comm_radii[i].min(comm_radii[j]) {
+                    e.push((j, d));
+                }
+            });
+            e.sort_unstable_by_key(|&(j, _)| j);
+            e
+        })
+        .collect();
+    for (i, e) in edges.iter().enumerate() {
+        for &(j, d) in e {
+            sum += d;
+            sum2 += d * d;
+            pairs += 1;
+            for k in [i, j] {
+                nsum[k] += d;
+                ncount[k] += 1;
+                nmin[k] = nmin[k].min(d);
             }
-            let d = (positions[j][0] - positions[i][0]).hypot(positions[j][1] - positions[i][1]);
-            if d <= comm_radii[i].min(comm_radii[j]) {
-                sum += d;
-                sum2 += d * d;
-                pairs += 1;
-                for k in [i, j] {
-                    nsum[k] += d;
-                    ncount[k] += 1;
-                    nmin[k] = nmin[k].min(d);
-                }
-                let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                if a != b {
-                    parent[a.max(b)] = a.min(b);
-                }
+            let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+            if a != b {
+                parent[a.max(b)] = a.min(b);
             }
         }
     }
@@ -189,5 +235,68 @@ pub fn radio_graph(positions: &[[f64; 2]], comm_radii: &[f64]) -> GraphStats {
         nearest_spacing_std,
         mean_neighbors: 2.0 * pairs as f64 / n as f64,
         components,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_statistics_are_the_same_bits_on_any_number_of_threads() {
+        // A jittered block with a wall shape through it: covered cells and graph edges
+        // on every band and thread.
+        let occ = Occupancy::new(
+            [0.0, 0.0, 30.0, 30.0],
+            true,
+            None,
+            50.0,
+            vec![crate::geometry::Shape::Circle {
+                center: [15.0, 15.0],
+                radius: 2.0,
+            }],
+        )
+        .expect("world");
+        let pts: Vec<[f64; 2]> = (0..900)
+            .map(|k| {
+                let t = f64::from(k);
+                [
+                    3.0 + 0.8 * f64::from(k % 30) + 0.3 * (t * 1.37).sin(),
+                    3.0 + 0.8 * f64::from(k / 30) + 0.3 * (t * 0.73).cos(),
+                ]
+            })
+            .collect();
+        let radii: Vec<f64> = (0..900).map(|k| 2.0 + 0.1 * f64::from(k % 5)).collect();
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            pool.install(|| {
+                (
+                    coverage_m2(&occ, &pts, 0.8).to_bits(),
+                    radio_graph(&pts, &radii),
+                )
+            })
+        };
+        let one = on(1);
+        assert!(f64::from_bits(one.0) > 100.0 && one.1.mean_neighbors > 5.0);
+        for threads in [2, 3, 7] {
+            let many = on(threads);
+            assert_eq!(many.0, one.0, "coverage on {threads} threads");
+            let (a, b) = (many.1, one.1);
+            for (x, y) in [
+                (a.mean_separation, b.mean_separation),
+                (a.separation_std, b.separation_std),
+                (a.mean_neighbor_distance, b.mean_neighbor_distance),
+                (a.neighbor_distance_std, b.neighbor_distance_std),
+                (a.nearest_spacing, b.nearest_spacing),
+                (a.nearest_spacing_std, b.nearest_spacing_std),
+                (a.mean_neighbors, b.mean_neighbors),
+            ] {
+                assert_eq!(x.to_bits(), y.to_bits(), "graph on {threads} threads");
+            }
+            assert_eq!(a.components, b.components);
+        }
     }
 }

@@ -888,20 +888,26 @@ impl Sim {
             sent: self.tick,
             ..Slot::default()
         };
-        // The senders in id order.
-        for (k, out) in by_body.iter().enumerate() {
-            let Some(out) = out else {
-                continue;
-            };
+        // Relayed as the world knows the sender: over its R_c in the set, with its flow
+        // variables in their ranges, never as it claims. Each check is a function of the
+        // output and the set, so they run in parallel; the senders are then taken in id
+        // order.
+        let adopted: Vec<Option<Result<Broadcast, Refusal>>> = by_body
+            .par_iter()
+            .zip(ids.par_iter())
+            .with_min_len(PAR_MIN)
+            .map(|(out, &sender)| {
+                let out = (*out)?;
+                out.broadcast.validate().ok()?;
+                Some(authority.adopt(sender, &out.broadcast))
+            })
+            .collect();
+        for (k, adoption) in adopted.into_iter().enumerate() {
             let sender = ids[k];
-            if out.broadcast.validate().is_err() {
-                continue;
-            }
-            // Relayed as the world knows the sender: over its R_c in the set, with its
-            // flow variables in their ranges, never as it claims.
-            let b = match self.authority.adopt(sender, &out.broadcast) {
-                Ok(b) => b,
-                Err(why) => {
+            let b = match adoption {
+                None => continue,
+                Some(Ok(b)) => b,
+                Some(Err(why)) => {
                     if self.refusals.note(sender) {
                         self.first_refusals.push((sender, why));
                     }
