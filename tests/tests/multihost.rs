@@ -763,10 +763,12 @@ fn split_world_across_hosts(
     );
     let cut = Instant::now();
     net.link("c", false);
-    // The lead hears nothing from region 1 for a tick's deadline and its margin, or sees
-    // its token go at the lease: either ends the run.
-    let bound =
-        Duration::from_millis(LEASE_MS.max(LOCKSTEP_TIMEOUT_MS + 2000)) + LINGER + REMOVE_MARGIN;
+    // The lead sees region 1's token go when the router drops its session (the lease,
+    // and the linger of the dead link's close), or gives its report up (two deadlines and
+    // 5 s): the first ends the run.
+    let bound = Duration::from_millis(LEASE_MS.min(2 * LOCKSTEP_TIMEOUT_MS + 5000))
+        + LINGER
+        + REMOVE_MARGIN;
     let status = procs.wait("world", bound);
     let ended = cut.elapsed();
     assert!(

@@ -222,6 +222,9 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     // the log at warn level, rate-limited.
     let refusals = tokio::spawn(fluidswarm_bus::refused::report());
     let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
+    // Only the world that records answers `world/state` (a split world's other regions
+    // never update theirs).
+    state::serve_state(&session, &world.keys, world.snapshot.clone()).await?;
     // Destroyed before a crash: refused after the resume as they were before it.
     world.destroyed = destroyed;
     if args.ccl && world.scenario.clock == ClockMode::Lockstep {

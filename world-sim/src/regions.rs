@@ -46,9 +46,12 @@ use crate::events::Event;
 use crate::world::World;
 use crate::zerr;
 
-/// How long past `lockstep_timeout_ms` the lead waits for a region's report: the region
-/// started its tick one message later, and reports after its own robots' deadline.
-pub const REPORT_MARGIN: Duration = Duration::from_secs(2);
+/// What the lead adds to twice `lockstep_timeout_ms` before it gives a region up: the
+/// region starts its tick one message later, builds and publishes its frames, waits at
+/// most one deadline for its robots, and reports. A region that is gone is noticed
+/// sooner, by its token (at zenoh's lease); this bound is for one that is up but stuck,
+/// and is wide so that a loaded host is not taken for a lost one.
+pub const REPORT_MARGIN: Duration = Duration::from_secs(5);
 
 /// Which region of how many this world-sim is (`--region R/K`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -404,7 +407,7 @@ impl<'s> World<'s> {
         let (want, grid) = (l.grid.regions() - 1, l.grid);
         let began = tokio::time::Instant::now();
         let deadline =
-            began + Duration::from_millis(self.scenario.lockstep_timeout_ms) + REPORT_MARGIN;
+            began + 2 * Duration::from_millis(self.scenario.lockstep_timeout_ms) + REPORT_MARGIN;
         let mut got: BTreeSet<u32> = BTreeSet::new();
         let mut missed = Vec::new();
         // Where each body is at the start of the tick: what decides its region.
@@ -612,7 +615,12 @@ mod tests {
         assert_eq!((tall.cols, tall.rows), (1, 2));
         // Outside the bounds (a body pushed through a wall, or NaN): the nearest edge's
         // region, never out of range.
-        for p in [[-5.0, -5.0], [99.0, 99.0], [f64::NAN, 5.0], [f64::INFINITY, 0.0]] {
+        for p in [
+            [-5.0, -5.0],
+            [99.0, 99.0],
+            [f64::NAN, 5.0],
+            [f64::INFINITY, 0.0],
+        ] {
             assert!(four.owner(p) < 4, "{p:?}");
         }
         assert_eq!(four.owner([99.0, 99.0]), 3);

@@ -23,7 +23,6 @@ use zenoh::Session;
 use crate::answer::Collector;
 use crate::ccl_link::CclLink;
 use crate::events::{applied_of, output_of};
-use crate::state::serve_state;
 use crate::timing::TickClock;
 use crate::{zerr, Recorder, Summary};
 
@@ -201,7 +200,6 @@ impl<'s> World<'s> {
             dt: scenario.dt,
             ..Default::default()
         }));
-        serve_state(session, &keys, snapshot.clone()).await?;
         let rejects = Arc::new(RejectLog::new());
         let applied = Arc::new(Mutex::new(BTreeMap::new()));
         // Off the tick loop: the callback decodes and keeps only each robot's latest set
