@@ -208,13 +208,28 @@ impl<'s> World<'s> {
     pub(crate) fn missing(&self) -> String {
         let have: BTreeSet<u32> = self.sim.robot_ids().into_iter().collect();
         let missing: Vec<u32> = (0..self.expect).filter(|id| !have.contains(id)).collect();
-        format!(
+        let mut why = format!(
             "{} of {} robots joined; missing ids {} ({} in all)",
             have.len(),
             self.expect,
             id_ranges(&missing, MAX_RANGES),
             missing.len()
-        )
+        );
+        // Robots that joined and went away (their sessions lost, e.g. on an overloaded
+        // host) count as missing too; saying so tells a stall from a loss.
+        let left: Vec<u32> = missing
+            .iter()
+            .copied()
+            .filter(|id| self.departed.contains(id))
+            .collect();
+        if !left.is_empty() {
+            why.push_str(&format!(
+                "; of these, {} joined and left again: {}",
+                left.len(),
+                id_ranges(&left, MAX_RANGES)
+            ));
+        }
+        why
     }
 }
 
