@@ -75,10 +75,14 @@ pub struct BenchArgs {
     /// Ticks of each lockstep measurement.
     #[arg(long, default_value_t = 600)]
     pub lockstep_ticks: u64,
-    /// Robot counts for the in-process series (the oracle's tick, no bus), each on one
-    /// thread and on every core.
-    #[arg(long, value_delimiter = ',', default_value = "1000,10000,50000")]
+    /// Robot counts for the in-process series (the oracle's tick, no bus) from the
+    /// bench's 1.2 m block, each on one thread and on every core.
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000,50000,100000")]
     pub in_process: Vec<u32>,
+    /// Robot counts for the in-process series from the dense 0.4 m block every spreading
+    /// scenario starts from (about 62 neighbours each), on one thread and on every core.
+    #[arg(long, value_delimiter = ',', default_value = "10000")]
+    pub in_process_dense: Vec<u32>,
     /// Ticks of each in-process measurement.
     #[arg(long, default_value_t = 40)]
     pub in_process_ticks: u64,
@@ -234,6 +238,10 @@ pub struct BenchReport {
     pub lockstep_b: Vec<LockstepRow>,
     pub start: Vec<crate::bench_start::StartRow>,
     pub in_process: Vec<crate::bench_inprocess::InProcessRow>,
+    /// The same from the dense 0.4 m block.
+    pub in_process_dense: Vec<crate::bench_inprocess::InProcessRow>,
+    /// What a neighbour pair costs, where a size ran from both blocks.
+    pub pair_cost: Vec<crate::bench_inprocess::PairCostRow>,
     pub border: Option<crate::bench_inprocess::BorderRow>,
 }
 
@@ -1166,25 +1174,56 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
     Ok(report)
 }
 
-/// The in-process series: each size on one thread, then on every core; the border
-/// exchange at the largest size.
+/// The in-process series: each size on one thread, then on every core, from the bench's
+/// block and from the dense one; the border exchange at the largest size.
 fn in_process(args: &BenchArgs, report: &mut BenchReport) -> anyhow::Result<()> {
+    use crate::bench_inprocess::{in_process_size, PairCostRow, BENCH_SPACING, DENSE_SPACING};
     let cores = std::thread::available_parallelism().map_or(1, usize::from);
     let dir = args.out.join("in-process");
-    for &n in &args.in_process {
-        let scenario = bench_scenario(&dir, n, "lockstep", 3600.0)?;
-        let mut threads = vec![1];
-        if cores > 1 {
-            threads.push(cores);
+    let mut threads = vec![1];
+    if cores > 1 {
+        threads.push(cores);
+    }
+    let series = [
+        (&args.in_process, BENCH_SPACING),
+        (&args.in_process_dense, DENSE_SPACING),
+    ];
+    for (sizes, spacing) in series {
+        for &n in sizes {
+            let scenario = bench_scenario(&dir, n, "lockstep", 3600.0)?;
+            for &t in &threads {
+                let row = in_process_size(&scenario, n, spacing, args.in_process_ticks, t)?;
+                eprintln!(
+                    "   in-process {n:>6} ({spacing} m) on {t} thread(s): {:.1} ticks/s (frames {:.2}, brains {:.2}, apply {:.2}, statistics {:.2} ms a tick; {:.0} pairs: {:.0} / {:.0} / {:.0} ns each)",
+                    row.ticks_per_second,
+                    row.frames_ms,
+                    row.brains_ms,
+                    row.apply_ms,
+                    row.metrics_ms,
+                    row.pairs_per_tick,
+                    row.frames_ns_per_pair,
+                    row.brains_ns_per_pair,
+                    row.apply_ns_per_pair
+                );
+                if spacing == BENCH_SPACING {
+                    report.in_process.push(row);
+                } else {
+                    report.in_process_dense.push(row);
+                }
+            }
         }
-        for t in threads {
-            let row =
-                crate::bench_inprocess::in_process_size(&scenario, n, args.in_process_ticks, t)?;
+    }
+    for dense in &report.in_process_dense {
+        let sparse = report
+            .in_process
+            .iter()
+            .find(|s| (s.robots, s.threads) == (dense.robots, dense.threads));
+        if let Some(c) = sparse.and_then(|s| PairCostRow::between(s, dense)) {
             eprintln!(
-                "   in-process {n:>5} on {t} thread(s): {:.1} ticks/s (frames {:.2}, brains {:.2}, apply {:.2}, statistics {:.2} ms a tick)",
-                row.ticks_per_second, row.frames_ms, row.brains_ms, row.apply_ms, row.metrics_ms
+                "   a neighbour pair at {} robots on {} thread(s): frames {:.0}, brains {:.0}, apply {:.0} ns",
+                c.robots, c.threads, c.frames_ns, c.brains_ns, c.apply_ns
             );
-            report.in_process.push(row);
+            report.pair_cost.push(c);
         }
     }
     if let Some(&n) = args.in_process.iter().max() {
@@ -1319,25 +1358,40 @@ pub fn markdown(r: &BenchReport, floor: f64) -> String {
             ));
         }
     }
-    if !r.in_process.is_empty() {
-        s.push_str("\n| in-process robots | threads | ticks/s | ÷ one thread | frames / brains / apply / statistics [ms per tick] |\n");
-        s.push_str("| ---: | ---: | ---: | ---: | ---: |\n");
-        for row in &r.in_process {
-            let one = r
-                .in_process
+    let rows: Vec<_> = r.in_process.iter().chain(&r.in_process_dense).collect();
+    if !rows.is_empty() {
+        s.push_str("\n| in-process robots | block | threads | ticks/s | ÷ one thread | frames / brains / apply / statistics [ms per tick] | pairs per tick | frames / brains / apply [ns per pair] |\n");
+        s.push_str("| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
+        for row in &rows {
+            let one = rows
                 .iter()
-                .find(|x| x.robots == row.robots && x.threads == 1)
+                .find(|x| x.robots == row.robots && x.spacing_m == row.spacing_m && x.threads == 1)
                 .map_or(f64::NAN, |x| x.ticks_per_second);
             s.push_str(&format!(
-                "| {} | {} | {:.1} | {:.2} | {:.2} / {:.2} / {:.2} / {:.2} |\n",
+                "| {} | {} m | {} | {:.1} | {:.2} | {:.2} / {:.2} / {:.2} / {:.2} | {:.0} | {:.0} / {:.0} / {:.0} |\n",
                 row.robots,
+                row.spacing_m,
                 row.threads,
                 row.ticks_per_second,
                 row.ticks_per_second / one,
                 row.frames_ms,
                 row.brains_ms,
                 row.apply_ms,
-                row.metrics_ms
+                row.metrics_ms,
+                row.pairs_per_tick,
+                row.frames_ns_per_pair,
+                row.brains_ns_per_pair,
+                row.apply_ns_per_pair
+            ));
+        }
+    }
+    if !r.pair_cost.is_empty() {
+        s.push_str("\n| a neighbour pair at robots | threads | pairs more (0.4 m block) | frames / brains / apply [ns per pair] |\n");
+        s.push_str("| ---: | ---: | ---: | ---: |\n");
+        for c in &r.pair_cost {
+            s.push_str(&format!(
+                "| {} | {} | {:.0} | {:.0} / {:.0} / {:.0} |\n",
+                c.robots, c.threads, c.extra_pairs_per_tick, c.frames_ns, c.brains_ns, c.apply_ns
             ));
         }
     }

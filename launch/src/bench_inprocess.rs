@@ -1,9 +1,13 @@
 //! The in-process part of `swarm-launch bench` (`--only in-process`): the oracle's tick
-//! — the same `Sim` and every robot's `Brain`, no bus — at 1 000 to 50 000 robots, on
+//! — the same `Sim` and every robot's `Brain`, no bus — at 1 000 to 100 000 robots, on
 //! one thread and on every core of the same run, so the speed-up is a ratio of one
 //! bench run; and where a tick's time goes (the world's frames, the brains, the world's
 //! moves and radio, the statistics). Recording is left out: it is the same file writing
 //! for any clock (docs/performance.md, "Recording run.mcap").
+//!
+//! Two blocks: the bench's 1.2 m one (about 8 radio neighbours each) and the dense 0.4 m
+//! one every spreading scenario starts from (about 62). Each row also gives the cost per
+//! neighbour pair: a part's time over the (receiver, sender) pairs of the tick's frames.
 //!
 //! Also the border exchange of a world split into two regions (docs/regions.md): at the
 //! largest size, the bodies within a halo of the border, selected, encoded with postcard
@@ -20,10 +24,19 @@ use rayon::prelude::*;
 use robot_node::Brain;
 use serde::{Deserialize, Serialize};
 
+/// Spacing of the bench's block [m] (R_c = 2.4 m: about 8 neighbours each).
+pub const BENCH_SPACING: f64 = 1.2;
+
+/// Spacing of the dense block every spreading scenario starts from [m] (about 62
+/// neighbours each at R_c = 2.4 m).
+pub const DENSE_SPACING: f64 = 0.4;
+
 /// One size of the in-process series on one thread count.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct InProcessRow {
     pub robots: u32,
+    /// Spacing of the start block [m].
+    pub spacing_m: f64,
     pub threads: usize,
     pub ticks: u64,
     pub ticks_per_second: f64,
@@ -33,6 +46,53 @@ pub struct InProcessRow {
     pub brains_ms: f64,
     pub apply_ms: f64,
     pub metrics_ms: f64,
+    /// Neighbour pairs per tick: the neighbours of every frame, summed (mean over the
+    /// measured ticks).
+    pub pairs_per_tick: f64,
+    /// Each part's time per pair [ns] (its time over `pairs_per_tick`): frames (the
+    /// neighbour lists, with each robot's sensing), radio (apply: the deliveries, with
+    /// the moves), brains (the FDL's sums, with each robot's own work).
+    pub frames_ns_per_pair: f64,
+    pub apply_ns_per_pair: f64,
+    pub brains_ns_per_pair: f64,
+}
+
+/// What one neighbour pair costs, each part's share [ns]: the dense block's time less the
+/// bench block's at the same robots and threads, over the pairs the dense block has more.
+/// The robots' own work (sensing, moves, the FDL's per-robot steps) is the same in both
+/// and drops out.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PairCostRow {
+    pub robots: u32,
+    pub threads: usize,
+    /// Pairs per tick the dense block has more.
+    pub extra_pairs_per_tick: f64,
+    /// Frames: the radio's deliveries read into each frame's neighbours.
+    pub frames_ns: f64,
+    /// Brains: the FDL's sums over Ω_i and r̄.
+    pub brains_ns: f64,
+    /// Apply: the radio's range search and loss draws, and the deliveries' sort.
+    pub apply_ns: f64,
+}
+
+impl PairCostRow {
+    /// The marginal cost per pair of `dense` over `sparse` (same robots and threads), or
+    /// `None` when they differ or the dense block has no more pairs.
+    pub fn between(sparse: &InProcessRow, dense: &InProcessRow) -> Option<PairCostRow> {
+        let extra = dense.pairs_per_tick - sparse.pairs_per_tick;
+        if (sparse.robots, sparse.threads) != (dense.robots, dense.threads) || extra <= 0.0 {
+            return None;
+        }
+        let ns = |d: f64, s: f64| 1e6 * (d - s) / extra;
+        Some(PairCostRow {
+            robots: dense.robots,
+            threads: dense.threads,
+            extra_pairs_per_tick: extra,
+            frames_ns: ns(dense.frames_ms, sparse.frames_ms),
+            brains_ns: ns(dense.brains_ms, sparse.brains_ms),
+            apply_ns: ns(dense.apply_ms, sparse.apply_ms),
+        })
+    }
 }
 
 /// The border exchange between two regions of one world.
@@ -60,20 +120,24 @@ struct HaloBody {
     broadcast: Option<Broadcast>,
 }
 
-/// The world of `scenario_path` with `n` robots on the bench's 1.2 m block (as its
-/// `placement`; a scenario file holds at most `MAX_ROBOTS`, the world model any number)
-/// and a brain per robot.
-fn populate(scenario_path: &Path, n: u32) -> anyhow::Result<(Sim, BTreeMap<u32, Brain>)> {
+/// The world of `scenario_path` with `n` robots on a square block of `spacing` at the
+/// centre of the bench's world (as its `placement` at 1.2 m; a scenario file holds at
+/// most `MAX_ROBOTS`, the world model any number) and a brain per robot.
+fn populate(
+    scenario_path: &Path,
+    n: u32,
+    spacing: f64,
+) -> anyhow::Result<(Sim, BTreeMap<u32, Brain>)> {
     let scenario = crate::check(scenario_path, &[])?;
     let mut sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
     let mut brains = BTreeMap::new();
     let per_row = (f64::from(n)).sqrt().ceil() as u32;
     let centre = crate::bench::bench_side(n) / 2.0;
-    let start = centre - 0.6 * f64::from(per_row.saturating_sub(1));
+    let start = centre - spacing / 2.0 * f64::from(per_row.saturating_sub(1));
     for id in 0..n {
         let spawn = [
-            start + 1.2 * f64::from(id % per_row),
-            start + 1.2 * f64::from(id / per_row),
+            start + spacing * f64::from(id % per_row),
+            start + spacing * f64::from(id / per_row),
         ];
         sim.add_robot(id, spawn).map_err(|e| anyhow!("{e}"))?;
         let b = Brain::new(id, scenario.robot_params(id), scenario.guidance())
@@ -105,10 +169,12 @@ fn answer(
         .collect()
 }
 
-/// `ticks` oracle ticks of `n` robots on a pool of `threads`, after `warmup` ticks.
+/// `ticks` oracle ticks of `n` robots from a block of `spacing` on a pool of `threads`,
+/// after two ticks.
 pub fn in_process_size(
     scenario: &Path,
     n: u32,
+    spacing: f64,
     ticks: u64,
     threads: usize,
 ) -> anyhow::Result<InProcessRow> {
@@ -117,7 +183,7 @@ pub fn in_process_size(
         .build()
         .map_err(|e| anyhow!("thread pool: {e}"))?;
     pool.install(|| {
-        let (mut sim, mut brains) = populate(scenario, n)?;
+        let (mut sim, mut brains) = populate(scenario, n, spacing)?;
         // Two ticks first: the first frames carry no neighbours.
         for _ in 0..2 {
             let frames = sim.frames();
@@ -126,11 +192,13 @@ pub fn in_process_size(
         }
         let every = (1.0 / sim.dt()).round().max(1.0) as u64;
         let (mut frames_s, mut brains_s, mut apply_s, mut metrics_s) = (0.0, 0.0, 0.0, 0.0);
+        let mut pairs = 0usize;
         let started = Instant::now();
         for k in 0..ticks {
             let t0 = Instant::now();
             let frames = sim.frames();
             let t1 = Instant::now();
+            pairs += frames.iter().map(|f| f.neighbors.len()).sum::<usize>();
             let out = answer(&mut brains, &frames);
             let t2 = Instant::now();
             sim.apply(&out);
@@ -146,8 +214,16 @@ pub fn in_process_size(
         }
         let wall = started.elapsed().as_secs_f64();
         let per = |s: f64| 1e3 * s / ticks.max(1) as f64;
+        let per_pair = |s: f64| {
+            if pairs > 0 {
+                1e9 * s / pairs as f64
+            } else {
+                0.0
+            }
+        };
         Ok(InProcessRow {
             robots: n,
+            spacing_m: spacing,
             threads,
             ticks,
             ticks_per_second: ticks as f64 / wall.max(1e-9),
@@ -155,6 +231,10 @@ pub fn in_process_size(
             brains_ms: per(brains_s),
             apply_ms: per(apply_s),
             metrics_ms: per(metrics_s),
+            pairs_per_tick: pairs as f64 / ticks.max(1) as f64,
+            frames_ns_per_pair: per_pair(frames_s),
+            apply_ns_per_pair: per_pair(apply_s),
+            brains_ns_per_pair: per_pair(brains_s),
         })
     })
 }
@@ -163,7 +243,7 @@ pub fn in_process_size(
 /// after `settle` ticks (so the broadcasts exist): region west's halo bodies to east.
 pub fn border_exchange(scenario: &Path, n: u32, settle: u64) -> anyhow::Result<BorderRow> {
     let s = crate::check(scenario, &[])?;
-    let (mut sim, mut brains) = populate(scenario, n)?;
+    let (mut sim, mut brains) = populate(scenario, n, BENCH_SPACING)?;
     for _ in 0..settle {
         let frames = sim.frames();
         let out = answer(&mut brains, &frames);

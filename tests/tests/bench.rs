@@ -25,7 +25,8 @@ fn bench_writes_every_series_with_sized_messages() {
             "--start-load",
             "1",
         ])
-        .args(["--in-process", "200", "--in-process-ticks", "5", "--out"])
+        .args(["--in-process", "200", "--in-process-dense", "100"])
+        .args(["--in-process-ticks", "5", "--out"])
         .arg(&dir);
     let o = output_within(&mut cmd, Duration::from_secs(240));
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -90,11 +91,38 @@ fn bench_writes_every_series_with_sized_messages() {
     assert_eq!(inproc[0]["threads"], 1, "{text}");
     for row in inproc {
         assert_eq!(row["robots"], 200, "{row}");
+        assert_eq!(row["spacing_m"], 1.2, "{row}");
         assert!(
             row["ticks_per_second"].as_f64().unwrap_or(0.0) > 0.0,
             "{row}"
         );
     }
+    // The dense block: far more neighbour pairs per robot than the bench's, and each
+    // part's cost per pair.
+    let dense = r["in_process_dense"]
+        .as_array()
+        .unwrap_or_else(|| panic!("in_process_dense in {text}"));
+    assert!(!dense.is_empty(), "{text}");
+    let pairs = |row: &serde_json::Value| row["pairs_per_tick"].as_f64().unwrap_or(0.0);
+    for row in dense {
+        assert_eq!(
+            (row["robots"].as_u64(), row["spacing_m"].as_f64()),
+            (Some(100), Some(0.4))
+        );
+        // 100 robots on a 10 × 10 block of 0.4 m, R_c = 2.4 m: about 50 of 99 each.
+        assert!(
+            pairs(row) > 100.0 * 30.0 && pairs(row) < 100.0 * 99.0,
+            "{row}"
+        );
+        for part in ["frames", "brains", "apply"] {
+            let ns = row[format!("{part}_ns_per_pair")].as_f64().unwrap_or(0.0);
+            assert!(ns > 0.0 && ns.is_finite(), "{part}: {row}");
+        }
+    }
+    assert!(
+        pairs(&dense[0]) / 100.0 > 2.0 * pairs(&inproc[0]) / 200.0,
+        "{text}"
+    );
     for part in ["echo_lockstep", "lockstep"] {
         let rows = r[part]
             .as_array()
