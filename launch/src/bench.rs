@@ -1146,8 +1146,8 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
     }
     if want("start") {
         for &n in &args.start {
-            // Paced as `run` starts by default, then every robot at once.
-            for window in [crate::DEFAULT_START_WINDOW, n.max(1)] {
+            // Paced by the joins (the default window, below n), then every robot at once.
+            for window in [crate::bench_start::paced_window(n), n.max(1)] {
                 if shutdown.is_triggered() {
                     break;
                 }

@@ -1,5 +1,6 @@
 //! `swarm-launch bench --only start`: a lockstep swarm of N robot processes started on a
-//! machine kept busy on purpose, paced (`--start-window`, the default) and all at once.
+//! machine kept busy on purpose, paced by the world's joins (`--start-window` of
+//! [`paced_window`]: the default, and always below N) and all at once.
 //!
 //! `--start-load` threads of this process spin for the whole measurement, as a build or
 //! another run beside the swarm would. For each start it records when the world reported
@@ -13,6 +14,14 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 
 use crate::bench::{bench_scenario, BenchArgs, SwarmRun};
+
+/// The paced start's window for `n` robots: the launcher's default
+/// ([`crate::DEFAULT_START_WINDOW`]), but below `n` (half of it, at least 1) for a swarm no
+/// larger than the default, so the pacer holds robots back in every paced start, the
+/// bench's own test of 4 robots included.
+pub fn paced_window(n: u32) -> u32 {
+    crate::DEFAULT_START_WINDOW.min(n / 2).max(1)
+}
 
 /// One start of the series.
 #[derive(Debug, Clone, Serialize)]
@@ -129,4 +138,20 @@ pub async fn start_size(args: &BenchArgs, n: u32, window: u32) -> anyhow::Result
         robots_start,
         result,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_paced_start_holds_robots_back_at_every_size() {
+        assert_eq!(paced_window(1000), crate::DEFAULT_START_WINDOW);
+        assert_eq!(paced_window(4), 2);
+        assert_eq!(paced_window(1), 1);
+        for n in 2..=1000 {
+            let w = paced_window(n);
+            assert!(w >= 1 && w < n, "{n}: {w}");
+        }
+    }
 }

@@ -67,13 +67,14 @@ fn bench_writes_every_series_with_sized_messages() {
         assert!(rss > private && private > 0.0, "{part}: memory {mem}");
         assert!(row["cpu_pct"].as_f64().unwrap_or(0.0) > 0.0, "{part}: CPU");
     }
-    // The start series: paced by the joins (the default window), then all at once,
-    // each beside a spinning thread; every robot joined and was there at the first tick.
+    // The start series: paced by the joins (a window below the swarm's 4, so the pacer
+    // holds robots back), then all at once, each beside a spinning thread; every robot
+    // joined and was there at the first tick.
     let starts = r["start"]
         .as_array()
         .unwrap_or_else(|| panic!("start in {text}"));
     let windows: Vec<u64> = starts.iter().filter_map(|s| s["window"].as_u64()).collect();
-    assert_eq!(windows, [64, 4], "{text}");
+    assert_eq!(windows, [2, 4], "{text}");
     for s in starts {
         assert_eq!(s["robots"], 4, "{s}");
         assert_eq!(s["load_threads"], 1, "{s}");
