@@ -11,6 +11,66 @@ pub struct SpatialIndex {
     /// (cell x, cell y, point index), sorted.
     entries: Vec<(i64, i64, usize)>,
     points: Vec<[f64; 2]>,
+    /// Where each cell's run of `entries` starts, when the cells the points span are few.
+    table: Option<CellTable>,
+}
+
+/// The start of every cell's run in the sorted entries, over the rectangle of cells the
+/// points span: cell (cx, cy) is number (cx − cx0)·ny + (cy − cy0), the entries' order.
+#[derive(Debug, Clone)]
+struct CellTable {
+    cx0: i64,
+    cy0: i64,
+    /// The last column and row of cells.
+    cx1: i64,
+    cy1: i64,
+    ny: i64,
+    /// `start[c]..start[c + 1]` are cell c's entries; one per cell, and one more.
+    start: Vec<usize>,
+}
+
+/// Most cells of a [`CellTable`] per point (beyond, points spread far apart are looked up
+/// by binary search instead).
+const CELLS_PER_POINT: i128 = 16;
+
+impl CellTable {
+    fn new(entries: &[(i64, i64, usize)]) -> Option<CellTable> {
+        let (first, last) = (entries.first()?, entries.last()?);
+        let (cy0, cy1) = entries.iter().fold((i64::MAX, i64::MIN), |(lo, hi), e| {
+            (lo.min(e.1), hi.max(e.1))
+        });
+        let nx = i128::from(last.0) - i128::from(first.0) + 1;
+        let ny = i128::from(cy1) - i128::from(cy0) + 1;
+        if nx * ny > CELLS_PER_POINT * entries.len() as i128 + 1024 {
+            return None;
+        }
+        let (cx0, nx, ny) = (first.0, nx as i64, ny as i64);
+        let mut start = vec![0usize; (nx * ny + 1) as usize];
+        for e in entries {
+            start[((e.0 - cx0) * ny + (e.1 - cy0)) as usize + 1] += 1;
+        }
+        for c in 1..start.len() {
+            start[c] += start[c - 1];
+        }
+        Some(CellTable {
+            cx0,
+            cy0,
+            cx1: last.0,
+            cy1,
+            ny,
+            start,
+        })
+    }
+
+    /// The entries of cells (cx, cy0..=cy1), one run; empty outside the table.
+    fn column(&self, cx: i64, cy0: i64, cy1: i64) -> std::ops::Range<usize> {
+        let (lo, hi) = (cy0.max(self.cy0), cy1.min(self.cy1));
+        if cx < self.cx0 || cx > self.cx1 || lo > hi {
+            return 0..0;
+        }
+        let at = |cy: i64| ((cx - self.cx0) * self.ny + (cy - self.cy0)) as usize;
+        self.start[at(lo)]..self.start[at(hi) + 1]
+    }
 }
 
 impl SpatialIndex {
@@ -36,6 +96,7 @@ impl SpatialIndex {
         entries.par_sort_unstable();
         SpatialIndex {
             cell,
+            table: CellTable::new(&entries),
             entries,
             points: points.to_vec(),
         }
@@ -63,11 +124,18 @@ impl SpatialIndex {
         let cy1 = ((p[1] + radius) / self.cell).floor() as i64;
         for cx in cx0..=cx1 {
             // The cells (cx, cy0..=cy1) are one run of the sorted entries.
-            let lo = self.entries.partition_point(|e| (e.0, e.1) < (cx, cy0));
-            for e in self.entries[lo..]
-                .iter()
-                .take_while(|e| e.0 == cx && e.1 <= cy1)
-            {
+            let run = match &self.table {
+                Some(t) => &self.entries[t.column(cx, cy0, cy1)],
+                None => {
+                    let lo = self.entries.partition_point(|e| (e.0, e.1) < (cx, cy0));
+                    let n = self.entries[lo..]
+                        .iter()
+                        .take_while(|e| e.0 == cx && e.1 <= cy1)
+                        .count();
+                    &self.entries[lo..lo + n]
+                }
+            };
+            for e in run {
                 let q = self.points[e.2];
                 let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
                 if dx * dx + dy * dy <= r2 {
@@ -91,6 +159,7 @@ mod tests {
             })
             .collect();
         let idx = SpatialIndex::new(&pts, 1.5);
+        assert!(idx.table.is_some());
         for p in pts.iter().step_by(7) {
             let brute: Vec<usize> = (0..pts.len())
                 .filter(|&k| (pts[k][0] - p[0]).hypot(pts[k][1] - p[1]) <= 1.5)
@@ -101,5 +170,17 @@ mod tests {
             any.sort_unstable();
             assert_eq!(any, brute);
         }
+        // Points spread too far for a table of cells: found by binary search, the same.
+        let mut far = pts.clone();
+        far.push([1e9, -1e9]);
+        let idx = SpatialIndex::new(&far, 1.5);
+        assert!(idx.table.is_none());
+        for p in pts.iter().step_by(7) {
+            assert_eq!(
+                idx.within(*p, 1.5),
+                SpatialIndex::new(&pts, 1.5).within(*p, 1.5)
+            );
+        }
+        assert_eq!(idx.within([1e9, -1e9], 1.0), [200]);
     }
 }
