@@ -14,6 +14,9 @@
 //! - **lockstep** — ticks per second of `swarm-launch run` in lockstep, and where
 //!   world-sim's time goes per tick; with `--compare-bin-dir` once more with another
 //!   build's binaries, right after.
+//! - **regions** — named in `--only`: the same lockstep robots with the world split into
+//!   K = 1, 2, 4 world-sims (`run --regions K`): ticks per second, the robots each region
+//!   serves, and the barrier among the regions (`bench_regions`).
 //! - **start** — N robot processes started in lockstep beside spinning threads, paced by
 //!   the world's joins and all at once (`bench_start`).
 //! - **in-process** — the oracle's tick at 1 000–50 000 robots on one thread and on
@@ -42,20 +45,22 @@ use crate::supervisor::{clock_ticks_per_second, proc_usage, spawn, Children};
 use world_sim::{Summary, TickTime};
 
 /// Every part of the bench, in the order it runs.
-pub const PARTS: [&str; 8] = [
+pub const PARTS: [&str; 9] = [
     "echo",
     "realtime",
     "echo-lockstep",
     "echo-lockstep-robot",
     "echo-lockstep-acl",
     "lockstep",
+    "regions",
     "start",
     "in-process",
 ];
 
 /// Parts that run only when `--only` names them: what the floor costs with the hub's
-/// routing tables and access control of a real run.
-pub const ON_REQUEST: [&str; 2] = ["echo-lockstep-robot", "echo-lockstep-acl"];
+/// routing tables and access control of a real run, and the world split into regions
+/// (three whole runs a size).
+pub const ON_REQUEST: [&str; 3] = ["echo-lockstep-robot", "echo-lockstep-acl", "regions"];
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
@@ -236,6 +241,9 @@ pub struct BenchReport {
     /// The robots with `--compare-bin-dir`'s binaries.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub lockstep_b: Vec<LockstepRow>,
+    /// The lockstep robots with the world in K = 1, 2, 4 regions (`--only regions`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub regions: Vec<crate::bench_regions::RegionRow>,
     pub start: Vec<crate::bench_start::StartRow>,
     pub in_process: Vec<crate::bench_inprocess::InProcessRow>,
     /// The same from the dense 0.4 m block.
@@ -1144,6 +1152,27 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
             }
         }
     }
+    if want("regions") {
+        for &n in &args.lockstep {
+            for k in crate::bench_regions::REGIONS {
+                if shutdown.is_triggered() {
+                    break;
+                }
+                match crate::bench_regions::regions_size(&args, n, k).await {
+                    Ok(row) => {
+                        eprintln!(
+                            "{:>19} {n:>4}: {:.1} ticks/s, barrier {:.2} ms a tick",
+                            format!("regions {k}"),
+                            row.ticks_per_second,
+                            row.barrier_ms
+                        );
+                        report.regions.push(row);
+                    }
+                    Err(e) => eprintln!("{:>19} {n:>4}: failed: {e:#}", format!("regions {k}")),
+                }
+            }
+        }
+    }
     if want("start") {
         for &n in &args.start {
             // Paced by the joins (the default window, below n), then every robot at once.
@@ -1171,6 +1200,9 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
     std::fs::write(&path, serde_json::to_string_pretty(&report)?)
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", markdown(&report, args.on_time_floor));
+    if !report.regions.is_empty() {
+        println!("{}", crate::bench_regions::markdown(&report.regions));
+    }
     Ok(report)
 }
 
