@@ -1201,7 +1201,10 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
         .with_context(|| format!("writing {}", path.display()))?;
     println!("{}", markdown(&report, args.on_time_floor));
     if !report.regions.is_empty() {
-        println!("{}", crate::bench_regions::markdown(&report.regions));
+        println!(
+            "{}",
+            crate::bench_regions::markdown(&report.regions, &report.echo_lockstep)
+        );
     }
     Ok(report)
 }

@@ -57,11 +57,12 @@ pub async fn regions_size(args: &BenchArgs, n: u32, k: u32) -> anyhow::Result<Re
     })
 }
 
-/// The series as a markdown table.
-pub fn markdown(rows: &[RegionRow]) -> String {
+/// The series as a markdown table, each row over the bare bus's lockstep floor of its
+/// size when this bench run measured it (`floor`, the echo-lockstep rows).
+pub fn markdown(rows: &[RegionRow], floor: &[crate::bench::LockstepRow]) -> String {
     let mut out = String::from(
-        "| robots | regions | robots per region | ticks/s | barrier [ms/tick] | lead's frames / publish / wait [ms/tick] |\n\
-         | ---: | ---: | --- | ---: | ---: | --- |\n",
+        "| robots | regions | robots per region | ticks/s | over the floor | barrier [ms/tick] | lead's frames / publish / wait [ms/tick] |\n\
+         | ---: | ---: | --- | ---: | ---: | ---: | --- |\n",
     );
     for r in rows {
         let per: Vec<String> = r
@@ -75,8 +76,14 @@ pub fn markdown(rows: &[RegionRow]) -> String {
                 t.frames_ms, t.publish_ms, t.wait_ms
             )
         });
+        let ratio = floor
+            .iter()
+            .find(|f| f.clients == r.robots && f.ticks_per_second > 0.0)
+            .map_or("—".to_string(), |f| {
+                format!("{:.2}", r.ticks_per_second / f.ticks_per_second)
+            });
         out.push_str(&format!(
-            "| {} | {} | {} | {:.1} | {:.2} | {parts} |\n",
+            "| {} | {} | {} | {:.1} | {ratio} | {:.2} | {parts} |\n",
             r.robots,
             r.regions,
             per.join(" + "),
