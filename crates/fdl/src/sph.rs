@@ -149,11 +149,10 @@ pub fn step(params: &FluidParams, input: &TickInput<'_>) -> TickOutput {
     let support: Vec<Pair<'_>> = heard
         .iter()
         .zip(&dist)
-        .filter_map(|(n, &r)| {
-            kernel.in_support(r).then(|| {
-                let (w, grad) = kernel.w_and_grad(-n.rel_pos, r);
-                Pair { n, r, grad, w }
-            })
+        .filter(|(_, &r)| kernel.in_support(r))
+        .map(|(n, &r)| {
+            let (w, grad) = kernel.w_and_grad(-n.rel_pos, r);
+            Pair { n, r, grad, w }
         })
         .collect();
     diag.support_neighbors = support.len() as u32;
