@@ -38,6 +38,9 @@ pub async fn regions_size(args: &BenchArgs, n: u32, k: u32) -> anyhow::Result<Re
     let tag = format!("regions-{n}-k{k}");
     let run = SwarmRun::start_with(args, &scenario, &tag, &["--regions".into(), k.to_string()])?;
     let s = run.finish(Duration::from_secs(1800)).await?;
+    if s.ticks == 0 {
+        anyhow::bail!("{n} robots in {k} regions made no tick: {}", s.end_reason);
+    }
     let ticks = s.ticks.max(1) as f64;
     let (robots_per_region, barrier_ms) = match &s.regions {
         Some(r) => (
