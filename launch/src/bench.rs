@@ -19,8 +19,9 @@
 //!   serves, and the barrier among the regions (`bench_regions`).
 //! - **start** — N robot processes started in lockstep beside spinning threads, paced by
 //!   the world's joins and all at once (`bench_start`).
-//! - **in-process** — the oracle's tick at 1 000–50 000 robots on one thread and on
-//!   every core, and a region border's exchange (`bench_inprocess`).
+//! - **in-process** — the oracle's tick at 1 000–100 000 robots from the bench's block
+//!   and at 10 000 from the dense one, on one thread and on every core, with each part's
+//!   cost per neighbour pair, and a region border's exchange (`bench_inprocess`).
 //!
 //! Ping and pong are sized from the bench scenario itself: the mean `encode()` length of
 //! its first frames, and of the robots' answers to them.
