@@ -107,7 +107,7 @@ impl Grid {
     pub fn new(bounds: [f64; 4], regions: u32) -> Grid {
         let k = regions.max(1);
         let short = (1..=k)
-            .filter(|d| k % d == 0 && d * d <= k)
+            .filter(|d| k.is_multiple_of(*d) && d * d <= k)
             .max()
             .unwrap_or(1);
         let long = k / short;
