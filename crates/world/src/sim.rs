@@ -346,6 +346,69 @@ fn finite2(v: [f64; 2]) -> bool {
     v[0].is_finite() && v[1].is_finite()
 }
 
+/// The deliveries sorted by (receiver, sender, broadcast) without a sort: `per_sender[b]`
+/// holds the receivers (indices into `ids`) of broadcast b, the senders in id order, and
+/// each delivery goes to its receiver's run (a counting sort by receiver). The receivers
+/// are split into one range per thread, each range filled by one thread walking every
+/// sender in order, so any number of threads gives the order of one.
+fn by_receiver(
+    ids: &[u32],
+    per_sender: &[(Vec<u32>, u64)],
+    broadcasts: &[(u32, Broadcast)],
+) -> Vec<(u32, u32, usize)> {
+    let n = ids.len();
+    let parts = rayon::current_num_threads().clamp(1, n.max(1));
+    let per = n.div_ceil(parts).max(1);
+    let range = |p: usize| (p * per).min(n)..((p + 1) * per).min(n);
+    // How many deliveries each receiver of each range has.
+    let counts: Vec<Vec<usize>> = (0..parts)
+        .into_par_iter()
+        .map(|p| {
+            let r = range(p);
+            let mut c = vec![0usize; r.len()];
+            for (got, _) in per_sender {
+                for &k in got {
+                    if r.contains(&(k as usize)) {
+                        c[k as usize - r.start] += 1;
+                    }
+                }
+            }
+            c
+        })
+        .collect();
+    let total = counts.iter().flatten().sum();
+    let mut deliveries = vec![(0, 0, 0); total];
+    let mut chunks = Vec::with_capacity(parts);
+    let mut rest: &mut [(u32, u32, usize)] = &mut deliveries;
+    for c in &counts {
+        let (chunk, tail) = std::mem::take(&mut rest).split_at_mut(c.iter().sum());
+        chunks.push(chunk);
+        rest = tail;
+    }
+    chunks
+        .into_par_iter()
+        .zip(counts)
+        .enumerate()
+        .for_each(|(p, (chunk, mut next))| {
+            let r = range(p);
+            let mut at = 0;
+            for c in &mut next {
+                (*c, at) = (at, at + *c);
+            }
+            for (b, ((got, _), &(sender, _))) in per_sender.iter().zip(broadcasts).enumerate() {
+                for &k in got {
+                    let k = k as usize;
+                    if r.contains(&k) {
+                        let at = &mut next[k - r.start];
+                        chunk[*at] = (ids[k], sender, b);
+                        *at += 1;
+                    }
+                }
+            }
+        });
+    deliveries
+}
+
 /// Keep the `cap` neighbours nearest by measured distance (ties: lower id), in id order.
 /// A frame over the wire limit would be refused by its robot, so the crowd's farthest
 /// go; what a robot hears then depends on positions only, the same on the bus and in the
@@ -952,31 +1015,11 @@ impl Sim {
                     (got, lost)
                 })
                 .collect();
-            // Sorted by (receiver, sender) without a sort: the senders in order, each
-            // delivery put in its receiver's run (a counting sort by receiver).
-            let mut next = vec![0usize; ids.len()];
-            for (got, _) in &per_sender {
-                for &r in got {
-                    next[r as usize] += 1;
-                }
-            }
-            let mut total = 0;
-            for n in &mut next {
-                (*n, total) = (total, total + *n);
-            }
-            let mut deliveries = vec![(0, 0, 0); total];
-            for (bidx, ((got, lost), &(sender, _))) in
-                per_sender.iter().zip(&slot.broadcasts).enumerate()
-            {
+            for (got, lost) in &per_sender {
                 self.delivered += got.len() as u64;
                 self.dropped += lost;
-                for &r in got {
-                    let at = &mut next[r as usize];
-                    deliveries[*at] = (ids[r as usize], sender, bidx);
-                    *at += 1;
-                }
             }
-            slot.deliveries = deliveries;
+            slot.deliveries = by_receiver(&ids, &per_sender, &slot.broadcasts);
         }
         // This tick's deliveries were in this tick's frames; drop them.
         while self.in_flight.front().is_some_and(|s| s.tick <= self.tick) {
