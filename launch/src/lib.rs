@@ -251,11 +251,7 @@ pub(crate) fn end_report(dir: &Path, at: &[f64], quiet: bool) {
 impl RunArgs {
     /// The scenario overrides, with `--seed` last so it wins.
     fn overrides(&self) -> Vec<String> {
-        let mut sets = self.set.clone();
-        if let Some(seed) = self.seed {
-            sets.push(format!("seed={seed}"));
-        }
-        sets
+        setup::overrides(&self.set, self.seed)
     }
 }
 

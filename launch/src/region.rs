@@ -51,10 +51,7 @@ pub async fn region(args: RegionArgs, shutdown: Shutdown) -> anyhow::Result<()> 
     if args.region.is_lead() {
         bail!("region 0 is the lead's: start it with `swarm-launch world --regions K --remote-regions`");
     }
-    let mut sets = args.set.clone();
-    if let Some(seed) = args.seed {
-        sets.push(format!("seed={seed}"));
-    }
+    let sets = crate::setup::overrides(&args.set, args.seed);
     let setup = Setup::new(
         &args.scenario,
         sets,

@@ -257,10 +257,7 @@ pub async fn robots(args: RobotsArgs, shutdown: Shutdown) -> anyhow::Result<Robo
         Some(d) => Some(AccessDir::open(d)?.manifest().run.clone()),
         None => None,
     };
-    let mut sets = args.set.clone();
-    if let Some(seed) = args.seed {
-        sets.push(format!("seed={seed}"));
-    }
+    let sets = crate::setup::overrides(&args.set, args.seed);
     let run = args.run.clone().or(bundle_run);
     let Some(run_name) = run.clone() else {
         bail!("pass --run NAME (the run's name on the world host)");

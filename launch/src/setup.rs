@@ -260,6 +260,15 @@ pub fn find_binary(dir: &Option<PathBuf>, name: &str) -> anyhow::Result<PathBuf>
     Ok(path)
 }
 
+/// A command line's scenario overrides: its `--set`s, then `--seed` (last, so it wins).
+pub fn overrides(set: &[String], seed: Option<u64>) -> Vec<String> {
+    let mut sets = set.to_vec();
+    if let Some(seed) = seed {
+        sets.push(format!("seed={seed}"));
+    }
+    sets
+}
+
 /// The last `n` lines of a file, for error messages.
 pub fn tail(path: &Path, n: usize) -> String {
     let text = std::fs::read_to_string(path).unwrap_or_default();

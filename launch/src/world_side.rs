@@ -330,10 +330,7 @@ impl WorldArgs {
 /// Run the world side until world-sim ends the run (or `shutdown`); returns the summary.
 pub async fn world(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<(PathBuf, Summary)> {
     let hub = args.hub()?;
-    let mut sets = args.set.clone();
-    if let Some(seed) = args.seed {
-        sets.push(format!("seed={seed}"));
-    }
+    let sets = crate::setup::overrides(&args.set, args.seed);
     let setup = Setup::new(
         &args.scenario,
         sets,
