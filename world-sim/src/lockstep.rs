@@ -123,10 +123,7 @@ impl<'s> World<'s> {
             let (mut outputs, mut waiting) = self.answers.disarm();
             match self.region_reports(tick, &mut outputs).await {
                 Ok(missed) => waiting.extend(missed),
-                Err(why) if self.shutdown.is_triggered() => {
-                    let _ = why;
-                    return Ok("shutdown".into());
-                }
+                Err(_) if self.shutdown.is_triggered() => return Ok("shutdown".into()),
                 Err(why) => {
                     let e = recorder.record_note(&self.sim, true, &why)?;
                     self.publish_event(&e).await;
