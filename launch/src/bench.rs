@@ -636,6 +636,17 @@ impl EchoHub {
         sent
     }
 
+    /// Round `k` to every client and all `want` answers back within `bound`.
+    async fn round_trip(&self, k: u64, payload: &mut [u8], want: u64, bound: Duration) -> bool {
+        let notified = self.round.complete.notified();
+        tokio::pin!(notified);
+        // Registered before the pings go out, so a round completed while sending counts.
+        notified.as_mut().enable();
+        self.send(k, payload).await;
+        self.round.this_round.load(Ordering::Acquire) >= want
+            || tokio::time::timeout(bound, notified).await.is_ok()
+    }
+
     async fn stop(mut self) {
         self.round.seq.store(u64::MAX, Ordering::Release);
         self.children.stop_all(Duration::from_secs(3)).await;
@@ -693,6 +704,9 @@ async fn echo_size(args: &BenchArgs, n: u32, sizes: (usize, usize)) -> anyhow::R
     })
 }
 
+/// A timed round of the bare bus's lockstep that takes longer ends the series.
+const ROUND_BOUND: Duration = Duration::from_secs(5);
+
 /// The bare bus in lockstep: a round = one ping to every client and every answer back.
 async fn echo_lockstep_size(
     args: &BenchArgs,
@@ -706,29 +720,30 @@ async fn echo_lockstep_size(
     let want = u64::from(hub.connected);
     hub.round.want.store(want, Ordering::Release);
     let mut payload = vec![0u8; sizes.0.max(8)];
+    // Round 0 is not timed and has a minute: a thousand sessions that just declared
+    // their tokens are still settling at the hub, as a run's robots are in its join.
+    let warm = hub
+        .round_trip(0, &mut payload, want, Duration::from_secs(60))
+        .await;
     let t0 = Instant::now();
     let mut rounds = 0;
-    for k in 1..=args.lockstep_ticks {
-        let notified = hub.round.complete.notified();
-        tokio::pin!(notified);
-        // Registered before the pings go out, so a round completed while sending counts.
-        notified.as_mut().enable();
-        hub.send(k, &mut payload).await;
-        if hub.round.this_round.load(Ordering::Acquire) < want
-            && tokio::time::timeout(Duration::from_secs(5), notified)
-                .await
-                .is_err()
-        {
-            break;
+    if warm {
+        for k in 1..=args.lockstep_ticks {
+            if !hub.round_trip(k, &mut payload, want, ROUND_BOUND).await {
+                break;
+            }
+            rounds += 1;
         }
-        rounds += 1;
     }
     let wall = t0.elapsed().as_secs_f64();
     let answering = hub.connected;
     hub.stop().await;
+    if !warm {
+        bail!("the untimed first round was not answered by every client within 60 s");
+    }
     if rounds < args.lockstep_ticks {
         bail!(
-            "round {} was not answered by every client within 5 s",
+            "round {} was not answered by every client within {ROUND_BOUND:?}",
             rounds + 1
         );
     }

@@ -21,7 +21,7 @@ mod presence;
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use anyhow::{bail, Context};
 use fluidswarm_bus::{BusArgs, Shutdown};
 
 pub use brain::Brain;
@@ -202,7 +202,11 @@ pub fn run_blocking(args: NodeArgs) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("starting the tokio runtime")?;
-    rt.block_on(async move {
+    // Spawned onto the worker rather than polled by `block_on`: the worker drives the
+    // timers and the signals, so a wake-up of the node's loop is one thread switch, not
+    // the worker waking the main thread each time (measured: 2.5 switches a lockstep
+    // tick, docs/performance.md).
+    let node = rt.spawn(async move {
         let shutdown = Shutdown::new();
         shutdown
             .listen_for_signals()
@@ -212,7 +216,11 @@ pub fn run_blocking(args: NodeArgs) -> anyhow::Result<()> {
         } else {
             run(args, shutdown).await
         }
-    })
+    });
+    match rt.block_on(node) {
+        Ok(result) => result,
+        Err(e) => bail!("the node's task ended abnormally: {e}"),
+    }
 }
 
 #[cfg(test)]

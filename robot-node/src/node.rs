@@ -8,7 +8,7 @@ use fluidswarm_bus::{decode_payload, RejectLog, Role, Shutdown};
 use fluidswarm_protocol::{
     encode, Applied, Hello, Keys, ParamSet, ParamStamp, RunEnd, Seal, SensorFrame, Stop,
 };
-use tokio::time::{Instant, MissedTickBehavior};
+use tokio::time::Instant;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
@@ -467,8 +467,8 @@ async fn serve(
         }
     }
 
-    let mut timer = tokio::time::interval(HELLO_PERIOD);
-    timer.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    // Hello at once, then whenever the presence asks to look again.
+    let mut check = Instant::now();
     let stop = shutdown.recv();
     tokio::pin!(stop);
     loop {
@@ -509,10 +509,13 @@ async fn serve(
                 },
                 Err(e) => bail!("run-end subscription closed: {e}"),
             },
-            now = timer.tick() => {
+            _ = tokio::time::sleep_until(check) => {
+                let now = Instant::now();
                 let (announce, position) = {
                     let mut c = Core::lock(&core);
-                    (c.on_timer(now), c.position)
+                    let announce = c.on_timer(now);
+                    check = c.presence.next_check(now, HELLO_PERIOD);
+                    (announce, c.position)
                 };
                 if announce {
                     let hello = Hello::new(id, position, std::process::id());

@@ -16,6 +16,9 @@ pub const STALL_WARN_AFTER: Duration = Duration::from_secs(1);
 /// accept its ticks from 0 again.
 pub const REANNOUNCE_AFTER: Duration = Duration::from_secs(2);
 
+/// How far past a quiet bound [`Presence::next_check`] looks, so the bound is passed.
+const CHECK_SLACK: Duration = Duration::from_millis(1);
+
 /// What an accepted frame ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Heard {
@@ -75,6 +78,22 @@ impl Presence {
         self.announcing = false;
         self.stall_warned = false;
         was
+    }
+
+    /// When [`Presence::on_timer`] is due next, seen at `now`: every `announce_every`
+    /// while announcing (Hello repeats), else just after the quiet since the last frame
+    /// passes its next bound. Frames that keep coming move that bound on, so a running
+    /// robot looks about once per [`STALL_WARN_AFTER`], not once per `announce_every`:
+    /// on a host of hundreds of robots, each wake-up is a thread switch.
+    pub fn next_check(&self, now: Instant, announce_every: Duration) -> Instant {
+        let bound = match self.last_frame {
+            Some(last) if !self.announcing && !self.stall_warned => last + STALL_WARN_AFTER,
+            Some(last) if !self.announcing => last + REANNOUNCE_AFTER,
+            _ => return now + announce_every,
+        };
+        // `on_timer` asks for a quiet longer than the bound; a bound already passed
+        // changed the state there, so this is never a busy loop.
+        bound.max(now) + CHECK_SLACK
     }
 
     /// Periodic check at `now`.
@@ -182,5 +201,47 @@ mod tests {
         assert!(matches!(p.on_timer(ms(9_000)), Quiet::Reannounce(_)));
         assert_eq!(p.on_timer(ms(9_250)), Quiet::Nothing);
         assert_eq!(p.heard(ms(9_300)), Heard::First);
+    }
+
+    /// The node sleeps until `next_check` and calls `on_timer` then: the warning and the
+    /// new announcement come just after their bounds, while frames that keep coming
+    /// wake it once a second; announcing, it looks every period.
+    #[test]
+    fn next_check_follows_the_quiet_bounds() {
+        let mut p = Presence::default();
+        let t0 = Instant::now();
+        let ms = |n: u64| t0 + Duration::from_millis(n);
+        let hello = Duration::from_millis(250);
+        assert_eq!(
+            p.next_check(ms(0), hello),
+            ms(250),
+            "announcing: every period"
+        );
+        p.heard(ms(100));
+        let first = p.next_check(ms(100), hello);
+        assert_eq!(first, ms(1_101), "running: just past the warning bound");
+        // Frames every 50 ms: the check at 1.101 s finds nothing and looks a second on.
+        for k in 1..=20 {
+            p.heard(ms(100 + 50 * k));
+        }
+        assert_eq!(p.on_timer(first), Quiet::Nothing);
+        assert_eq!(p.next_check(first, hello), ms(2_101));
+        // Frames stop at 1.1 s: a warning just past 2.1 s, announcing just past 3.1 s.
+        let warn = p.next_check(ms(2_000), hello);
+        assert!(matches!(p.on_timer(warn), Quiet::Stalled(_)));
+        let again = p.next_check(warn, hello);
+        assert_eq!(again, ms(3_101));
+        assert_eq!(
+            p.on_timer(ms(3_099)),
+            Quiet::Nothing,
+            "not before the bound"
+        );
+        assert!(matches!(p.on_timer(again), Quiet::Reannounce(_)));
+        assert_eq!(p.next_check(again, hello), again + hello);
+        // A bound long passed (the host was suspended) is looked at at once.
+        let mut late = Presence::default();
+        late.heard(ms(0));
+        assert_eq!(late.next_check(ms(60_000), hello), ms(60_001));
+        assert!(matches!(late.on_timer(ms(60_001)), Quiet::Reannounce(_)));
     }
 }
