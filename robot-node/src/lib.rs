@@ -204,8 +204,8 @@ pub fn run_blocking(args: NodeArgs) -> anyhow::Result<()> {
         .context("starting the tokio runtime")?;
     // Spawned onto the worker rather than polled by `block_on`: the worker drives the
     // timers and the signals, so a wake-up of the node's loop is one thread switch, not
-    // the worker waking the main thread each time (measured: 2.5 switches a lockstep
-    // tick, docs/performance.md).
+    // the worker waking the main thread each time (measured: 5 600 switches a second over
+    // 300 robots in lockstep, docs/performance.md).
     let node = rt.spawn(async move {
         let shutdown = Shutdown::new();
         shutdown
