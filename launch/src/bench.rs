@@ -736,14 +736,16 @@ async fn echo_lockstep_size(
         }
     }
     let wall = t0.elapsed().as_secs_f64();
+    // How far the round that stopped the series got, for its error.
+    let answered = hub.round.this_round.load(Ordering::Acquire);
     let answering = hub.connected;
     hub.stop().await;
     if !warm {
-        bail!("the untimed first round was not answered by every client within 60 s");
+        bail!("the untimed first round was answered by {answered} of {want} clients within 60 s");
     }
     if rounds < args.lockstep_ticks {
         bail!(
-            "round {} was not answered by every client within {ROUND_BOUND:?}",
+            "round {} was answered by {answered} of {want} clients within {ROUND_BOUND:?}",
             rounds + 1
         );
     }
