@@ -26,7 +26,7 @@ use fluidswarm_bus::{BusArgs, Shutdown};
 
 pub use brain::Brain;
 pub use field_inputs::{FieldInputs, NotReady, Odom};
-pub use node::{run, ALIVE_CHECK_TIMEOUT, HELLO_PERIOD, PARAMS_QUERY_TIMEOUT};
+pub use node::{run, ALIVE_CHECK_TIMEOUT, HELLO_PERIOD, HELLO_PERIOD_MAX, PARAMS_QUERY_TIMEOUT};
 
 /// Command line of `robot-node`.
 #[derive(Debug, Clone, clap::Parser)]

@@ -13,11 +13,19 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
-use crate::presence::{Heard, Presence, Quiet};
+use crate::presence::{Heard, HelloPace, Presence, Quiet};
 use crate::{initial_setup, Brain, NodeArgs};
 
-/// How often Hello is repeated while no frame arrives.
+/// How soon Hello is repeated while no frame arrives; each repeat doubles the wait, up
+/// to [`HELLO_PERIOD_MAX`] ([`HelloPace`]).
 pub const HELLO_PERIOD: Duration = Duration::from_millis(250);
+/// The longest wait between two Hellos.
+pub const HELLO_PERIOD_MAX: Duration = Duration::from_secs(2);
+/// The pace of Hello while announcing.
+const HELLO_PACE: HelloPace = HelloPace {
+    first: HELLO_PERIOD,
+    max: HELLO_PERIOD_MAX,
+};
 /// How long to wait for an existing liveliness token with our id before declaring ours.
 pub const ALIVE_CHECK_TIMEOUT: Duration = Duration::from_millis(300);
 /// How long to wait for the CCL's current parameter set at start, or for the set a
@@ -514,7 +522,10 @@ async fn serve(
                 let (announce, position) = {
                     let mut c = Core::lock(&core);
                     let announce = c.on_timer(now);
-                    check = c.presence.next_check(now, HELLO_PERIOD);
+                    if announce {
+                        c.presence.said_hello();
+                    }
+                    check = c.presence.next_check(now, HELLO_PACE);
                     (announce, c.position)
                 };
                 if announce {
