@@ -114,7 +114,13 @@ pub async fn serve(args: RouterArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         access = args.access.is_some(),
         "router serving"
     );
+    // The hub of a run across hosts: the sessions it turns away, and the links it closes
+    // because nothing came on them for a lease (a host lost, or starved), in its log.
+    let refusals = tokio::spawn(fluidswarm_bus::refused::report());
+    let expiries = tokio::spawn(fluidswarm_bus::expired::report());
     shutdown.recv().await;
+    refusals.abort();
+    expiries.abort();
     tracing::info!("shutdown requested: closing the router");
     session
         .close()

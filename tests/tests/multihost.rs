@@ -511,6 +511,14 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
         &world_log,
         |t, n| t >= 1.0 && n == ROBOTS,
     );
+    // Nothing was closed at its lease while every host was up.
+    const EXPIRED: &str = "link(s) on which nothing came for their lease";
+    let router_text = || std::fs::read_to_string(&router_log).unwrap_or_default();
+    assert!(
+        !router_text().contains(EXPIRED),
+        "links expired before the cut\n{}",
+        tail(&router_text(), 20)
+    );
     let cut = Instant::now();
     net.link("c", false);
     // docs/reliability.md, "Lost host": 1. marked failed after the lockstep deadline; a
@@ -558,6 +566,17 @@ fn a_swarm_across_hosts_matches_the_oracle_and_survives_a_lost_host() {
         gone <= remove_bound,
         "C's robots removed {gone:?} after the cut: the bound is the lease ({LEASE_MS} ms) \
          + {LINGER:?} + {REMOVE_MARGIN:?}"
+    );
+    // The router says why it dropped them (zenoh itself only at debug level); its report
+    // comes within a second of the first close.
+    let said = Instant::now() + Duration::from_secs(5);
+    while !router_text().contains(EXPIRED) && Instant::now() < said {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        router_text().contains(EXPIRED),
+        "the router's log does not say that C's links expired at the lease\n{}",
+        tail(&router_text(), 20)
     );
     // B's robots go on while C is away: the world's clock does not wait for C.
     let (t_gone, _) = last_sample(&run2).expect("a sample");

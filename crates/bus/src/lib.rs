@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context};
 use tokio::sync::watch;
 
+pub mod expired;
 mod redact;
 pub mod refused;
 pub use redact::{redact, Redacting, RedactingMake, REDACTED};
@@ -533,8 +534,11 @@ pub fn init_tracing(log_file: Option<&Path>) -> anyhow::Result<()> {
     use tracing_subscriber::{EnvFilter, Layer as _};
     let filter = EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
-    // The refused sessions are counted whatever the filter says ([`refused`]).
-    let registry = tracing_subscriber::registry().with(refused::layer());
+    // The refused sessions and the links closed at their lease are counted whatever the
+    // filter says ([`refused`], [`expired`]).
+    let registry = tracing_subscriber::registry()
+        .with(refused::layer())
+        .with(expired::layer());
     // try_init: tests and embedders may already have a subscriber; keep theirs.
     match log_file {
         Some(path) => {
