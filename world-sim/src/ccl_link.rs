@@ -127,6 +127,7 @@ impl<'s> World<'s> {
             // The decision's spawn point, whatever the robot's Hello says (one that has
             // not come yet is admitted where its own Hello says, when it does).
             self.hellos.insert(a.id, a.spawn);
+            self.candidates.insert(a.id);
         }
         if !missing.is_empty() && !self.shutdown.is_triggered() {
             self.irreproducible(format!(

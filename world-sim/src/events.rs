@@ -10,6 +10,8 @@
 
 use fluidswarm_bus::decode_payload;
 use fluidswarm_protocol::{Applied, Hello, Keys, RobotOutput};
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::Subscriber;
 use zenoh::sample::{Sample, SampleKind};
 
 use crate::world::World;
@@ -79,6 +81,14 @@ pub(crate) fn applied_of(
         ));
     }
     Ok(a)
+}
+
+/// The next sample of `sub`; never, for a subscription this world does not have.
+async fn recv(sub: Option<&Subscriber<FifoChannelHandler<Sample>>>) -> zenoh::Result<Sample> {
+    match sub {
+        Some(s) => s.recv_async().await,
+        None => std::future::pending().await,
+    }
 }
 
 impl<'s> World<'s> {
@@ -174,9 +184,9 @@ impl<'s> World<'s> {
                 // Unbiased among the subscribers: a flood on one starves no other.
                 s = async {
                     tokio::select! {
-                        s = self.out_sub.recv_async() => ("out", s),
+                        s = recv(self.out_sub.as_ref()) => ("out", s),
                         s = self.alive_sub.recv_async() => ("alive", s),
-                        s = self.hello_sub.recv_async() => ("hello", s),
+                        s = recv(self.hello_sub.as_ref()) => ("hello", s),
                         s = self.ccl_alive_sub.recv_async() => ("ccl", s),
                     }
                 } => s,
@@ -196,12 +206,12 @@ impl<'s> World<'s> {
     fn ready_sample(&self, turn: usize) -> Option<(&'static str, Sample)> {
         for k in 0..4 {
             let (what, sub) = match (turn + k) % 4 {
-                0 => ("out", &self.out_sub),
-                1 => ("alive", &self.alive_sub),
-                2 => ("hello", &self.hello_sub),
-                _ => ("ccl", &self.ccl_alive_sub),
+                0 => ("out", self.out_sub.as_ref()),
+                1 => ("alive", Some(&self.alive_sub)),
+                2 => ("hello", self.hello_sub.as_ref()),
+                _ => ("ccl", Some(&self.ccl_alive_sub)),
             };
-            if let Ok(Some(s)) = sub.try_recv() {
+            if let Some(Ok(Some(s))) = sub.map(|s| s.try_recv()) {
                 return Some((what, s));
             }
         }

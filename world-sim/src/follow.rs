@@ -21,7 +21,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
-use crate::events::Event;
+use crate::events::{output_of, Event};
 use crate::regions::Region;
 use crate::world::World;
 
@@ -152,6 +152,7 @@ impl<'s> World<'s> {
         for o in self.sim.apply_due_events() {
             for id in o.destroyed {
                 self.frame_pubs.remove(&id);
+                self.out_subs.remove(&id);
             }
         }
         self.apply_ops(&lead.ops)?;
@@ -171,6 +172,7 @@ impl<'s> World<'s> {
                 RegionOp::Remove { id } => {
                     self.sim.remove_robot(*id);
                     self.frame_pubs.remove(id);
+                    self.out_subs.remove(id);
                 }
                 RegionOp::Hold(set) => self.sim.set_authority(Authority::from_set(set)),
             }
@@ -178,9 +180,32 @@ impl<'s> World<'s> {
         Ok(())
     }
 
-    /// Declare robot `id`'s frame publisher if this region has none yet (it came into
-    /// this region's rectangle).
+    /// Declare robot `id`'s frame publisher, and the subscription to its outputs, if this
+    /// region has none yet (it came into this region's rectangle).
     async fn frame_publisher(&mut self, id: u32) {
+        if !self.out_subs.contains_key(&id) {
+            // Its answers, taken on zenoh's thread as the lead takes its own; anything
+            // else (late, another tick's) is the lead's to count, which hears every one.
+            let (keys, answers, bound) = (self.keys.clone(), self.answers.clone(), self.id_bound);
+            match self
+                .session
+                .declare_subscriber(self.keys.robot_out(id))
+                .callback(move |s| {
+                    if answers.armed() {
+                        let key = s.key_expr().as_str();
+                        if let Ok(o) = output_of(&keys, bound, key, s.payload()) {
+                            answers.offer(o);
+                        }
+                    }
+                })
+                .await
+            {
+                Ok(sub) => {
+                    self.out_subs.insert(id, sub);
+                }
+                Err(e) => warn!(robot = id, "cannot take its answers: {e}"),
+            }
+        }
         if self.frame_pubs.contains_key(&id) {
             return;
         }

@@ -221,7 +221,10 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     // Sessions the hub turns away (a wrong password, a flood of idle connections), in
     // the log at warn level, rate-limited.
     let refusals = tokio::spawn(fluidswarm_bus::refused::report());
-    let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
+    // Links zenoh closed because nothing came on them for a lease: on one host, a sign
+    // of processes starved of the CPU, which otherwise only says "node gone".
+    let expiries = tokio::spawn(fluidswarm_bus::expired::report());
+    let mut world = World::new(&session, keys, scenario, sim, expect, shutdown, false).await?;
     // Only the world that records answers `world/state` (a split world's other regions
     // never update theirs).
     state::serve_state(&session, &world.keys, world.snapshot.clone()).await?;
@@ -257,6 +260,15 @@ pub async fn run(args: WorldArgs, shutdown: Shutdown) -> anyhow::Result<Summary>
     }
     let result = world.run(recorder).await;
     refusals.abort();
+    expiries.abort();
+    let (expired, lease_ms) = fluidswarm_bus::expired::take();
+    if expired > 0 {
+        warn!(
+            expired,
+            "{} (since the last report)",
+            fluidswarm_bus::expired::describe(expired, lease_ms)
+        );
+    }
     let refused = fluidswarm_bus::refused::take();
     if !refused.is_empty() {
         let total: u64 = refused.values().sum();
@@ -286,7 +298,7 @@ async fn follow(
     let session = open_configured(&args.bus, config).await?;
     let expect = args.expect.unwrap_or(scenario.robots.count);
     let grid = regions::Grid::of(&scenario, split.of)?;
-    let mut world = World::new(&session, keys, scenario, sim, expect, shutdown).await?;
+    let mut world = World::new(&session, keys, scenario, sim, expect, shutdown, true).await?;
     world.region = Some(regions::Region::declare(&session, &world.keys, split, grid).await?);
     world.answers.set_split();
     info!(region = %split, "following the lead region");

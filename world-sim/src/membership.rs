@@ -27,6 +27,7 @@ impl<'s> World<'s> {
         match event {
             Event::Alive(id) => {
                 self.alive.insert(id);
+                self.candidates.insert(id);
             }
             Event::Gone(id) => {
                 self.alive.remove(&id);
@@ -45,6 +46,7 @@ impl<'s> World<'s> {
             // Ids are below `id_bound` (checked in `event`), so neither map outgrows it.
             Event::Hello(h) => {
                 self.hellos.insert(h.id, h.spawn);
+                self.candidates.insert(h.id);
             }
             Event::Output(o) if self.ros2.is_some() => {
                 let why = format!(
@@ -84,19 +86,25 @@ impl<'s> World<'s> {
             // Every body was placed at the start; a native Hello gets none.
             return;
         }
+        // Ready: alive, said hello, no body yet, not destroyed. Only a Hello or a token
+        // makes a robot ready, and both add it to the candidates; one that is not ready
+        // leaves them until the next. A refused one stays: a CCL round may admit it.
         let ready: Vec<(u32, [f64; 2])> = self
-            .hellos
+            .candidates
             .iter()
-            .filter(|(id, _)| {
-                self.alive.contains(id)
+            .filter_map(|id| {
+                let spawn = self.hellos.get(id)?;
+                (self.alive.contains(id)
                     && !self.frame_pubs.contains_key(id)
-                    && !self.destroyed.contains(id)
+                    && !self.destroyed.contains(id))
+                .then_some((*id, *spawn))
             })
-            .map(|(&id, &p)| (id, p))
             .collect();
+        self.candidates.clear();
         let (ready, refused): (Vec<_>, Vec<_>) =
             ready.into_iter().partition(|(id, _)| self.may_join(*id));
         for (id, _) in refused {
+            self.candidates.insert(id);
             let why =
                 format!("robot {id} is beyond the scenario's robots and no CCL round admitted it");
             self.rejects.reject("hello", "not_deployed", &why);

@@ -45,15 +45,22 @@ pub(crate) struct World<'s> {
     /// Shared with the `robot/*/applied` callback.
     pub(crate) rejects: Arc<RejectLog>,
     /// `robot/*/out`: in lockstep a tick's answers are taken by [`World::answers`] on
-    /// zenoh's thread, everything else is queued here.
-    pub(crate) out_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    /// zenoh's thread, everything else is queued here. None in a following region, which
+    /// subscribes to its own robots' outputs only ([`World::out_subs`]).
+    pub(crate) out_sub:
+        Option<zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>>,
+    /// A following region's subscriptions to the outputs of the robots it sent frames.
+    pub(crate) out_subs: BTreeMap<u32, zenoh::pubsub::Subscriber<()>>,
     pub(crate) answers: Arc<Collector>,
-    pub(crate) hello_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
+    /// `robot/*/hello`; None in a following region (joins are the lead's).
+    pub(crate) hello_sub:
+        Option<zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>>,
     pub(crate) alive_sub: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
     pub(crate) ccl_alive_sub:
         zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<Sample>>,
-    /// `robot/*/applied`, taken on zenoh's callback into [`World::applied`].
-    pub(crate) _applied_sub: zenoh::pubsub::Subscriber<()>,
+    /// `robot/*/applied`, taken on zenoh's callback into [`World::applied`]; None in a
+    /// following region (the lead records them).
+    pub(crate) _applied_sub: Option<zenoh::pubsub::Subscriber<()>>,
     /// The latest set each robot reported since the last tick, drained once per tick.
     pub(crate) applied: Arc<Mutex<BTreeMap<u32, ParamStamp>>>,
     /// The CCL in the lockstep round (`--ccl`).
@@ -82,6 +89,10 @@ pub(crate) struct World<'s> {
     pub(crate) alive: BTreeSet<u32>,
     /// Spawn pose each alive-or-announced robot asked for.
     pub(crate) hellos: BTreeMap<u32, [f64; 2]>,
+    /// Robots whose Hello or token came since [`World::admit`] last looked at them: the
+    /// only ones it can admit. Looking at every Hello on every event instead cost the
+    /// world's thread O(robots) per message and stalled a 2000-robot join.
+    pub(crate) candidates: BTreeSet<u32>,
     pub(crate) failed: BTreeSet<u32>,
     pub(crate) departed: Vec<u32>,
     pub(crate) ever_failed: BTreeSet<u32>,
@@ -113,6 +124,11 @@ pub(crate) struct World<'s> {
 }
 
 impl<'s> World<'s> {
+    /// The world of `session`. A following region (`follower`) declares no subscription
+    /// to every robot's outputs, hellos and applied sets: joins and recording are the
+    /// lead's, and its robots' outputs it takes per robot. In a 2000-robot run its zenoh
+    /// threads spent over half their time routing the messages of those wildcards
+    /// (docs/performance.md, "Two thousand in two regions").
     pub(crate) async fn new(
         session: &'s Session,
         keys: Keys,
@@ -120,6 +136,7 @@ impl<'s> World<'s> {
         sim: Sim,
         expect: u32,
         shutdown: Shutdown,
+        follower: bool,
     ) -> anyhow::Result<World<'s>> {
         let id_bound = scenario
             .id_bound()
@@ -150,18 +167,23 @@ impl<'s> World<'s> {
                 to_queue.call(s);
             }
         };
-        let out_sub = session
-            .declare_subscriber(keys.all_out())
-            .with((take, queued))
-            .await
-            .map_err(zerr)
-            .context("subscribing to robot outputs")?;
-        let hello_sub = session
-            .declare_subscriber(keys.all_hello())
-            .with(queue())
-            .await
-            .map_err(zerr)
-            .context("subscribing to hellos")?;
+        let (out_sub, hello_sub) = if follower {
+            (None, None)
+        } else {
+            let out_sub = session
+                .declare_subscriber(keys.all_out())
+                .with((take, queued))
+                .await
+                .map_err(zerr)
+                .context("subscribing to robot outputs")?;
+            let hello_sub = session
+                .declare_subscriber(keys.all_hello())
+                .with(queue())
+                .await
+                .map_err(zerr)
+                .context("subscribing to hellos")?;
+            (Some(out_sub), Some(hello_sub))
+        };
         let alive_sub = session
             .liveliness()
             .declare_subscriber(keys.all_alive())
@@ -204,9 +226,11 @@ impl<'s> World<'s> {
         let applied = Arc::new(Mutex::new(BTreeMap::new()));
         // Off the tick loop: the callback decodes and keeps only each robot's latest set
         // (at most `id_bound` entries); the tick takes them in `record`.
-        let _applied_sub = {
+        let _applied_sub = if follower {
+            None
+        } else {
             let (keys, rejects, applied) = (keys.clone(), rejects.clone(), applied.clone());
-            session
+            let sub = session
                 .declare_subscriber(keys.all_applied())
                 .callback(move |s: Sample| {
                     match applied_of(&keys, id_bound, s.key_expr().as_str(), s.payload()) {
@@ -219,7 +243,8 @@ impl<'s> World<'s> {
                 })
                 .await
                 .map_err(zerr)
-                .context("subscribing to the robots' applied sets")?
+                .context("subscribing to the robots' applied sets")?;
+            Some(sub)
         };
         let published = Arc::new(Mutex::new(None::<ParamSet>));
         let _params_sub = if scenario.clock == ClockMode::Realtime {
@@ -254,6 +279,7 @@ impl<'s> World<'s> {
             shutdown,
             rejects,
             out_sub,
+            out_subs: BTreeMap::new(),
             answers,
             hello_sub,
             alive_sub,
@@ -274,6 +300,7 @@ impl<'s> World<'s> {
             links: Vec::new(),
             alive: BTreeSet::new(),
             hellos: BTreeMap::new(),
+            candidates: BTreeSet::new(),
             failed: BTreeSet::new(),
             departed: Vec::new(),
             ever_failed: BTreeSet::new(),
