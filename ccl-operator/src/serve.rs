@@ -361,18 +361,27 @@ impl Operator {
         let (out_keys, out_rejects, heard) =
             (keys.clone(), self.rejects.clone(), self.heard.clone());
         let (id_bound, sealer) = (self.id_bound, self.sealer.clone());
-        let _applied = session
-            .declare_subscriber(keys.all_applied())
-            .callback(move |s| {
-                if let Some((id, stamp)) =
-                    applied_of(&out_keys, id_bound, &sealer, &out_rejects, &s)
-                {
-                    heard.note(id, stamp, Instant::now());
-                }
-            })
-            .await
-            .map_err(zerr)
-            .context("subscribing to the robots' applied sets")?;
+        let take = Arc::new(move |s: Sample| {
+            if let Some((id, stamp)) = applied_of(&out_keys, id_bound, &sealer, &out_rejects, &s) {
+                heard.note(id, stamp, Instant::now());
+            }
+        });
+        // One subscription per id of the run, not `robot/*/applied`: a client session
+        // caches a message's route only for a key it has a subscription on, and computes
+        // it again for every other, by a walk over every robot's key. At 2000 robots that
+        // walk took the operator 18 % of the machine (docs/performance.md).
+        let mut _applied = Vec::with_capacity(id_bound as usize);
+        for id in 0..id_bound {
+            let take = take.clone();
+            _applied.push(
+                session
+                    .declare_subscriber(keys.robot_applied(id))
+                    .callback(move |s| take(s))
+                    .await
+                    .map_err(zerr)
+                    .with_context(|| format!("subscribing to robot {id}'s applied sets"))?,
+            );
+        }
         let alive = session
             .liveliness()
             .declare_subscriber(keys.all_alive())
