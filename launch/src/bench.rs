@@ -706,6 +706,11 @@ async fn echo_size(args: &BenchArgs, n: u32, sizes: (usize, usize)) -> anyhow::R
 
 /// A timed round of the bare bus's lockstep that takes longer ends the series.
 const ROUND_BOUND: Duration = Duration::from_secs(5);
+/// The untimed first round is sent again this often until every client answers one.
+const WARM_EVERY: Duration = Duration::from_secs(2);
+/// Sequence number of the first warm-up round (counting down; the timed rounds count up
+/// from 1, and a stopped hub counts nothing at `u64::MAX`).
+const WARM_SEQ: u64 = u64::MAX - 1;
 
 /// The bare bus in lockstep: a round = one ping to every client and every answer back.
 async fn echo_lockstep_size(
@@ -720,11 +725,22 @@ async fn echo_lockstep_size(
     let want = u64::from(hub.connected);
     hub.round.want.store(want, Ordering::Release);
     let mut payload = vec![0u8; sizes.0.max(8)];
-    // Round 0 is not timed and has a minute: a thousand sessions that just declared
-    // their tokens are still settling at the hub, as a run's robots are in its join.
-    let warm = hub
-        .round_trip(0, &mut payload, want, Duration::from_secs(60))
-        .await;
+    // The first round is not timed and has a minute: a thousand sessions that just
+    // declared their tokens are still settling at the hub, as a run's robots are in its
+    // join, and a client whose link zenoh closed and opened again missed its ping. So it
+    // is sent again, as a new round, every WARM_EVERY until one is answered by all.
+    let mut warm = false;
+    let warm_until = Instant::now() + Duration::from_secs(60);
+    for attempt in 0.. {
+        let seq = WARM_SEQ - attempt;
+        if hub.round_trip(seq, &mut payload, want, WARM_EVERY).await {
+            warm = true;
+            break;
+        }
+        if Instant::now() >= warm_until {
+            break;
+        }
+    }
     let t0 = Instant::now();
     let mut rounds = 0;
     if warm {
@@ -741,7 +757,10 @@ async fn echo_lockstep_size(
     let answering = hub.connected;
     hub.stop().await;
     if !warm {
-        bail!("the untimed first round was answered by {answered} of {want} clients within 60 s");
+        bail!(
+            "no untimed first round was answered by every client within 60 s (the last by \
+             {answered} of {want})"
+        );
     }
     if rounds < args.lockstep_ticks {
         bail!(
