@@ -87,7 +87,7 @@ pub fn describe(n: u64, lease_ms: u64) -> String {
     format!(
         "zenoh closed {n} link(s) on which nothing came for their lease ({lease_ms} ms): \
          on one host, processes whose zenoh threads did not run for that long \
-         (docs/performance.md, \"Starting two thousand\")"
+         (docs/performance.md, \"two thousand in two regions\")"
     )
 }
 
