@@ -8,16 +8,14 @@
 //! closes whatever `RUST_LOG` says, and [`report`] logs the count at warn level, at
 //! most once per [`REPORT_EVERY`](crate::refused::REPORT_EVERY).
 
-use std::fmt;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use tracing::field::{Field, Visit};
 use tracing::{Event, Level, Subscriber};
 use tracing_subscriber::filter::{Filtered, Targets};
 use tracing_subscriber::layer::{Context, Layer};
 
-use crate::refused::REPORT_EVERY;
+use crate::refused::{Message, REPORT_EVERY};
 
 /// Where zenoh reports a link's receive task ending, with its error.
 pub const LINK_TARGET: &str = "zenoh_transport::unicast::universal::link";
@@ -41,21 +39,6 @@ pub fn take() -> (u64, u64) {
         EXPIRED.swap(0, Ordering::Relaxed),
         LEASE_MS.load(Ordering::Relaxed),
     )
-}
-
-struct Message(String);
-
-impl Visit for Message {
-    fn record_debug(&mut self, field: &Field, value: &dyn fmt::Debug) {
-        if field.name() == "message" {
-            self.0 = format!("{value:?}");
-        }
-    }
-    fn record_str(&mut self, field: &Field, value: &str) {
-        if field.name() == "message" {
-            self.0 = value.to_owned();
-        }
-    }
 }
 
 /// Counts the links zenoh closed at their lease.

@@ -72,7 +72,8 @@ pub fn take() -> BTreeMap<String, u64> {
     std::mem::take(&mut *COUNTS.lock().unwrap_or_else(|e| e.into_inner()))
 }
 
-struct Message(String);
+/// The `message` field of a tracing event (also read by [`crate::expired`]).
+pub(crate) struct Message(pub(crate) String);
 
 impl Visit for Message {
     fn record_debug(&mut self, field: &Field, value: &dyn fmt::Debug) {
