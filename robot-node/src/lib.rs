@@ -18,6 +18,7 @@ mod field;
 mod field_inputs;
 mod node;
 mod presence;
+pub mod reach;
 
 use std::path::PathBuf;
 

@@ -14,6 +14,7 @@ use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 use crate::presence::{Heard, HelloPace, Presence, Quiet};
+use crate::reach::{self, Reach, Step};
 use crate::{initial_setup, Brain, NodeArgs};
 
 /// How soon Hello is repeated while no frame arrives; each repeat doubles the wait, up
@@ -43,7 +44,9 @@ fn zerr(e: zenoh::Error) -> anyhow::Error {
 
 /// Run one robot until `world/end`, shutdown, or a fatal bus error.
 ///
-/// Fails before joining if another node with this id is alive on the run.
+/// Fails before joining if another node with this id is alive on the run. A session
+/// whose hub stops reading it ([`crate::reach`]) is closed and a new one opened, with
+/// the brain, the last position and the set in force carried over.
 pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let keys =
         Keys::new(&args.bus.run).map_err(|e| anyhow!("invalid --run `{}`: {e}", args.bus.run))?;
@@ -52,14 +55,68 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         .context("the initial parameters or guidance are invalid")?
         .with_body(setup.body);
     check_credentials(&args)?;
-    let session = args.open_session().await?;
-    let ready = args.ready_file.as_deref();
-    let result = serve(&session, &keys, brain, setup.spawn, ready, shutdown).await;
-    // Close explicitly so our liveliness token disappears now, not at a transport timeout.
-    if let Err(e) = session.close().await {
-        tracing::debug!("closing the zenoh session: {e}");
+    let probe = reach::probe_timeout(interests_timeout(&args.session_config()?));
+    let mut carry = Carry {
+        brain,
+        position: setup.spawn,
+        seal: [0; 16],
+    };
+    for session_no in 1u64.. {
+        let session = args.open_session().await?;
+        let first = session_no == 1;
+        let ready = args.ready_file.as_deref().filter(|_| first);
+        let result = serve(
+            &session,
+            &keys,
+            carry,
+            first,
+            probe,
+            ready,
+            shutdown.clone(),
+        )
+        .await;
+        // Close explicitly so our liveliness token disappears now, not at a transport timeout.
+        if let Err(e) = session.close().await {
+            tracing::debug!("closing the zenoh session: {e}");
+        }
+        match result? {
+            Served::Left => return Ok(()),
+            Served::Unheard(c) => {
+                tracing::warn!(
+                    session = session_no + 1,
+                    "opening a new session: the hub does not read this one"
+                );
+                carry = *c;
+            }
+        }
     }
-    result
+    unreachable!("a session count past u64::MAX")
+}
+
+/// zenoh's `routing/interests/timeout` of `config` (default 10 s).
+fn interests_timeout(config: &zenoh::Config) -> Duration {
+    config
+        .get_json("routing/interests/timeout")
+        .ok()
+        .and_then(|j| j.parse::<u64>().ok())
+        .map_or(Duration::from_secs(10), Duration::from_millis)
+}
+
+/// What one session hands to the next.
+struct Carry {
+    brain: Brain,
+    /// Where the robot is, for the Hello.
+    position: [f64; 2],
+    /// The CCL's seal of the set the brain runs.
+    seal: Seal,
+}
+
+/// How a session ended.
+enum Served {
+    /// The run ended, the robot was told to stop, or shutdown.
+    Left,
+    /// The hub stopped reading this session: open another.
+    Unheard(Box<Carry>),
 }
 
 /// A configuration holding another role's credentials would open a session whose every
@@ -340,18 +397,52 @@ async fn ask_for(session: &Session, keys: &Keys, core: &Mutex<Core>, want: Param
     false
 }
 
+/// Whether the hub answers a liveliness query for `key` within `timeout` ([`crate::reach`]).
+async fn hub_answers(session: &Session, key: &str, timeout: Duration) -> bool {
+    let replies = match session.liveliness().get(key).timeout(timeout).await {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::debug!("asking whether the hub hears us: {e}");
+            return false;
+        }
+    };
+    // A timeout comes as an error reply; the hub's answer closes the channel.
+    while let Ok(reply) = replies.recv_async().await {
+        if reply.result().is_err() {
+            return false;
+        }
+    }
+    true
+}
+
+/// The loop's next timer: the presence's next look, or the hub question's if sooner.
+fn next_wake(hello_at: Instant, reach: &Reach) -> Instant {
+    reach.next_check().map_or(hello_at, |at| at.min(hello_at))
+}
+
+/// One session of the robot: join, answer frames, until the run ends, the robot leaves,
+/// or the hub stops reading it. `first`: the process's first session; a later one skips
+/// the check for another node with this id, since the token it would find may be this
+/// robot's own, left by the session the hub stopped reading.
 async fn serve(
     session: &Session,
     keys: &Keys,
-    brain: Brain,
-    spawn: [f64; 2],
+    carry: Carry,
+    first: bool,
+    probe_timeout: Duration,
     ready_file: Option<&std::path::Path>,
     shutdown: Shutdown,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Served> {
+    let Carry {
+        mut brain,
+        position: spawn,
+        seal,
+    } = carry;
+    brain.reset_ticks();
     let id = brain.id();
     let run = keys.run();
     let alive_key = keys.robot_alive(id);
-    if already_alive(session, &alive_key).await? {
+    if first && already_alive(session, &alive_key).await? {
         bail!("robot id {id} is already alive on run {run}");
     }
     let _token = session
@@ -393,7 +484,7 @@ async fn serve(
         position: spawn,
         rejects: rejects.clone(),
         reported: None,
-        seal: [0; 16],
+        seal,
     }));
 
     // Subscribe before asking for the current parameters, so a set published in between
@@ -476,7 +567,9 @@ async fn serve(
     }
 
     // Hello at once, then whenever the presence asks to look again.
-    let mut check = Instant::now();
+    let mut hello_at = Instant::now();
+    let mut reach = Reach::default();
+    let mut probe: Option<tokio::task::JoinHandle<bool>> = None;
     let stop = shutdown.recv();
     tokio::pin!(stop);
     loop {
@@ -517,17 +610,49 @@ async fn serve(
                 },
                 Err(e) => bail!("run-end subscription closed: {e}"),
             },
-            _ = tokio::time::sleep_until(check) => {
+            answered = async { probe.as_mut().expect("guarded by the branch").await },
+                if probe.is_some() =>
+            {
+                probe = None;
+                let answered = answered.unwrap_or(false);
+                if answered {
+                    tracing::debug!("the hub answered: it hears this robot");
+                } else {
+                    tracing::warn!(
+                        "announcing, and the hub did not answer whether it hears this robot \
+                         within {probe_timeout:?}"
+                    );
+                }
+                if reach.answered(Instant::now(), answered) == Step::Reopen {
+                    let c = Core::lock(&core);
+                    return Ok(Served::Unheard(Box::new(Carry {
+                        brain: c.brain.clone(),
+                        position: c.position,
+                        seal: c.seal,
+                    })));
+                }
+            }
+            _ = tokio::time::sleep_until(next_wake(hello_at, &reach)) => {
                 let now = Instant::now();
-                let (announce, position) = {
+                // A wake for the question alone sends no Hello.
+                let (announce, position) = if now >= hello_at {
                     let mut c = Core::lock(&core);
                     let announce = c.on_timer(now);
                     if announce {
                         c.presence.said_hello();
                     }
-                    check = c.presence.next_check(now, HELLO_PACE);
+                    hello_at = c.presence.next_check(now, HELLO_PACE);
                     (announce, c.position)
+                } else {
+                    (false, [0.0; 2])
                 };
+                let announcing = Core::lock(&core).presence.announcing();
+                if reach.on_timer(now, announcing) == Step::Ask {
+                    let (session, key) = (session.clone(), alive_key.clone());
+                    probe = Some(tokio::spawn(async move {
+                        hub_answers(&session, &key, probe_timeout).await
+                    }));
+                }
                 if announce {
                     let hello = Hello::new(id, position, std::process::id());
                     if let Err(e) = hello_pub.put(encode(&hello)).await {
@@ -537,8 +662,11 @@ async fn serve(
             }
         }
     }
+    if let Some(p) = probe {
+        p.abort();
+    }
     if rejects.total() > 0 {
         tracing::info!(rejected = ?rejects.snapshot(), "rejected messages");
     }
-    Ok(())
+    Ok(Served::Left)
 }

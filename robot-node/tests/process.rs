@@ -2,9 +2,12 @@
 //! test, listening on a free loopback port. Every wait is bounded, and a guard kills the
 //! child on drop so a failing test leaves no process behind.
 
+use std::io::{Read, Write};
+use std::net::{Shutdown, TcpListener, TcpStream};
 use std::path::PathBuf;
 use std::process::{Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, ensure, Context, Result};
@@ -80,13 +83,23 @@ async fn fake_world(run: &str) -> Result<(Session, String)> {
 }
 
 fn spawn_node(id: u32, run: &str, endpoint: &str, extra: &[&str]) -> Result<Child> {
+    spawn_node_logging(id, run, endpoint, extra, "info")
+}
+
+fn spawn_node_logging(
+    id: u32,
+    run: &str,
+    endpoint: &str,
+    extra: &[&str],
+    rust_log: &str,
+) -> Result<Child> {
     let stderr = std::env::temp_dir().join(format!("{}-node{id}.stderr", unique(run)));
     let file = std::fs::File::create(&stderr)?;
     let child = Command::new(env!("CARGO_BIN_EXE_robot-node"))
         .args(["--id", &id.to_string(), "--spawn", "1.5,-2"])
         .args(["--run", run, "--connect", endpoint])
         .args(extra)
-        .env("RUST_LOG", "info")
+        .env("RUST_LOG", rust_log)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(file)
@@ -419,6 +432,264 @@ async fn node_rejoins_a_restarted_world() -> Result<()> {
     })
     .await
     .map_err(|_| anyhow!("test over its {TEST_BUDGET:?} budget"))?
+}
+
+/// A TCP relay between nodes and the hub. [`Relay::swallow_next`] makes the next link
+/// one the hub never reads: it passes the node's two handshake batches (zenoh's InitSyn
+/// and OpenSyn; a batch on TCP is a little-endian u16 length and that many bytes) and
+/// drops everything the node sends after them, while everything the hub sends still
+/// arrives. That is what a hub leaves behind when its `accept_timeout` cancels a
+/// handshake after its OpenAck went out (`robot_node::reach`).
+struct Relay {
+    port: u16,
+    state: Arc<RelayState>,
+}
+
+#[derive(Default)]
+struct RelayState {
+    links: AtomicU32,
+    swallow_next: AtomicBool,
+    swallowed: AtomicU64,
+    open: Mutex<Vec<TcpStream>>,
+    stop: AtomicBool,
+}
+
+impl Relay {
+    fn start(hub_port: u16) -> Result<Relay> {
+        let listener = TcpListener::bind("127.0.0.1:0")?;
+        listener.set_nonblocking(true)?;
+        let port = listener.local_addr()?.port();
+        let state = Arc::new(RelayState::default());
+        let s = state.clone();
+        std::thread::spawn(move || {
+            while !s.stop.load(Ordering::Relaxed) {
+                let Ok((node, _)) = listener.accept() else {
+                    std::thread::sleep(Duration::from_millis(10));
+                    continue;
+                };
+                let Ok(hub) = TcpStream::connect(("127.0.0.1", hub_port)) else {
+                    continue;
+                };
+                let _ = node.set_nonblocking(false);
+                s.links.fetch_add(1, Ordering::Relaxed);
+                let swallow = s.swallow_next.swap(false, Ordering::Relaxed);
+                let (Ok(n2), Ok(h2), Ok(n3), Ok(h3)) = (
+                    node.try_clone(),
+                    hub.try_clone(),
+                    node.try_clone(),
+                    hub.try_clone(),
+                ) else {
+                    continue;
+                };
+                s.open.lock().expect("relay lock").extend([n3, h3]);
+                let up = s.clone();
+                std::thread::spawn(move || {
+                    let _ = relay_up(node, hub, swallow, &up.swallowed);
+                });
+                std::thread::spawn(move || {
+                    let (mut from, mut to) = (h2, n2);
+                    let _ = std::io::copy(&mut from, &mut to);
+                    let _ = from.shutdown(Shutdown::Both);
+                    let _ = to.shutdown(Shutdown::Both);
+                });
+            }
+        });
+        Ok(Relay { port, state })
+    }
+
+    fn endpoint(&self) -> String {
+        format!("tcp/127.0.0.1:{}", self.port)
+    }
+
+    fn swallow_next(&self) {
+        self.state.swallow_next.store(true, Ordering::Relaxed);
+    }
+
+    /// Close every link open now, on both sides.
+    fn cut(&self) {
+        for s in self.state.open.lock().expect("relay lock").drain(..) {
+            let _ = s.shutdown(Shutdown::Both);
+        }
+    }
+
+    fn links(&self) -> u32 {
+        self.state.links.load(Ordering::Relaxed)
+    }
+
+    fn swallowed(&self) -> u64 {
+        self.state.swallowed.load(Ordering::Relaxed)
+    }
+}
+
+impl Drop for Relay {
+    fn drop(&mut self) {
+        self.state.stop.store(true, Ordering::Relaxed);
+        self.cut();
+    }
+}
+
+/// Node to hub: everything, or with `swallow` the first two batches and then nothing.
+fn relay_up(
+    mut node: TcpStream,
+    mut hub: TcpStream,
+    swallow: bool,
+    swallowed: &AtomicU64,
+) -> std::io::Result<()> {
+    let result = (|| {
+        if !swallow {
+            return std::io::copy(&mut node, &mut hub).map(drop);
+        }
+        for _ in 0..2 {
+            let mut len = [0u8; 2];
+            node.read_exact(&mut len)?;
+            let mut batch = vec![0u8; u16::from_le_bytes(len) as usize];
+            node.read_exact(&mut batch)?;
+            hub.write_all(&len)?;
+            hub.write_all(&batch)?;
+        }
+        let mut buf = [0u8; 4096];
+        loop {
+            match node.read(&mut buf)? {
+                0 => return Ok(()),
+                n => swallowed.fetch_add(n as u64, Ordering::Relaxed),
+            };
+        }
+    })();
+    let _ = node.shutdown(Shutdown::Both);
+    let _ = hub.shutdown(Shutdown::Both);
+    result
+}
+
+/// How often `needle` occurs in `text`.
+fn count(text: &str, needle: &str) -> usize {
+    text.matches(needle).count()
+}
+
+/// A hub that stops reading a node's link after the handshake (its keep-alives still
+/// coming, so zenoh keeps the link): the node, announcing into nothing, asks whether the
+/// hub hears it, gets no answer twice, opens a new session in the same process and is
+/// heard again. Beside it, a node on a link the hub reads, announcing as long without a
+/// frame, has its questions answered and keeps its session.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> {
+    timeout(Duration::from_secs(150), async {
+        let run = unique("unheard");
+        let keys = Keys::new(&run)?;
+        let (world, endpoint) = fake_world(&run).await?;
+        let hub_port: u16 = endpoint.rsplit(':').next().unwrap_or_default().parse()?;
+        let relay = Relay::start(hub_port)?;
+        // The node's lease (what the hub waits for a keep-alive) outlasts the test, so
+        // the hub does not close the swallowed link by itself.
+        let config = std::env::temp_dir().join(format!("{run}-lease.json5"));
+        std::fs::write(
+            &config,
+            "{ transport: { link: { tx: { lease: 300000 } } } }",
+        )?;
+        let config_arg = config.display().to_string();
+        let outs = world
+            .declare_subscriber(keys.robot_out(3))
+            .await
+            .map_err(z)?;
+        let hellos = world
+            .declare_subscriber(keys.robot_hello(3))
+            .await
+            .map_err(z)?;
+        let mut node = spawn_node(3, &run, &relay.endpoint(), &["--zenoh-config", &config_arg])?;
+        let control = spawn_node_logging(4, &run, &endpoint, &[], "info,robot_node=debug")?;
+        timeout(WAIT, hellos.recv_async())
+            .await
+            .map_err(|_| anyhow!("no Hello through the relay; stderr:\n{}", node.stderr()))?
+            .map_err(z)?;
+        exchange(&world, &keys, &outs, &frame(3, 5)).await?;
+
+        // Running now, the node says no Hello for 2 s; those it said before its first
+        // frame (at a lower priority than the answer, so maybe behind it) are left out of
+        // the count below.
+        sleep(Duration::from_millis(500)).await;
+        while let Ok(Some(_)) = hellos.try_recv() {}
+        // The link the node opens again after this cut carries its handshake only.
+        relay.swallow_next();
+        relay.cut();
+        let cut = Instant::now();
+        let reopened = loop {
+            if count(&node.stderr(), "opening a new session") > 0 {
+                break cut.elapsed();
+            }
+            ensure!(
+                cut.elapsed() < Duration::from_secs(90),
+                "no new session 90 s after the hub stopped reading; stderr:\n{}",
+                node.stderr()
+            );
+            ensure!(
+                node.child.try_wait()?.is_none(),
+                "robot-node exited:\n{}",
+                node.stderr()
+            );
+            sleep(Duration::from_millis(100)).await;
+        };
+        // Over the swallowed link nothing arrived, though the node announced all along.
+        let mut unheard_hellos = 0;
+        while let Ok(Some(_)) = hellos.try_recv() {
+            unheard_hellos += 1;
+        }
+        let swallowed = relay.swallowed();
+        println!(
+            "new session {reopened:.1?} after the cut; {swallowed} bytes the hub never read; \
+             {unheard_hellos} Hellos came through before it"
+        );
+        ensure!(
+            swallowed > 0,
+            "the node sent nothing over the swallowed link"
+        );
+        ensure!(
+            unheard_hellos == 0,
+            "{unheard_hellos} Hellos crossed a link the hub does not read"
+        );
+        // The first question waits `REACH_EVERY` of announcing; two waits for an answer follow.
+        let floor = robot_node::reach::REACH_EVERY;
+        ensure!(
+            reopened >= floor,
+            "a new session {reopened:?} after the cut, before {floor:?}"
+        );
+
+        // Heard again: a Hello, and a frame from tick 0 answered (ticks follow afresh).
+        timeout(WAIT, hellos.recv_async())
+            .await
+            .map_err(|_| anyhow!("no Hello after the new session; stderr:\n{}", node.stderr()))?
+            .map_err(z)?;
+        exchange(&world, &keys, &outs, &frame(3, 0)).await?;
+        ensure!(node.child.try_wait()?.is_none(), "the same process goes on");
+        ensure!(
+            relay.links() == 3,
+            "links through the relay: {}",
+            relay.links()
+        );
+        let log = node.stderr();
+        ensure!(
+            count(&log, "did not answer whether it hears")
+                == robot_node::reach::REACH_MISSES as usize
+                && count(&log, "opening a new session") == 1,
+            "{log}"
+        );
+
+        // The control announced all this while without a frame: answered, and unmoved.
+        let control_log = control.stderr();
+        ensure!(
+            count(&control_log, "the hub answered: it hears this robot") >= 1,
+            "the control's question was never answered:\n{control_log}"
+        );
+        ensure!(
+            count(&control_log, "did not answer") == 0
+                && count(&control_log, "opening a new session") == 0,
+            "{control_log}"
+        );
+        drop((node, control));
+        let _ = std::fs::remove_file(&config);
+        world.close().await.map_err(z)?;
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("test over its budget"))?
 }
 
 /// Threads of one process, from /proc/PID/stat.

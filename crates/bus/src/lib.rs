@@ -643,8 +643,16 @@ mod tests {
         assert_eq!(
             c.get_json("transport/unicast/accept_timeout")
                 .map_err(|e| anyhow!("{e}"))?,
-            "5000"
+            "20000"
         );
+        // Longer than a member waits for its handshake, which keeps zenoh's default.
+        let member = session_config(&BusArgs::default(), Role::Member)?;
+        let open: u64 = member
+            .get_json("transport/unicast/open_timeout")
+            .map_err(|e| anyhow!("{e}"))?
+            .parse()?;
+        assert_eq!(open, 10_000, "zenoh's open_timeout default moved");
+        assert!(HANDSHAKE_TIMEOUT_MS >= 2 * open);
         // A small run keeps zenoh's session default and the handshake slots, never less.
         let mut small = session_config(&BusArgs::default(), Role::Hub)?;
         size_hub(&mut small, 10)?;

@@ -16,11 +16,16 @@ use crate::{HostName, Keys};
 /// wait short: an idle flood has to keep more than this many connections open at once to
 /// turn a valid client away. docs/reliability.md, threat model.
 pub const HANDSHAKE_SLOTS: usize = 4096;
-/// How long a handshake may take [ms] (zenoh's `transport/unicast/accept_timeout`,
-/// default 10 000). A robot's handshake takes milliseconds on loopback and tens with TLS
-/// across a LAN; 5 s leaves room for a loaded host and frees a slot an idle connection
-/// holds twice as fast as zenoh's default.
-pub const HANDSHAKE_TIMEOUT_MS: u64 = 5000;
+/// How long a handshake may take on the hub [ms] (zenoh's
+/// `transport/unicast/accept_timeout`, default 10 000): twice what a member waits for one
+/// (`transport/unicast/open_timeout`, 10 000). A hub that gives up first can give up
+/// after its OpenAck went out: zenoh then cancels the rest of its side before the link's
+/// receive task starts, and the member keeps a link the hub never reads
+/// (`robot_node::reach`). With the hub's limit the longer, a handshake the member took
+/// within its own limit has at least as long again on the hub. A robot's handshake takes
+/// milliseconds on loopback and tens with TLS across a LAN; under a 2000-robot start
+/// some took over 5 s, the limit before.
+pub const HANDSHAKE_TIMEOUT_MS: u64 = 20_000;
 
 /// `accept_pending` for a hub of `sessions` clients: four handshakes per client (a
 /// launcher starts every robot at once; TLS, a restart and a retry each add one), and
