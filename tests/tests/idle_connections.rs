@@ -126,11 +126,8 @@ fn a_thousand_idle_connections_lock_out_neither_a_console_nor_joining_robots() {
         );
         std::thread::sleep(Duration::from_millis(50));
     }
-    // Past the hub's handshake limit, so that the connections it closed are open again,
-    // and until the run is under way.
-    std::thread::sleep(Duration::from_millis(
-        fluidswarm_protocol::HANDSHAKE_TIMEOUT_MS + 2000,
-    ));
+    let flood_start = Instant::now();
+    // Until the run is under way.
     let deadline = Instant::now() + Duration::from_secs(60);
     while !console.is_file() || last_robots(&metrics).is_none() {
         assert!(
@@ -183,6 +180,17 @@ fn a_thousand_idle_connections_lock_out_neither_a_console_nor_joining_robots() {
         std::thread::sleep(Duration::from_millis(200));
     };
     let during_join = state.open.load(Ordering::Relaxed);
+    // The hub closes idle connections at its handshake limit, and the flood opens them
+    // again: the slots are freed, not only many.
+    let limit =
+        Duration::from_millis(fluidswarm_protocol::HANDSHAKE_TIMEOUT_MS) + Duration::from_secs(10);
+    while state.opened.load(Ordering::Relaxed) <= FLOOD {
+        assert!(
+            flood_start.elapsed() < limit,
+            "the hub never closed an idle connection within {limit:?} of the flood"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
     let opened = state.opened.load(Ordering::Relaxed);
     state.stop.store(true, Ordering::Relaxed);
     flooder.join().expect("the flood thread");
@@ -193,10 +201,6 @@ fn a_thousand_idle_connections_lock_out_neither_a_console_nor_joining_robots() {
     assert!(
         during_console >= FLOOD * 9 / 10 && during_join >= FLOOD * 9 / 10,
         "the flood had thinned: {during_console} and {during_join} of {FLOOD} open"
-    );
-    assert!(
-        opened > FLOOD,
-        "the hub never closed an idle connection: {opened} opened"
     );
     let status = procs.wait("swarm-launch", Duration::from_secs(120));
     assert!(
