@@ -112,6 +112,14 @@ impl NodeArgs {
     pub fn session_config(&self) -> anyhow::Result<zenoh::Config> {
         let mut config = fluidswarm_bus::session_config(&self.bus, fluidswarm_bus::Role::Member)?;
         fluidswarm_bus::lean_client(&mut config)?;
+        // Time for the hub to answer whether it hears us (`reach`).
+        fluidswarm_bus::set_defaults(
+            &mut config,
+            &[(
+                "routing/interests/timeout",
+                &reach::INTERESTS_TIMEOUT_MS.to_string(),
+            )],
+        )?;
         fluidswarm_bus::start_budget(
             &mut config,
             std::time::Duration::from_secs_f64(self.start_budget_s),
@@ -262,6 +270,35 @@ mod tests {
         // No scenario and no spawn: nothing to ask the world for.
         let a = NodeArgs::try_parse_from(["robot-node", "--id", "1"])?;
         assert!(initial_setup(&a).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn the_hub_gets_time_to_answer_whether_it_hears_us_unless_the_file_says_otherwise(
+    ) -> anyhow::Result<()> {
+        use std::time::Duration;
+        let a = NodeArgs::try_parse_from(["robot-node", "--id", "4", "--spawn", "0,0"])?;
+        let c = a.session_config()?;
+        assert_eq!(node::interests_timeout(&c), Duration::from_secs(40));
+        let wait = reach::probe_timeout(node::interests_timeout(&c));
+        assert_eq!(wait, Duration::from_secs(20));
+        let dir = std::env::temp_dir().join(format!("robot-node-int-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let file = dir.join("z.json5");
+        std::fs::write(&file, "{ routing: { interests: { timeout: 8000 } } }")?;
+        let p = file.to_string_lossy().into_owned();
+        let a = NodeArgs::try_parse_from([
+            "robot-node",
+            "--id",
+            "4",
+            "--spawn",
+            "0,0",
+            "--zenoh-config",
+            &p,
+        ])?;
+        let c = a.session_config()?;
+        assert_eq!(node::interests_timeout(&c), Duration::from_secs(8));
+        std::fs::remove_dir_all(&dir)?;
         Ok(())
     }
 

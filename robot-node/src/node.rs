@@ -93,8 +93,8 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     unreachable!("a session count past u64::MAX")
 }
 
-/// zenoh's `routing/interests/timeout` of `config` (default 10 s).
-fn interests_timeout(config: &zenoh::Config) -> Duration {
+/// zenoh's `routing/interests/timeout` of `config` (zenoh's default 10 s).
+pub(crate) fn interests_timeout(config: &zenoh::Config) -> Duration {
     config
         .get_json("routing/interests/timeout")
         .ok()

@@ -22,19 +22,23 @@ use std::time::Duration;
 use tokio::time::Instant;
 
 /// How long a robot announces before it first asks whether the hub hears it, and
-/// between questions the hub answered. A join into a world that waits for every robot
-/// of a large swarm can take this long with a hub that hears fine; the question then
-/// costs the hub one small message per robot every 15 s.
-pub const REACH_EVERY: Duration = Duration::from_secs(15);
+/// between questions the hub answered. A 2000-robot start waits about this long for its
+/// first tick with a hub that hears fine; each question then is one small message per
+/// robot at a hub already at its busiest.
+pub const REACH_EVERY: Duration = Duration::from_secs(30);
 /// Unanswered questions in a row that end the session. One can be a hub too busy to
-/// answer within the timeout; two in a row, right after each other, are a link it does
-/// not read.
+/// answer in time; two in a row, right after each other, are a link it does not read.
 pub const REACH_MISSES: u32 = 2;
+/// The robot's `routing/interests/timeout` [ms] (zenoh's default 10 000): how long its
+/// zenoh waits for the hub to finish a query before finishing it itself. At a 2000-robot
+/// start on two cores (load average 150), a third of the robots waited over 5 s for
+/// their answer; a link the hub does not read never gets one.
+pub const INTERESTS_TIMEOUT_MS: u64 = 40_000;
 
-/// The wait for an answer: half of zenoh's interest timeout
-/// (`routing/interests/timeout`, default 10 s). After that timeout the client's own
-/// router gives up on the hub and finishes the query itself, which would read as an
-/// answer.
+/// The wait for an answer: half of zenoh's interest timeout (`routing/interests/timeout`,
+/// [`INTERESTS_TIMEOUT_MS`] unless the config file sets it). After that timeout the
+/// client's own router gives up on the hub and finishes the query itself, which would
+/// read as an answer.
 pub fn probe_timeout(interests_timeout: Duration) -> Duration {
     interests_timeout / 2
 }

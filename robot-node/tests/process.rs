@@ -572,7 +572,7 @@ fn count(text: &str, needle: &str) -> usize {
 /// frame, has its questions answered and keeps its session.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> {
-    timeout(Duration::from_secs(150), async {
+    timeout(Duration::from_secs(300), async {
         let run = unique("unheard");
         let keys = Keys::new(&run)?;
         let (world, endpoint) = fake_world(&run).await?;
@@ -616,8 +616,8 @@ async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> 
                 break cut.elapsed();
             }
             ensure!(
-                cut.elapsed() < Duration::from_secs(90),
-                "no new session 90 s after the hub stopped reading; stderr:\n{}",
+                cut.elapsed() < Duration::from_secs(180),
+                "no new session 180 s after the hub stopped reading; stderr:\n{}",
                 node.stderr()
             );
             ensure!(

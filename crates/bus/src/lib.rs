@@ -244,11 +244,19 @@ pub fn lean_client(config: &mut zenoh::Config) -> anyhow::Result<()> {
     let queue = "{ control: 1, real_time: 1, interactive_high: 1, interactive_low: 1, \
                  data_high: 1, data: 1, data_low: 1, background: 1 }";
     let batch = LEAN_BATCH_BYTES.to_string();
-    for (key, value) in [
-        ("transport/link/tx/batch_size", batch.as_str()),
-        ("transport/link/rx/buffer_size", batch.as_str()),
-        ("transport/link/tx/queue/size", queue),
-    ] {
+    set_defaults(
+        config,
+        &[
+            ("transport/link/tx/batch_size", batch.as_str()),
+            ("transport/link/rx/buffer_size", batch.as_str()),
+            ("transport/link/tx/queue/size", queue),
+        ],
+    )
+}
+
+/// Set each (key, json5 value) that the config file left at zenoh's default.
+pub fn set_defaults(config: &mut zenoh::Config, settings: &[(&str, &str)]) -> anyhow::Result<()> {
+    for &(key, value) in settings {
         if is_default(config, key) {
             config
                 .insert_json5(key, value)
@@ -275,21 +283,17 @@ pub fn start_budget(config: &mut zenoh::Config, budget: Duration) -> anyhow::Res
         bail!("a start-up budget of {s} s is longer than {MAX_START_BUDGET_S} s");
     }
     let ms = budget.as_millis().to_string();
-    for (key, value) in [
-        ("connect/timeout_ms", ms.as_str()),
-        ("connect/exit_on_failure", "true"),
-        (
-            "connect/retry",
-            "{ period_init_ms: 250, period_max_ms: 2000, period_increase_factor: 2 }",
-        ),
-    ] {
-        if is_default(config, key) {
-            config
-                .insert_json5(key, value)
-                .map_err(|e| anyhow!("setting zenoh config `{key}` to {value}: {e}"))?;
-        }
-    }
-    Ok(())
+    set_defaults(
+        config,
+        &[
+            ("connect/timeout_ms", ms.as_str()),
+            ("connect/exit_on_failure", "true"),
+            (
+                "connect/retry",
+                "{ period_init_ms: 250, period_max_ms: 2000, period_increase_factor: 2 }",
+            ),
+        ],
+    )
 }
 
 /// Open the zenoh session for `role` (see [`session_config`]).
