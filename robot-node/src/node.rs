@@ -61,7 +61,9 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
         position: setup.spawn,
         seal: [0; 16],
     };
-    for session_no in 1u64.. {
+    let mut session_no = 0u64;
+    loop {
+        session_no = session_no.saturating_add(1);
         let session = args.open_session().await?;
         let first = session_no == 1;
         let ready = args.ready_file.as_deref().filter(|_| first);
@@ -90,7 +92,6 @@ pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
             }
         }
     }
-    unreachable!("a session count past u64::MAX")
 }
 
 /// zenoh's `routing/interests/timeout` of `config` (zenoh's default 10 s).
