@@ -636,18 +636,20 @@ async fn serve(
             _ = tokio::time::sleep_until(next_wake(hello_at, &reach)) => {
                 let now = Instant::now();
                 // A wake for the question alone sends no Hello.
-                let (announce, position) = if now >= hello_at {
+                // One look at the core a wake; `on_timer` returns whether we announce.
+                let (announce, announcing, position) = {
                     let mut c = Core::lock(&core);
-                    let announce = c.on_timer(now);
-                    if announce {
-                        c.presence.said_hello();
+                    if now >= hello_at {
+                        let announce = c.on_timer(now);
+                        if announce {
+                            c.presence.said_hello();
+                        }
+                        hello_at = c.presence.next_check(now, HELLO_PACE);
+                        (announce, announce, c.position)
+                    } else {
+                        (false, c.presence.announcing(), c.position)
                     }
-                    hello_at = c.presence.next_check(now, HELLO_PACE);
-                    (announce, c.position)
-                } else {
-                    (false, [0.0; 2])
                 };
-                let announcing = Core::lock(&core).presence.announcing();
                 if reach.on_timer(now, announcing) == Step::Ask {
                     let (session, key) = (session.clone(), alive_key.clone());
                     probe = Some(tokio::spawn(async move {
