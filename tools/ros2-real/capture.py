@@ -14,6 +14,7 @@ hex with what was published, and the versions that wrote them.
 Exit 0: written; 1: something expected never arrived; 3: a package is missing.
 """
 
+import atexit
 import json
 import math
 import os
@@ -178,6 +179,7 @@ def main():
                                "scouting": {"multicast": {"enabled": False}},
                                "timestamping": {"enabled": True}}))
     rmw_conf.close()
+    atexit.register(os.unlink, rmw_conf.name)  # rmw_zenoh reads it by name
     os.environ["ZENOH_SESSION_CONFIG_URI"] = rmw_conf.name
 
     os.environ.setdefault("ZENOH_ROUTER_CHECK_ATTEMPTS", "-1")

@@ -747,7 +747,8 @@ mod tests {
 
     #[test]
     fn heard_csv_counts_the_receivers_of_each_robots_broadcast_in_the_tick_just_run() {
-        let dir = base("heard").join("run");
+        let scratch = base("heard");
+        let dir = scratch.join("run");
         let s = scenario(&dir);
         let mut rec = Recorder::create(&dir, &s).expect("recorder").without_mcap();
         let mut sim = Sim::new(&s).expect("sim");
@@ -764,7 +765,7 @@ mod tests {
             read(&dir, "heard.csv"),
             "t,tick,id,heard_by\n1,2,0,1\n1,2,1,0\n"
         );
-        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(&scratch);
     }
 
     #[test]

@@ -1,6 +1,6 @@
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use fluidswarm_fdl::{Compressibility, FlowMode, Guidance, KernelKind};
 
@@ -10,15 +10,17 @@ const FULL: &str = include_str!("../testdata/full.toml");
 
 const MINIMAL: &str = "duration = 10\n[world]\nbounds = [0, 0, 20, 20]\n";
 
-/// A fresh directory holding full.toml and a 100×100 px hills.png.
-fn full_dir(tag: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("fluidswarm-scenario-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+/// A fresh directory holding full.toml and a 100×100 px hills.png, removed when dropped.
+fn full_dir(tag: &str) -> tempfile::TempDir {
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!("fluidswarm-scenario-{tag}-"))
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
     let img = image::GrayImage::from_fn(100, 100, |x, _| image::Luma([(x * 2) as u8]));
     img.save(dir.join("hills.png")).unwrap();
     std::fs::write(dir.join("full.toml"), FULL).unwrap();
-    dir
+    tmp
 }
 
 fn minimal(overrides: &[&str]) -> Result<Scenario, ScenarioError> {
@@ -35,7 +37,8 @@ fn err_of(text: &str, overrides: &[&str]) -> String {
 
 #[test]
 fn full_example_parses_every_section() {
-    let dir = full_dir("full");
+    let tmp = full_dir("full");
+    let dir = tmp.path();
     let s = Scenario::load(&dir.join("full.toml"), &[]).expect("full.toml loads");
     assert_eq!(s.name, "full");
     assert_eq!(s.description.as_deref(), Some("every section"));
@@ -225,7 +228,8 @@ fn overrides_reach_nested_keys_and_enums() {
     assert_eq!((s.dt, s.fluid.dt), (0.2, 0.2));
 
     // Overriding the terrain image of the full example.
-    let dir = full_dir("override-image");
+    let tmp = full_dir("override-image");
+    let dir = tmp.path();
     std::fs::copy(dir.join("hills.png"), dir.join("other.png")).unwrap();
     let s = Scenario::load(
         &dir.join("full.toml"),
@@ -266,7 +270,8 @@ fn override_errors_name_the_key() {
 
 #[test]
 fn round_trip_through_to_toml_string() {
-    let dir = full_dir("roundtrip");
+    let tmp = full_dir("roundtrip");
+    let dir = tmp.path();
     let s = Scenario::load(&dir.join("full.toml"), &[]).unwrap();
     let text = s.to_toml_string();
     let table: toml::Table = text.parse().unwrap();
@@ -452,13 +457,14 @@ fn world_bounds_past_a_million_metres_are_refused_naming_the_key() {
     minimal(&["world.bounds=[-5.0, -5.0, 5.0, 5.0]"]).expect("a small world");
 
     // A terrain's extent counts as the bounds: 100 px of 10 km reach 1000 km.
-    let dir = full_dir("huge-pixels");
+    let tmp = full_dir("huge-pixels");
+    let dir = tmp.path();
     let text = std::fs::read_to_string(dir.join("full.toml")).unwrap();
     let far = ["world.terrain.metres_per_pixel=20000.0"];
-    let e = Scenario::from_toml_str(&text, &dir, "full.toml", &ov(&far)).unwrap_err();
+    let e = Scenario::from_toml_str(&text, dir, "full.toml", &ov(&far)).unwrap_err();
     assert_eq!(e.key(), Some("world.bounds"), "{e}");
     let near = ["world.terrain.metres_per_pixel=10000.0"];
-    let e = Scenario::from_toml_str(&text, &dir, "full.toml", &ov(&near)).err();
+    let e = Scenario::from_toml_str(&text, dir, "full.toml", &ov(&near)).err();
     assert!(
         e.as_ref().is_none_or(|e| e.key() != Some("world.bounds")),
         "100 px of 10 km are within the range: {e:?}"
@@ -492,7 +498,8 @@ fn fluid_dt_in_the_file_is_refused() {
 
 #[test]
 fn missing_terrain_file_is_refused_naming_the_path() {
-    let dir = full_dir("missing-terrain");
+    let tmp = full_dir("missing-terrain");
+    let dir = tmp.path();
     std::fs::remove_file(dir.join("hills.png")).unwrap();
     let e = Scenario::load(&dir.join("full.toml"), &[]).unwrap_err();
     assert!(matches!(e, ScenarioError::Terrain { .. }), "{e:?}");

@@ -127,7 +127,8 @@ fn removing_and_adding_an_obstacle_changes_sensing_and_collisions() {
 
 #[test]
 fn flattening_a_hill_removes_its_slope_obstacles() {
-    let dir = temp_dir("flatten");
+    let tmp = temp_dir("flatten");
+    let dir = tmp.path();
     // 40×40 px at 0.25 m: a 10 m square, a steep block in the middle.
     let (w, h) = (40u32, 40u32);
     let gray: Vec<u8> = (0..w * h)
@@ -145,7 +146,7 @@ fn flattening_a_hill_removes_its_slope_obstacles() {
         "duration = 5.0\n[world]\n[world.terrain]\nimage = \"hill.png\"\nmetres_per_pixel = 0.25\n\
          height_scale = 2.0\n[robots]\ncount = 1\nplacement = { kind = \"list\", points = [[1.0, 1.0]] }\n\
          [[events]]\nt = 0.0\naction = \"flatten\"\nregion = [3.0, 3.0, 7.0, 7.0]\n",
-        &dir,
+        dir,
     );
     let mut sim = Sim::new(&s).expect("sim");
     let edge = [3.8, 5.0];

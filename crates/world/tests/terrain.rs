@@ -54,7 +54,8 @@ fn rows_are_flipped_so_plus_y_is_up() {
 
 #[test]
 fn png_and_bmp_load_and_feed_the_sim() {
-    let dir = temp_dir("terrain");
+    let tmp = temp_dir("terrain");
+    let dir = tmp.path();
     write_gray(&dir.join("ramps.png"), 30, 6, &ramps());
     write_gray(&dir.join("ramps.bmp"), 30, 6, &ramps());
     let a = Terrain::load(&dir.join("ramps.png"), 0.1, 2.0).expect("png");
@@ -65,7 +66,7 @@ fn png_and_bmp_load_and_feed_the_sim() {
         "duration = 1.0\n[world]\nmax_inclination_deg = 45.0\n\
          [world.terrain]\nimage = \"ramps.png\"\nmetres_per_pixel = 0.1\nheight_scale = 2.0\n\
          [robots]\ncount = 1\nplacement = { kind = \"list\", points = [[0.55, 0.3]] }\n",
-        &dir,
+        dir,
     );
     let mut sim = Sim::new(&s).expect("sim");
     assert_eq!(
@@ -90,7 +91,8 @@ fn png_and_bmp_load_and_feed_the_sim() {
 
 #[test]
 fn missing_or_broken_image_is_named() {
-    let dir = temp_dir("terrain-bad");
+    let tmp = temp_dir("terrain-bad");
+    let dir = tmp.path();
     let missing = dir.join("nope.png");
     match Terrain::load(&missing, 0.1, 1.0) {
         Err(WorldError::Terrain { path, .. }) => assert_eq!(path, missing),

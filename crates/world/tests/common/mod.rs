@@ -1,25 +1,19 @@
 //! Helpers shared by the world's integration tests.
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::path::Path;
 
 use fluidswarm_fdl::{FlowVars, FluidParams, Strain};
 use fluidswarm_protocol::{Authority, Broadcast, RobotOutput};
 use fluidswarm_scenario::Scenario;
 use fluidswarm_world::Sim;
 
-/// A fresh empty directory under the system temp dir.
-pub fn temp_dir(tag: &str) -> PathBuf {
-    static N: AtomicUsize = AtomicUsize::new(0);
-    let d = std::env::temp_dir().join(format!(
-        "fluidswarm-world-{tag}-{}-{}",
-        std::process::id(),
-        N.fetch_add(1, Ordering::SeqCst)
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
+/// A fresh empty directory under the system temp dir, removed when dropped.
+pub fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("fluidswarm-world-{tag}-"))
+        .tempdir()
+        .expect("temp dir")
 }
 
 /// Write a grayscale image (rows top to bottom) as PNG or BMP, by the extension.
