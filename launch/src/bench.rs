@@ -1,6 +1,6 @@
 //! `swarm-launch bench`: how many robot processes one machine carries.
 //!
-//! Four measurements in one run, so they read as ratios to each other:
+//! Its measurements run in one process, back to back, so they read as ratios to each other:
 //! - **echo** — the bare bus's real-time ceiling: a hub in this process publishes one
 //!   frame-sized message per client process at 20 Hz, and each client
 //!   (`swarm-launch echo-client`) only replies with an answer-sized message.
@@ -11,6 +11,8 @@
 //!   client and waits for every reply, round after round. Named in `--only`, the same
 //!   floor with each client declaring itself as a robot-node does (**echo-lockstep-robot**)
 //!   and with the run's access control on top (**echo-lockstep-acl**).
+//! - **echo-lockstep-work** — the floor with each client doing a robot's work with a real
+//!   frame of its own (`bench_work`): what the robot's own side of a message costs.
 //! - **lockstep** — ticks per second of `swarm-launch run` in lockstep, and where
 //!   world-sim's time goes per tick; with `--compare-bin-dir` once more with another
 //!   build's binaries, right after.
@@ -46,12 +48,13 @@ use crate::supervisor::{clock_ticks_per_second, proc_usage, spawn, Children};
 use world_sim::{Summary, TickTime};
 
 /// Every part of the bench, in the order it runs.
-pub const PARTS: [&str; 9] = [
+pub const PARTS: [&str; 10] = [
     "echo",
     "realtime",
     "echo-lockstep",
     "echo-lockstep-robot",
     "echo-lockstep-acl",
+    "echo-lockstep-work",
     "lockstep",
     "regions",
     "start",
@@ -135,6 +138,11 @@ pub struct EchoClientArgs {
     /// its output key, with its other subscriptions, publishers and liveliness token.
     #[arg(long)]
     pub as_robot: bool,
+    /// Do a robot's work with each ping (the work floor): decode the frame after the
+    /// sequence number, run the control step of this id's robot of this bench scenario
+    /// file, and answer with the encoded output.
+    #[arg(long, value_name = "SCENARIO", conflicts_with = "as_robot")]
+    pub work: Option<PathBuf>,
     #[command(flatten)]
     pub bus: BusArgs,
 }
@@ -238,6 +246,10 @@ pub struct BenchReport {
     pub echo_lockstep_robot: Vec<LockstepRow>,
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub echo_lockstep_acl: Vec<LockstepRow>,
+    /// The floor with each client doing a robot's work with a real frame
+    /// (`echo-lockstep-work`).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub echo_lockstep_work: Vec<LockstepRow>,
     pub lockstep: Vec<LockstepRow>,
     /// The robots with `--compare-bin-dir`'s binaries.
     #[serde(skip_serializing_if = "Vec::is_empty")]
@@ -291,10 +303,25 @@ pub async fn echo_client(args: EchoClientArgs, shutdown: Shutdown) -> anyhow::Re
         .await
         .map_err(|e| anyhow!("{e}"))?;
     let size = args.pong_bytes.max(8);
+    // Locked per ping, as robot-node locks its core.
+    let work = match &args.work {
+        Some(scenario) => Some(std::sync::Mutex::new(crate::bench_work::Work::new(
+            scenario, args.id,
+        )?)),
+        None => None,
+    };
     let _ping = session
         .declare_subscriber(format!("{prefix}/ping"))
         .callback(move |s| {
-            if let Err(e) = pong.put(pong_of(&s.payload().to_bytes(), size)).wait() {
+            let ping = s.payload().to_bytes();
+            let answer = match &work {
+                Some(w) => match w.lock().ok().and_then(|mut w| w.answer(&ping)) {
+                    Some(a) => a,
+                    None => return tracing::warn!("a ping without this robot's frame"),
+                },
+                None => pong_of(&ping, size),
+            };
+            if let Err(e) = pong.put(answer).wait() {
                 tracing::warn!("pong: {e}");
             }
         })
@@ -405,6 +432,9 @@ enum Floor {
     /// As `Robot`, each client with its robot's credentials and the hub enforcing the
     /// run's access control, as `swarm-launch run` has it.
     Access,
+    /// As `Bare`, each client doing a robot's work with a real frame of its own
+    /// (`crate::bench_work`).
+    Work,
 }
 
 impl Floor {
@@ -413,6 +443,7 @@ impl Floor {
             Floor::Bare => "echo-lockstep",
             Floor::Robot => "echo-lockstep-robot",
             Floor::Access => "echo-lockstep-acl",
+            Floor::Work => "echo-lockstep-work",
         }
     }
 }
@@ -461,6 +492,8 @@ struct EchoHub {
     session: zenoh::Session,
     children: Children,
     pubs: Vec<zenoh::pubsub::Publisher<'static>>,
+    /// The work floor's frame of each client, sent after the round's number.
+    frames: Option<Vec<Vec<u8>>>,
     connected: u32,
     round: Arc<Round>,
     _pongs: zenoh::pubsub::Subscriber<()>,
@@ -476,7 +509,11 @@ impl EchoHub {
         run: &str,
         block: bool,
         floor: Floor,
+        work: Option<&Wire>,
     ) -> anyhow::Result<EchoHub> {
+        if floor == Floor::Work && work.is_none_or(|w| w.frames.len() < n as usize) {
+            bail!("the work floor needs a probed frame for each of its {n} clients");
+        }
         let me = std::env::current_exe()?;
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
         let keys = Keys::new(run).map_err(|e| anyhow!("{e}"))?;
@@ -508,7 +545,7 @@ impl EchoHub {
         fluidswarm_bus::size_hub(&mut config, n as usize + 64)?;
         let session = fluidswarm_bus::open_configured(&hub_args, config).await?;
         let (alive_key, pong_key) = match floor {
-            Floor::Bare => (
+            Floor::Bare | Floor::Work => (
                 format!("fluidswarm/{run}/echo/*/alive"),
                 format!("fluidswarm/{run}/echo/*/pong"),
             ),
@@ -518,7 +555,7 @@ impl EchoHub {
             }
         };
         let ping_key = |id: u32| match floor {
-            Floor::Bare => format!("fluidswarm/{run}/echo/{id}/ping"),
+            Floor::Bare | Floor::Work => format!("fluidswarm/{run}/echo/{id}/ping"),
             Floor::Robot | Floor::Access => keys.robot_frame(id),
         };
         let alive = session
@@ -560,8 +597,12 @@ impl EchoHub {
                 "--connect".into(),
                 endpoint.clone(),
             ];
-            if floor != Floor::Bare {
-                a.push("--as-robot".into());
+            match (floor, work) {
+                (Floor::Robot | Floor::Access, _) => a.push("--as-robot".into()),
+                (Floor::Work, Some(w)) => {
+                    a.extend(["--work".to_string(), w.scenario.display().to_string()])
+                }
+                _ => {}
             }
             if let Some(access) = &access {
                 let config = access.config(fluidswarm_protocol::Role::Robot(id))?;
@@ -610,6 +651,9 @@ impl EchoHub {
             session,
             children,
             pubs,
+            frames: work
+                .filter(|_| floor == Floor::Work)
+                .map(|w| w.frames[..n as usize].to_vec()),
             connected: connected.len() as u32,
             round,
             _pongs: pongs,
@@ -628,8 +672,12 @@ impl EchoHub {
         self.round.seq.store(k, Ordering::Release);
         payload[..8].copy_from_slice(&k.to_le_bytes());
         let mut sent = 0;
-        for p in &self.pubs {
-            if p.put(payload.to_vec()).wait().is_ok() {
+        for (i, p) in self.pubs.iter().enumerate() {
+            let ping = match &self.frames {
+                Some(frames) => crate::bench_work::ping(k, &frames[i]),
+                None => payload.to_vec(),
+            };
+            if p.put(ping).wait().is_ok() {
                 sent += 1;
             }
         }
@@ -666,7 +714,16 @@ fn cpu_ticks(pids: &[u32]) -> u64 {
 /// before ping k+1 went out.
 async fn echo_size(args: &BenchArgs, n: u32, sizes: (usize, usize)) -> anyhow::Result<ScaleRow> {
     let logs = args.out.join(format!("echo-{n}"));
-    let hub = EchoHub::start(n, sizes.1, &logs, &format!("echo{n}"), false, Floor::Bare).await?;
+    let hub = EchoHub::start(
+        n,
+        sizes.1,
+        &logs,
+        &format!("echo{n}"),
+        false,
+        Floor::Bare,
+        None,
+    )
+    .await?;
     let pids = hub.pids();
     let cpu0 = cpu_ticks(&pids);
     let t0 = Instant::now();
@@ -718,10 +775,11 @@ async fn echo_lockstep_size(
     n: u32,
     sizes: (usize, usize),
     floor: Floor,
+    wire: &Wire,
 ) -> anyhow::Result<LockstepRow> {
     let logs = args.out.join(format!("{}-{n}", floor.part()));
     let run = format!("{}{n}", floor.part().replace('-', ""));
-    let hub = EchoHub::start(n, sizes.1, &logs, &run, true, floor).await?;
+    let hub = EchoHub::start(n, sizes.1, &logs, &run, true, floor, Some(wire)).await?;
     let want = u64::from(hub.connected);
     hub.round.want.store(want, Ordering::Release);
     let mut payload = vec![0u8; sizes.0.max(8)];
@@ -822,9 +880,22 @@ pub(crate) fn bench_side(n: u32) -> f64 {
 /// was broadcast yet).
 const PROBE_TICKS: u64 = 3;
 
-/// Mean encoded size of a bench scenario's frames once the radio carries every
-/// neighbour's broadcast, and of the robots' answers to them.
-pub fn wire_sizes(dir: &Path, n: u32) -> anyhow::Result<(usize, usize)> {
+/// What the probe of the bench scenario found (`wire_sizes`).
+#[derive(Debug)]
+pub struct Wire {
+    /// Mean encoded size of a frame once the radio carries every neighbour's broadcast,
+    /// and of a robot's answer to it.
+    pub frame_bytes: usize,
+    pub answer_bytes: usize,
+    /// Each robot's encoded frame of that tick, by id: the work floor's pings.
+    pub frames: Vec<Vec<u8>>,
+    /// The scenario file the probe ran.
+    pub scenario: PathBuf,
+}
+
+/// Run the bench scenario of `n` robots in process until every robot has heard its
+/// neighbours, and measure its frames and answers.
+pub fn wire_sizes(dir: &Path, n: u32) -> anyhow::Result<Wire> {
     let path = bench_scenario(dir, n, "lockstep", 1.0)?;
     let scenario = crate::check(&path, &[])?;
     let mut sim = Sim::new(&scenario).map_err(|e| anyhow!("{e}"))?;
@@ -840,6 +911,7 @@ pub fn wire_sizes(dir: &Path, n: u32) -> anyhow::Result<(usize, usize)> {
         brains.insert(id, brain);
     }
     let (mut frame_bytes, mut answer_bytes, mut count) = (0, 0, 0);
+    let mut encoded = vec![Vec::new(); n as usize];
     for tick in 0..=PROBE_TICKS {
         let frames = sim.frames();
         if frames.is_empty() {
@@ -854,6 +926,9 @@ pub fn wire_sizes(dir: &Path, n: u32) -> anyhow::Result<(usize, usize)> {
                 .on_frame(f)
                 .ok_or_else(|| anyhow!("robot {} did not answer frame {}", f.id, f.tick))?;
             if tick == PROBE_TICKS {
+                if let Some(e) = encoded.get_mut(f.id as usize) {
+                    *e = encode(f);
+                }
                 frame_bytes += encode(f).len();
                 answer_bytes += encode(&out).len();
                 count += 1;
@@ -862,7 +937,12 @@ pub fn wire_sizes(dir: &Path, n: u32) -> anyhow::Result<(usize, usize)> {
         }
         sim.apply(&outputs);
     }
-    Ok((frame_bytes / count.max(1), answer_bytes / count.max(1)))
+    Ok(Wire {
+        frame_bytes: frame_bytes / count.max(1),
+        answer_bytes: answer_bytes / count.max(1),
+        frames: encoded,
+        scenario: path,
+    })
 }
 
 /// Every process below `root` (children, grandchildren, …), from /proc.
@@ -1105,7 +1185,8 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
         .copied()
         .max()
         .unwrap_or(100);
-    let sizes = wire_sizes(&args.out.join("wire"), probe)?;
+    let wire = wire_sizes(&args.out.join("wire"), probe)?;
+    let sizes = (wire.frame_bytes, wire.answer_bytes);
     let mut report = BenchReport {
         machine: machine(),
         frame_bytes: sizes.0,
@@ -1156,6 +1237,7 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
         "echo-lockstep",
         "echo-lockstep-robot",
         "echo-lockstep-acl",
+        "echo-lockstep-work",
         "lockstep",
         "lockstep-b",
     ];
@@ -1169,9 +1251,16 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
                 continue;
             }
             let row = match part {
-                "echo-lockstep" => echo_lockstep_size(&args, n, sizes, Floor::Bare).await,
-                "echo-lockstep-robot" => echo_lockstep_size(&args, n, sizes, Floor::Robot).await,
-                "echo-lockstep-acl" => echo_lockstep_size(&args, n, sizes, Floor::Access).await,
+                "echo-lockstep" => echo_lockstep_size(&args, n, sizes, Floor::Bare, &wire).await,
+                "echo-lockstep-robot" => {
+                    echo_lockstep_size(&args, n, sizes, Floor::Robot, &wire).await
+                }
+                "echo-lockstep-acl" => {
+                    echo_lockstep_size(&args, n, sizes, Floor::Access, &wire).await
+                }
+                "echo-lockstep-work" => {
+                    echo_lockstep_size(&args, n, sizes, Floor::Work, &wire).await
+                }
                 _ => lockstep_size(&args, n, part).await,
             };
             match row {
@@ -1181,6 +1270,7 @@ pub async fn run(args: BenchArgs, shutdown: Shutdown) -> anyhow::Result<BenchRep
                         "echo-lockstep" => report.echo_lockstep.push(row),
                         "echo-lockstep-robot" => report.echo_lockstep_robot.push(row),
                         "echo-lockstep-acl" => report.echo_lockstep_acl.push(row),
+                        "echo-lockstep-work" => report.echo_lockstep_work.push(row),
                         "lockstep" => report.lockstep.push(row),
                         _ => report.lockstep_b.push(row),
                     }
@@ -1380,10 +1470,15 @@ pub fn markdown(r: &BenchReport, floor: f64) -> String {
             f(robots)
         ));
     }
-    let others = [&r.echo_lockstep_robot, &r.echo_lockstep_acl, &r.lockstep_b];
+    let others = [
+        &r.echo_lockstep_robot,
+        &r.echo_lockstep_acl,
+        &r.echo_lockstep_work,
+        &r.lockstep_b,
+    ];
     if others.iter().any(|rows| !rows.is_empty()) {
-        s.push_str("\n| lockstep processes | bare bus | on a robot's keys | + access control | robots | robots B (--compare-bin-dir) |\n");
-        s.push_str("| ---: | ---: | ---: | ---: | ---: | ---: |\n");
+        s.push_str("\n| lockstep processes | bare bus | on a robot's keys | + access control | + a robot's work | robots | robots B (--compare-bin-dir) |\n");
+        s.push_str("| ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n");
         let sizes: BTreeSet<u32> = others
             .iter()
             .flat_map(|rows| rows.iter())
@@ -1405,10 +1500,11 @@ pub fn markdown(r: &BenchReport, floor: f64) -> String {
                 (None, _) => "—".into(),
             };
             s.push_str(&format!(
-                "| {n} | {} | {} | {} | {} | {} |\n",
+                "| {n} | {} | {} | {} | {} | {} | {} |\n",
                 cell(floor.clone()),
                 cell(find(&r.echo_lockstep_robot)),
                 cell(find(&r.echo_lockstep_acl)),
+                cell(find(&r.echo_lockstep_work)),
                 cell(find(&r.lockstep)),
                 cell(find(&r.lockstep_b)),
             ));

@@ -30,6 +30,7 @@ pub mod bench;
 pub mod bench_inprocess;
 pub mod bench_regions;
 pub mod bench_start;
+pub mod bench_work;
 pub mod calibrate;
 pub mod experiments;
 pub mod faults;

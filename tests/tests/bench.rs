@@ -124,7 +124,9 @@ fn bench_writes_every_series_with_sized_messages() {
         pairs(&dense[0]) / 100.0 > 2.0 * pairs(&inproc[0]) / 200.0,
         "{text}"
     );
-    for part in ["echo_lockstep", "lockstep"] {
+    // The work floor's rounds complete only if every client decoded its frame, ran its
+    // robot and answered with the round's number.
+    for part in ["echo_lockstep", "echo_lockstep_work", "lockstep"] {
         let rows = r[part]
             .as_array()
             .unwrap_or_else(|| panic!("{part} in {text}"));
