@@ -511,8 +511,8 @@ impl EchoHub {
         floor: Floor,
         work: Option<&Wire>,
     ) -> anyhow::Result<EchoHub> {
-        if floor == Floor::Work && work.is_none_or(|w| w.frames.len() < n as usize) {
-            bail!("the work floor needs a probed frame for each of its {n} clients");
+        if floor == Floor::Work && work.is_none_or(|w| w.frames.is_empty()) {
+            bail!("the work floor needs the probe's frames");
         }
         let me = std::env::current_exe()?;
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
@@ -653,7 +653,7 @@ impl EchoHub {
             pubs,
             frames: work
                 .filter(|_| floor == Floor::Work)
-                .map(|w| w.frames[..n as usize].to_vec()),
+                .map(|w| crate::bench_work::spread(&w.frames, n as usize)),
             connected: connected.len() as u32,
             round,
             _pongs: pongs,

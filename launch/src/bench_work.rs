@@ -5,10 +5,12 @@
 //! bare floor of the same run it prices the robot's own side of a message; against the
 //! robots, everything else a run carries (docs/performance.md).
 //!
-//! A ping is the round's sequence number (8 bytes, little-endian) and then the client's
-//! frame; the answer is the same number and then the encoded output. The hub sends the
-//! same frame every round, so the client numbers the ticks itself: the brain refuses a
-//! tick it already answered.
+//! A ping is the round's sequence number (8 bytes, little-endian) and then a frame; the
+//! answer is the same number and then the encoded output. The hub sends each client the
+//! same frame every round, so the client numbers the ticks itself (the brain refuses a
+//! tick it already answered). The frames are taken evenly over the probe's whole block,
+//! so that a smaller floor's frames are the size of the bare floor's pings (the block's
+//! mean), and the client answers each as its own robot's.
 
 use std::path::Path;
 
@@ -33,17 +35,28 @@ impl Work {
         Ok(Work { brain, tick: 0 })
     }
 
-    /// The answer to a ping, or None for one that holds no frame of this robot.
+    /// The answer to a ping, or None for one that holds no valid frame.
     pub fn answer(&mut self, ping: &[u8]) -> Option<Vec<u8>> {
         let (seq, frame) = ping.split_at_checked(8)?;
         let mut frame: SensorFrame = decode(frame).ok()?;
         self.tick += 1;
         frame.tick = self.tick;
+        frame.id = self.brain.id();
         let out = self.brain.on_frame(&frame)?;
         let mut pong = seq.to_vec();
         pong.extend_from_slice(&encode(&out));
         Some(pong)
     }
+}
+
+/// The frames of `n` clients: `frames` (the probe's, by robot) taken evenly over the block.
+pub fn spread(frames: &[Vec<u8>], n: usize) -> Vec<Vec<u8>> {
+    if frames.is_empty() {
+        return Vec::new();
+    }
+    (0..n)
+        .map(|i| frames[(i * frames.len() / n.max(1)).min(frames.len() - 1)].clone())
+        .collect()
 }
 
 /// The ping of round `seq` to a client whose frame is `frame`.
@@ -71,9 +84,25 @@ mod tests {
             assert_eq!(out.id, 5);
             assert!(out.velocity.iter().all(|v| v.is_finite()), "{out:?}");
         }
-        // Another robot's frame, and a ping with no frame at all, get no answer.
-        assert!(work.answer(&ping(3, &wire.frames[6])).is_none());
+        // Another robot's frame is answered as this robot's; a ping without a valid
+        // frame is not answered.
+        let out = work.answer(&ping(3, &wire.frames[6])).expect("an answer");
+        let out: fluidswarm_protocol::RobotOutput = decode(&out[8..]).expect("an output");
+        assert_eq!(out.id, 5);
         assert!(work.answer(&3u64.to_le_bytes()).is_none());
         assert!(work.answer(&[1, 2, 3]).is_none());
+        let mut torn = ping(4, &wire.frames[5]);
+        torn.truncate(torn.len() - 3);
+        assert!(work.answer(&torn).is_none());
+    }
+
+    #[test]
+    fn a_smaller_floor_takes_its_frames_over_the_whole_block() {
+        let frames: Vec<Vec<u8>> = (0..10u8).map(|i| vec![i; usize::from(i) + 1]).collect();
+        let four = spread(&frames, 4);
+        let firsts: Vec<u8> = four.iter().map(|f| f[0]).collect();
+        assert_eq!(firsts, [0, 2, 5, 7]);
+        assert_eq!(spread(&frames, 10), frames, "the whole block, in order");
+        assert!(spread(&[], 3).is_empty());
     }
 }
