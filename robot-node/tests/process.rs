@@ -611,7 +611,21 @@ async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> 
         relay.swallow_next();
         relay.cut();
         let cut = Instant::now();
+        // Hellos over the swallowed link: those the world got before the relay opened the
+        // new session's link. The link count is read after each drain, so a Hello of the
+        // new session (sent at once, maybe before its log line is seen here) is not
+        // among them.
+        let mut unheard_hellos = 0;
         let reopened = loop {
+            if relay.links() < 3 {
+                let mut drained = 0;
+                while let Ok(Some(_)) = hellos.try_recv() {
+                    drained += 1;
+                }
+                if relay.links() < 3 {
+                    unheard_hellos += drained;
+                }
+            }
             if count(&node.stderr(), "opening a new session") > 0 {
                 break cut.elapsed();
             }
@@ -628,10 +642,6 @@ async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> 
             sleep(Duration::from_millis(100)).await;
         };
         // Over the swallowed link nothing arrived, though the node announced all along.
-        let mut unheard_hellos = 0;
-        while let Ok(Some(_)) = hellos.try_recv() {
-            unheard_hellos += 1;
-        }
         let swallowed = relay.swallowed();
         println!(
             "new session {reopened:.1?} after the cut; {swallowed} bytes the hub never read; \
