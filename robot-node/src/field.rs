@@ -34,6 +34,7 @@ use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Session;
 
 use crate::field_inputs::{FieldInputs, Known, NotReady, Odom};
+use crate::reach::{self, Reach, Step};
 use crate::{Brain, NodeArgs};
 
 /// How long the last zero Twist is given to leave before the session closes.
@@ -377,17 +378,41 @@ fn odom_of_pose(
 pub async fn run(args: NodeArgs, shutdown: Shutdown) -> anyhow::Result<()> {
     let keys =
         Keys::new(&args.bus.run).map_err(|e| anyhow!("invalid --run `{}`: {e}", args.bus.run))?;
-    let setup = setup(&args)?;
-    let session = args.open_session().await?;
-    let zid = session.zid().to_string();
-    let result = match graph(&args, &zid) {
-        Ok(g) => drive(&session, &keys, &args, setup, &g, shutdown).await,
-        Err(e) => Err(e),
-    };
-    if let Err(e) = session.close().await {
-        tracing::debug!("closing the zenoh session: {e}");
+    let mut setup = setup(&args)?;
+    let probe = reach::probe_timeout(crate::node::interests_timeout(&args.session_config()?));
+    let mut session_no = 0u64;
+    loop {
+        session_no = session_no.saturating_add(1);
+        let session = args.open_session().await?;
+        // A new session has a new zid, so a new ROS graph: rmw_zenoh keys it by zid.
+        let zid = session.zid().to_string();
+        let result = match graph(&args, &zid) {
+            Ok(g) => drive(&session, &keys, &args, setup, &g, probe, shutdown.clone()).await,
+            Err(e) => Err(e),
+        };
+        if let Err(e) = session.close().await {
+            tracing::debug!("closing the zenoh session: {e}");
+        }
+        match result? {
+            Ended::Left(_) => return Ok(()),
+            Ended::Unheard(s) => {
+                tracing::warn!(
+                    session = session_no + 1,
+                    "opening a new session: the hub does not read this one"
+                );
+                setup = *s;
+            }
+        }
     }
-    result
+}
+
+/// How one session of a field robot ended.
+enum Ended {
+    /// Stop, run end or shutdown: why.
+    Left(String),
+    /// The hub does not read this session ([`crate::reach`]): what the next one runs
+    /// with, the parameter set in force included.
+    Unheard(Box<FieldSetup>),
 }
 
 /// Declare the cmd_vel publisher, send zero, serve, and send zero again however
@@ -398,8 +423,9 @@ async fn drive(
     args: &NodeArgs,
     setup: FieldSetup,
     g: &Graph,
+    probe: Duration,
     shutdown: Shutdown,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Ended> {
     let rejects = std::sync::Arc::new(RejectLog::new());
     let qos = g.cmd_vel.topic.as_ref().map(|t| t.qos).unwrap_or_default();
     let (reliability, congestion) = zenoh_options(qos.publisher());
@@ -419,9 +445,15 @@ async fn drive(
     };
     // Zero before anything else: a robot that moved under a previous controller stops.
     cmd.stop().await;
-    let result = serve(session, keys, args, setup, g, &mut cmd, &rejects, shutdown).await;
+    let result = serve(
+        session, keys, args, setup, g, &mut cmd, &rejects, probe, shutdown,
+    )
+    .await;
     match &result {
-        Ok(why) => tracing::info!("{why}: zero Twist, leaving"),
+        Ok(Ended::Left(why)) => tracing::info!("{why}: zero Twist, leaving"),
+        Ok(Ended::Unheard(_)) => {
+            tracing::warn!("the hub does not read this session: zero Twist, closing it")
+        }
         Err(e) => tracing::error!("{e:#}: zero Twist, leaving"),
     }
     cmd.stop().await;
@@ -430,10 +462,13 @@ async fn drive(
     if rejects.total() > 0 {
         tracing::info!(rejected = ?rejects.snapshot(), "rejected messages");
     }
-    result.map(|_| ())
+    result
 }
 
-/// Subscribe, announce, and run the control loop; returns why it ended.
+/// Subscribe, announce, and run the control loop; returns why it ended. While an input
+/// is missing the robot asks whether the hub hears it, as a native robot does while it
+/// announces ([`crate::reach`]): inputs that come prove the link, and none coming may be
+/// a link the hub does not read.
 #[allow(clippy::too_many_arguments)]
 async fn serve(
     session: &Session,
@@ -443,8 +478,9 @@ async fn serve(
     g: &Graph,
     cmd: &mut CmdVel,
     rejects: &RejectLog,
+    probe_timeout: Duration,
     shutdown: Shutdown,
-) -> anyhow::Result<String> {
+) -> anyhow::Result<Ended> {
     let id = args.id;
     let zid = &g.node.zid;
     let odom_sub = session
@@ -497,9 +533,10 @@ async fn serve(
                 .with_context(|| format!("declaring liveliness token {t}"))?,
         );
     }
+    let alive_key = keys.robot_alive(id);
     let _alive = session
         .liveliness()
-        .declare_token(keys.robot_alive(id))
+        .declare_token(&alive_key)
         .await
         .map_err(zerr)
         .context("declaring the robot's liveliness token")?;
@@ -532,11 +569,13 @@ async fn serve(
     let mut tick: u64 = 0;
     let mut timer = tokio::time::interval(dt);
     timer.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    let mut reach = Reach::default();
+    let mut probe: Option<tokio::task::JoinHandle<bool>> = None;
     let stop = shutdown.recv();
     tokio::pin!(stop);
-    let why = loop {
+    let ended = loop {
         tokio::select! {
-            _ = &mut stop => break "shutdown requested".to_owned(),
+            _ = &mut stop => break Ended::Left("shutdown requested".to_owned()),
             s = odom_sub.recv_async() => {
                 let s = s.map_err(|e| anyhow!("odometry subscription closed: {e}"))?;
                 let got = if args.field.pose_topic {
@@ -596,7 +635,7 @@ async fn serve(
             s = stop_sub.recv_async() => {
                 let s = s.map_err(|e| anyhow!("stop subscription closed: {e}"))?;
                 match decode_payload::<Stop>(s.payload()) {
-                    Ok(st) if st.id == id => break format!("told to stop: {}", st.reason),
+                    Ok(st) if st.id == id => break Ended::Left(format!("told to stop: {}", st.reason)),
                     Ok(st) => rejects.reject("stop", "wrong_id", &format!("stop for robot {} on robot {id}'s key", st.id)),
                     Err(e) => rejects.reject("stop", e.kind(), &e),
                 }
@@ -604,8 +643,31 @@ async fn serve(
             s = end_sub.recv_async() => {
                 let s = s.map_err(|e| anyhow!("run-end subscription closed: {e}"))?;
                 match decode_payload::<RunEnd>(s.payload()) {
-                    Ok(end) => break format!("run ended: {}", end.reason),
+                    Ok(end) => break Ended::Left(format!("run ended: {}", end.reason)),
                     Err(e) => rejects.reject("end", e.kind(), &e),
+                }
+            }
+            answered = async { probe.as_mut().expect("guarded by the branch").await },
+                if probe.is_some() =>
+            {
+                probe = None;
+                let answered = answered.unwrap_or(false);
+                if answered {
+                    tracing::debug!("the hub answered: it hears this robot");
+                } else {
+                    tracing::warn!(
+                        "inputs missing, and the hub did not answer whether it hears this \
+                         robot within {probe_timeout:?}"
+                    );
+                }
+                if reach.answered(tokio::time::Instant::now(), answered) == Step::Reopen {
+                    break Ended::Unheard(Box::new(FieldSetup {
+                        brain,
+                        dt,
+                        sensing_radius,
+                        body,
+                        known: inputs.known().clone(),
+                    }));
                 }
             }
             _ = timer.tick() => {
@@ -636,14 +698,24 @@ async fn serve(
                     }
                 }
                 tick += 1;
+                let now = tokio::time::Instant::now();
+                if reach.on_timer(now, not_ready.is_some()) == Step::Ask {
+                    let (session, key) = (session.clone(), alive_key.clone());
+                    probe = Some(tokio::spawn(async move {
+                        crate::node::hub_answers(&session, &key, probe_timeout).await
+                    }));
+                }
             }
         }
     };
+    if let Some(p) = probe {
+        p.abort();
+    }
     drop(tokens);
     if inputs.refusals().total() > 0 {
         tracing::warn!(by_sender = ?inputs.refusals().by_sender(), "refused broadcasts");
     }
-    Ok(why)
+    Ok(ended)
 }
 
 #[cfg(test)]

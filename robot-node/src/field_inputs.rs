@@ -138,6 +138,11 @@ impl FieldInputs {
         self
     }
 
+    /// What the robot knows of the others now.
+    pub fn known(&self) -> &Known {
+        &self.known
+    }
+
     /// Check the others against a new parameter set from now on (the CCL's, applied).
     pub fn set_authority(&mut self, authority: Authority) {
         self.known.authority = authority;

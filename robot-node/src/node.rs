@@ -399,7 +399,7 @@ async fn ask_for(session: &Session, keys: &Keys, core: &Mutex<Core>, want: Param
 }
 
 /// Whether the hub answers a liveliness query for `key` within `timeout` ([`crate::reach`]).
-async fn hub_answers(session: &Session, key: &str, timeout: Duration) -> bool {
+pub(crate) async fn hub_answers(session: &Session, key: &str, timeout: Duration) -> bool {
     let replies = match session.liveliness().get(key).timeout(timeout).await {
         Ok(r) => r,
         Err(e) => {

@@ -13,9 +13,11 @@
 //!
 //! The question is a liveliness query for the robot's own token key: a hub that reads
 //! the link answers at once (zenoh's `DeclareFinal`, with or without tokens); one that
-//! does not lets the query time out. It is asked only while announcing (frames come
-//! only over a link the hub reads), and after [`REACH_MISSES`] unanswered in a row the
-//! node opens a new session.
+//! does not lets the query time out. It is asked only while nothing proves the link:
+//! while a native robot announces (frames come only over a link the hub reads), and
+//! while a field robot (`--ros2`) lacks an input (its odometry and scan come through the
+//! same router). After [`REACH_MISSES`] unanswered in a row the node opens a new
+//! session.
 
 use std::time::Duration;
 

@@ -13,7 +13,7 @@ use std::time::Duration;
 use anyhow::{anyhow, bail, ensure, Context, Result};
 use fluidswarm_bus::{open_session, BusArgs, Role};
 use fluidswarm_protocol::{
-    decode, encode, Hello, Keys, RobotOutput, RunEnd, SensorFrame, PROTOCOL_VERSION,
+    decode, encode, Hello, Keys, RobotOutput, RunEnd, SensorFrame, Stop, PROTOCOL_VERSION,
 };
 use tokio::time::{sleep, timeout, Instant};
 use zenoh::Session;
@@ -93,12 +93,19 @@ fn spawn_node_logging(
     extra: &[&str],
     rust_log: &str,
 ) -> Result<Child> {
+    let mut args = vec!["--spawn", "1.5,-2"];
+    args.extend_from_slice(extra);
+    spawn_robot(id, run, endpoint, &args, rust_log)
+}
+
+/// robot-node `--id id --run run --connect endpoint` and `args`.
+fn spawn_robot(id: u32, run: &str, endpoint: &str, args: &[&str], rust_log: &str) -> Result<Child> {
     let stderr = std::env::temp_dir().join(format!("{}-node{id}.stderr", unique(run)));
     let file = std::fs::File::create(&stderr)?;
     let child = Command::new(env!("CARGO_BIN_EXE_robot-node"))
-        .args(["--id", &id.to_string(), "--spawn", "1.5,-2"])
+        .args(["--id", &id.to_string()])
         .args(["--run", run, "--connect", endpoint])
-        .args(extra)
+        .args(args)
         .env("RUST_LOG", rust_log)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -565,6 +572,35 @@ fn count(text: &str, needle: &str) -> usize {
     text.matches(needle).count()
 }
 
+/// A zenoh config whose lease (what the hub waits for a keep-alive) outlasts a test, so
+/// the hub does not close a swallowed link by itself: the directory (removed on drop,
+/// a failing test's too) and the file's path.
+fn long_lease() -> Result<(tempfile::TempDir, String)> {
+    let dir = tempfile::tempdir()?;
+    let config = dir.path().join("lease.json5");
+    std::fs::write(
+        &config,
+        "{ transport: { link: { tx: { lease: 300000 } } } }",
+    )?;
+    let arg = config.display().to_string();
+    Ok((dir, arg))
+}
+
+/// Whether the hub holds robot `id`'s liveliness token, asked from the hub's side.
+async fn hub_holds_token(world: &Session, keys: &Keys, id: u32) -> Result<bool> {
+    let replies = world
+        .liveliness()
+        .get(keys.robot_alive(id))
+        .timeout(Duration::from_secs(2))
+        .await
+        .map_err(z)?;
+    let mut held = false;
+    while let Ok(reply) = replies.recv_async().await {
+        held |= reply.result().is_ok();
+    }
+    Ok(held)
+}
+
 /// A hub that stops reading a node's link after the handshake (its keep-alives still
 /// coming, so zenoh keeps the link): the node, announcing into nothing, asks whether the
 /// hub hears it, gets no answer twice, opens a new session in the same process and is
@@ -578,14 +614,7 @@ async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> 
         let (world, endpoint) = fake_world(&run).await?;
         let hub_port: u16 = endpoint.rsplit(':').next().unwrap_or_default().parse()?;
         let relay = Relay::start(hub_port)?;
-        // The node's lease (what the hub waits for a keep-alive) outlasts the test, so
-        // the hub does not close the swallowed link by itself.
-        let config = std::env::temp_dir().join(format!("{run}-lease.json5"));
-        std::fs::write(
-            &config,
-            "{ transport: { link: { tx: { lease: 300000 } } } }",
-        )?;
-        let config_arg = config.display().to_string();
+        let (_config_dir, config_arg) = long_lease()?;
         let outs = world
             .declare_subscriber(keys.robot_out(3))
             .await
@@ -694,7 +723,140 @@ async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> 
             "{control_log}"
         );
         drop((node, control));
-        let _ = std::fs::remove_file(&config);
+        world.close().await.map_err(z)?;
+        Ok(())
+    })
+    .await
+    .map_err(|_| anyhow!("test over its budget"))?
+}
+
+/// The same for a field robot (`--ros2`), whose odometry and scan never come here: while
+/// it waits for them it asks whether the hub hears it. Over a link the hub does not read
+/// (its token and subscriptions unknown to the hub) it gets no answer twice, opens a new
+/// session in the same process, and is heard again: the hub holds its token, and a stop
+/// sent to it makes it leave. Beside it, a field robot on a link the hub reads, waiting
+/// as long, has its questions answered and keeps its session.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn field_robot_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> {
+    timeout(Duration::from_secs(300), async {
+        let run = unique("field-unheard");
+        let keys = Keys::new(&run)?;
+        let (world, endpoint) = fake_world(&run).await?;
+        let hub_port: u16 = endpoint.rsplit(':').next().unwrap_or_default().parse()?;
+        let relay = Relay::start(hub_port)?;
+        let (_config_dir, config_arg) = long_lease()?;
+        let field = [
+            "--ros2",
+            "--namespace",
+            "/base_3",
+            "--zenoh-config",
+            &config_arg,
+        ];
+        let mut node = spawn_robot(3, &run, &relay.endpoint(), &field, "info")?;
+        let control = spawn_robot(
+            4,
+            &run,
+            &endpoint,
+            &["--ros2", "--namespace", "/base_4"],
+            "info,robot_node=debug",
+        )?;
+        let deadline = Instant::now() + WAIT;
+        while !hub_holds_token(&world, &keys, 3).await? {
+            ensure!(
+                Instant::now() < deadline,
+                "the field robot's token never reached the hub; stderr:\n{}",
+                node.stderr()
+            );
+            sleep(Duration::from_millis(100)).await;
+        }
+        let started = Instant::now();
+
+        // The link the robot opens again after this cut carries its handshake only.
+        relay.swallow_next();
+        relay.cut();
+        let cut = Instant::now();
+        let mut held_while_unheard = None;
+        let reopened = loop {
+            let log = node.stderr();
+            if count(&log, "opening a new session") > 0 {
+                break cut.elapsed();
+            }
+            // Reconnected over the swallowed link, the robot's token is not the hub's.
+            if held_while_unheard.is_none()
+                && relay.links() == 2
+                && cut.elapsed() > Duration::from_secs(10)
+            {
+                held_while_unheard = Some(hub_holds_token(&world, &keys, 3).await?);
+            }
+            ensure!(
+                cut.elapsed() < Duration::from_secs(180),
+                "no new session 180 s after the hub stopped reading; stderr:\n{log}"
+            );
+            ensure!(
+                node.child.try_wait()?.is_none(),
+                "robot-node exited:\n{log}"
+            );
+            sleep(Duration::from_millis(100)).await;
+        };
+        println!("field robot: new session {reopened:.1?} after the cut");
+        ensure!(
+            relay.swallowed() > 0,
+            "the robot sent nothing over the swallowed link"
+        );
+        ensure!(
+            held_while_unheard == Some(false),
+            "the hub's view of the token over the swallowed link: {held_while_unheard:?}"
+        );
+        // The first question comes `REACH_EVERY` after the inputs went missing (at start).
+        let floor = robot_node::reach::REACH_EVERY;
+        ensure!(
+            started.elapsed() >= floor,
+            "a new session {:?} after start, before {floor:?}",
+            started.elapsed()
+        );
+
+        // Heard again: the token, then a stop that makes it leave.
+        let deadline = Instant::now() + WAIT;
+        while !hub_holds_token(&world, &keys, 3).await? {
+            ensure!(
+                Instant::now() < deadline,
+                "the new session's token never reached the hub; stderr:\n{}",
+                node.stderr()
+            );
+            sleep(Duration::from_millis(100)).await;
+        }
+        ensure!(
+            relay.links() == 3,
+            "links through the relay: {}",
+            relay.links()
+        );
+        world
+            .put(keys.robot_stop(3), encode(&Stop::new(3, "test over")))
+            .await
+            .map_err(z)?;
+        let status = node.wait_exit(WAIT).await?;
+        let log = node.stderr();
+        ensure!(status.success(), "{status}:\n{log}");
+        ensure!(
+            count(&log, "did not answer whether it hears")
+                == robot_node::reach::REACH_MISSES as usize
+                && count(&log, "opening a new session") == 1
+                && count(&log, "told to stop: test over") == 1,
+            "{log}"
+        );
+
+        // The control waited as long without inputs: answered, and unmoved.
+        let control_log = control.stderr();
+        ensure!(
+            count(&control_log, "the hub answered: it hears this robot") >= 1,
+            "the control's question was never answered:\n{control_log}"
+        );
+        ensure!(
+            count(&control_log, "did not answer") == 0
+                && count(&control_log, "opening a new session") == 0,
+            "{control_log}"
+        );
+        drop((node, control));
         world.close().await.map_err(z)?;
         Ok(())
     })
