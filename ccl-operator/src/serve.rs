@@ -45,8 +45,14 @@ use crate::world_clock::WorldClock;
 
 /// The current set is published again this often, whether it changed or not.
 pub const REPUBLISH: Duration = Duration::from_secs(1);
-/// world-sim is asked for its snapshot this often.
+/// world-sim is asked for its snapshot this often in real time, where the CCL decides
+/// on it.
 pub const WORLD_POLL: Duration = Duration::from_millis(50);
+/// And this often in lockstep, where every round brings the state the CCL decides on
+/// (at least every `MAX_ROUND_GAP_TICKS`) and the snapshot only keeps `status` fresh
+/// between rounds. At 20 Hz it was 20 JSON snapshots of every body a second, encoded by
+/// world-sim and parsed here, for nothing the CCL decides.
+pub const LOCKSTEP_WORLD_POLL: Duration = Duration::from_secs(1);
 /// A robot whose output is older than this is not counted as following.
 pub(crate) const HEARD_WITHIN: Duration = Duration::from_secs(2);
 
@@ -407,9 +413,15 @@ impl Operator {
             self.scenario.duration,
             self.scenario.clock == ClockMode::Realtime,
         );
+        let poll = if self.lockstep {
+            LOCKSTEP_WORLD_POLL
+        } else {
+            WORLD_POLL
+        };
         let poller = tokio::spawn(poll_world(
             session.clone(),
             keys.world_state(),
+            poll,
             world_tx,
             clock,
             self.rejects.clone(),
@@ -933,17 +945,18 @@ fn applied_of(
     }
 }
 
-/// Ask world-sim for its snapshot every [`WORLD_POLL`]; hand on each newer one that
-/// `clock` believes (the others are counted in `rejects`).
+/// Ask world-sim for its snapshot every `period`; hand on each newer one that `clock`
+/// believes (the others are counted in `rejects`).
 async fn poll_world(
     session: Session,
     key: String,
+    period: Duration,
     tx: tokio::sync::mpsc::Sender<WorldState>,
     mut clock: WorldClock,
     rejects: Arc<RejectLog>,
 ) {
     let mut last_tick = None;
-    let mut interval = tokio::time::interval(WORLD_POLL);
+    let mut interval = tokio::time::interval(period);
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         interval.tick().await;

@@ -115,7 +115,8 @@ fn attack(session: &zenoh::Session, keys: &Keys) -> Vec<String> {
         .declare_token(keys.robot_alive(SPARE))
         .wait();
     // Answering the CCL's world/state query with a forged state. The CCL asks every
-    // 50 ms: a declaration the hub let through would be asked dozens of times here.
+    // second in lockstep (`LOCKSTEP_WORLD_POLL`): a declaration the hub let through
+    // would be asked several times over the seconds of this attack.
     let asked = Arc::new(AtomicU64::new(0));
     let forged = forged_state();
     let counter = asked.clone();
