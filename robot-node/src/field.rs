@@ -34,6 +34,7 @@ use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Session;
 
 use crate::field_inputs::{FieldInputs, Known, NotReady, Odom};
+use crate::node::{ask_hub, took_answer};
 use crate::reach::{self, Reach, Step};
 use crate::{Brain, NodeArgs};
 
@@ -651,16 +652,7 @@ async fn serve(
                 if probe.is_some() =>
             {
                 probe = None;
-                let answered = answered.unwrap_or(false);
-                if answered {
-                    tracing::debug!("the hub answered: it hears this robot");
-                } else {
-                    tracing::warn!(
-                        "inputs missing, and the hub did not answer whether it hears this \
-                         robot within {probe_timeout:?}"
-                    );
-                }
-                if reach.answered(tokio::time::Instant::now(), answered) == Step::Reopen {
+                if took_answer(&mut reach, answered, "inputs missing", probe_timeout) == Step::Reopen {
                     break Ended::Unheard(Box::new(FieldSetup {
                         brain,
                         dt,
@@ -700,10 +692,7 @@ async fn serve(
                 tick += 1;
                 let now = tokio::time::Instant::now();
                 if reach.on_timer(now, not_ready.is_some()) == Step::Ask {
-                    let (session, key) = (session.clone(), alive_key.clone());
-                    probe = Some(tokio::spawn(async move {
-                        crate::node::hub_answers(&session, &key, probe_timeout).await
-                    }));
+                    probe = Some(ask_hub(session, &alive_key, probe_timeout));
                 }
             }
         }

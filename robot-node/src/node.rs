@@ -398,8 +398,38 @@ async fn ask_for(session: &Session, keys: &Keys, core: &Mutex<Core>, want: Param
     false
 }
 
+/// Ask, in a task of its own, whether the hub answers a liveliness query for `key`
+/// within `timeout` ([`crate::reach`]); the task's result is [`took_answer`]'s input.
+pub(crate) fn ask_hub(
+    session: &Session,
+    key: &str,
+    timeout: Duration,
+) -> tokio::task::JoinHandle<bool> {
+    let (session, key) = (session.clone(), key.to_owned());
+    tokio::spawn(async move { hub_answers(&session, &key, timeout).await })
+}
+
+/// The question's answer, logged, into `reach`: `doing` says what the robot was doing
+/// without proof of the link ("announcing", "inputs missing").
+pub(crate) fn took_answer(
+    reach: &mut Reach,
+    answer: Result<bool, tokio::task::JoinError>,
+    doing: &str,
+    timeout: Duration,
+) -> Step {
+    let answered = answer.unwrap_or(false);
+    if answered {
+        tracing::debug!("the hub answered: it hears this robot");
+    } else {
+        tracing::warn!(
+            "{doing}, and the hub did not answer whether it hears this robot within {timeout:?}"
+        );
+    }
+    reach.answered(Instant::now(), answered)
+}
+
 /// Whether the hub answers a liveliness query for `key` within `timeout` ([`crate::reach`]).
-pub(crate) async fn hub_answers(session: &Session, key: &str, timeout: Duration) -> bool {
+async fn hub_answers(session: &Session, key: &str, timeout: Duration) -> bool {
     let replies = match session.liveliness().get(key).timeout(timeout).await {
         Ok(r) => r,
         Err(e) => {
@@ -615,16 +645,7 @@ async fn serve(
                 if probe.is_some() =>
             {
                 probe = None;
-                let answered = answered.unwrap_or(false);
-                if answered {
-                    tracing::debug!("the hub answered: it hears this robot");
-                } else {
-                    tracing::warn!(
-                        "announcing, and the hub did not answer whether it hears this robot \
-                         within {probe_timeout:?}"
-                    );
-                }
-                if reach.answered(Instant::now(), answered) == Step::Reopen {
+                if took_answer(&mut reach, answered, "announcing", probe_timeout) == Step::Reopen {
                     let c = Core::lock(&core);
                     return Ok(Served::Unheard(Box::new(Carry {
                         brain: c.brain.clone(),
@@ -651,10 +672,7 @@ async fn serve(
                     }
                 };
                 if reach.on_timer(now, announcing) == Step::Ask {
-                    let (session, key) = (session.clone(), alive_key.clone());
-                    probe = Some(tokio::spawn(async move {
-                        hub_answers(&session, &key, probe_timeout).await
-                    }));
+                    probe = Some(ask_hub(session, &alive_key, probe_timeout));
                 }
                 if announce {
                     let hello = Hello::new(id, position, std::process::id());

@@ -586,6 +586,21 @@ fn long_lease() -> Result<(tempfile::TempDir, String)> {
     Ok((dir, arg))
 }
 
+/// A control on a link the hub reads, left as long without proof of it: its question
+/// was answered, and it never gave up its session.
+fn control_kept_its_session(control: &Child) -> Result<()> {
+    let log = control.stderr();
+    ensure!(
+        count(&log, "the hub answered: it hears this robot") >= 1,
+        "the control's question was never answered:\n{log}"
+    );
+    ensure!(
+        count(&log, "did not answer") == 0 && count(&log, "opening a new session") == 0,
+        "{log}"
+    );
+    Ok(())
+}
+
 /// Whether the hub holds robot `id`'s liveliness token, asked from the hub's side.
 async fn hub_holds_token(world: &Session, keys: &Keys, id: u32) -> Result<bool> {
     let replies = world
@@ -712,16 +727,7 @@ async fn node_opens_a_new_session_when_the_hub_stops_reading_it() -> Result<()> 
         );
 
         // The control announced all this while without a frame: answered, and unmoved.
-        let control_log = control.stderr();
-        ensure!(
-            count(&control_log, "the hub answered: it hears this robot") >= 1,
-            "the control's question was never answered:\n{control_log}"
-        );
-        ensure!(
-            count(&control_log, "did not answer") == 0
-                && count(&control_log, "opening a new session") == 0,
-            "{control_log}"
-        );
+        control_kept_its_session(&control)?;
         drop((node, control));
         world.close().await.map_err(z)?;
         Ok(())
@@ -846,16 +852,7 @@ async fn field_robot_opens_a_new_session_when_the_hub_stops_reading_it() -> Resu
         );
 
         // The control waited as long without inputs: answered, and unmoved.
-        let control_log = control.stderr();
-        ensure!(
-            count(&control_log, "the hub answered: it hears this robot") >= 1,
-            "the control's question was never answered:\n{control_log}"
-        );
-        ensure!(
-            count(&control_log, "did not answer") == 0
-                && count(&control_log, "opening a new session") == 0,
-            "{control_log}"
-        );
+        control_kept_its_session(&control)?;
         drop((node, control));
         world.close().await.map_err(z)?;
         Ok(())
